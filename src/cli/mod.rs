@@ -1,0 +1,64 @@
+//! The `mimic` command line: argument parsing and the glue between files and
+//! the pure planner. `main` only calls [`run`].
+
+mod plan;
+mod score;
+
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "mimic",
+    version,
+    about = "One-shot imitation of arm movements for YARP robots",
+    long_about = "One-shot imitation of arm movements (Wu & Demiris, ICRA 2010).\n\n\
+        A template is one demonstrated path with the scene's features; a task is a new scene.\n\
+        `mimic plan` warps the template into the task through the features that match by name,\n\
+        relaxes every warped point to nearby lattice points, takes the minimum-energy route and\n\
+        adjusts it until it passes every forced waypoint. File formats: docs/files.md."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    Plan(plan::PlanArgs),
+    Score(score::ScoreArgs),
+}
+
+/// Runs one command; the error is a single line for stderr.
+pub fn run(cli: Cli) -> Result<(), String> {
+    match cli.command {
+        Command::Plan(args) => plan::run(args),
+        Command::Score(args) => score::run(args),
+    }
+}
+
+fn read_text(path: &Path) -> Result<String, String> {
+    std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))
+}
+
+/// Writes through a temporary file in the same folder, so a reader never sees half a file.
+fn write_atomic(path: &Path, contents: &str) -> Result<(), String> {
+    use std::io::Write;
+    let fail = |e: std::io::Error| format!("{}: cannot write: {e}", path.display());
+    let name = path.file_name().ok_or_else(|| format!("{}: not a file name", path.display()))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".{}.tmp", std::process::id()));
+    let tmp: PathBuf = path.with_file_name(tmp_name);
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(contents.as_bytes())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(fail)
+}

@@ -1,0 +1,113 @@
+//! The versioned file formats (docs/files.md): templates, tasks and plans as
+//! JSON, paths also as CSV. Parsing works on text, so it is testable without
+//! a disk; every error names the file, the field and the index.
+
+mod plan;
+mod points;
+mod task;
+mod template;
+
+pub use plan::{plan_csv, plan_json};
+pub use points::{read_points, Points};
+pub use task::{Task, TaskFile};
+pub use template::{Template, TemplateFile};
+
+use std::fmt;
+
+use serde::de::DeserializeOwned;
+
+use crate::plan::Point;
+
+/// The one format version this build reads and writes.
+pub const VERSION: u64 = 1;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileError {
+    pub file: String,
+    /// Where in the file, as `features[2].pos`; empty for the whole file.
+    pub field: String,
+    pub message: String,
+}
+
+impl fmt::Display for FileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.field.is_empty() {
+            write!(f, "{}: {}", self.file, self.message)
+        } else {
+            write!(f, "{}: {}: {}", self.file, self.field, self.message)
+        }
+    }
+}
+
+impl std::error::Error for FileError {}
+
+impl FileError {
+    pub fn new(file: &str, field: impl Into<String>, message: impl Into<String>) -> Self {
+        FileError { file: file.to_string(), field: field.into(), message: message.into() }
+    }
+}
+
+/// Parses `text` as JSON of version 1 into `T`, naming the failing field.
+fn parse_versioned<T: DeserializeOwned>(file: &str, text: &str) -> Result<T, FileError> {
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| FileError::new(file, "", format!("not valid JSON: {e}")))?;
+    if !value.is_object() {
+        return Err(FileError::new(file, "", "expected a JSON object"));
+    }
+    match value.get("version") {
+        None => return Err(FileError::new(file, "version", "missing field")),
+        Some(v) if v.as_u64() == Some(VERSION) => {}
+        Some(v) => {
+            return Err(FileError::new(file, "version", format!("unknown version {v} (this mimic reads version {VERSION})")))
+        }
+    }
+    serde_path_to_error::deserialize(&value).map_err(|e| {
+        let path = e.path().to_string();
+        let field = if path == "." { String::new() } else { path };
+        FileError::new(file, field, e.into_inner().to_string())
+    })
+}
+
+/// The dimension a file declares: 2 (pixels) or 3 (metres).
+fn check_dim(file: &str, dim: usize) -> Result<usize, FileError> {
+    match dim {
+        2 | 3 => Ok(dim),
+        _ => Err(FileError::new(file, "dim", format!("{dim} is not 2 or 3"))),
+    }
+}
+
+/// One point of dimension `D` from its coordinates, or an error naming `field`.
+fn point<const D: usize>(file: &str, field: impl fmt::Display, coords: &[f64]) -> Result<Point<D>, FileError> {
+    if coords.len() != D {
+        return Err(FileError::new(file, field.to_string(), format!("expected {D} coordinates (dim {D}), got {}", coords.len())));
+    }
+    if coords.iter().any(|v| !v.is_finite()) {
+        return Err(FileError::new(file, field.to_string(), format!("coordinates must be finite, got {coords:?}")));
+    }
+    Ok(Point::from_column_slice(coords))
+}
+
+fn points<const D: usize>(file: &str, field: &str, list: &[Vec<f64>]) -> Result<Vec<Point<D>>, FileError> {
+    list.iter().enumerate().map(|(i, c)| point(file, format_args!("{field}[{i}]"), c)).collect()
+}
+
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFeature {
+    name: String,
+    pos: Vec<f64>,
+}
+
+fn features<const D: usize>(file: &str, list: &[RawFeature]) -> Result<Vec<crate::plan::Feature<D>>, FileError> {
+    let mut out: Vec<crate::plan::Feature<D>> = Vec::with_capacity(list.len());
+    for (i, f) in list.iter().enumerate() {
+        if f.name.is_empty() {
+            return Err(FileError::new(file, format!("features[{i}].name"), "empty name"));
+        }
+        if out.iter().any(|o| o.name == f.name) {
+            return Err(FileError::new(file, format!("features[{i}].name"), format!("duplicate name {:?}", f.name)));
+        }
+        out.push(crate::plan::Feature { name: f.name.clone(), pos: point(file, format_args!("features[{i}].pos"), &f.pos)? });
+    }
+    Ok(out)
+}

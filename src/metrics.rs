@@ -1,0 +1,96 @@
+//! How close two paths are (paper eq. 12-13): mean squared difference and the
+//! correlation coefficient R (not squared), after the shorter path has been
+//! resampled by natural cubic spline to the longer one's length.
+
+use crate::plan::Point;
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Score {
+    pub msd: f64,
+    /// `None` when either path has no spread (a single point): R is undefined there.
+    pub r: Option<f64>,
+    /// Points compared, the longer path's length.
+    pub n: usize,
+}
+
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum MetricsError {
+    #[error("the {0} path is empty")]
+    Empty(&'static str),
+    #[error("{which} path point {index} is not finite")]
+    NonFinite { which: &'static str, index: usize },
+}
+
+/// MSD and R of `candidate` against `reference`.
+pub fn score<const D: usize>(reference: &[Point<D>], candidate: &[Point<D>]) -> Result<Score, MetricsError> {
+    for (which, path) in [("reference", reference), ("candidate", candidate)] {
+        if path.is_empty() {
+            return Err(MetricsError::Empty(which));
+        }
+        if let Some(index) = path.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+            return Err(MetricsError::NonFinite { which, index });
+        }
+    }
+    let n = reference.len().max(candidate.len());
+    let a = resample(reference, n);
+    let b = resample(candidate, n);
+    let msd = a.iter().zip(&b).map(|(p, q)| (p - q).norm_squared()).sum::<f64>() / n as f64;
+
+    let mean_a = a.iter().sum::<Point<D>>() / n as f64;
+    let mean_b = b.iter().sum::<Point<D>>() / n as f64;
+    let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+    for (p, q) in a.iter().zip(&b) {
+        let (da, db) = (p - mean_a, q - mean_b);
+        ab += da.dot(&db);
+        aa += da.norm_squared();
+        bb += db.norm_squared();
+    }
+    let denom = (aa * bb).sqrt();
+    let r = (denom > 0.0).then(|| (ab / denom).clamp(-1.0, 1.0));
+    Ok(Score { msd, r, n })
+}
+
+/// `path` resampled to `n` points by a natural cubic spline through its points
+/// at parameters 0, 1, .., len-1. A path of `n` points comes back unchanged.
+pub fn resample<const D: usize>(path: &[Point<D>], n: usize) -> Vec<Point<D>> {
+    let len = path.len();
+    if len == n || len < 2 {
+        let fill = path.first().copied().unwrap_or_else(Point::zeros);
+        return if len == n { path.to_vec() } else { vec![fill; n] };
+    }
+    let m = second_derivatives(path);
+    let span = (len - 1) as f64;
+    (0..n)
+        .map(|j| {
+            let t = if n > 1 { j as f64 * span / (n - 1) as f64 } else { 0.0 };
+            let i = (t.floor() as usize).min(len - 2);
+            let u = t - i as f64;
+            let v = 1.0 - u;
+            path[i] * v + path[i + 1] * u + m[i] * ((v * v * v - v) / 6.0) + m[i + 1] * ((u * u * u - u) / 6.0)
+        })
+        .collect()
+}
+
+/// Second derivatives of the natural spline at unit-spaced knots (Thomas algorithm on
+/// `M_{i-1} + 4 M_i + M_{i+1} = 6 (y_{i-1} - 2 y_i + y_{i+1})`, `M_0 = M_last = 0`).
+fn second_derivatives<const D: usize>(y: &[Point<D>]) -> Vec<Point<D>> {
+    let len = y.len();
+    let mut m = vec![Point::<D>::zeros(); len];
+    if len < 3 {
+        return m;
+    }
+    let inner = len - 2;
+    let mut c = vec![0.0; inner];
+    let mut d = vec![Point::<D>::zeros(); inner];
+    for k in 0..inner {
+        let rhs = (y[k] - y[k + 1] * 2.0 + y[k + 2]) * 6.0;
+        let (prev_c, prev_d) = if k == 0 { (0.0, Point::zeros()) } else { (c[k - 1], d[k - 1]) };
+        let pivot = 4.0 - prev_c;
+        c[k] = 1.0 / pivot;
+        d[k] = (rhs - prev_d) / pivot;
+    }
+    for k in (0..inner).rev() {
+        m[k + 1] = d[k] - m[k + 2] * c[k];
+    }
+    m
+}

@@ -1,0 +1,62 @@
+//! What can go wrong while planning, each case naming the points involved.
+
+use std::fmt;
+
+/// Who a control point came from, so that an error can name it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Label {
+    /// The pair (template start -> task start).
+    Start,
+    /// A scene feature matched by name.
+    Feature(String),
+    /// A forced waypoint (index into the task's waypoints), pinned to a template point.
+    Waypoint(usize),
+}
+
+impl fmt::Display for Label {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Label::Start => write!(f, "start"),
+            Label::Feature(name) => write!(f, "feature {name:?}"),
+            Label::Waypoint(i) => write!(f, "waypoint {i}"),
+        }
+    }
+}
+
+/// A forced waypoint the plan could not pass, with how far it stayed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Unmet {
+    pub index: usize,
+    pub point: Vec<f64>,
+    pub distance: f64,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PlanError {
+    #[error("the template path is empty")]
+    EmptyPath,
+    #[error("no control points")]
+    NoControlPoints,
+    #[error("{what} is not finite: {values:?}")]
+    NonFinite { what: String, values: Vec<f64> },
+    #[error("control points {a} and {b} coincide at {at:?} but map to {to_a:?} and {to_b:?}")]
+    Coincident { a: Label, b: Label, at: Vec<f64>, to_a: Vec<f64>, to_b: Vec<f64> },
+    #[error("the thin-plate-spline system is singular for these control points")]
+    Singular,
+    #[error("{name} must be {want}, got {value}")]
+    BadParam { name: &'static str, value: f64, want: &'static str },
+    #[error("relax_radius {radius} over lattice {lattice} gives up to {estimate} candidates a point (limit {limit}): raise the lattice spacing or lower the radius")]
+    CloudTooLarge { radius: f64, lattice: f64, estimate: f64, limit: usize },
+    #[error("warped point {index} at {at:?} is too far out for a lattice of spacing {lattice}")]
+    OffLattice { index: usize, at: Vec<f64>, lattice: f64 },
+    #[error("forced waypoints not met: {}", unmet_list(.0))]
+    UnmetWaypoints(Vec<Unmet>),
+}
+
+fn unmet_list(unmet: &[Unmet]) -> String {
+    let parts: Vec<String> = unmet
+        .iter()
+        .map(|u| format!("waypoint {} {:?} stays {:.3} away", u.index, u.point, u.distance))
+        .collect();
+    parts.join("; ")
+}

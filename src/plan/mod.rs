@@ -1,0 +1,202 @@
+//! The planner of Wu & Demiris (ICRA 2010): warp the demonstrated path through
+//! invariant control points, relax each warped point to a cloud of lattice
+//! candidates, take the minimum-energy route, and adjust the plan until every
+//! forced waypoint lies on it. Pure code: no I/O, no threads.
+
+mod cloud;
+mod correspond;
+mod error;
+mod route;
+mod warp;
+
+pub use cloud::MAX_CLOUD;
+pub use correspond::{correspond, Feature};
+pub use error::{Label, PlanError, Unmet};
+pub use warp::{Control, Point, Warp, WarpKind};
+
+use cloud::Clouds;
+use route::Router;
+
+/// Planner settings; the defaults are the paper's (2 px relaxation, lambda 0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Params {
+    /// Radius `r` of a candidate cloud around each warped point.
+    pub relax_radius: f64,
+    /// Spacing `h` of the candidate lattice.
+    pub lattice: f64,
+    /// Thin-plate-spline regularisation; 0 interpolates the control points exactly.
+    pub lambda: f64,
+    /// How close the path must pass to a forced waypoint; `None` means `relax_radius`.
+    pub waypoint_tolerance: Option<f64>,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params { relax_radius: 2.0, lattice: 1.0, lambda: 0.0, waypoint_tolerance: None }
+    }
+}
+
+impl Params {
+    pub fn tolerance(&self) -> f64 {
+        self.waypoint_tolerance.unwrap_or(self.relax_radius)
+    }
+
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let checks = [
+            ("relax_radius", self.relax_radius, "positive"),
+            ("lattice", self.lattice, "positive"),
+            ("lambda", self.lambda, "non-negative"),
+            ("waypoint_tolerance", self.tolerance(), "non-negative"),
+        ];
+        for (name, value, want) in checks {
+            let ok = value.is_finite() && (value > 0.0 || (value == 0.0 && want == "non-negative"));
+            if !ok {
+                return Err(PlanError::BadParam { name, value, want });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One planning problem: a demonstrated path and what is known of the new scene.
+#[derive(Clone, Debug)]
+pub struct Problem<'a, const D: usize> {
+    /// The demonstrated path `m_1..m_p`; `m_1` is the template's start.
+    pub template: &'a [Point<D>],
+    /// Where the arm is in the task scene.
+    pub start: Point<D>,
+    /// Matched scene features (template position -> task position).
+    pub features: &'a [Control<D>],
+    /// Points the path must pass through.
+    pub waypoints: &'a [Point<D>],
+    pub params: Params,
+}
+
+/// The planned path and how it was made.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan<const D: usize> {
+    pub path: Vec<Point<D>>,
+    pub warp: WarpSummary,
+    /// Template points pinned to forced waypoints.
+    pub adjustments: usize,
+    /// The route's energy, `sum |m'_l - m'_{l-1}|^2`.
+    pub cost: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WarpSummary {
+    pub kind: WarpKind,
+    pub control_points: usize,
+    pub bending_energy: f64,
+    pub affine_distortion: f64,
+}
+
+/// Reusable working memory: planning again with a `Planner` allocates nothing
+/// once its buffers have grown to the problem's size.
+#[derive(Clone, Debug, Default)]
+pub struct Planner<const D: usize> {
+    controls: Vec<Control<D>>,
+    pins: Vec<(usize, Point<D>)>,
+    warped: Vec<Point<D>>,
+    clouds: Clouds<D>,
+    router: Router,
+}
+
+/// Plans once with fresh working memory.
+pub fn plan<const D: usize>(problem: &Problem<'_, D>) -> Result<Plan<D>, PlanError> {
+    Planner::default().plan(problem)
+}
+
+impl<const D: usize> Planner<D> {
+    pub fn plan(&mut self, problem: &Problem<'_, D>) -> Result<Plan<D>, PlanError> {
+        let Problem { template, start, features, waypoints, params } = *problem;
+        params.validate()?;
+        cloud::check_size::<D>(params.relax_radius, params.lattice)?;
+        if template.is_empty() {
+            return Err(PlanError::EmptyPath);
+        }
+        check_finite("task start", std::iter::once(&start))?;
+        check_finite("template point", template.iter())?;
+        check_finite("waypoint", waypoints.iter())?;
+
+        self.controls.clear();
+        self.controls.push(Control { from: template[0], to: start, label: Label::Start });
+        self.controls.extend_from_slice(features);
+        self.pins.clear();
+        let tol = params.tolerance();
+        let mut path = Vec::with_capacity(template.len());
+        loop {
+            let warp = Warp::fit(&self.controls, params.lambda)?;
+            warp.apply_all(template, &mut self.warped);
+            if let Some(i) = self.warped.iter().position(|w| w.iter().any(|v| !v.is_finite())) {
+                return Err(PlanError::NonFinite {
+                    what: format!("warped template point {i}"),
+                    values: self.warped[i].iter().copied().collect(),
+                });
+            }
+            self.clouds.build(&self.warped, &start, &self.pins, params.lattice, params.relax_radius)?;
+            let cost = self.router.route(&self.clouds, &self.warped, &mut path);
+
+            let missed: Vec<usize> =
+                (0..waypoints.len()).filter(|&j| distance_to_path(&path, &waypoints[j]) > tol).collect();
+            if missed.is_empty() {
+                return Ok(Plan {
+                    path,
+                    warp: WarpSummary {
+                        kind: warp.kind(),
+                        control_points: warp.control_points(),
+                        bending_energy: warp.bending_energy(),
+                        affine_distortion: warp.affine_distortion(),
+                    },
+                    adjustments: self.pins.len(),
+                    cost,
+                });
+            }
+            let pinned_before = self.pins.len();
+            for &j in &missed {
+                if let Some(l) = self.free_stage_nearest(template, &path, &waypoints[j]) {
+                    let at = self.pins.partition_point(|p| p.0 < l);
+                    self.pins.insert(at, (l, waypoints[j]));
+                    self.controls.push(Control { from: template[l], to: waypoints[j], label: Label::Waypoint(j) });
+                }
+            }
+            if self.pins.len() == pinned_before {
+                let unmet = missed
+                    .iter()
+                    .map(|&j| Unmet {
+                        index: j,
+                        point: waypoints[j].iter().copied().collect(),
+                        distance: distance_to_path(&path, &waypoints[j]),
+                    })
+                    .collect();
+                return Err(PlanError::UnmetWaypoints(unmet));
+            }
+        }
+    }
+
+    /// The path point nearest `b` that may still be pinned: not the start, not
+    /// pinned already, and not on a template point that is already a control source.
+    fn free_stage_nearest(&self, template: &[Point<D>], path: &[Point<D>], b: &Point<D>) -> Option<usize> {
+        let extent = template.iter().flat_map(|p| p.iter()).fold(1.0f64, |m, v| m.max(v.abs()));
+        let tol = 1e-9 * extent;
+        (1..path.len())
+            .filter(|&l| self.pins.iter().all(|p| p.0 != l))
+            .filter(|&l| self.controls.iter().all(|c| (c.from - template[l]).norm() > tol))
+            .min_by(|&a, &b2| (path[a] - b).norm_squared().total_cmp(&(path[b2] - b).norm_squared()))
+    }
+}
+
+/// Distance from `b` to the nearest point of `path`.
+fn distance_to_path<const D: usize>(path: &[Point<D>], b: &Point<D>) -> f64 {
+    path.iter().map(|p| (p - b).norm_squared()).fold(f64::INFINITY, f64::min).sqrt()
+}
+
+fn check_finite<'a, const D: usize>(what: &str, points: impl Iterator<Item = &'a Point<D>>) -> Result<(), PlanError> {
+    for (i, p) in points.enumerate() {
+        if p.iter().any(|v| !v.is_finite()) {
+            let what = if what == "task start" { what.to_string() } else { format!("{what} {i}") };
+            return Err(PlanError::NonFinite { what, values: p.iter().copied().collect() });
+        }
+    }
+    Ok(())
+}
