@@ -2,7 +2,7 @@
 //! with 5 control points (start + 4 features) and one forced waypoint.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use mimic::plan::{Control, Label, Params, Planner, Point, Problem, Warp};
+use mimic::plan::{Control, KernelCache, Label, Params, Planner, Point, Problem, Warp};
 use std::hint::black_box;
 
 type P2 = Point<2>;
@@ -37,9 +37,11 @@ fn bench(c: &mut Criterion) {
     controls.push(Control { from: template[0], to: start, label: Label::Start });
     let warp = Warp::fit(&controls, 0.0).expect("bench scene warps");
     let mut out = Vec::with_capacity(template.len());
+    let mut cache = KernelCache::default();
     c.bench_function("warp 1000 points, 5 control points", |b| {
         b.iter(|| {
-            warp.apply_all(black_box(&template), &mut out);
+            cache.clear();
+            warp.apply_cached(black_box(&template), &mut cache, &mut out);
             black_box(&out);
         })
     });

@@ -1,17 +1,32 @@
 //! Candidate clouds: for each warped template point, the lattice points within
 //! the relaxation radius (the paper relaxes the sub-pixel mapping to
-//! neighbouring pixels). Stored flat so that re-planning reuses the memory.
+//! neighbouring pixels). Stored flat, one coordinate array a dimension, each
+//! stage padded to whole SIMD chunks, so that the route runs in vector lanes
+//! and re-planning reuses the memory.
 
 use super::error::PlanError;
+use multiversion::multiversion;
+
 use super::warp::Point;
 
 /// Most lattice points one cloud may hold; bounds memory and route time.
 pub const MAX_CLOUD: usize = 4096;
+/// Stages are padded to a multiple of this many candidates.
+pub const LANES: usize = 8;
 
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct Clouds<const D: usize> {
-    points: Vec<Point<D>>,
-    ends: Vec<usize>,
+    coords: [Vec<f64>; D],
+    /// Padded start of each stage, plus the end.
+    starts: Vec<usize>,
+    /// Real candidates of each stage (the rest of its chunk is padding).
+    lens: Vec<usize>,
+}
+
+impl<const D: usize> Default for Clouds<D> {
+    fn default() -> Self {
+        Clouds { coords: std::array::from_fn(|_| Vec::new()), starts: vec![0], lens: Vec::new() }
+    }
 }
 
 /// The largest cloud that `radius` over `lattice` can give, checked before any point is made.
@@ -35,75 +50,127 @@ impl<const D: usize> Clouds<D> {
         radius: f64,
     ) -> Result<(), PlanError> {
         check_size::<D>(radius, lattice)?;
-        self.points.clear();
-        self.ends.clear();
-        let mut pins = pins.iter().peekable();
-        for (l, w) in warped.iter().enumerate() {
-            while pins.peek().is_some_and(|p| p.0 < l) {
-                pins.next();
-            }
-            if l == 0 {
-                self.points.push(*start);
-            } else if let Some((_, b)) = pins.peek().filter(|p| p.0 == l) {
-                self.points.push(*b);
-            } else {
-                self.push_lattice(l, w, lattice, radius)?;
-            }
-            self.ends.push(self.points.len());
+        const LIMIT: f64 = (1u64 << 52) as f64;
+        if let Some(index) = warped.iter().position(|w| w.iter().any(|v| !((v.abs() + radius) / lattice < LIMIT))) {
+            return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice });
         }
+        for c in &mut self.coords {
+            c.clear();
+        }
+        self.starts.clear();
+        self.starts.push(0);
+        self.lens.clear();
+        fill::<D>(self, warped, start, pins, lattice, radius);
         Ok(())
     }
 
-    fn push_lattice(&mut self, index: usize, w: &Point<D>, h: f64, r: f64) -> Result<(), PlanError> {
-        const LIMIT: f64 = (1u64 << 52) as f64;
-        let mut lo = [0.0; D];
-        let mut hi = [0.0; D];
+    fn push(&mut self, p: &[f64; D]) {
         for d in 0..D {
-            lo[d] = ((w[d] - r) / h).ceil();
-            hi[d] = ((w[d] + r) / h).floor();
-            if !(lo[d].abs() < LIMIT && hi[d].abs() < LIMIT) {
-                return Err(PlanError::OffLattice { index, at: w.iter().copied().collect(), lattice: h });
-            }
+            self.coords[d].push(p[d]);
         }
-        let before = self.points.len();
-        let r2 = r * r;
-        let mut n = lo;
-        'odometer: loop {
-            let q = Point::<D>::from_fn(|d, _| n[d] * h);
-            if (q - w).norm_squared() <= r2 {
-                self.points.push(q);
-            }
-            for d in 0..D {
-                n[d] += 1.0;
-                if n[d] <= hi[d] {
-                    continue 'odometer;
-                }
-                n[d] = lo[d];
-            }
-            break;
+    }
+
+    /// Closes the stage that began at `before`: pads it to whole chunks.
+    fn close(&mut self, before: usize) {
+        let len = self.coords[0].len() - before;
+        let padded = before + len.div_ceil(LANES) * LANES;
+        for c in &mut self.coords {
+            let pad = c[before];
+            c.resize(padded, pad);
         }
-        if self.points.len() == before {
-            self.points.push(w.map(|v| (v / h).round() * h));
-        }
-        Ok(())
+        self.lens.push(len);
+        self.starts.push(padded);
     }
 
     pub fn stages(&self) -> usize {
-        self.ends.len()
+        self.lens.len()
     }
 
-    /// The flat index range of stage `l`.
-    pub fn range(&self, l: usize) -> std::ops::Range<usize> {
-        let start = if l == 0 { 0 } else { self.ends[l - 1] };
-        start..self.ends[l]
+    /// Flat start and number of real candidates of stage `l`.
+    pub fn span(&self, l: usize) -> (usize, usize) {
+        (self.starts[l], self.lens[l])
     }
 
+    pub fn coords(&self) -> &[Vec<f64>; D] {
+        &self.coords
+    }
+
+    pub fn point(&self, i: usize) -> Point<D> {
+        Point::from_fn(|d, _| self.coords[d][i])
+    }
+
+    /// The real candidates of stage `l`.
     #[cfg(test)]
-    pub fn stage(&self, l: usize) -> &[Point<D>] {
-        &self.points[self.range(l)]
+    pub fn stage(&self, l: usize) -> Vec<Point<D>> {
+        let (s, n) = self.span(l);
+        (s..s + n).map(|i| self.point(i)).collect()
     }
+}
 
-    pub fn points(&self) -> &[Point<D>] {
-        &self.points
+/// Lattice indices `n` (as floats) with `|n h - c| <= reach`, given `1 / h`.
+#[inline(always)]
+fn span(c: f64, reach: f64, inv_h: f64) -> (f64, f64) {
+    (((c - reach) * inv_h).ceil(), ((c + reach) * inv_h).floor())
+}
+
+/// The clouds of all stages: lattice points `h n` with `|h n - w| <= r`, each
+/// axis's range following from the radius the axes before it leave, so that no
+/// point is made and then rejected; the nearest lattice point when none is in.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
+fn fill<const D: usize>(
+    clouds: &mut Clouds<D>,
+    warped: &[Point<D>],
+    start: &Point<D>,
+    pins: &[(usize, Point<D>)],
+    h: f64,
+    r: f64,
+) {
+    let r2 = r * r;
+    let inv_h = 1.0 / h;
+    let mut pins = pins.iter().peekable();
+    for (l, w) in warped.iter().enumerate() {
+        while pins.peek().is_some_and(|p| p.0 < l) {
+            pins.next();
+        }
+        let before = clouds.coords[0].len();
+        if l == 0 {
+            clouds.push(&std::array::from_fn(|d| start[d]));
+        } else if let Some((_, b)) = pins.peek().filter(|p| p.0 == l) {
+            clouds.push(&std::array::from_fn(|d| b[d]));
+        } else {
+            let mut q = [0.0; D];
+            let (mut n0, hi0) = span(w[0], r, inv_h);
+            while n0 <= hi0 {
+                q[0] = n0 * h;
+                n0 += 1.0;
+                let left0 = r2 - (q[0] - w[0]) * (q[0] - w[0]);
+                if left0 < 0.0 {
+                    continue;
+                }
+                let (mut n1, hi1) = span(w[1], left0.sqrt(), inv_h);
+                while n1 <= hi1 {
+                    q[1] = n1 * h;
+                    n1 += 1.0;
+                    if D == 2 {
+                        clouds.push(&q);
+                        continue;
+                    }
+                    let left1 = left0 - (q[1] - w[1]) * (q[1] - w[1]);
+                    if left1 < 0.0 {
+                        continue;
+                    }
+                    let (mut n2, hi2) = span(w[D - 1], left1.sqrt(), inv_h);
+                    while n2 <= hi2 {
+                        q[D - 1] = n2 * h;
+                        n2 += 1.0;
+                        clouds.push(&q);
+                    }
+                }
+            }
+            if clouds.coords[0].len() == before {
+                clouds.push(&std::array::from_fn(|d| (w[d] * inv_h).round() * h));
+            }
+        }
+        clouds.close(before);
     }
 }

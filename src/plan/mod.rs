@@ -6,13 +6,14 @@
 mod cloud;
 mod correspond;
 mod error;
+mod kernel;
 mod route;
 mod warp;
 
 pub use cloud::MAX_CLOUD;
 pub use correspond::{correspond, Feature};
 pub use error::{Label, PlanError, Unmet};
-pub use warp::{Control, Point, Warp, WarpKind};
+pub use warp::{Control, KernelCache, Point, Warp, WarpKind};
 
 use cloud::Clouds;
 use route::Router;
@@ -97,6 +98,7 @@ pub struct WarpSummary {
 pub struct Planner<const D: usize> {
     controls: Vec<Control<D>>,
     pins: Vec<(usize, Point<D>)>,
+    kernels: KernelCache<D>,
     warped: Vec<Point<D>>,
     clouds: Clouds<D>,
     router: Router,
@@ -123,11 +125,12 @@ impl<const D: usize> Planner<D> {
         self.controls.push(Control { from: template[0], to: start, label: Label::Start });
         self.controls.extend_from_slice(features);
         self.pins.clear();
+        self.kernels.clear();
         let tol = params.tolerance();
         let mut path = Vec::with_capacity(template.len());
         loop {
             let warp = Warp::fit(&self.controls, params.lambda)?;
-            warp.apply_all(template, &mut self.warped);
+            warp.apply_cached(template, &mut self.kernels, &mut self.warped);
             if let Some(i) = self.warped.iter().position(|w| w.iter().any(|v| !v.is_finite())) {
                 return Err(PlanError::NonFinite {
                     what: format!("warped template point {i}"),

@@ -1,67 +1,122 @@
 //! Minimum-energy route through the candidate clouds (paper eq. 9-10):
-//! `CE_l(U) = min_V |U - V|^2 + CE_{l-1}(V)`, then backtracking. Exact ties go
-//! to the candidate nearest the warped point, then to the first generated.
+//! `CE_l(U) = min_V |U - V|^2 + CE_{l-1}(V)`, then backtracking.
+//!
+//! Ties: every stage also pays `TIE_WEIGHT * |U - w_l|^2`, so that among
+//! routes of equal energy the one nearest the warped path wins (and exact
+//! ties in that go to the first candidate generated). The weight is small
+//! enough that it never trades away real energy: the whole route's penalty
+//! stays below `TIE_WEIGHT * p * r^2`.
+//!
+//! Speed: the relaxation keeps the candidates `U` of a stage in SIMD lanes and
+//! broadcasts the candidates `V` of the stage before. The index of `V` rides in
+//! the low bits of the (non-negative) cost, so the inner loop is a plain
+//! minimum with no compare-and-select chain; the few low bits it costs are far
+//! below the tie weight, and the route's energy is recomputed exactly from the path. Compiled for AVX-512 and AVX2 besides the baseline and
+//! chosen at run time.
 
-use super::cloud::Clouds;
+use multiversion::multiversion;
+
+use super::cloud::{Clouds, LANES, MAX_CLOUD};
 use super::warp::Point;
+
+/// Weight of the distance to the warped point in a stage's cost.
+pub const TIE_WEIGHT: f64 = 1e-6;
+
+/// Low mantissa bits that carry a candidate's index inside its cost.
+const INDEX_BITS: u32 = MAX_CLOUD.trailing_zeros();
+const INDEX_MASK: u64 = (1 << INDEX_BITS) - 1;
+const _: () = assert!(MAX_CLOUD.is_power_of_two());
 
 #[derive(Clone, Debug, Default)]
 pub struct Router {
     cost: Vec<f64>,
-    back: Vec<usize>,
+    back: Vec<u32>,
 }
 
 impl Router {
-    /// Writes the chosen candidate of every stage into `path` and returns the route's energy.
+    /// Writes the chosen candidate of every stage into `path` and returns the
+    /// route's energy `sum |m'_l - m'_{l-1}|^2`.
     pub fn route<const D: usize>(&mut self, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
-        let pts = clouds.points();
+        let total = clouds.coords()[0].len();
         self.cost.clear();
-        self.cost.resize(pts.len(), 0.0);
+        self.cost.resize(total, 0.0);
         self.back.clear();
-        self.back.resize(pts.len(), 0);
+        self.back.resize(total, 0);
         path.clear();
         let stages = clouds.stages();
         if stages == 0 {
             return 0.0;
         }
-        for l in 1..stages {
-            let prev = clouds.range(l - 1);
-            let w_prev = &warped[l - 1];
-            for u in clouds.range(l) {
-                let p = pts[u];
-                let mut best = f64::INFINITY;
-                let mut best_v = prev.start;
-                for v in prev.clone() {
-                    let d = (p - pts[v]).norm_squared() + self.cost[v];
-                    if d < best || (d == best && nearer(&pts[v], &pts[best_v], w_prev)) {
-                        best = d;
-                        best_v = v;
-                    }
-                }
-                self.cost[u] = best;
-                self.back[u] = best_v;
-            }
-        }
-        let last = clouds.range(stages - 1);
-        let w_last = &warped[stages - 1];
-        let mut at = last.start;
-        for u in last {
-            if self.cost[u] < self.cost[at] || (self.cost[u] == self.cost[at] && nearer(&pts[u], &pts[at], w_last)) {
+        forward(clouds, warped, &mut self.cost, &mut self.back);
+
+        let (ls, ln) = clouds.span(stages - 1);
+        let mut at = ls;
+        for u in ls + 1..ls + ln {
+            if self.cost[u] < self.cost[at] {
                 at = u;
             }
         }
-        let energy = self.cost[at];
         path.resize(stages, Point::zeros());
         for l in (0..stages).rev() {
-            path[l] = pts[at];
-            at = self.back[at];
+            path[l] = clouds.point(at);
+            at = self.back[at] as usize;
         }
-        energy
+        path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum()
     }
 }
 
-/// Strictly nearer to `w` than the current choice; generation order breaks the rest.
-#[inline]
-fn nearer<const D: usize>(candidate: &Point<D>, current: &Point<D>, w: &Point<D>) -> bool {
-    (candidate - w).norm_squared() < (current - w).norm_squared()
+/// `CE` and the best predecessor of every candidate, stage after stage.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
+fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64], back: &mut [u32]) {
+    let coords = clouds.coords();
+    let mut best = [f64::INFINITY; MAX_CLOUD];
+    let (s0, _) = clouds.span(0);
+    cost[s0] = TIE_WEIGHT * (clouds.point(s0) - warped[0]).norm_squared();
+    for l in 1..clouds.stages() {
+        let (ps, pn) = clouds.span(l - 1);
+        let (cs, cn) = clouds.span(l);
+        let lanes = cn.div_ceil(LANES) * LANES;
+        let floor = cost[ps..ps + pn].iter().fold(f64::INFINITY, |m, &c| if c < m { c } else { m });
+        let u: [&[f64]; D] = std::array::from_fn(|d| &coords[d][cs..cs + lanes]);
+        let best = &mut best[..lanes];
+        best.fill(f64::INFINITY);
+        // Four predecessors a pass: the running minimum lives in memory, and one
+        // store-to-load round trip per four candidates keeps that chain short.
+        let mut v = 0;
+        while v < pn {
+            let k = (pn - v).min(4);
+            // Past the stage's end, repeat its last candidate: a repeat cannot change a minimum.
+            let at: [usize; 4] = std::array::from_fn(|j| v + j.min(k - 1));
+            let c: [f64; 4] = std::array::from_fn(|j| cost[ps + at[j]] - floor);
+            let p: [[f64; D]; 4] = std::array::from_fn(|j| std::array::from_fn(|d| coords[d][ps + at[j]]));
+            let tag: [u64; 4] = std::array::from_fn(|j| at[j] as u64);
+            for i in 0..lanes {
+                let key = |j: usize| {
+                    let mut e = c[j];
+                    for d in 0..D {
+                        let t = u[d][i] - p[j][d];
+                        e += t * t;
+                    }
+                    f64::from_bits((e.to_bits() & !INDEX_MASK) | tag[j])
+                };
+                let (k0, k1, k2, k3) = (key(0), key(1), key(2), key(3));
+                let a = if k1 < k0 { k1 } else { k0 };
+                let b = if k3 < k2 { k3 } else { k2 };
+                let m = if b < a { b } else { a };
+                best[i] = if m < best[i] { m } else { best[i] };
+            }
+            v += 4;
+        }
+        let w = warped[l];
+        for i in 0..cn {
+            let bits = best[i].to_bits();
+            let mut dw = 0.0;
+            for d in 0..D {
+                let o = u[d][i] - w[d];
+                dw += o * o;
+            }
+            cost[cs + i] = f64::from_bits(bits & !INDEX_MASK) + floor + TIE_WEIGHT * dw;
+            back[cs + i] = (ps as u64 + (bits & INDEX_MASK)) as u32;
+        }
+    }
 }

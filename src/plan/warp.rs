@@ -6,6 +6,7 @@
 use nalgebra::{DMatrix, SMatrix, SVector};
 
 use super::error::{Label, PlanError};
+use super::kernel::{kernel, kernel_column};
 
 pub type Point<const D: usize> = SVector<f64, D>;
 
@@ -34,35 +35,20 @@ impl WarpKind {
     }
 }
 
-/// `f(x) = offset + linear * x' + sum_i weights_i U(|x' - centres_i|)` with
-/// `x' = (x - mean) * inv_scale`: the spline is fitted and evaluated in
-/// normalised coordinates, which keeps its linear system well conditioned for
-/// pixel and metre scenes alike.
+/// `f(x) = offset + linear x + sum_i weights_i U(|x - centres_i|)`. The spline
+/// is solved in normalised coordinates (centred, unit spread), which keeps its
+/// linear system well conditioned for pixel and metre scenes alike, and then
+/// written back in the scene's own units, so that the basis values of a
+/// template point stay the same when a control point is added.
 #[derive(Clone, Debug)]
 pub struct Warp<const D: usize> {
     kind: WarpKind,
-    mean: Point<D>,
-    inv_scale: f64,
     linear: SMatrix<f64, D, D>,
     offset: Point<D>,
     centres: Vec<Point<D>>,
     weights: Vec<Point<D>>,
     bending_energy: f64,
     control_points: usize,
-}
-
-/// The radial basis: `r^2 log r` in 2-D, `r` in 3-D, taken of the squared distance.
-#[inline(always)]
-fn kernel<const D: usize>(r2: f64) -> f64 {
-    if D == 2 {
-        if r2 > 0.0 {
-            0.5 * r2 * r2.ln()
-        } else {
-            0.0
-        }
-    } else {
-        r2.sqrt()
-    }
 }
 
 /// `U(s r) = s^KERNEL_POWER U(r)` up to terms the side conditions cancel.
@@ -127,8 +113,6 @@ impl<const D: usize> Warp<D> {
     fn affine(kind: WarpKind, linear: SMatrix<f64, D, D>, offset: Point<D>, control_points: usize) -> Self {
         Warp {
             kind,
-            mean: Point::zeros(),
-            inv_scale: 1.0,
             linear,
             offset,
             centres: Vec::new(),
@@ -209,44 +193,60 @@ impl<const D: usize> Warp<D> {
         if sol.iter().any(|v| !v.is_finite()) {
             return Err(PlanError::Singular);
         }
-        let weights: Vec<Point<D>> = (0..k).map(|i| Point::from_fn(|d, _| sol[(i, d)])).collect();
-        let offset = Point::from_fn(|d, _| sol[(k, d)]);
-        let linear = SMatrix::<f64, D, D>::from_fn(|r, c| sol[(k + 1 + c, r)]);
+        let w_n: Vec<Point<D>> = (0..k).map(|i| Point::from_fn(|d, _| sol[(i, d)])).collect();
+        let offset_n = Point::from_fn(|d, _| sol[(k, d)]);
+        let linear_n = SMatrix::<f64, D, D>::from_fn(|r, c| sol[(k + 1 + c, r)]);
 
         let mut energy = 0.0;
         for i in 0..k {
             for j in 0..k {
-                energy += a[(i, j)] * weights[i].dot(&weights[j]);
+                energy += a[(i, j)] * w_n[i].dot(&w_n[j]);
             }
-            energy -= lambda_n * weights[i].norm_squared();
+            energy -= lambda_n * w_n[i].norm_squared();
+        }
+
+        // Back to the scene's units: U(r / s) = U(r) / s^a, plus in 2-D a term
+        // -ln(s) / s^2 * sum_i w_i |x - c_i|^2 that the side conditions reduce
+        // to a constant.
+        let power = scale.powi(kernel_power(D));
+        let weights: Vec<Point<D>> = w_n.iter().map(|w| w / power).collect();
+        let linear = linear_n * inv_scale;
+        let mut offset = offset_n - linear * mean;
+        if D == 2 {
+            let sum: Point<D> = pts.iter().zip(&w_n).map(|(c, w)| w * c.from.norm_squared()).sum();
+            offset -= sum * (scale.ln() / power);
         }
         Ok(Warp {
             kind: WarpKind::Tps,
-            mean,
-            inv_scale,
             linear,
             offset,
-            centres,
+            centres: pts.iter().map(|c| c.from).collect(),
             weights,
-            bending_energy: energy.max(0.0) / scale.powi(kernel_power(D)),
+            bending_energy: energy.max(0.0) / power,
             control_points: count,
         })
     }
 
     #[inline]
     pub fn apply(&self, x: &Point<D>) -> Point<D> {
-        let xn = (x - self.mean) * self.inv_scale;
-        let mut y = self.offset + self.linear * xn;
+        let mut y = self.offset + self.linear * x;
         for (c, w) in self.centres.iter().zip(&self.weights) {
-            y += w * kernel::<D>((xn - c).norm_squared());
+            y += w * kernel::<D>((x - c).norm_squared());
         }
         y
     }
 
-    /// Maps every point of `xs` into `out` (cleared first).
-    pub fn apply_all(&self, xs: &[Point<D>], out: &mut Vec<Point<D>>) {
+    /// Maps every point of `xs` into `out`, taking the basis values from `cache`
+    /// (which must hold values for `xs` only) and adding the columns it lacks.
+    pub fn apply_cached(&self, xs: &[Point<D>], cache: &mut KernelCache<D>, out: &mut Vec<Point<D>>) {
         out.clear();
-        out.extend(xs.iter().map(|x| self.apply(x)));
+        out.extend(xs.iter().map(|x| self.offset + self.linear * x));
+        for (c, w) in self.centres.iter().zip(&self.weights) {
+            let column = cache.column(xs, c);
+            for (o, u) in out.iter_mut().zip(column) {
+                *o += w * *u;
+            }
+        }
     }
 
     pub fn kind(&self) -> WarpKind {
@@ -265,7 +265,7 @@ impl<const D: usize> Warp<D> {
 
     /// The linear part of the warp in the scene's units: `f(x) ~ A x + b`.
     pub fn linear_part(&self) -> SMatrix<f64, D, D> {
-        self.linear * self.inv_scale
+        self.linear
     }
 
     /// How far the affine part is from a rigid motion: `|log scale| + |rotation angle|`,
@@ -298,6 +298,35 @@ fn svd<const D: usize>(m: &SMatrix<f64, D, D>) -> Option<(SMatrix<f64, D, D>, SV
         SVector::from_column_slice(svd.singular_values.as_slice()),
         SMatrix::from_column_slice(v_t.as_slice()),
     ))
+}
+
+/// Basis values `U(|x_l - c|)` of one point set against the centres seen so far.
+#[derive(Clone, Debug, Default)]
+pub struct KernelCache<const D: usize> {
+    centres: Vec<Point<D>>,
+    columns: Vec<Vec<f64>>,
+}
+
+impl<const D: usize> KernelCache<D> {
+    /// Forgets every column (the point set is about to change).
+    pub fn clear(&mut self) {
+        self.centres.clear();
+        self.columns.clear();
+    }
+
+    fn column(&mut self, xs: &[Point<D>], centre: &Point<D>) -> &[f64] {
+        let i = match self.centres.iter().position(|c| c == centre) {
+            Some(i) => i,
+            None => {
+                let mut column = vec![0.0; xs.len()];
+                kernel_column(xs, centre, &mut column);
+                self.centres.push(*centre);
+                self.columns.push(column);
+                self.columns.len() - 1
+            }
+        };
+        &self.columns[i]
+    }
 }
 
 fn all_finite<const D: usize>(p: &Point<D>) -> bool {
