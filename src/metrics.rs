@@ -94,3 +94,68 @@ fn second_derivatives<const D: usize>(y: &[Point<D>]) -> Vec<Point<D>> {
     }
     m
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(x: f64, y: f64) -> Point<2> {
+        Point::<2>::new(x, y)
+    }
+
+    #[test]
+    fn hand_computed_msd_and_r() {
+        let a = [p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)];
+        let shifted = [p(0.0, 1.0), p(1.0, 1.0), p(2.0, 1.0)];
+        assert_eq!(score(&a, &shifted).unwrap(), Score { msd: 1.0, r: Some(1.0), n: 3 });
+        let reversed = [p(2.0, 0.0), p(1.0, 0.0), p(0.0, 0.0)];
+        let s = score(&a, &reversed).unwrap();
+        assert!((s.msd - 8.0 / 3.0).abs() < 1e-12);
+        assert!((s.r.unwrap() + 1.0).abs() < 1e-12);
+        // R is not squared: a right angle between the centred paths gives 0
+        let up = [p(0.0, 0.0), p(0.0, 1.0), p(0.0, 2.0)];
+        assert!(score(&a, &up).unwrap().r.unwrap().abs() < 1e-12);
+        // a single point has no spread
+        assert_eq!(score(&a, &[p(1.0, 1.0)]).unwrap().r, None);
+    }
+
+    #[test]
+    fn natural_spline_matches_hand_values() {
+        // Through (0, 0), (1, 1), (2, 0): M1 = -3, so S(0.5) = 0.5 + (0.125 - 0.5)(-3)/6 = 0.6875.
+        let path = [p(0.0, 0.0), p(1.0, 1.0), p(2.0, 0.0)];
+        let r = resample(&path, 5);
+        let want = [p(0.0, 0.0), p(0.5, 0.6875), p(1.0, 1.0), p(1.5, 0.6875), p(2.0, 0.0)];
+        for (got, want) in r.iter().zip(&want) {
+            assert!((got - want).norm() < 1e-12, "{got:?} vs {want:?}");
+        }
+    }
+
+    #[test]
+    fn resampling_keeps_lines_exact_and_curves_close() {
+        let line: Vec<Point<2>> = (0..7).map(|i| p(i as f64 * 2.0, 3.0 - i as f64)).collect();
+        let r = resample(&line, 25);
+        for (j, q) in r.iter().enumerate() {
+            let t = j as f64 * 6.0 / 24.0;
+            assert!((q - p(t * 2.0, 3.0 - t)).norm() < 1e-12);
+        }
+        let sine = |t: f64| p(t, (t * 0.5).sin());
+        let coarse: Vec<Point<2>> = (0..41).map(|i| sine(i as f64 * 0.25)).collect();
+        let fine = resample(&coarse, 161);
+        for (j, q) in fine.iter().enumerate() {
+            // the natural end condition (zero curvature) costs accuracy near the ends only
+            let tol = if (32..=128).contains(&j) { 1e-5 } else { 2e-3 };
+            assert!((q - sine(j as f64 * 0.0625)).norm() < tol, "{j}");
+        }
+        assert_eq!(resample(&coarse, 41), coarse);
+        assert_eq!(resample(&[p(1.0, 2.0)], 3), vec![p(1.0, 2.0); 3]);
+    }
+
+    #[test]
+    fn bad_paths_are_errors() {
+        assert_eq!(score::<2>(&[], &[p(0.0, 0.0)]), Err(MetricsError::Empty("reference")));
+        assert_eq!(
+            score(&[p(0.0, 0.0)], &[p(0.0, f64::NAN)]),
+            Err(MetricsError::NonFinite { which: "candidate", index: 0 })
+        );
+    }
+}

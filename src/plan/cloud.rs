@@ -174,3 +174,86 @@ fn fill<const D: usize>(
         clouds.close(before);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Every lattice point of the box around `w` that lies within `r`, by brute force.
+    fn brute(w: &Point<2>, h: f64, r: f64) -> Vec<[i64; 2]> {
+        let mut out = Vec::new();
+        let (cx, cy) = ((w.x / h).round() as i64, (w.y / h).round() as i64);
+        let reach = (r / h).ceil() as i64 + 1;
+        for x in cx - reach..=cx + reach {
+            for y in cy - reach..=cy + reach {
+                let q = Point::<2>::new(x as f64 * h, y as f64 * h);
+                if (q - w).norm() <= r {
+                    out.push([x, y]);
+                }
+            }
+        }
+        out
+    }
+
+    proptest! {
+        #[test]
+        fn clouds_hold_exactly_the_lattice_points_within_the_radius(
+            x in -500.0..500.0f64, y in -500.0..500.0f64, h in 0.25..3.0f64, r in 0.1..6.0f64,
+        ) {
+            let w = Point::<2>::new(x, y);
+            let start = Point::<2>::new(0.123, 4.56);
+            let mut c = Clouds::<2>::default();
+            c.build(&[w, w], &start, &[], h, r).unwrap();
+            prop_assert_eq!(c.stage(0), vec![start]);
+            let mut got: Vec<[i64; 2]> = c.stage(1).iter().map(|p| [(p.x / h).round() as i64, (p.y / h).round() as i64]).collect();
+            got.sort();
+            let mut want = brute(&w, h, r);
+            want.sort();
+            if want.is_empty() {
+                // never empty: the nearest lattice point stands in
+                prop_assert_eq!(got, vec![[(x / h).round() as i64, (y / h).round() as i64]]);
+            } else {
+                prop_assert_eq!(got, want);
+            }
+            prop_assert_eq!(c.coords()[0].len() % LANES, 0);
+        }
+    }
+
+    #[test]
+    fn three_d_clouds_are_balls() {
+        let w = Point::<3>::new(0.3, -0.2, 0.45);
+        let mut c = Clouds::<3>::default();
+        c.build(&[w, w], &w, &[], 1.0, 2.0).unwrap();
+        let pts = c.stage(1);
+        assert!(pts.iter().all(|p| (p - w).norm() <= 2.0));
+        let mut n = 0;
+        for x in -3..=3 {
+            for y in -3..=3 {
+                for z in -3..=3 {
+                    n += ((Point::<3>::new(x as f64, y as f64, z as f64) - w).norm() <= 2.0) as usize;
+                }
+            }
+        }
+        assert_eq!(pts.len(), n);
+    }
+
+    #[test]
+    fn pinned_stages_hold_only_their_waypoint() {
+        let ws: Vec<Point<2>> = (0..5).map(|i| Point::<2>::new(i as f64, 0.0)).collect();
+        let b = Point::<2>::new(2.2, 7.7);
+        let mut c = Clouds::<2>::default();
+        c.build(&ws, &ws[0], &[(2, b)], 1.0, 2.0).unwrap();
+        assert_eq!(c.stage(2), vec![b]);
+        assert!(c.stage(3).len() > 1);
+    }
+
+    #[test]
+    fn absurd_sizes_are_refused_before_allocating() {
+        let mut c = Clouds::<2>::default();
+        let w = [Point::<2>::new(0.0, 0.0); 2];
+        assert!(matches!(c.build(&w, &w[0], &[], 0.001, 100.0), Err(PlanError::CloudTooLarge { .. })));
+        let far = [Point::<2>::new(0.0, 0.0), Point::<2>::new(1e300, 0.0)];
+        assert!(matches!(c.build(&far, &far[0], &[], 1.0, 2.0), Err(PlanError::OffLattice { index: 1, .. })));
+    }
+}

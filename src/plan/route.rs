@@ -120,3 +120,76 @@ fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The objective the route minimises, as the module documents it.
+    fn objective(path: &[Point<2>], warped: &[Point<2>]) -> f64 {
+        let energy: f64 = path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum();
+        energy + TIE_WEIGHT * path.iter().zip(warped).map(|(p, w)| (p - w).norm_squared()).sum::<f64>()
+    }
+
+    fn brute_force(clouds: &[Vec<Point<2>>], warped: &[Point<2>]) -> f64 {
+        fn go(l: usize, clouds: &[Vec<Point<2>>], path: &mut Vec<Point<2>>, warped: &[Point<2>], best: &mut f64) {
+            if l == clouds.len() {
+                *best = best.min(objective(path, warped));
+                return;
+            }
+            for p in &clouds[l] {
+                path.push(*p);
+                go(l + 1, clouds, path, warped, best);
+                path.pop();
+            }
+        }
+        let mut best = f64::INFINITY;
+        go(0, clouds, &mut Vec::new(), warped, &mut best);
+        best
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn the_route_is_as_good_as_brute_force(
+            pts in prop::collection::vec((-20.0..20.0f64, -20.0..20.0f64), 2..5),
+            r in 0.6..1.6f64,
+            start in (-20.0..20.0f64, -20.0..20.0f64),
+        ) {
+            let warped: Vec<Point<2>> = pts.iter().map(|&(x, y)| Point::<2>::new(x, y)).collect();
+            let start = Point::<2>::new(start.0, start.1);
+            let mut clouds = Clouds::<2>::default();
+            clouds.build(&warped, &start, &[], 1.0, r).unwrap();
+            let stages: Vec<Vec<Point<2>>> = (0..clouds.stages()).map(|l| clouds.stage(l)).collect();
+            let mut path = Vec::new();
+            let energy = Router::default().route(&clouds, &warped, &mut path);
+            prop_assert_eq!(path.len(), warped.len());
+            prop_assert_eq!(path[0], start);
+            for (l, p) in path.iter().enumerate() {
+                prop_assert!(stages[l].contains(p));
+            }
+            let want = brute_force(&stages, &warped);
+            let got = objective(&path, &warped);
+            prop_assert!((got - want).abs() <= 1e-9 * (1.0 + want), "route {got} vs brute force {want}");
+            let exact: f64 = path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum();
+            prop_assert!((energy - exact).abs() <= 1e-12 * (1.0 + exact));
+        }
+    }
+
+    #[test]
+    fn ties_go_to_the_candidate_nearest_the_warped_point() {
+        // From (-1, 1) to (2, 1) through (0, 1) or (1, 1): energy 1 + 4 = 4 + 1 either
+        // way, so only nearness to the middle warped point decides.
+        let warped = [Point::<2>::new(-1.0, 1.0), Point::<2>::new(0.45, 1.0), Point::<2>::new(2.0, 1.0)];
+        let mut clouds = Clouds::<2>::default();
+        clouds.build(&warped, &warped[0], &[], 1.0, 0.6).unwrap();
+        let mut path = Vec::new();
+        Router::default().route(&clouds, &warped, &mut path);
+        assert_eq!(path[1], Point::<2>::new(0.0, 1.0), "{path:?}");
+        let warped = [Point::<2>::new(-1.0, 1.0), Point::<2>::new(0.55, 1.0), Point::<2>::new(2.0, 1.0)];
+        clouds.build(&warped, &warped[0], &[], 1.0, 0.6).unwrap();
+        Router::default().route(&clouds, &warped, &mut path);
+        assert_eq!(path[1], Point::<2>::new(1.0, 1.0), "{path:?}");
+    }
+}

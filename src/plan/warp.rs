@@ -373,3 +373,137 @@ fn minimal_rotation<const D: usize>(a: &Point<D>, b: &Point<D>) -> SMatrix<f64, 
         SMatrix::identity() - a * a.transpose() * 2.0 - e * e.transpose() * 2.0
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ctl<const D: usize>(from: [f64; D], to: [f64; D], i: usize) -> Control<D> {
+        Control { from: Point::from(from), to: Point::from(to), label: Label::Feature(format!("f{i}")) }
+    }
+
+    fn close<const D: usize>(a: &Point<D>, b: &Point<D>, tol: f64) -> bool {
+        (a - b).norm() <= tol
+    }
+
+    #[test]
+    fn interpolates_every_control_point_in_2d_and_3d() {
+        let c2 = [([10.0, 20.0], [12.0, 25.0]), ([200.0, 30.0], [190.0, 41.0]), ([120.0, 180.0], [140.0, 170.0]), ([60.0, 90.0], [66.0, 99.0]), ([250.0, 200.0], [230.0, 215.0])];
+        let controls: Vec<Control<2>> = c2.iter().enumerate().map(|(i, (a, b))| ctl(*a, *b, i)).collect();
+        let w = Warp::fit(&controls, 0.0).unwrap();
+        assert_eq!(w.kind(), WarpKind::Tps);
+        assert!(w.bending_energy() > 0.0);
+        for c in &controls {
+            assert!(close(&w.apply(&c.from), &c.to, 1e-9), "{:?} -> {:?}", c.from, w.apply(&c.from));
+        }
+        let c3 = [([0.1, 0.2, 0.5], [0.12, 0.2, 0.55]), ([0.3, 0.0, 0.6], [0.31, 0.02, 0.6]), ([0.0, 0.3, 0.4], [0.0, 0.33, 0.41]), ([0.2, 0.2, 0.2], [0.2, 0.25, 0.22]), ([0.4, 0.4, 0.45], [0.42, 0.41, 0.44])];
+        let controls: Vec<Control<3>> = c3.iter().enumerate().map(|(i, (a, b))| ctl(*a, *b, i)).collect();
+        let w = Warp::fit(&controls, 0.0).unwrap();
+        assert_eq!(w.kind(), WarpKind::Tps);
+        for c in &controls {
+            assert!(close(&w.apply(&c.from), &c.to, 1e-12));
+        }
+    }
+
+    #[test]
+    fn cached_columns_agree_with_direct_evaluation() {
+        let controls: Vec<Control<2>> =
+            [([10.0, 20.0], [12.0, 25.0]), ([200.0, 30.0], [190.0, 41.0]), ([120.0, 180.0], [140.0, 170.0]), ([60.0, 90.0], [66.0, 99.0])]
+                .iter()
+                .enumerate()
+                .map(|(i, (a, b))| ctl(*a, *b, i))
+                .collect();
+        let w = Warp::fit(&controls, 0.5).unwrap();
+        let xs: Vec<Point<2>> = (0..50).map(|i| Point::<2>::new(i as f64 * 5.0, 300.0 - i as f64 * 3.0)).collect();
+        let mut cache = KernelCache::default();
+        let mut out = Vec::new();
+        w.apply_cached(&xs, &mut cache, &mut out);
+        for (x, y) in xs.iter().zip(&out) {
+            assert!(close(&w.apply(x), y, 1e-9));
+        }
+    }
+
+    #[test]
+    fn reproduces_an_affine_map_with_no_bending() {
+        let map = |p: [f64; 2]| [1.1 * p[0] - 0.3 * p[1] + 7.0, 0.2 * p[0] + 0.9 * p[1] - 3.0];
+        let froms = [[0.0, 0.0], [100.0, 0.0], [0.0, 80.0], [60.0, 50.0], [30.0, 90.0]];
+        let controls: Vec<Control<2>> = froms.iter().enumerate().map(|(i, f)| ctl(*f, map(*f), i)).collect();
+        let w = Warp::fit(&controls, 0.0).unwrap();
+        assert!(w.bending_energy() < 1e-12, "{}", w.bending_energy());
+        let x = [47.0, 13.0];
+        assert!(close(&w.apply(&Point::from(x)), &Point::from(map(x)), 1e-9));
+    }
+
+    #[test]
+    fn one_pair_is_a_translation() {
+        let w = Warp::fit(&[ctl([1.0, 2.0], [4.0, 6.0], 0)], 0.0).unwrap();
+        assert_eq!(w.kind(), WarpKind::Translation);
+        assert!(close(&w.apply(&Point::<2>::new(10.0, 10.0)), &Point::<2>::new(13.0, 14.0), 1e-12));
+    }
+
+    #[test]
+    fn two_pairs_are_a_similarity_through_both() {
+        let controls = [ctl([0.0, 0.0], [10.0, 10.0], 0), ctl([10.0, 0.0], [10.0, 30.0], 1)];
+        let w = Warp::fit(&controls, 0.0).unwrap();
+        assert_eq!(w.kind(), WarpKind::Similarity);
+        for c in &controls {
+            assert!(close(&w.apply(&c.from), &c.to, 1e-9));
+        }
+        // rotation by +90 degrees and scale 2: (0, 5) -> (0, 0) - ... = (0, 10) rotated
+        assert!(close(&w.apply(&Point::<2>::new(0.0, 5.0)), &Point::<2>::new(0.0, 10.0), 1e-9));
+        let controls3 = [ctl([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], 0), ctl([0.0, 0.0, 1.0], [1.0, 3.0, 1.0], 1)];
+        let w3 = Warp::fit(&controls3, 0.0).unwrap();
+        for c in &controls3 {
+            assert!(close(&w3.apply(&c.from), &c.to, 1e-9));
+        }
+    }
+
+    #[test]
+    fn collinear_and_coplanar_controls_give_the_least_squares_similarity() {
+        let controls = [ctl([0.0, 0.0], [1.0, 0.0], 0), ctl([1.0, 0.0], [2.0, 0.0], 1), ctl([2.0, 0.0], [3.0, 0.5], 2)];
+        let w = Warp::fit(&controls, 0.0).unwrap();
+        assert_eq!(w.kind(), WarpKind::Similarity);
+        assert_eq!(w.bending_energy(), 0.0);
+        let square = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]];
+        let controls3: Vec<Control<3>> = square.iter().enumerate().map(|(i, p)| ctl(*p, [p[1] * 2.0, p[0] * 2.0, 5.0], i)).collect();
+        let w3 = Warp::fit(&controls3, 0.0).unwrap();
+        assert_eq!(w3.kind(), WarpKind::Similarity);
+        // a reflection is not a similarity: the fit keeps det > 0
+        assert!(dynamic(&w3.linear_part()).determinant() > 0.0);
+    }
+
+    #[test]
+    fn coincident_controls_with_different_targets_are_named() {
+        let controls = [
+            Control { from: Point::<2>::new(1.0, 1.0), to: Point::<2>::new(0.0, 0.0), label: Label::Start },
+            Control { from: Point::<2>::new(1.0, 1.0), to: Point::<2>::new(5.0, 0.0), label: Label::Feature("cup".into()) },
+        ];
+        let err = Warp::fit(&controls, 0.0).unwrap_err();
+        assert!(matches!(&err, PlanError::Coincident { a: Label::Start, b: Label::Feature(n), .. } if n == "cup"), "{err}");
+        assert!(err.to_string().contains("start") && err.to_string().contains("\"cup\""));
+        // the same pair twice is not a conflict
+        let same = [controls[0].clone(), Control { label: Label::Waypoint(0), ..controls[0].clone() }];
+        assert_eq!(Warp::fit(&same, 0.0).unwrap().kind(), WarpKind::Translation);
+    }
+
+    #[test]
+    fn non_finite_input_is_named() {
+        let controls = [ctl([0.0, 0.0], [1.0, 1.0], 0), ctl([f64::NAN, 0.0], [1.0, 1.0], 1)];
+        let err = Warp::fit(&controls, 0.0).unwrap_err();
+        assert!(err.to_string().contains("feature \"f1\""), "{err}");
+        let inf = [ctl([0.0, 0.0], [f64::INFINITY, 1.0], 0)];
+        assert!(matches!(Warp::fit(&inf, 0.0), Err(PlanError::NonFinite { .. })));
+        assert!(matches!(Warp::fit(&controls[..1], -1.0), Err(PlanError::BadParam { name: "lambda", .. })));
+        assert!(matches!(Warp::fit(&[] as &[Control<2>], 0.0), Err(PlanError::NoControlPoints)));
+    }
+
+    #[test]
+    fn affine_distortion_of_a_rigid_motion_is_its_angle() {
+        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+        let rot = |p: [f64; 2]| [c * p[0] - s * p[1] + 5.0, s * p[0] + c * p[1]];
+        let froms = [[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [7.0, 3.0]];
+        let controls: Vec<Control<2>> = froms.iter().enumerate().map(|(i, f)| ctl(*f, rot(*f), i)).collect();
+        let w = Warp::fit(&controls, 0.0).unwrap();
+        assert!((w.affine_distortion() - 0.3).abs() < 1e-9, "{}", w.affine_distortion());
+    }
+}

@@ -1,0 +1,219 @@
+//! The planner end to end through its public API: scene maps, self-mapping,
+//! forced waypoints, and random input that must never panic.
+
+use mimic::metrics::score;
+use mimic::plan::{plan, Control, Label, Params, PlanError, Planner, Point, Problem, Warp, WarpKind};
+use proptest::prelude::*;
+
+type P2 = Point<2>;
+
+fn reach(n: usize) -> Vec<P2> {
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / (n - 1) as f64;
+            P2::new(20.0 + 200.0 * t, 180.0 - 120.0 * t - 50.0 * (std::f64::consts::PI * t).sin())
+        })
+        .collect()
+}
+
+fn features() -> Vec<P2> {
+    vec![P2::new(230.0, 50.0), P2::new(260.0, 60.0), P2::new(240.0, 90.0), P2::new(120.0, 150.0)]
+}
+
+fn controls_through(map: impl Fn(P2) -> P2) -> Vec<Control<2>> {
+    features()
+        .into_iter()
+        .enumerate()
+        .map(|(i, f)| Control { from: f, to: map(f), label: Label::Feature(format!("f{i}")) })
+        .collect()
+}
+
+#[test]
+fn an_affine_scene_moves_every_point_to_within_r_plus_half_a_cell() {
+    let map = |p: P2| P2::new(0.9 * p.x - 0.25 * p.y + 40.0, 0.3 * p.x + 1.05 * p.y - 20.0);
+    let template = reach(120);
+    let controls = controls_through(map);
+    for (r, h) in [(2.0, 1.0), (0.3, 1.0), (1.0, 0.5), (3.0, 2.0)] {
+        let params = Params { relax_radius: r, lattice: h, ..Params::default() };
+        let problem = Problem { template: &template, start: map(template[0]), features: &controls, waypoints: &[], params };
+        let plan = plan(&problem).unwrap();
+        assert_eq!(plan.warp.kind, WarpKind::Tps);
+        let bound = r + h / 2.0 * 2f64.sqrt();
+        for (m, q) in template.iter().zip(&plan.path) {
+            let d = (map(*m) - q).norm();
+            assert!(d <= bound + 1e-9, "r {r} h {h}: {d} > {bound}");
+        }
+    }
+}
+
+#[test]
+fn an_affine_scene_in_3d_moves_every_point_to_within_r_plus_half_a_cell() {
+    type P3 = Point<3>;
+    let map = |p: P3| P3::new(0.9 * p.x - 0.1 * p.z + 0.05, 0.2 * p.x + p.y, 1.1 * p.z + 0.1 * p.y - 0.02);
+    let template: Vec<P3> = (0..80).map(|i| {
+        let t = i as f64 / 79.0;
+        P3::new(0.1 + 0.3 * t, 0.2 * (3.0 * t).sin(), 0.05 + 0.2 * t * t)
+    }).collect();
+    let feats = [P3::new(0.4, 0.0, 0.3), P3::new(0.45, 0.05, 0.2), P3::new(0.35, 0.1, 0.25), P3::new(0.2, -0.1, 0.1)];
+    let controls: Vec<Control<3>> =
+        feats.iter().enumerate().map(|(i, f)| Control { from: *f, to: map(*f), label: Label::Feature(format!("f{i}")) }).collect();
+    let params = Params { relax_radius: 0.004, lattice: 0.002, ..Params::default() };
+    let problem = Problem { template: &template, start: map(template[0]), features: &controls, waypoints: &[], params };
+    let plan = plan(&problem).unwrap();
+    let bound = 0.004 + 0.001 * 3f64.sqrt();
+    for (m, q) in template.iter().zip(&plan.path) {
+        assert!((map(*m) - q).norm() <= bound + 1e-12);
+    }
+}
+
+#[test]
+fn mapping_a_template_onto_its_own_scene_keeps_r_above_0_9999() {
+    let template = reach(200);
+    let controls = controls_through(|p| p);
+    let problem = Problem { template: &template, start: template[0], features: &controls, waypoints: &[], params: Params::default() };
+    let plan = plan(&problem).unwrap();
+    let s = score(&template, &plan.path).unwrap();
+    assert!(s.r.unwrap() >= 0.9999, "{s:?}");
+    // the route may cut a corner by up to r = 2 px, never more
+    assert!(s.msd <= 4.0, "{s:?}");
+}
+
+#[test]
+fn forced_waypoints_are_passed_within_tolerance() {
+    let template = reach(150);
+    let controls = controls_through(|p| p + P2::new(15.0, -10.0));
+    let waypoints = [P2::new(110.0, 60.0), P2::new(200.0, 30.0)];
+    for tol in [0.5, 2.0] {
+        let params = Params { waypoint_tolerance: Some(tol), ..Params::default() };
+        let problem = Problem { template: &template, start: P2::new(30.0, 175.0), features: &controls, waypoints: &waypoints, params };
+        let plan = plan(&problem).unwrap();
+        assert!(plan.adjustments >= 1);
+        assert_eq!(plan.warp.control_points, 1 + controls.len() + plan.adjustments);
+        for b in &waypoints {
+            let d = plan.path.iter().map(|p| (p - b).norm()).fold(f64::INFINITY, f64::min);
+            assert!(d <= tol, "waypoint {b:?} stays {d} away");
+        }
+    }
+}
+
+#[test]
+fn a_waypoint_already_on_the_path_needs_no_adjustment() {
+    let template = reach(100);
+    let controls = controls_through(|p| p);
+    let problem = Problem { template: &template, start: template[0], features: &controls, waypoints: &[template[50]], params: Params::default() };
+    assert_eq!(plan(&problem).unwrap().adjustments, 0);
+}
+
+#[test]
+fn an_impossible_set_of_waypoints_is_an_error_that_names_them() {
+    // Two path points, the first fixed to the start: room for one forced waypoint only.
+    let template = [P2::new(0.0, 0.0), P2::new(10.0, 0.0)];
+    let waypoints = [P2::new(50.0, 50.0), P2::new(-40.0, 80.0)];
+    let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &waypoints, params: Params::default() };
+    match plan(&problem) {
+        Err(PlanError::UnmetWaypoints(unmet)) => {
+            assert_eq!(unmet.len(), 1);
+            assert!(unmet[0].distance > 2.0);
+            let msg = PlanError::UnmetWaypoints(unmet).to_string();
+            assert!(msg.contains("waypoint "), "{msg}");
+        }
+        other => panic!("expected unmet waypoints, got {other:?}"),
+    }
+    // A path that never leaves its start has no template point to pin at all.
+    let still = [P2::new(5.0, 5.0); 10];
+    let problem = Problem { template: &still, start: still[0], features: &[], waypoints: &waypoints[..1], params: Params::default() };
+    assert!(matches!(plan(&problem), Err(PlanError::UnmetWaypoints(_))));
+}
+
+#[test]
+fn bad_parameters_and_values_are_errors() {
+    let template = reach(10);
+    let base = Problem { template: &template, start: template[0], features: &[], waypoints: &[], params: Params::default() };
+    for (params, name) in [
+        (Params { lattice: 0.0, ..Params::default() }, "lattice"),
+        (Params { relax_radius: -1.0, ..Params::default() }, "relax_radius"),
+        (Params { lambda: f64::NAN, ..Params::default() }, "lambda"),
+        (Params { waypoint_tolerance: Some(f64::INFINITY), ..Params::default() }, "waypoint_tolerance"),
+    ] {
+        match plan(&Problem { params, ..base.clone() }) {
+            Err(PlanError::BadParam { name: got, .. }) => assert_eq!(got, name),
+            other => panic!("{name}: {other:?}"),
+        }
+    }
+    assert_eq!(plan(&Problem { template: &[], ..base.clone() }), Err(PlanError::EmptyPath));
+    let nan = [P2::new(f64::NAN, 0.0)];
+    assert!(matches!(plan(&Problem { waypoints: &nan, ..base.clone() }), Err(PlanError::NonFinite { .. })));
+    let err = plan(&Problem { start: P2::new(0.0, f64::INFINITY), ..base }).unwrap_err();
+    assert!(err.to_string().contains("task start"), "{err}");
+}
+
+#[test]
+fn replanning_with_one_planner_gives_the_same_plan_as_a_fresh_one() {
+    let template = reach(300);
+    let controls = controls_through(|p| P2::new(p.y * 0.5 + 100.0, -p.x * 0.5 + 300.0));
+    let waypoints = [P2::new(150.0, 200.0)];
+    let problem = Problem { template: &template, start: P2::new(200.0, 280.0), features: &controls, waypoints: &waypoints, params: Params::default() };
+    let fresh = plan(&problem).unwrap();
+    let mut planner = Planner::default();
+    let other = Problem { waypoints: &[], ..problem.clone() };
+    planner.plan(&other).unwrap();
+    assert_eq!(planner.plan(&problem).unwrap(), fresh);
+    assert_eq!(planner.plan(&problem).unwrap(), fresh);
+}
+
+fn point() -> impl Strategy<Value = P2> {
+    (-300.0..300.0f64, -300.0..300.0f64).prop_map(|(x, y)| P2::new(x, y))
+}
+
+/// Mostly ordinary values, sometimes a repeat of the one before (a paused hand).
+fn template() -> impl Strategy<Value = Vec<P2>> {
+    prop::collection::vec((point(), prop::bool::weighted(0.2)), 1..40).prop_map(|v| {
+        let mut out: Vec<P2> = Vec::with_capacity(v.len());
+        for (p, repeat) in v {
+            out.push(if repeat && !out.is_empty() { out[out.len() - 1] } else { p });
+        }
+        out
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn random_problems_never_panic_and_keep_their_promises(
+        template in template(),
+        start in point(),
+        feats in prop::collection::vec((point(), point(), prop::bool::weighted(0.15)), 0..6),
+        waypoints in prop::collection::vec(point(), 0..3),
+        r in 0.1..5.0f64,
+        h in 0.2..3.0f64,
+        lambda in prop::sample::select(vec![0.0, 0.0, 1e-3, 1.0, 100.0]),
+    ) {
+        // Some features reuse a template point as their source, to reach the degenerate cases.
+        let controls: Vec<Control<2>> = feats.iter().enumerate().map(|(i, (a, b, reuse))| Control {
+            from: if *reuse { template[i % template.len()] } else { *a },
+            to: *b,
+            label: Label::Feature(format!("f{i}")),
+        }).collect();
+        let params = Params { relax_radius: r, lattice: h, lambda, waypoint_tolerance: None };
+        let problem = Problem { template: &template, start, features: &controls, waypoints: &waypoints, params };
+        let Ok(plan) = plan(&problem) else { return Ok(()) };
+        prop_assert_eq!(plan.path.len(), template.len());
+        prop_assert_eq!(plan.path[0], start);
+        prop_assert!(plan.cost.is_finite() && plan.cost >= 0.0);
+        for b in &waypoints {
+            let d = plan.path.iter().map(|p| (p - b).norm()).fold(f64::INFINITY, f64::min);
+            prop_assert!(d <= r, "waypoint missed by {}", d);
+        }
+        if waypoints.is_empty() {
+            let mut all = vec![Control { from: template[0], to: start, label: Label::Start }];
+            all.extend(controls.iter().cloned());
+            let warp = Warp::fit(&all, lambda).unwrap();
+            let bound = r.max(h * 2f64.sqrt() / 2.0) * (1.0 + 1e-9) + 1e-9;
+            for (m, q) in template.iter().zip(&plan.path).skip(1) {
+                let d = (warp.apply(m) - q).norm();
+                prop_assert!(d <= bound, "point {:?} is {} from its warped point (bound {})", m, d, bound);
+            }
+        }
+    }
+}
