@@ -48,7 +48,7 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
         }
         templates.push(Loaded { path: name, file });
     }
-    let (name, json, csv) = match task.dim {
+    let (json, csv) = match task.dim {
         2 => plan_dim::<2>(&templates, &task, &task_name),
         _ => plan_dim::<3>(&templates, &task, &task_name),
     }?;
@@ -59,45 +59,46 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
     if let Some(path) = &args.csv {
         super::write_atomic(path, &csv)?;
     }
-    let _ = name;
     Ok(())
 }
 
-/// Plans every template, picks the best, and returns (template name, plan JSON, plan CSV).
-fn plan_dim<const D: usize>(templates: &[Loaded], task: &TaskFile, task_name: &str) -> Result<(String, String, String), String> {
+/// Plans every template, picks the best, and returns its plan as JSON and CSV.
+fn plan_dim<const D: usize>(templates: &[Loaded], task: &TaskFile, task_name: &str) -> Result<(String, String), String> {
     let task = task.typed::<D>(task_name).map_err(|e| e.to_string())?;
-    let mut planner = Planner::<D>::default();
-    let mut matched_by_any = vec![false; task.features.len()];
-    let mut best: Option<(usize, &Loaded, String, Plan<D>)> = None;
-    let mut failures = Vec::new();
+    let mut candidates = Vec::with_capacity(templates.len());
+    let mut matched = vec![false; task.features.len()];
     for loaded in templates {
         let template = loaded.file.typed::<D>(&loaded.path).map_err(|e| e.to_string())?;
         let (controls, unmatched) = correspond(&template.features, &task.features);
-        for (i, seen) in matched_by_any.iter_mut().enumerate() {
-            *seen |= !unmatched.contains(&i);
+        for (i, m) in matched.iter_mut().enumerate() {
+            *m |= !unmatched.contains(&i);
         }
+        candidates.push((loaded, template, controls));
+    }
+    if let Some(i) = matched.iter().position(|m| !m) {
+        let whose = if templates.len() == 1 { "the template's" } else { "any template's" };
+        return Err(format!("{task_name}: features[{i}].name: {:?} matches none of {whose} features", task.features[i].name));
+    }
+
+    let mut planner = Planner::<D>::default();
+    let mut best: Option<(usize, &Loaded, &str, Plan<D>)> = None;
+    let mut failures = Vec::new();
+    for (loaded, template, controls) in &candidates {
         let problem = Problem {
             template: &template.path,
             start: task.start,
-            features: &controls,
+            features: controls,
             waypoints: &task.waypoints,
             params: task.params,
         };
         match planner.plan(&problem) {
             Ok(plan) => {
                 let pairs = controls.len();
-                if best.as_ref().map_or(true, |b| better(pairs, &plan, b.0, &b.3)) {
-                    best = Some((pairs, loaded, template.name.clone(), plan));
+                if best.as_ref().is_none_or(|b| better(pairs, &plan, b.0, &b.3)) {
+                    best = Some((pairs, loaded, &template.name, plan));
                 }
             }
             Err(e) => failures.push(format!("{task_name}: cannot plan template {}: {e}", loaded.path)),
-        }
-    }
-    let must_match_all = templates.len() == 1;
-    for (i, seen) in matched_by_any.iter().enumerate() {
-        if !seen || (must_match_all && !seen) {
-            let what = if must_match_all { "the template's" } else { "any template's" };
-            return Err(format!("{task_name}: features[{i}].name: {:?} matches none of {what} features", task.features[i].name));
         }
     }
     let Some((pairs, loaded, name, plan)) = best else {
@@ -107,9 +108,8 @@ fn plan_dim<const D: usize>(templates: &[Loaded], task: &TaskFile, task_name: &s
         eprintln!("mimic plan: skipped: {f}");
     }
     eprintln!(
-        "mimic plan: {} ({:?}): {} points, {} warp through {} control points ({pairs} matched features), bending energy {:.4}, {} adjustment(s), cost {:.3}",
+        "mimic plan: {} ({name:?}): {} points, {} warp through {} control points ({pairs} matched features), bending energy {:.4}, {} adjustment(s), cost {:.3}",
         loaded.path,
-        name,
         plan.path.len(),
         plan.warp.kind.as_str(),
         plan.warp.control_points,
@@ -117,7 +117,7 @@ fn plan_dim<const D: usize>(templates: &[Loaded], task: &TaskFile, task_name: &s
         plan.adjustments,
         plan.cost,
     );
-    Ok((name.clone(), plan_json(&name, &plan), plan_csv(&plan.path)))
+    Ok((plan_json(name, &plan), plan_csv(&plan.path)))
 }
 
 /// The selection rule between templates: most matched features, then least bending
