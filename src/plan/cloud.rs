@@ -11,6 +11,9 @@ use super::warp::Point;
 
 /// Most lattice points one cloud may hold; bounds memory and route time.
 pub const MAX_CLOUD: usize = 4096;
+/// Most candidates all clouds of one plan may hold: with their costs and back
+/// pointers about 0.6 GB in 3-D, and well within the route's 32-bit indices.
+pub const MAX_CANDIDATES: usize = 1 << 24;
 /// Stages are padded to a multiple of this many candidates.
 pub const LANES: usize = 8;
 
@@ -29,11 +32,16 @@ impl<const D: usize> Default for Clouds<D> {
     }
 }
 
-/// The largest cloud that `radius` over `lattice` can give, checked before any point is made.
-pub fn check_size<const D: usize>(radius: f64, lattice: f64) -> Result<(), PlanError> {
+/// Checks, before any point is made, that clouds of `radius` over `lattice` for
+/// `stages` points stay within [`MAX_CLOUD`] each and [`MAX_CANDIDATES`] in all.
+pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> Result<(), PlanError> {
     let estimate = (2.0 * radius / lattice + 1.0).powi(D as i32);
-    if estimate > MAX_CLOUD as f64 {
+    if !(estimate <= MAX_CLOUD as f64) {
         return Err(PlanError::CloudTooLarge { radius, lattice, estimate, limit: MAX_CLOUD });
+    }
+    let padded = (estimate.ceil() as usize).div_ceil(LANES) * LANES;
+    if stages.saturating_mul(padded) > MAX_CANDIDATES {
+        return Err(PlanError::TooManyCandidates { points: stages, per_point: padded, limit: MAX_CANDIDATES });
     }
     Ok(())
 }
@@ -49,7 +57,7 @@ impl<const D: usize> Clouds<D> {
         lattice: f64,
         radius: f64,
     ) -> Result<(), PlanError> {
-        check_size::<D>(radius, lattice)?;
+        check_size::<D>(radius, lattice, warped.len())?;
         const LIMIT: f64 = (1u64 << 52) as f64;
         if let Some(index) = warped.iter().position(|w| w.iter().any(|v| !((v.abs() + radius) / lattice < LIMIT))) {
             return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice });
@@ -253,6 +261,8 @@ mod tests {
         let mut c = Clouds::<2>::default();
         let w = [Point::<2>::new(0.0, 0.0); 2];
         assert!(matches!(c.build(&w, &w[0], &[], 0.001, 100.0), Err(PlanError::CloudTooLarge { .. })));
+        let long = vec![Point::<2>::new(0.0, 0.0); 200_000];
+        assert!(matches!(c.build(&long, &long[0], &[], 0.1, 2.0), Err(PlanError::TooManyCandidates { .. })));
         let far = [Point::<2>::new(0.0, 0.0), Point::<2>::new(1e300, 0.0)];
         assert!(matches!(c.build(&far, &far[0], &[], 1.0, 2.0), Err(PlanError::OffLattice { index: 1, .. })));
     }

@@ -47,6 +47,8 @@ pub enum PlanError {
     BadParam { name: &'static str, value: f64, want: &'static str },
     #[error("relax_radius {radius} over lattice {lattice} gives up to {estimate} candidates a point (limit {limit}): raise the lattice spacing or lower the radius")]
     CloudTooLarge { radius: f64, lattice: f64, estimate: f64, limit: usize },
+    #[error("{points} path points with up to {per_point} candidates each exceed the limit of {limit} candidates: shorten the path or coarsen the lattice")]
+    TooManyCandidates { points: usize, per_point: usize, limit: usize },
     #[error("warped point {index} at {at:?} is too far out for a lattice of spacing {lattice}")]
     OffLattice { index: usize, at: Vec<f64>, lattice: f64 },
     #[error("forced waypoints not met: {}", unmet_list(.0))]

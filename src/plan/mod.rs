@@ -113,7 +113,7 @@ impl<const D: usize> Planner<D> {
     pub fn plan(&mut self, problem: &Problem<'_, D>) -> Result<Plan<D>, PlanError> {
         let Problem { template, start, features, waypoints, params } = *problem;
         params.validate()?;
-        cloud::check_size::<D>(params.relax_radius, params.lattice)?;
+        cloud::check_size::<D>(params.relax_radius, params.lattice, template.len())?;
         if template.is_empty() {
             return Err(PlanError::EmptyPath);
         }
@@ -180,8 +180,9 @@ impl<const D: usize> Planner<D> {
     /// The path point nearest `b` that may still be pinned: not the start, not
     /// pinned already, and not on a template point that is already a control source.
     fn free_stage_nearest(&self, template: &[Point<D>], path: &[Point<D>], b: &Point<D>) -> Option<usize> {
-        let extent = template.iter().flat_map(|p| p.iter()).fold(1.0f64, |m, v| m.max(v.abs()));
-        let tol = 1e-9 * extent;
+        // At least the tolerance the warp will apply once this pair joins the controls.
+        let scene = self.controls.iter().flat_map(|c| [&c.from, &c.to]).chain(template).chain([b]);
+        let tol = warp::coincidence_tolerance(scene);
         (1..path.len())
             .filter(|&l| self.pins.iter().all(|p| p.0 != l))
             .filter(|&l| self.controls.iter().all(|c| (c.from - template[l]).norm() > tol))

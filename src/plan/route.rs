@@ -71,12 +71,21 @@ fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [
     let coords = clouds.coords();
     let mut best = [f64::INFINITY; MAX_CLOUD];
     let (s0, _) = clouds.span(0);
+    cost[s0..s0 + LANES].fill(f64::INFINITY);
     cost[s0] = TIE_WEIGHT * (clouds.point(s0) - warped[0]).norm_squared();
     for l in 1..clouds.stages() {
         let (ps, pn) = clouds.span(l - 1);
         let (cs, cn) = clouds.span(l);
         let lanes = cn.div_ceil(LANES) * LANES;
-        let floor = cost[ps..ps + pn].iter().fold(f64::INFINITY, |m, &c| if c < m { c } else { m });
+        // Costs are kept relative to the stage before's least, so that the index bits
+        // cost the same tiny fraction on every stage. Padding holds +inf.
+        let mut least = [f64::INFINITY; LANES];
+        for chunk in cost[ps..ps + pn.div_ceil(LANES) * LANES].chunks_exact(LANES) {
+            for i in 0..LANES {
+                least[i] = if chunk[i] < least[i] { chunk[i] } else { least[i] };
+            }
+        }
+        let floor = least.iter().fold(f64::INFINITY, |m, &c| if c < m { c } else { m });
         let u: [&[f64]; D] = std::array::from_fn(|d| &coords[d][cs..cs + lanes]);
         let best = &mut best[..lanes];
         best.fill(f64::INFINITY);
@@ -118,6 +127,7 @@ fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [
             cost[cs + i] = f64::from_bits(bits & !INDEX_MASK) + floor + TIE_WEIGHT * dw;
             back[cs + i] = (ps as u64 + (bits & INDEX_MASK)) as u32;
         }
+        cost[cs + cn..cs + lanes].fill(f64::INFINITY);
     }
 }
 

@@ -333,13 +333,14 @@ fn all_finite<const D: usize>(p: &Point<D>) -> bool {
     p.iter().all(|v| v.is_finite())
 }
 
+/// Two control sources closer than this are one point: a billionth of the scene's extent.
+pub(crate) fn coincidence_tolerance<'a, const D: usize>(points: impl IntoIterator<Item = &'a Point<D>>) -> f64 {
+    1e-9 * points.into_iter().flat_map(|p| p.iter()).fold(1.0f64, |m, v| m.max(v.abs()))
+}
+
 /// Control points with duplicates removed; coincident sources with different targets are an error.
 fn distinct<const D: usize>(controls: &[Control<D>]) -> Result<Vec<&Control<D>>, PlanError> {
-    let extent = controls
-        .iter()
-        .flat_map(|c| c.from.iter().chain(c.to.iter()))
-        .fold(1.0f64, |m, v| m.max(v.abs()));
-    let tol = 1e-9 * extent;
+    let tol = coincidence_tolerance(controls.iter().flat_map(|c| [&c.from, &c.to]));
     let mut unique: Vec<&Control<D>> = Vec::with_capacity(controls.len());
     for c in controls {
         match unique.iter().find(|u| (u.from - c.from).norm() <= tol) {

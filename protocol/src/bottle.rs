@@ -1,0 +1,362 @@
+//! YARP Bottles: typed values and nested lists, in YARP's binary form.
+//!
+//! A Bottle on the wire is `[list tag] [count] items..`, each item `[tag]
+//! [payload]`; when every item of a list has the same simple tag, the list
+//! tag carries it (`LIST | tag`) and the items carry none. Numbers are
+//! little-endian; a string is `[len] bytes` (YARP 3 writes no terminating NUL).
+
+use bytes::{BufMut, BytesMut};
+
+use crate::error::{Result, WireError};
+
+pub mod tag {
+    pub const INT8: i32 = 32;
+    pub const INT16: i32 = 64;
+    pub const INT32: i32 = 1;
+    pub const INT64: i32 = 1 + 16;
+    pub const VOCAB32: i32 = 1 + 8;
+    pub const FLOAT32: i32 = 128;
+    pub const FLOAT64: i32 = 2 + 8;
+    pub const STRING: i32 = 4;
+    pub const BLOB: i32 = 4 + 8;
+    pub const LIST: i32 = 256;
+    pub const DICT: i32 = 512;
+    /// The bits of a list tag that name its items' common type.
+    pub const UNIT_MASK: i32 = LIST - 1;
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Int8(i8),
+    Int16(i16),
+    Int32(i32),
+    Int64(i64),
+    Float32(f32),
+    Float64(f64),
+    /// Up to four ASCII characters packed little-endian, printed `[abcd]`.
+    Vocab(u32),
+    String(String),
+    Blob(Vec<u8>),
+    List(Vec<Value>),
+}
+
+/// A Bottle is the top-level list.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Bottle(pub Vec<Value>);
+
+/// Limits a decoder applies before it trusts a length.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Limits {
+    /// Longest string or blob, and most items of one list.
+    pub max_len: usize,
+    /// Deepest nesting of lists.
+    pub max_depth: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits { max_len: 64 << 20, max_depth: 32 }
+    }
+}
+
+/// Packs up to four characters the way YARP's `createVocab32` does.
+pub fn vocab(s: &str) -> u32 {
+    s.bytes().take(4).enumerate().fold(0, |v, (i, b)| v | (u32::from(b) << (8 * i)))
+}
+
+/// The characters of a vocab; zero bytes are skipped, as YARP does.
+pub fn vocab_str(v: u32) -> String {
+    v.to_le_bytes().iter().filter(|&&b| b != 0).map(|&b| b as char).collect()
+}
+
+impl Value {
+    pub fn tag(&self) -> i32 {
+        match self {
+            Value::Int8(_) => tag::INT8,
+            Value::Int16(_) => tag::INT16,
+            Value::Int32(_) => tag::INT32,
+            Value::Int64(_) => tag::INT64,
+            Value::Float32(_) => tag::FLOAT32,
+            Value::Float64(_) => tag::FLOAT64,
+            Value::Vocab(_) => tag::VOCAB32,
+            Value::String(_) => tag::STRING,
+            Value::Blob(_) => tag::BLOB,
+            Value::List(items) => tag::LIST | common_tag(items),
+        }
+    }
+
+    pub fn as_f64(&self) -> Option<f64> {
+        match *self {
+            Value::Int8(v) => Some(v.into()),
+            Value::Int16(v) => Some(v.into()),
+            Value::Int32(v) => Some(v.into()),
+            Value::Int64(v) => Some(v as f64),
+            Value::Float32(v) => Some(v.into()),
+            Value::Float64(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    pub fn as_i64(&self) -> Option<i64> {
+        match *self {
+            Value::Int8(v) => Some(v.into()),
+            Value::Int16(v) => Some(v.into()),
+            Value::Int32(v) => Some(v.into()),
+            Value::Int64(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    pub fn as_str(&self) -> Option<&str> {
+        match self {
+            Value::String(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    pub fn as_list(&self) -> Option<&[Value]> {
+        match self {
+            Value::List(items) => Some(items),
+            _ => None,
+        }
+    }
+
+    /// Whether this is the vocab `name` (YARP commands such as `[add]`).
+    pub fn is_vocab(&self, name: &str) -> bool {
+        matches!(self, Value::Vocab(v) if *v == vocab(name))
+    }
+}
+
+/// The tag every item shares when it is a simple one, else 0 (YARP's specialisation).
+fn common_tag(items: &[Value]) -> i32 {
+    let Some(first) = items.first() else { return 0 };
+    let t = first.tag();
+    if t & (tag::LIST | tag::DICT) != 0 || items.iter().any(|v| v.tag() != t) {
+        0
+    } else {
+        t
+    }
+}
+
+impl Bottle {
+    pub fn new(items: Vec<Value>) -> Self {
+        Bottle(items)
+    }
+
+    /// The binary form, as YARP writes a Bottle.
+    pub fn encode(&self, out: &mut BytesMut) {
+        encode_list(&self.0, true, out);
+    }
+
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = BytesMut::new();
+        self.encode(&mut out);
+        out.to_vec()
+    }
+
+    /// Parses one Bottle from exactly `bytes`.
+    pub fn decode(bytes: &[u8], limits: &Limits) -> Result<Self> {
+        let mut r = Reader { buf: bytes, limits: *limits };
+        let top = r.i32("list tag")?;
+        if top & tag::LIST == 0 {
+            return Err(WireError::UnknownTag { what: "bottle", tag: top });
+        }
+        let items = r.list(top & tag::UNIT_MASK, 1)?;
+        if !r.buf.is_empty() {
+            return Err(WireError::Malformed { what: "bottle", detail: format!("{} bytes after the last item", r.buf.len()) });
+        }
+        Ok(Bottle(items))
+    }
+}
+
+fn encode_list(items: &[Value], with_tag: bool, out: &mut BytesMut) {
+    let common = common_tag(items);
+    if with_tag {
+        out.put_i32_le(tag::LIST | common);
+    }
+    out.put_i32_le(items.len() as i32);
+    for v in items {
+        if common == 0 {
+            out.put_i32_le(v.tag());
+        }
+        encode_payload(v, out);
+    }
+}
+
+fn encode_payload(v: &Value, out: &mut BytesMut) {
+    match v {
+        Value::Int8(x) => out.put_i8(*x),
+        Value::Int16(x) => out.put_i16_le(*x),
+        Value::Int32(x) => out.put_i32_le(*x),
+        Value::Int64(x) => out.put_i64_le(*x),
+        Value::Float32(x) => out.put_f32_le(*x),
+        Value::Float64(x) => out.put_f64_le(*x),
+        Value::Vocab(x) => out.put_u32_le(*x),
+        Value::String(s) => {
+            out.put_i32_le(s.len() as i32);
+            out.put_slice(s.as_bytes());
+        }
+        Value::Blob(b) => {
+            out.put_i32_le(b.len() as i32);
+            out.put_slice(b);
+        }
+        Value::List(items) => encode_list(items, false, out),
+    }
+}
+
+struct Reader<'a> {
+    buf: &'a [u8],
+    limits: Limits,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize, what: &'static str) -> Result<&'a [u8]> {
+        if self.buf.len() < n {
+            return Err(WireError::Truncated { what, need: n - self.buf.len() });
+        }
+        let (head, rest) = self.buf.split_at(n);
+        self.buf = rest;
+        Ok(head)
+    }
+
+    fn array<const N: usize>(&mut self, what: &'static str) -> Result<[u8; N]> {
+        let mut a = [0; N];
+        a.copy_from_slice(self.take(N, what)?);
+        Ok(a)
+    }
+
+    fn i32(&mut self, what: &'static str) -> Result<i32> {
+        Ok(i32::from_le_bytes(self.array(what)?))
+    }
+
+    /// A length or count: non-negative, within the limit and within what is left.
+    fn len(&mut self, what: &'static str, min_item: usize) -> Result<usize> {
+        let n = self.i32(what)?;
+        if n < 0 {
+            return Err(WireError::Negative { what, value: n.into() });
+        }
+        let n = n as usize;
+        if n > self.limits.max_len {
+            return Err(WireError::TooLong { what, len: n as u64, limit: self.limits.max_len as u64 });
+        }
+        if n.saturating_mul(min_item) > self.buf.len() {
+            return Err(WireError::Truncated { what, need: n * min_item - self.buf.len() });
+        }
+        Ok(n)
+    }
+
+    fn list(&mut self, common: i32, depth: usize) -> Result<Vec<Value>> {
+        if depth > self.limits.max_depth {
+            return Err(WireError::TooDeep { limit: self.limits.max_depth });
+        }
+        let min_item = if common == 0 { 4 } else { payload_min(common) };
+        let n = self.len("list length", min_item)?;
+        let mut items = Vec::with_capacity(n);
+        for _ in 0..n {
+            let t = if common == 0 { self.i32("item tag")? } else { common };
+            items.push(self.value(t, depth)?);
+        }
+        Ok(items)
+    }
+
+    fn value(&mut self, t: i32, depth: usize) -> Result<Value> {
+        Ok(match t {
+            tag::INT8 => Value::Int8(i8::from_le_bytes(self.array("int8")?)),
+            tag::INT16 => Value::Int16(i16::from_le_bytes(self.array("int16")?)),
+            tag::INT32 => Value::Int32(self.i32("int32")?),
+            tag::INT64 => Value::Int64(i64::from_le_bytes(self.array("int64")?)),
+            tag::FLOAT32 => Value::Float32(f32::from_le_bytes(self.array("float32")?)),
+            tag::FLOAT64 => Value::Float64(f64::from_le_bytes(self.array("float64")?)),
+            tag::VOCAB32 => Value::Vocab(u32::from_le_bytes(self.array("vocab")?)),
+            tag::STRING => {
+                let n = self.len("string length", 1)?;
+                let bytes = self.take(n, "string")?;
+                Value::String(std::str::from_utf8(bytes).map_err(|_| WireError::NotUtf8 { what: "string" })?.to_string())
+            }
+            tag::BLOB => {
+                let n = self.len("blob length", 1)?;
+                Value::Blob(self.take(n, "blob")?.to_vec())
+            }
+            t if t & tag::LIST != 0 && t & tag::DICT == 0 => Value::List(self.list(t & tag::UNIT_MASK, depth + 1)?),
+            t => return Err(WireError::UnknownTag { what: "item", tag: t }),
+        })
+    }
+}
+
+/// The fewest payload bytes an item of simple tag `t` takes.
+fn payload_min(t: i32) -> usize {
+    match t {
+        tag::INT8 => 1,
+        tag::INT16 => 2,
+        tag::INT64 | tag::FLOAT64 => 8,
+        _ => 4,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn round_trip(b: &Bottle) {
+        let bytes = b.to_bytes();
+        assert_eq!(&Bottle::decode(&bytes, &Limits::default()).unwrap(), b);
+    }
+
+    #[test]
+    fn mixed_and_specialised_lists_have_yarps_layout() {
+        let b = Bottle(vec![Value::Int32(1), Value::Int32(2), Value::Int32(3)]);
+        assert_eq!(b.to_bytes(), [0x01, 0x01, 0, 0, 3, 0, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 3, 0, 0, 0]);
+        let v = Bottle(vec![Value::Float64(1.5)]);
+        assert_eq!(&v.to_bytes()[..4], &[0x0a, 0x01, 0, 0], "a yarp::sig::Vector");
+        let s = Bottle(vec![Value::Int32(7), Value::String("hi".into())]);
+        assert_eq!(s.to_bytes(), [0, 1, 0, 0, 2, 0, 0, 0, 1, 0, 0, 0, 7, 0, 0, 0, 4, 0, 0, 0, 2, 0, 0, 0, b'h', b'i']);
+        round_trip(&b);
+        round_trip(&v);
+        round_trip(&s);
+    }
+
+    #[test]
+    fn every_type_and_nesting_round_trips() {
+        let b = Bottle(vec![
+            Value::Int8(-3),
+            Value::Int16(300),
+            Value::Int32(-7),
+            Value::Int64(1 << 40),
+            Value::Float32(0.25),
+            Value::Float64(-1e-300),
+            Value::Vocab(vocab("add")),
+            Value::String("with spaces, \"quotes\" and ünïcödé".into()),
+            Value::Blob(vec![0, 1, 2, 255]),
+            Value::List(vec![Value::List(vec![]), Value::List(vec![Value::Float64(1.0), Value::Float64(2.0)])]),
+        ]);
+        round_trip(&b);
+        assert_eq!(vocab_str(vocab("add")), "add");
+    }
+
+    #[test]
+    fn hostile_lengths_are_refused_before_allocating() {
+        let limits = Limits { max_len: 1000, max_depth: 4 };
+        // a list that claims 2^31-1 items
+        let bytes = [0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f];
+        assert!(matches!(Bottle::decode(&bytes, &limits), Err(WireError::TooLong { .. })));
+        // a list that claims more items than bytes remain
+        let bytes = [1, 1, 0, 0, 100, 0, 0, 0, 1, 0, 0, 0];
+        assert!(matches!(Bottle::decode(&bytes, &limits), Err(WireError::Truncated { .. })));
+        // a negative string length
+        let bytes = [0, 1, 0, 0, 1, 0, 0, 0, 4, 0, 0, 0, 0xff, 0xff, 0xff, 0xff];
+        assert!(matches!(Bottle::decode(&bytes, &limits), Err(WireError::Negative { .. })));
+        // nesting deeper than the cap
+        let mut deep = Value::List(vec![]);
+        for _ in 0..10 {
+            deep = Value::List(vec![deep]);
+        }
+        let bytes = Bottle(vec![deep]).to_bytes();
+        assert!(matches!(Bottle::decode(&bytes, &limits), Err(WireError::TooDeep { .. })));
+        // invalid UTF-8 in a string
+        let bytes = [0, 1, 0, 0, 1, 0, 0, 0, 4, 0, 0, 0, 2, 0, 0, 0, 0xc3, 0x28];
+        assert!(matches!(Bottle::decode(&bytes, &limits), Err(WireError::NotUtf8 { .. })));
+        // unknown tags and a truncated header
+        assert!(matches!(Bottle::decode(&[0, 1, 0, 0, 1, 0, 0, 0, 99, 0, 0, 0], &limits), Err(WireError::UnknownTag { .. })));
+        assert!(matches!(Bottle::decode(&[0, 1], &limits), Err(WireError::Truncated { .. })));
+    }
+}
