@@ -156,16 +156,23 @@ impl Bottle {
 
     /// Parses one Bottle from exactly `bytes`.
     pub fn decode(bytes: &[u8], limits: &Limits) -> Result<Self> {
+        let (b, used) = Self::decode_prefix(bytes, limits)?;
+        if used != bytes.len() {
+            return Err(WireError::Malformed { what: "bottle", detail: format!("{} bytes after the last item", bytes.len() - used) });
+        }
+        Ok(b)
+    }
+
+    /// Parses the Bottle at the start of `bytes` and says how many bytes it took;
+    /// [`WireError::Truncated`] means more bytes are needed.
+    pub fn decode_prefix(bytes: &[u8], limits: &Limits) -> Result<(Self, usize)> {
         let mut r = Reader { buf: bytes, limits: *limits };
         let top = r.i32("list tag")?;
-        if top & tag::LIST == 0 {
+        if top & tag::LIST == 0 || top & tag::DICT != 0 {
             return Err(WireError::UnknownTag { what: "bottle", tag: top });
         }
         let items = r.list(top & tag::UNIT_MASK, 1)?;
-        if !r.buf.is_empty() {
-            return Err(WireError::Malformed { what: "bottle", detail: format!("{} bytes after the last item", r.buf.len()) });
-        }
-        Ok(Bottle(items))
+        Ok((Bottle(items), bytes.len() - r.buf.len()))
     }
 }
 

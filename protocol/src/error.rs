@@ -17,6 +17,14 @@ pub enum WireError {
     NotUtf8 { what: &'static str },
     #[error("bad {what}: {detail}")]
     Malformed { what: &'static str, detail: String },
+    #[error("{0}")]
+    Io(String),
+}
+
+impl From<std::io::Error> for WireError {
+    fn from(e: std::io::Error) -> Self {
+        WireError::Io(e.to_string())
+    }
 }
 
 pub type Result<T> = std::result::Result<T, WireError>;

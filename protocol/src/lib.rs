@@ -2,9 +2,11 @@
 //! images, the name server client and ports. Knows nothing of planning.
 
 pub mod bottle;
+pub mod codec;
 pub mod error;
 pub mod image;
 pub mod text;
+pub mod wire;
 
 pub use bottle::{Bottle, Limits, Value};
 pub use error::WireError;
