@@ -1,10 +1,13 @@
 //! YARP-compatible wire protocol: carriers (`tcp`, `fast_tcp`, `text`), Bottles,
 //! images, the name server client and ports. Knows nothing of planning.
 
+pub mod admin;
 pub mod bottle;
 pub mod codec;
 pub mod error;
 pub mod image;
+pub mod name;
+pub mod port;
 pub mod text;
 pub mod wire;
 

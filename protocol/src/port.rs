@@ -1,0 +1,594 @@
+//! YARP ports over TCP: a port listens, registers its name, takes input from any
+//! number of writers, streams output to any number of readers, answers the admin
+//! protocol (so `yarp connect`, `yarp disconnect` and `yarp ping` work on it) and
+//! RPC (`d` messages wait for the owner's reply).
+//!
+//! Each output connection has its own task and a short queue: a slow or stuck
+//! reader loses messages (counted), it never stalls the writer or the other
+//! readers. A peer that sends something malformed is dropped and counted.
+
+use std::net::{IpAddr, SocketAddr};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use bytes::{Bytes, BytesMut};
+use futures_util::{SinkExt, StreamExt};
+use tokio::io::AsyncWriteExt;
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::{mpsc, oneshot};
+use tokio_util::codec::{FramedRead, FramedWrite, LinesCodec};
+
+use crate::admin::{self, AdminRequest};
+use crate::bottle::{Bottle, Limits};
+use crate::codec::{hello_reply, Back, BackCodec, Command, Hello, HelloCodec, Message, MessageCodec};
+use crate::error::WireError;
+use crate::name::{Contact, NameError, NameServer};
+use crate::text::{from_text, to_text};
+use crate::wire::{Carrier, ACK};
+
+/// How long a peer may take to say who it is, and a reader to acknowledge.
+pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
+
+#[derive(Clone, Debug)]
+pub struct PortOptions {
+    /// The address to listen on and register; by default the one that reaches the name server.
+    pub ip: Option<IpAddr>,
+    /// Longest message accepted (64 MiB by default).
+    pub max_message: usize,
+    /// Messages queued per output connection before new ones are dropped.
+    pub queue: usize,
+    /// Messages queued for the port's owner before new ones are dropped.
+    pub inbox: usize,
+}
+
+impl Default for PortOptions {
+    fn default() -> Self {
+        PortOptions { ip: None, max_message: Limits::default().max_len, queue: 4, inbox: 64 }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PortError {
+    #[error(transparent)]
+    Name(#[from] NameError),
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("{0}")]
+    Wire(#[from] WireError),
+    #[error("{0}")]
+    Refused(String),
+}
+
+/// One message for the port's owner.
+#[derive(Debug)]
+pub struct Incoming {
+    pub from: String,
+    pub envelope: Option<String>,
+    /// The payload in binary form, whatever carrier it came by.
+    pub payload: Bytes,
+    /// Present when the writer waits for an answer; dropping it answers an empty Bottle.
+    pub reply: Option<oneshot::Sender<Bottle>>,
+}
+
+impl Incoming {
+    pub fn bottle(&self, limits: &Limits) -> Result<Bottle, WireError> {
+        Bottle::decode(&self.payload, limits)
+    }
+}
+
+/// Counters a port keeps of what went wrong.
+#[derive(Debug, Default)]
+pub struct Stats {
+    /// Messages not delivered to a slow reader.
+    pub dropped_out: AtomicU64,
+    /// Messages the owner did not take in time.
+    pub dropped_in: AtomicU64,
+    /// Connections closed for sending something malformed.
+    pub bad_peers: AtomicU64,
+}
+
+struct Output {
+    to: String,
+    carrier: Carrier,
+    queue: mpsc::Sender<Message>,
+}
+
+struct Input {
+    id: u64,
+    from: String,
+    carrier: Carrier,
+}
+
+struct Shared {
+    name: String,
+    addr: SocketAddr,
+    ns: NameServer,
+    opts: PortOptions,
+    outputs: Mutex<Vec<Output>>,
+    inputs: Mutex<Vec<Input>>,
+    inbox: mpsc::Sender<Incoming>,
+    stats: Stats,
+    next_id: AtomicU64,
+}
+
+/// An open, registered port. Dropping it unregisters the name (best effort); call
+/// [`Port::close`] to wait for that.
+pub struct Port {
+    shared: Arc<Shared>,
+    accept: tokio::task::JoinHandle<()>,
+}
+
+impl Port {
+    /// Listens, registers `name` with the name server, and returns the port and the
+    /// stream of what arrives on it.
+    pub async fn open(name: &str, ns: NameServer, opts: PortOptions) -> Result<(Port, mpsc::Receiver<Incoming>), PortError> {
+        if !name.starts_with('/') || name.contains(char::is_whitespace) {
+            return Err(PortError::Refused(format!("{name:?} is not a port name (it must start with / and have no spaces)")));
+        }
+        let ip = match opts.ip {
+            Some(ip) => ip,
+            None => ns.local_ip().await?,
+        };
+        let listener = TcpListener::bind(SocketAddr::new(ip, 0)).await?;
+        let addr = listener.local_addr()?;
+        ns.register(name, "tcp", &addr.ip().to_string(), addr.port()).await?;
+        let (tx, rx) = mpsc::channel(opts.inbox.max(1));
+        let shared = Arc::new(Shared {
+            name: name.to_string(),
+            addr,
+            ns,
+            opts,
+            outputs: Mutex::new(Vec::new()),
+            inputs: Mutex::new(Vec::new()),
+            inbox: tx,
+            stats: Stats::default(),
+            next_id: AtomicU64::new(1),
+        });
+        let accept = tokio::spawn(accept_loop(listener, shared.clone()));
+        tracing::info!("port {name} active at tcp://{addr}/");
+        Ok((Port { shared, accept }, rx))
+    }
+
+    pub fn name(&self) -> &str {
+        &self.shared.name
+    }
+
+    pub fn addr(&self) -> SocketAddr {
+        self.shared.addr
+    }
+
+    pub fn stats(&self) -> &Stats {
+        &self.shared.stats
+    }
+
+    /// Names of the ports this one sends to.
+    pub fn outputs(&self) -> Vec<String> {
+        self.shared.outputs.lock().map(|o| o.iter().map(|o| o.to.clone()).collect()).unwrap_or_default()
+    }
+
+    /// Names of the ports (or tools) that send to this one.
+    pub fn inputs(&self) -> Vec<String> {
+        self.shared.inputs.lock().map(|i| i.iter().map(|i| i.from.clone()).collect()).unwrap_or_default()
+    }
+
+    /// Connects this port's output to `target` (`/b` or `carrier://b`).
+    pub async fn connect(&self, target: &str) -> Result<String, PortError> {
+        add_output(&self.shared, target).await
+    }
+
+    pub fn disconnect(&self, target: &str) -> bool {
+        remove_output(&self.shared, &admin::split_target(target).1)
+    }
+
+    /// Sends a Bottle to every reader.
+    pub fn write(&self, b: &Bottle, envelope: Option<String>) {
+        let mut buf = BytesMut::new();
+        b.encode(&mut buf);
+        self.write_bytes(buf.freeze(), envelope);
+    }
+
+    /// Sends an already encoded payload to every reader; a reader whose queue is
+    /// full misses it (and it is counted).
+    pub fn write_bytes(&self, payload: Bytes, envelope: Option<String>) {
+        let Ok(outputs) = self.shared.outputs.lock() else { return };
+        for o in outputs.iter() {
+            let m = Message { command: Command::Data { reply: false, envelope: envelope.clone() }, payload: payload.clone() };
+            if o.queue.try_send(m).is_err() {
+                self.shared.stats.dropped_out.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Unregisters the name and stops listening; output connections are told to quit.
+    pub async fn close(self) -> Result<(), PortError> {
+        self.accept.abort();
+        if let Ok(mut o) = self.shared.outputs.lock() {
+            o.clear();
+        }
+        self.shared.ns.unregister(&self.shared.name).await?;
+        tracing::info!("port {} closed", self.shared.name);
+        Ok(())
+    }
+}
+
+impl Drop for Port {
+    fn drop(&mut self) {
+        self.accept.abort();
+    }
+}
+
+async fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
+    loop {
+        match listener.accept().await {
+            Ok((stream, peer)) => {
+                let shared = shared.clone();
+                tokio::spawn(async move {
+                    if let Err(e) = serve(stream, &shared).await {
+                        shared.stats.bad_peers.fetch_add(1, Ordering::Relaxed);
+                        tracing::warn!("{}: dropped connection from {peer}: {e}", shared.name);
+                    }
+                });
+            }
+            Err(e) => {
+                tracing::warn!("{}: accept failed: {e}", shared.name);
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        }
+    }
+}
+
+/// One incoming connection, from its first byte to its end.
+async fn serve(stream: TcpStream, shared: &Arc<Shared>) -> Result<(), PortError> {
+    let _ = stream.set_nodelay(true);
+    let (read, mut write) = stream.into_split();
+    let mut hello_reader = FramedRead::new(read, HelloCodec);
+    let hello = match tokio::time::timeout(HANDSHAKE_TIMEOUT, hello_reader.next()).await {
+        Ok(Some(Ok(h))) => h,
+        Ok(Some(Err(e))) => {
+            let _ = write.write_all(NOT_A_PROTOCOL.as_bytes()).await;
+            return Err(e.into());
+        }
+        Ok(None) => return Ok(()),
+        Err(_) => return Err(PortError::Refused("no connection header within the timeout".into())),
+    };
+    let id = shared.next_id.fetch_add(1, Ordering::Relaxed);
+    if let Ok(mut inputs) = shared.inputs.lock() {
+        inputs.push(Input { id, from: hello.sender.clone(), carrier: hello.carrier });
+    }
+    let result = if hello.carrier.is_text() {
+        write.write_all(format!("Welcome {}\r\n", hello.sender).as_bytes()).await?;
+        let reader = hello_reader.map_decoder(|_| LinesCodec::new_with_max_length(shared.opts.max_message.min(1 << 20)));
+        serve_text(reader, write, &hello, shared).await
+    } else {
+        write.write_all(&hello_reply(shared.addr.port())).await?;
+        let reader = hello_reader.map_decoder(|_| MessageCodec { max_len: shared.opts.max_message });
+        serve_binary(reader, write, &hello, shared).await
+    };
+    if let Ok(mut inputs) = shared.inputs.lock() {
+        inputs.retain(|i| i.id != id);
+    }
+    result
+}
+
+async fn serve_binary(
+    mut reader: FramedRead<tokio::net::tcp::OwnedReadHalf, MessageCodec>,
+    mut write: tokio::net::tcp::OwnedWriteHalf,
+    hello: &Hello,
+    shared: &Arc<Shared>,
+) -> Result<(), PortError> {
+    let limits = Limits { max_len: shared.opts.max_message, ..Limits::default() };
+    while let Some(m) = reader.next().await {
+        let m = m?;
+        let mut out = BytesMut::new();
+        let quit = m.command == Command::Quit;
+        match m.command {
+            Command::Data { reply, envelope } => {
+                if let Some(answer) = deliver(shared, &hello.sender, envelope, m.payload, reply).await {
+                    answer.encode(&mut out);
+                }
+            }
+            Command::Admin => {
+                let cmd = Bottle::decode(&m.payload, &limits)?;
+                answer_admin(shared, &cmd, hello).await.encode(&mut out);
+            }
+            Command::Quit | Command::Other(_) => {}
+        }
+        if hello.carrier.acknowledges() {
+            out.extend_from_slice(&ACK);
+        }
+        write.write_all(&out).await?;
+        if quit {
+            break;
+        }
+    }
+    Ok(())
+}
+
+async fn serve_text(
+    mut reader: FramedRead<tokio::net::tcp::OwnedReadHalf, LinesCodec>,
+    mut write: tokio::net::tcp::OwnedWriteHalf,
+    hello: &Hello,
+    shared: &Arc<Shared>,
+) -> Result<(), PortError> {
+    while let Some(line) = next_line(&mut reader).await? {
+        let mut out = String::new();
+        let mut quit = false;
+        match line.chars().next() {
+            Some('d' | 'D') => {
+                let Command::Data { reply, envelope } = Command::parse(&line) else { unreachable!("d and D are data") };
+                let Some(data) = next_line(&mut reader).await? else { break };
+                let bottle = from_text(&data)?;
+                let mut payload = BytesMut::new();
+                bottle.encode(&mut payload);
+                if let Some(answer) = deliver(shared, &hello.sender, envelope, payload.freeze(), reply).await {
+                    out.push_str(&to_text(&answer));
+                    out.push_str("\r\n");
+                }
+            }
+            Some('a') => {
+                let Some(data) = next_line(&mut reader).await? else { break };
+                let answer = answer_admin(shared, &from_text(&data)?, hello).await;
+                out.push_str(&to_text(&answer));
+                out.push_str("\r\n");
+            }
+            Some('*') => out.push_str(&describe(shared)),
+            Some('q') => quit = true,
+            Some('?' | 'h') => out.push_str(TEXT_HELP),
+            _ => out.push_str("Port command not understood.\r\nType d to send data to the port's owner.\r\nType ? for help.\r\n"),
+        }
+        if hello.carrier.acknowledges() {
+            out.push_str("<ACK>\r\n");
+        }
+        write.write_all(out.as_bytes()).await?;
+        if quit {
+            break;
+        }
+    }
+    Ok(())
+}
+
+async fn next_line(r: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, LinesCodec>) -> Result<Option<String>, PortError> {
+    match r.next().await {
+        Some(Ok(line)) => Ok(Some(line.trim_end_matches('\r').to_string())),
+        Some(Err(e)) => Err(PortError::Refused(format!("bad text line: {e}"))),
+        None => Ok(None),
+    }
+}
+
+/// Hands a payload to the owner; with `reply`, waits for the owner's answer.
+async fn deliver(shared: &Arc<Shared>, from: &str, envelope: Option<String>, payload: Bytes, reply: bool) -> Option<Bottle> {
+    if !reply {
+        let m = Incoming { from: from.to_string(), envelope, payload, reply: None };
+        if shared.inbox.try_send(m).is_err() {
+            shared.stats.dropped_in.fetch_add(1, Ordering::Relaxed);
+        }
+        return None;
+    }
+    let (tx, rx) = oneshot::channel();
+    let m = Incoming { from: from.to_string(), envelope, payload, reply: Some(tx) };
+    if shared.inbox.send(m).await.is_err() {
+        return Some(Bottle::default());
+    }
+    Some(rx.await.unwrap_or_default())
+}
+
+async fn answer_admin(shared: &Arc<Shared>, cmd: &Bottle, hello: &Hello) -> Bottle {
+    match AdminRequest::parse(cmd) {
+        AdminRequest::Help => admin::help_reply(),
+        AdminRequest::Version => admin::version_reply(),
+        AdminRequest::Add { port, carrier } => {
+            let target = match carrier {
+                Some(c) => format!("{c}:/{}", admin::split_target(&port).1),
+                None => port,
+            };
+            match add_output(shared, &target).await {
+                Ok(msg) => admin::status_reply(true, &msg),
+                Err(e) => admin::status_reply(false, &e.to_string()),
+            }
+        }
+        AdminRequest::Del { port } => {
+            let (_, name) = admin::split_target(&port);
+            let out = remove_output(shared, &name);
+            let msg = if out {
+                format!("Removed connection from {} to {name}", shared.name)
+            } else {
+                format!("Could not find an outgoing connection to {name}")
+            };
+            admin::status_reply(out, &msg)
+        }
+        AdminRequest::ListOut(None) => Bottle(
+            shared.outputs.lock().map(|o| o.iter().map(|o| crate::bottle::Value::String(o.to.clone())).collect()).unwrap_or_default(),
+        ),
+        AdminRequest::ListIn(None) => Bottle(
+            shared
+                .inputs
+                .lock()
+                .map(|i| i.iter().filter(|i| i.from != hello.sender).map(|i| crate::bottle::Value::String(i.from.clone())).collect())
+                .unwrap_or_default(),
+        ),
+        AdminRequest::ListOut(Some(p)) => {
+            let (_, name) = admin::split_target(&p);
+            let found = shared.outputs.lock().ok().and_then(|o| o.iter().find(|o| o.to == name).map(|o| o.carrier));
+            found.map(|c| admin::connection_reply(&shared.name, &name, c.name())).unwrap_or_default()
+        }
+        AdminRequest::ListIn(Some(p)) => {
+            let (_, name) = admin::split_target(&p);
+            let found = shared.inputs.lock().ok().and_then(|i| i.iter().find(|i| i.from == name).map(|i| i.carrier));
+            found.map(|c| admin::connection_reply(&name, &shared.name, c.name())).unwrap_or_default()
+        }
+        AdminRequest::Unknown => admin::unknown_reply(),
+    }
+}
+
+/// `This is /p at tcp://h:n/` and a line a connection, as YARP's `*` command answers.
+fn describe(shared: &Shared) -> String {
+    let mut s = format!("This is {} at tcp://{}/\r\n", shared.name, shared.addr);
+    let outputs = shared.outputs.lock().map(|o| o.iter().map(|o| (o.to.clone(), o.carrier)).collect::<Vec<_>>()).unwrap_or_default();
+    if outputs.is_empty() {
+        s.push_str("There are no outgoing connections\r\n");
+    }
+    for (to, c) in outputs {
+        s.push_str(&format!("There is an output connection from {} to {to} using {}\r\n", shared.name, c.name()));
+    }
+    let inputs = shared.inputs.lock().map(|i| i.iter().map(|i| (i.from.clone(), i.carrier)).collect::<Vec<_>>()).unwrap_or_default();
+    if inputs.is_empty() {
+        s.push_str("There are no incoming connections\r\n");
+    }
+    for (from, c) in inputs {
+        s.push_str(&format!("There is an input connection from {from} to {} using {}\r\n", shared.name, c.name()));
+    }
+    s
+}
+
+/// Opens a connection from this port to `target` and starts its writer task.
+async fn add_output(shared: &Arc<Shared>, target: &str) -> Result<String, PortError> {
+    let (carrier, name) = admin::split_target(target);
+    if shared.outputs.lock().map(|o| o.iter().any(|o| o.to == name)).unwrap_or(false) {
+        return Ok(format!("Desired connection already present from {} to {name}", shared.name));
+    }
+    let contact = shared.ns.query(&name).await?;
+    let carrier = match carrier.as_deref().or(Some(contact.carrier.as_str())) {
+        Some(c) => Carrier::from_name(c).filter(|c| !c.is_text()).ok_or_else(|| PortError::Refused(format!("carrier {c:?} is not one mimic sends on (tcp, fast_tcp)")))?,
+        None => Carrier::Tcp,
+    };
+    let stream = connect_as(&contact, &shared.name, carrier).await?;
+    let (tx, rx) = mpsc::channel(shared.opts.queue.max(1));
+    if let Ok(mut o) = shared.outputs.lock() {
+        o.push(Output { to: name.clone(), carrier, queue: tx });
+    }
+    let shared2 = shared.clone();
+    let to = name.clone();
+    tokio::spawn(async move {
+        if let Err(e) = output_task(stream, carrier, rx, shared2.opts.max_message).await {
+            tracing::warn!("{}: output to {to} ended: {e}", shared2.name);
+        }
+        remove_output(&shared2, &to);
+    });
+    tracing::info!("{}: sending output to {name} using {}", shared.name, carrier.name());
+    Ok(format!("Added connection from {} to {name}", shared.name))
+}
+
+fn remove_output(shared: &Shared, name: &str) -> bool {
+    let Ok(mut o) = shared.outputs.lock() else { return false };
+    let before = o.len();
+    o.retain(|o| o.to != name);
+    o.len() != before
+}
+
+/// A TCP connection to `contact` on which the hello (as `sender`) has been exchanged.
+pub async fn connect_as(contact: &Contact, sender: &str, carrier: Carrier) -> Result<TcpStream, PortError> {
+    let addr = contact.socket_addr().ok_or_else(|| PortError::Refused(format!("{} is registered at {}, not an address", contact.name, contact.host)))?;
+    let mut stream = tokio::time::timeout(HANDSHAKE_TIMEOUT, TcpStream::connect(addr))
+        .await
+        .map_err(|_| PortError::Refused(format!("Cannot connect to {}: no answer from {addr}", contact.name)))?
+        .map_err(|e| PortError::Refused(format!("Cannot connect to {} at {addr}: {e}", contact.name)))?;
+    let _ = stream.set_nodelay(true);
+    let mut hello = BytesMut::new();
+    Hello { carrier, sender: sender.to_string() }.encode(&mut hello);
+    stream.write_all(&hello).await?;
+    let mut reply = [0u8; 8];
+    tokio::time::timeout(HANDSHAKE_TIMEOUT, tokio::io::AsyncReadExt::read_exact(&mut stream, &mut reply))
+        .await
+        .map_err(|_| PortError::Refused(format!("{} did not answer the connection header", contact.name)))??;
+    if crate::wire::parse_yarp_number(&reply).is_none() {
+        return Err(PortError::Refused(format!("{} answered the connection header with {reply:02x?}", contact.name)));
+    }
+    Ok(stream)
+}
+
+async fn output_task(stream: TcpStream, carrier: Carrier, mut rx: mpsc::Receiver<Message>, max: usize) -> Result<(), PortError> {
+    let (read, write) = stream.into_split();
+    let mut sink = FramedWrite::new(write, MessageCodec { max_len: max });
+    let mut back = FramedRead::new(read, BackCodec::default());
+    while let Some(m) = rx.recv().await {
+        sink.send(m).await?;
+        if carrier.acknowledges() {
+            expect_ack(&mut back).await?;
+        }
+    }
+    sink.send(Message { command: Command::Quit, payload: Bytes::new() }).await?;
+    if carrier.acknowledges() {
+        let _ = tokio::time::timeout(Duration::from_secs(1), back.next()).await;
+    }
+    Ok(())
+}
+
+async fn expect_ack(back: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, BackCodec>) -> Result<(), PortError> {
+    match tokio::time::timeout(HANDSHAKE_TIMEOUT, back.next()).await {
+        Ok(Some(Ok(Back::Ack))) => Ok(()),
+        Ok(Some(Ok(other))) => Err(PortError::Refused(format!("expected an ack, got {other:?}"))),
+        Ok(Some(Err(e))) => Err(e.into()),
+        Ok(None) => Err(PortError::Refused("the reader closed the connection".into())),
+        Err(_) => Err(PortError::Refused("the reader did not acknowledge in time".into())),
+    }
+}
+
+/// A client of a YARP RPC port (`yarp rpc` in library form).
+pub struct RpcClient {
+    sink: FramedWrite<tokio::net::tcp::OwnedWriteHalf, MessageCodec>,
+    back: FramedRead<tokio::net::tcp::OwnedReadHalf, BackCodec>,
+    carrier: Carrier,
+}
+
+impl RpcClient {
+    /// Connects to the port `target` under the name `from` (which need not be registered).
+    pub async fn connect(ns: &NameServer, from: &str, target: &str) -> Result<Self, PortError> {
+        let (carrier, name) = admin::split_target(target);
+        let contact = ns.query(&name).await?;
+        let carrier = match carrier {
+            Some(c) => Carrier::from_name(&c).filter(|c| !c.is_text()).ok_or_else(|| PortError::Refused(format!("carrier {c:?} cannot carry RPC here")))?,
+            None => Carrier::Tcp,
+        };
+        let (read, write) = connect_as(&contact, from, carrier).await?.into_split();
+        Ok(RpcClient {
+            sink: FramedWrite::new(write, MessageCodec::default()),
+            back: FramedRead::new(read, BackCodec::default()),
+            carrier,
+        })
+    }
+
+    /// Sends `cmd` and waits for the reply.
+    pub async fn call(&mut self, cmd: &Bottle) -> Result<Bottle, PortError> {
+        self.send(cmd, Command::Data { reply: true, envelope: None }).await
+    }
+
+    /// Sends `cmd` as an admin message (`yarp admin rpc`).
+    pub async fn admin(&mut self, cmd: &Bottle) -> Result<Bottle, PortError> {
+        self.send(cmd, Command::Admin).await
+    }
+
+    async fn send(&mut self, cmd: &Bottle, command: Command) -> Result<Bottle, PortError> {
+        let mut payload = BytesMut::new();
+        cmd.encode(&mut payload);
+        self.sink.send(Message { command, payload: payload.freeze() }).await?;
+        self.back.decoder_mut().expect_reply = true;
+        let reply = match self.back.next().await {
+            Some(Ok(Back::Reply(b))) => b,
+            Some(Ok(Back::Ack)) => return Err(PortError::Refused("acknowledged without a reply".into())),
+            Some(Err(e)) => return Err(e.into()),
+            None => return Err(PortError::Refused("the server closed the connection".into())),
+        };
+        if self.carrier.acknowledges() {
+            expect_ack(&mut self.back).await?;
+        }
+        Ok(reply)
+    }
+}
+
+const NOT_A_PROTOCOL: &str = "* Error. Protocol not found.\r\n\
+* Hello. You appear to be trying to communicate with a YARP Port.\r\n\
+* The first 8 bytes sent to a YARP Port are critical for identifying the\r\n\
+* protocol you wish to speak.\r\n\
+* The first 8 bytes you sent were not associated with any particular protocol.\r\n\
+* If you are a human, try typing \"CONNECT foo\" followed by a <RETURN>.\r\n\
+* The 8 bytes \"CONNECT \" correspond to a simple text-mode protocol.\r\n\
+* Goodbye.\r\n";
+
+const TEXT_HELP: &str = "This is a YARP port.  Here are the commands it responds to:\r\n\
+*       Gives a description of this port\r\n\
+d       Signals the beginning of input for the port's owner\r\n\
+D       The same as \"d\" except replies should be suppressed (\"data-only\")\r\n\
+q       Disconnects\r\n\
+a       Signals the beginning of an administrative message\r\n\
+?       Gives this help\r\n";
