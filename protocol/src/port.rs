@@ -92,6 +92,7 @@ struct Output {
     to: String,
     carrier: Carrier,
     queue: mpsc::Sender<Message>,
+    task: Option<tokio::task::JoinHandle<()>>,
 }
 
 struct Input {
@@ -200,11 +201,16 @@ impl Port {
         }
     }
 
-    /// Unregisters the name and stops listening; output connections are told to quit.
+    /// Unregisters the name and stops listening; output connections send what they
+    /// have queued, are told to quit, and are waited for (a second at most each).
     pub async fn close(self) -> Result<(), PortError> {
         self.accept.abort();
-        if let Ok(mut o) = self.shared.outputs.lock() {
-            o.clear();
+        let outputs: Vec<Output> = self.shared.outputs.lock().map(|mut o| o.drain(..).collect()).unwrap_or_default();
+        for o in outputs {
+            drop(o.queue);
+            if let Some(task) = o.task {
+                let _ = tokio::time::timeout(Duration::from_secs(1), task).await;
+            }
         }
         self.shared.ns.unregister(&self.shared.name).await?;
         tracing::info!("port {} closed", self.shared.name);
@@ -454,17 +460,17 @@ async fn add_output(shared: &Arc<Shared>, target: &str) -> Result<String, PortEr
     };
     let stream = connect_as(&contact, &shared.name, carrier).await?;
     let (tx, rx) = mpsc::channel(shared.opts.queue.max(1));
-    if let Ok(mut o) = shared.outputs.lock() {
-        o.push(Output { to: name.clone(), carrier, queue: tx });
-    }
     let shared2 = shared.clone();
     let to = name.clone();
-    tokio::spawn(async move {
+    let task = tokio::spawn(async move {
         if let Err(e) = output_task(stream, carrier, rx, shared2.opts.max_message).await {
             tracing::warn!("{}: output to {to} ended: {e}", shared2.name);
         }
         remove_output(&shared2, &to);
     });
+    if let Ok(mut o) = shared.outputs.lock() {
+        o.push(Output { to: name.clone(), carrier, queue: tx, task: Some(task) });
+    }
     tracing::info!("{}: sending output to {name} using {}", shared.name, carrier.name());
     Ok(format!("Added connection from {} to {name}", shared.name))
 }

@@ -3,6 +3,7 @@
 
 mod plan;
 mod score;
+mod yarp;
 
 use std::path::{Path, PathBuf};
 
@@ -28,6 +29,7 @@ pub struct Cli {
 pub enum Command {
     Plan(plan::PlanArgs),
     Score(score::ScoreArgs),
+    Yarp(yarp::YarpArgs),
 }
 
 /// Runs one command; the error is a single line for stderr.
@@ -35,6 +37,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         Command::Plan(args) => plan::run(args),
         Command::Score(args) => score::run(args),
+        Command::Yarp(args) => yarp::run(args),
     }
 }
 

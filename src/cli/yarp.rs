@@ -1,0 +1,203 @@
+//! `mimic yarp ...`: look at and drive a YARP network without YARP installed,
+//! with text in and out like the YARP companion's.
+
+use std::net::SocketAddr;
+
+use clap::{Args, Subcommand};
+use mimic_protocol::admin;
+use mimic_protocol::bottle::{Bottle, Limits, Value};
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Port, PortOptions, RpcClient};
+use mimic_protocol::text::{from_text, to_text};
+use tokio::io::AsyncBufReadExt;
+
+/// Talk to a YARP network: read, write, rpc, name server, connections.
+#[derive(Debug, Args)]
+pub struct YarpArgs {
+    /// The name server to use, instead of the one yarp.conf names
+    /// ($YARP_CONFIG_HOME/yarp.conf, else ~/.config/yarp/yarp.conf).
+    #[arg(long, value_name = "HOST:PORT", global = true)]
+    pub name_server: Option<SocketAddr>,
+    #[command(subcommand)]
+    pub command: YarpCommand,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum YarpCommand {
+    /// Open PORT and print every Bottle that arrives, one a line (like `yarp read`).
+    Read {
+        port: String,
+        /// Connect this port's output to PORT first.
+        src: Option<String>,
+        /// Print each message's envelope (e.g. sequence number and time) on a line before it.
+        #[arg(long)]
+        envelope: bool,
+    },
+    /// Open PORT and send every line of standard input as a Bottle (like `yarp write`).
+    Write {
+        port: String,
+        /// Ports to connect to first.
+        dest: Vec<String>,
+    },
+    /// Send every line of standard input to the RPC port PORT and print the replies (like `yarp rpc`).
+    Rpc { port: String },
+    /// Ask the name server.
+    Name {
+        #[command(subcommand)]
+        command: NameCommand,
+    },
+    /// Make SRC send its output to DEST (like `yarp connect`), optionally with a carrier.
+    Connect { src: String, dest: String, carrier: Option<String> },
+    /// Stop SRC sending to DEST (like `yarp disconnect`).
+    Disconnect { src: String, dest: String },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum NameCommand {
+    /// Every registered port.
+    List,
+    /// Where one port is.
+    Query { port: String },
+}
+
+pub fn run(args: YarpArgs) -> Result<(), String> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the network runtime: {e}"))?;
+    runtime.block_on(async move {
+        let ns = match args.name_server {
+            Some(addr) => NameServer::at(addr),
+            None => NameServer::from_config().map_err(|e| e.to_string())?,
+        };
+        match args.command {
+            YarpCommand::Read { port, src, envelope } => read(&ns, &port, src.as_deref(), envelope).await,
+            YarpCommand::Write { port, dest } => write(&ns, &port, &dest).await,
+            YarpCommand::Rpc { port } => rpc(&ns, &port).await,
+            YarpCommand::Name { command: NameCommand::List } => {
+                for c in ns.list().await.map_err(|e| e.to_string())? {
+                    println!("registration name {} ip {} port {} type {}", c.name, c.host, c.port, c.carrier);
+                }
+                Ok(())
+            }
+            YarpCommand::Name { command: NameCommand::Query { port } } => {
+                let c = ns.query(&port).await.map_err(|e| e.to_string())?;
+                println!("registration name {} ip {} port {} type {}", c.name, c.host, c.port, c.carrier);
+                Ok(())
+            }
+            YarpCommand::Connect { src, dest, carrier } => {
+                let target = match carrier {
+                    Some(c) => format!("{c}:/{}", admin::split_target(&dest).1),
+                    None => dest,
+                };
+                admin_command(&ns, &src, Bottle(vec![Value::Vocab(mimic_protocol::bottle::vocab("add")), Value::String(target)])).await
+            }
+            YarpCommand::Disconnect { src, dest } => {
+                admin_command(&ns, &src, Bottle(vec![Value::Vocab(mimic_protocol::bottle::vocab("del")), Value::String(dest)])).await
+            }
+        }
+    })
+}
+
+/// Sends one admin Bottle to `port` and reports YARP's `0 "message"` / `-1 "message"` reply.
+async fn admin_command(ns: &NameServer, port: &str, cmd: Bottle) -> Result<(), String> {
+    let mut client = RpcClient::connect(ns, "admin", port).await.map_err(|e| e.to_string())?;
+    let reply = client.admin(&cmd).await.map_err(|e| format!("{port}: {e}"))?;
+    let ok = reply.0.first().and_then(Value::as_i64) == Some(0);
+    let message = reply.0.get(1).and_then(Value::as_str).unwrap_or("").trim_end().to_string();
+    if ok {
+        println!("Success: {message}");
+        Ok(())
+    } else {
+        Err(format!("Failure: {}", if message.is_empty() { to_text(&reply) } else { message }))
+    }
+}
+
+async fn read(ns: &NameServer, name: &str, src: Option<&str>, envelope: bool) -> Result<(), String> {
+    let (port, mut inbox) = Port::open(name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
+    if let Some(src) = src {
+        admin_command(ns, src, Bottle(vec![Value::Vocab(mimic_protocol::bottle::vocab("add")), Value::String(name.to_string())])).await?;
+    }
+    let limits = Limits::default();
+    loop {
+        tokio::select! {
+            m = inbox.recv() => {
+                let Some(m) = m else { break };
+                if envelope {
+                    if let Some(e) = &m.envelope {
+                        println!("{} ", to_text(&from_text(e).unwrap_or_default()));
+                    }
+                }
+                match m.bottle(&limits) {
+                    // `yarp write ... verbatim` sends (code text); code 1 ends the stream.
+                    Ok(Bottle(items)) if items.len() == 2 && matches!(items[0], Value::Int32(_)) && items[1].as_str().is_some() => {
+                        if items[0].as_i64() == Some(1) {
+                            break;
+                        }
+                        println!("{}", items[1].as_str().unwrap_or_default());
+                    }
+                    Ok(b) => println!("{}", to_text(&b)),
+                    Err(e) => eprintln!("mimic yarp read: {name}: a message from {} is not a Bottle: {e}", m.from),
+                }
+            }
+            _ = stop() => break,
+        }
+    }
+    port.close().await.map_err(|e| e.to_string())
+}
+
+/// Ctrl-C or SIGTERM: either ends a command cleanly, unregistering its port.
+async fn stop() {
+    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+        Ok(s) => s,
+        Err(_) => return std::future::pending().await,
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term.recv() => {}
+    }
+}
+
+async fn write(ns: &NameServer, name: &str, dests: &[String]) -> Result<(), String> {
+    let (port, _inbox) = Port::open(name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
+    for d in dests {
+        let msg = port.connect(d).await.map_err(|e| format!("{name} -> {d}: {e}"))?;
+        eprintln!("mimic yarp write: {msg}");
+    }
+    let mut lines = tokio::io::BufReader::new(tokio::io::stdin()).lines();
+    loop {
+        tokio::select! {
+            line = lines.next_line() => {
+                let Some(line) = line.map_err(|e| format!("standard input: {e}"))? else { break };
+                match from_text(&line) {
+                    Ok(b) => port.write(&b, None),
+                    Err(e) => eprintln!("mimic yarp write: not sent: {e}"),
+                }
+            }
+            _ = stop() => break,
+        }
+    }
+    port.close().await.map_err(|e| e.to_string())
+}
+
+async fn rpc(ns: &NameServer, target: &str) -> Result<(), String> {
+    let mut client = RpcClient::connect(ns, "anon_rpc", target).await.map_err(|e| e.to_string())?;
+    let mut lines = tokio::io::BufReader::new(tokio::io::stdin()).lines();
+    while let Some(line) = lines.next_line().await.map_err(|e| format!("standard input: {e}"))? {
+        let cmd = from_text(&line).map_err(|e| e.to_string())?;
+        let reply = client.call(&cmd).await.map_err(|e| format!("{target}: {e}"))?;
+        if reply.0.first().is_some_and(|v| v.is_vocab("many")) {
+            println!("Responses:");
+            for v in &reply.0[1..] {
+                match v.as_str() {
+                    Some(s) => println!("  {s}"),
+                    None => println!("  {}", to_text(&Bottle(vec![v.clone()]))),
+                }
+            }
+        } else {
+            println!("Response: {}", to_text(&reply));
+        }
+    }
+    Ok(())
+}
