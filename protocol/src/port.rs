@@ -201,6 +201,20 @@ impl Port {
         }
     }
 
+    /// Sends a Bottle to every reader, waiting for room in each queue: nothing is
+    /// dropped, and a slow reader slows the writer. For tools, not for streams.
+    pub async fn write_waiting(&self, b: &Bottle) {
+        let mut buf = BytesMut::new();
+        b.encode(&mut buf);
+        let payload = buf.freeze();
+        let queues: Vec<mpsc::Sender<Message>> =
+            self.shared.outputs.lock().map(|o| o.iter().map(|o| o.queue.clone()).collect()).unwrap_or_default();
+        for q in queues {
+            let m = Message { command: Command::Data { reply: false, envelope: None }, payload: payload.clone() };
+            let _ = q.send(m).await;
+        }
+    }
+
     /// Unregisters the name and stops listening; output connections send what they
     /// have queued, are told to quit, and are waited for (a second at most each).
     pub async fn close(self) -> Result<(), PortError> {

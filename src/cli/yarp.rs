@@ -171,7 +171,7 @@ async fn write(ns: &NameServer, name: &str, dests: &[String]) -> Result<(), Stri
             line = lines.next_line() => {
                 let Some(line) = line.map_err(|e| format!("standard input: {e}"))? else { break };
                 match from_text(&line) {
-                    Ok(b) => port.write(&b, None),
+                    Ok(b) => port.write_waiting(&b).await,
                     Err(e) => eprintln!("mimic yarp write: not sent: {e}"),
                 }
             }

@@ -1,0 +1,146 @@
+//! A private YARP network for one test: a real `yarpserver` on its own port and
+//! configuration folder, real YARP programs beside it, all killed at the end.
+//!
+//! The tests need YARP 3.5 (`.ci/yarp.sh` builds it; `.ci/test` sets
+//! `MIMIC_YARP_PREFIX`) and a network namespace with only a loopback interface
+//! (`.ci/test` makes one), so that YARP, which avoids loopback addresses when it
+//! can, has nothing but 127.0.0.1 to use. Without either they fail, loudly.
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader, Write};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::sync::atomic::{AtomicU16, Ordering};
+use std::time::{Duration, Instant};
+
+use mimic_protocol::name::NameServer;
+
+static NEXT: AtomicU16 = AtomicU16::new(0);
+
+pub struct Yarp {
+    pub prefix: PathBuf,
+    pub config: tempfile::TempDir,
+    pub ns: NameServer,
+    children: Vec<Child>,
+}
+
+fn prefix() -> PathBuf {
+    let p = std::env::var_os("MIMIC_YARP_PREFIX").map(PathBuf::from).unwrap_or_else(|| {
+        panic!("these tests talk to real YARP programs: run them with .ci/test, which builds YARP 3.5 and sets MIMIC_YARP_PREFIX")
+    });
+    assert!(p.join("bin/yarpserver").exists(), "no yarpserver under MIMIC_YARP_PREFIX={}", p.display());
+    // /proc/self/net belongs to this process's network namespace (/sys/class/net may not).
+    let dev = std::fs::read_to_string("/proc/self/net/dev").unwrap_or_default();
+    let others: Vec<&str> =
+        dev.lines().skip(2).filter_map(|l| l.split(':').next()).map(str::trim).filter(|n| *n != "lo").collect();
+    assert!(others.is_empty(), "YARP tests must run in a loopback-only network namespace (.ci/test makes one); found {others:?}");
+    p
+}
+
+impl Yarp {
+    /// Starts a name server on a port of its own.
+    pub fn start() -> Yarp {
+        let prefix = prefix();
+        let config = tempfile::tempdir().expect("temp dir");
+        let port = 20000 + 500 * NEXT.fetch_add(1, Ordering::SeqCst);
+        let mut y = Yarp { prefix, config, ns: NameServer::at(SocketAddr::from(([127, 0, 0, 1], port))), children: Vec::new() };
+        let server = y.command("yarpserver").args(["--write", "--socket", &port.to_string()]).stdout(Stdio::null()).stderr(Stdio::null()).spawn();
+        y.children.push(server.expect("start yarpserver"));
+        y.wait_for("/root");
+        y
+    }
+
+    /// A YARP program with this network's environment.
+    pub fn command(&self, program: &str) -> Command {
+        let mut c = Command::new(self.prefix.join("bin").join(program));
+        c.env("LD_LIBRARY_PATH", self.prefix.join("lib"))
+            .env("YARP_DATA_DIRS", self.prefix.join("share/yarp"))
+            .env("YARP_CONFIG_HOME", self.config.path())
+            .env_remove("YARP_NAMESPACE");
+        c
+    }
+
+    /// Starts a YARP program that is killed with the network.
+    pub fn spawn(&mut self, program: &str, args: &[&str]) -> &mut Child {
+        let child = self.command(program).args(args).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn();
+        self.children.push(child.unwrap_or_else(|e| panic!("start {program}: {e}")));
+        self.children.last_mut().expect("just pushed")
+    }
+
+    /// Runs a YARP program to its end and returns its standard output.
+    pub fn run(&self, program: &str, args: &[&str], input: &str) -> String {
+        let mut child = self.command(program).args(args).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("start");
+        child.stdin.take().expect("stdin").write_all(input.as_bytes()).expect("write stdin");
+        let out = wait_output(child, Duration::from_secs(20));
+        String::from_utf8_lossy(&out).into_owned()
+    }
+
+    /// Blocks until `name` is registered.
+    pub fn wait_for(&self, name: &str) {
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while rt.block_on(self.ns.query(name)).is_err() {
+            assert!(Instant::now() < deadline, "{name} never registered");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Yarp {
+    fn drop(&mut self) {
+        for c in self.children.iter_mut().rev() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn wait_output(mut child: Child, limit: Duration) -> Vec<u8> {
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Ok(Some(_)) = child.try_wait() {
+            break;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut out = Vec::new();
+    if let Some(mut s) = child.stdout.take() {
+        let _ = std::io::Read::read_to_end(&mut s, &mut out);
+    }
+    out
+}
+
+/// Reads a child's output lines on a thread, so that a test can wait for them with a
+/// deadline; YARP's own log lines (`[INFO] |component| ...`) are left out.
+pub fn lines(stdout: ChildStdout) -> std::sync::mpsc::Receiver<String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let log = |l: &str| ["[INFO] |", "[WARNING] |", "[ERROR] |", "[DEBUG] |"].iter().any(|p| l.starts_with(p));
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok).filter(|l| !log(l)) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+/// The next `n` lines, or a panic naming what did arrive.
+pub fn take_lines(rx: &std::sync::mpsc::Receiver<String>, n: usize) -> Vec<String> {
+    let mut got = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while got.len() < n {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(l) => got.push(l),
+            Err(_) => panic!("expected {n} lines, got {got:?}"),
+        }
+    }
+    got
+}

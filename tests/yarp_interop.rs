@@ -1,0 +1,194 @@
+//! mimic's YARP side against real YARP programs: Bottles both ways, RPC both
+//! ways, connections made and broken by YARP's tools, images from a real
+//! yarpdev, on the tcp and fast_tcp carriers.
+
+mod support;
+
+use std::io::Write;
+use std::time::Duration;
+
+use mimic_protocol::bottle::{vocab, Bottle, Limits, Value};
+use mimic_protocol::image::{ImageHeader, PixelCode, HEADER_LEN};
+use mimic_protocol::port::{Port, PortOptions, RpcClient};
+use support::{lines, take_lines, Yarp};
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime")
+}
+
+fn opts() -> PortOptions {
+    PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() }
+}
+
+/// What `yarp write` sends for each line, and what mimic must make of it.
+fn every_type() -> Vec<(&'static str, Vec<Value>)> {
+    vec![
+        ("1 -2 3000000000", vec![Value::Int32(1), Value::Int32(-2), Value::Int64(3_000_000_000)]),
+        ("2.5 -1e-3 [ok] [add]", vec![Value::Float64(2.5), Value::Float64(-1e-3), Value::Vocab(vocab("ok")), Value::Vocab(vocab("add"))]),
+        ("\"with spaces\" \"say \\\"hi\\\"\" ünïcödé", vec![
+            Value::String("with spaces".into()),
+            Value::String("say \"hi\"".into()),
+            Value::String("ünïcödé".into()),
+        ]),
+        ("(1 (2.5 x) ()) {1 2 255}", vec![
+            Value::List(vec![Value::Int32(1), Value::List(vec![Value::Float64(2.5), Value::String("x".into())]), Value::List(vec![])]),
+            Value::Blob(vec![1, 2, 255]),
+        ]),
+        ("(1.0 2.0 3.0)", vec![Value::List(vec![Value::Float64(1.0), Value::Float64(2.0), Value::Float64(3.0)])]),
+    ]
+}
+
+#[test]
+fn yarp_write_reaches_a_mimic_input_port_with_every_type() {
+    let y = Yarp::start();
+    let rt = runtime();
+    let (port, mut inbox) = rt.block_on(Port::open("/mimic/in", y.ns.clone(), opts())).expect("open");
+    let input: String = every_type().iter().map(|(l, _)| format!("{l}\n")).collect();
+    y.run("yarp", &["write", "/yw", "/mimic/in"], &input);
+    for (line, want) in every_type() {
+        let m = rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await }).expect("in time").expect("message");
+        assert_eq!(m.from, "/yw");
+        assert_eq!(m.bottle(&Limits::default()).expect("a bottle").0, want, "line {line:?}");
+    }
+    rt.block_on(port.close()).expect("close");
+}
+
+#[test]
+fn a_mimic_output_port_reaches_yarp_read_on_tcp_and_fast_tcp() {
+    let mut y = Yarp::start();
+    let rt = runtime();
+    let (port, _inbox) = rt.block_on(Port::open("/mimic/out", y.ns.clone(), opts())).expect("open");
+    let reader = y.spawn("yarp", &["read", "/yr"]);
+    let out = lines(reader.stdout.take().expect("stdout"));
+    y.wait_for("/yr");
+    for carrier in ["tcp", "fast_tcp"] {
+        // YARP's own tool makes the connection, so mimic's admin side is exercised too.
+        y.run("yarp", &["connect", "/mimic/out", "/yr", carrier], "");
+        assert_eq!(port.outputs(), vec!["/yr".to_string()], "after yarp connect ... {carrier}");
+        let printed = [
+            "1 -2 3000000000",
+            "2.5 -0.00100000000000000002082 [ok] [add]",
+            "\"with spaces\" \"say \\\"hi\\\"\" \"ünïcödé\"",
+            "(1 (2.5 x) ()) {1 2 255}",
+            "(1.0 2.0 3.0)",
+        ];
+        for ((_, values), want) in every_type().into_iter().zip(printed) {
+            // one at a time: a stream port drops what a reader cannot keep up with
+            port.write(&Bottle(values), None);
+            assert_eq!(take_lines(&out, 1), vec![want.to_string()], "{carrier}");
+        }
+        y.run("yarp", &["disconnect", "/mimic/out", "/yr"], "");
+        assert!(port.outputs().is_empty(), "after yarp disconnect");
+    }
+    let names = y.run("yarp", &["name", "list"], "");
+    assert!(names.contains("registration name /mimic/out ip 127.0.0.1"), "{names}");
+    rt.block_on(port.close()).expect("close");
+    let names = y.run("yarp", &["name", "list"], "");
+    assert!(!names.contains("/mimic/out"), "closing unregisters: {names}");
+}
+
+#[test]
+fn yarp_ping_describes_a_mimic_port() {
+    let mut y = Yarp::start();
+    let rt = runtime();
+    let (port, _inbox) = rt.block_on(Port::open("/mimic/pinged", y.ns.clone(), opts())).expect("open");
+    let reader = y.spawn("yarp", &["read", "/yr2"]);
+    drop(reader.stdout.take());
+    y.wait_for("/yr2");
+    rt.block_on(port.connect("/yr2")).expect("connect");
+    let ping = y.run("yarp", &["ping", "/mimic/pinged"], "");
+    assert!(ping.contains("This is \"/mimic/pinged\" at \"tcp://127.0.0.1:"), "{ping}");
+    assert!(ping.contains("There is an output connection from \"/mimic/pinged\" to \"/yr2\" using tcp"), "{ping}");
+}
+
+#[test]
+fn yarp_rpc_talks_to_a_mimic_rpc_server() {
+    let y = Yarp::start();
+    let rt = runtime();
+    let (port, mut inbox) = rt.block_on(Port::open("/mimic/rpc", y.ns.clone(), opts())).expect("open");
+    rt.spawn(async move {
+        while let Some(m) = inbox.recv().await {
+            let mut reply = m.bottle(&Limits::default()).unwrap_or_default();
+            reply.0.insert(0, Value::Vocab(vocab("ok")));
+            if let Some(r) = m.reply {
+                let _ = r.send(reply);
+            }
+        }
+    });
+    let out = y.run("yarp", &["rpc", "/mimic/rpc"], "status\n1 \"two words\" (3 4)\n");
+    assert!(out.contains("Response: [ok] status"), "{out}");
+    assert!(out.contains("Response: [ok] 1 \"two words\" (3 4)"), "{out}");
+    rt.block_on(port.close()).expect("close");
+}
+
+#[test]
+fn a_mimic_rpc_client_talks_to_yarp_rpcserver() {
+    let mut y = Yarp::start();
+    let rt = runtime();
+    y.spawn("yarp", &["rpcserver", "--echo", "/yarp/echo"]);
+    y.wait_for("/yarp/echo");
+    let mut client = rt.block_on(RpcClient::connect(&y.ns, "/mimic/client", "/yarp/echo")).expect("connect");
+    for values in every_type().into_iter().map(|(_, v)| v) {
+        let reply = rt.block_on(client.call(&Bottle(values.clone()))).expect("reply");
+        assert_eq!(reply.0, values);
+    }
+}
+
+#[test]
+fn mimic_reads_images_from_a_real_yarpdev_with_their_envelopes() {
+    let mut y = Yarp::start();
+    let rt = runtime();
+    y.spawn("yarpdev", &["--device", "grabberDual", "--subdevice", "fakeFrameGrabber", "--width", "640", "--height", "480", "--name", "/grabber"]);
+    y.wait_for("/grabber");
+    let (port, mut inbox) = rt.block_on(Port::open("/mimic/cam", y.ns.clone(), opts())).expect("open");
+    let mut admin = rt.block_on(RpcClient::connect(&y.ns, "admin", "/grabber")).expect("admin");
+    let said = rt.block_on(admin.admin(&Bottle(vec![Value::Vocab(vocab("add")), Value::String("/mimic/cam".into())]))).expect("add");
+    assert_eq!(said.0.first(), Some(&Value::Int32(0)), "{said:?}");
+    let mut last_seq = None;
+    for _ in 0..3 {
+        let m = rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await }).expect("a frame in time").expect("frame");
+        let h = ImageHeader::decode(&m.payload, 64 << 20).expect("image header");
+        assert_eq!((h.code, h.width, h.height), (PixelCode::Rgb, 640, 480));
+        assert_eq!(m.payload.len(), HEADER_LEN + h.image_bytes());
+        let env = m.envelope.expect("grabberDual stamps every frame");
+        let seq: i64 = env.split_whitespace().next().and_then(|s| s.parse().ok()).expect("sequence number");
+        assert!(last_seq.is_none_or(|l| seq > l), "sequence {seq} after {last_seq:?}");
+        last_seq = Some(seq);
+    }
+    rt.block_on(port.close()).expect("close");
+}
+
+#[test]
+fn real_yarp_reads_images_mimic_writes() {
+    let mut y = Yarp::start();
+    let rt = runtime();
+    let (port, _inbox) = rt.block_on(Port::open("/mimic/img", y.ns.clone(), opts())).expect("open");
+    let reader = y.spawn("yarp", &["read", "/yimg", "envelope"]);
+    let out = lines(reader.stdout.take().expect("stdout"));
+    y.wait_for("/yimg");
+    rt.block_on(port.connect("/yimg")).expect("connect");
+    let h = ImageHeader { code: PixelCode::Mono, width: 3, height: 2, quantum: 1 };
+    let mut buf = bytes::BytesMut::new();
+    h.encode(&mut buf);
+    buf.extend_from_slice(&[1, 2, 3, 4, 5, 6]);
+    port.write_bytes(buf.freeze(), Some("7 1234.5".into()));
+    let got = take_lines(&out, 2);
+    assert_eq!(got[0].trim_end(), "7 1234.5");
+    assert_eq!(got[1], "[mat] [mono] (1 6 1 3 2) {1 2 3 4 5 6}");
+}
+
+#[test]
+fn a_peer_speaking_nonsense_is_dropped_and_the_port_goes_on() {
+    let y = Yarp::start();
+    let rt = runtime();
+    let (port, mut inbox) = rt.block_on(Port::open("/mimic/sturdy", y.ns.clone(), opts())).expect("open");
+    let mut junk = std::net::TcpStream::connect(port.addr()).expect("connect");
+    junk.write_all(b"GET / HTTP/1.1\r\n\r\n").expect("write");
+    let mut reply = String::new();
+    let _ = std::io::Read::read_to_string(&mut junk, &mut reply);
+    assert!(reply.contains("Protocol not found"), "{reply}");
+    y.run("yarp", &["write", "/yw2", "/mimic/sturdy"], "still here\n");
+    let m = rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await }).expect("in time").expect("message");
+    assert_eq!(m.bottle(&Limits::default()).expect("bottle").0, vec![Value::String("still".into()), Value::String("here".into())]);
+    assert_eq!(port.stats().bad_peers.load(std::sync::atomic::Ordering::Relaxed), 1);
+}
