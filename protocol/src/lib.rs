@@ -6,6 +6,7 @@ pub mod bottle;
 pub mod codec;
 pub mod error;
 pub mod image;
+pub mod latency;
 pub mod name;
 pub mod port;
 pub mod text;

@@ -573,6 +573,17 @@ impl RpcClient {
         self.send(cmd, Command::Data { reply: true, envelope: None }).await
     }
 
+    /// Sends `cmd` as data that wants no reply, and waits for the acknowledgement.
+    pub async fn send_only(&mut self, cmd: &Bottle) -> Result<(), PortError> {
+        let mut payload = BytesMut::new();
+        cmd.encode(&mut payload);
+        self.sink.send(Message { command: Command::Data { reply: false, envelope: None }, payload: payload.freeze() }).await?;
+        if self.carrier.acknowledges() {
+            expect_ack(&mut self.back).await?;
+        }
+        Ok(())
+    }
+
     /// Sends `cmd` as an admin message (`yarp admin rpc`).
     pub async fn admin(&mut self, cmd: &Bottle) -> Result<Bottle, PortError> {
         self.send(cmd, Command::Admin).await

@@ -50,6 +50,45 @@ pub enum YarpCommand {
     Connect { src: String, dest: String, carrier: Option<String> },
     /// Stop SRC sending to DEST (like `yarp disconnect`).
     Disconnect { src: String, dest: String },
+    /// Round-trip latency, speaking `yarp latency-test`'s protocol and taking its options,
+    /// so that either side can be real YARP. The client prints YARP's summary line plus
+    /// the median and 99th percentile, and writes `<logfile><size>.txt` (latency ms, copy s).
+    #[command(name = "latency-test")]
+    LatencyTest(LatencyArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct LatencyArgs {
+    /// Run the server (/latencyTest/server), test after test, until a client sends quit.
+    #[arg(long)]
+    pub server: bool,
+    /// Run the client (/latencyTest/client).
+    #[arg(long)]
+    pub client: bool,
+    /// Frames a test.
+    #[arg(long)]
+    pub nframes: Option<usize>,
+    /// Bytes of payload the server adds to each frame.
+    #[arg(long = "payload_size")]
+    pub payload_size: Option<usize>,
+    /// Run the sizes 1 2 4 8 10 20 ... between min and max, e.g. "(1000 1000000)".
+    #[arg(long)]
+    pub multitest: Option<String>,
+    /// Run these sizes, e.g. "(1000 230400 921600)".
+    #[arg(long)]
+    pub customtest: Option<String>,
+    /// Seconds the client pauses between frames.
+    #[arg(long = "client_wait", default_value_t = 0.0)]
+    pub client_wait: f64,
+    /// Seconds the server pauses after each frame.
+    #[arg(long = "server_wait", default_value_t = 0.0)]
+    pub server_wait: f64,
+    /// Prefix of the log files.
+    #[arg(long, default_value = "log_")]
+    pub logfile: String,
+    /// Carrier: tcp or fast_tcp.
+    #[arg(long, default_value = "tcp")]
+    pub protocol: String,
 }
 
 #[derive(Debug, Subcommand)]
@@ -93,6 +132,7 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
                 };
                 admin_command(&ns, &src, Bottle(vec![Value::Vocab(mimic_protocol::bottle::vocab("add")), Value::String(target)])).await
             }
+            YarpCommand::LatencyTest(args) => latency_test(&ns, args).await,
             YarpCommand::Disconnect { src, dest } => {
                 admin_command(&ns, &src, Bottle(vec![Value::Vocab(mimic_protocol::bottle::vocab("del")), Value::String(dest)])).await
             }
@@ -198,6 +238,70 @@ async fn rpc(ns: &NameServer, target: &str) -> Result<(), String> {
         } else {
             println!("Response: {}", to_text(&reply));
         }
+    }
+    Ok(())
+}
+
+async fn latency_test(ns: &NameServer, args: LatencyArgs) -> Result<(), String> {
+    use mimic_protocol::latency;
+    let pause = |s: f64| std::time::Duration::from_secs_f64(s.max(0.0));
+    if args.server == args.client {
+        return Err("latency-test: give exactly one of --server and --client".into());
+    }
+    if args.server {
+        let opts = PortOptions::default();
+        for n in 0.. {
+            let end = latency::serve_one(ns, opts.clone(), pause(args.server_wait)).await.map_err(|e| format!("latency-test server: {e}"))?;
+            match end {
+                latency::ServerEnd::Stopped => println!("Test {n} complete"),
+                latency::ServerEnd::Quit => {
+                    println!("Test {n} complete, quitting");
+                    break;
+                }
+            }
+        }
+        return Ok(());
+    }
+    if args.protocol != "tcp" {
+        return Err(format!("latency-test: --protocol {}: this client measures replies on tcp only", args.protocol));
+    }
+    let frames = args.nframes.ok_or("latency-test: --nframes is required with --client")?;
+    let list = |s: &str| -> Result<Vec<f64>, String> {
+        let b = from_text(s).map_err(|e| e.to_string())?;
+        let items = b.0.first().and_then(Value::as_list).map(|l| l.to_vec()).unwrap_or(b.0);
+        items.iter().map(|v| v.as_f64().ok_or_else(|| format!("latency-test: {s:?}: not a list of numbers"))).collect()
+    };
+    let sizes: Vec<usize> = match (args.payload_size, &args.multitest, &args.customtest) {
+        (Some(n), None, None) => vec![n],
+        (None, Some(m), None) => {
+            let v = list(m)?;
+            let (lo, hi) = if v.len() == 2 { (v[0], v[1]) } else { (1.0, 8e8) };
+            latency::multitest_sizes(lo, hi)
+        }
+        (None, None, Some(c)) => list(c)?.into_iter().map(|v| v as usize).collect(),
+        _ => return Err("latency-test: give one of --payload_size, --multitest and --customtest".into()),
+    };
+    for size in sizes {
+        let samples = latency::client(ns, frames, size, pause(args.client_wait)).await.map_err(|e| format!("latency-test client: {e}"))?;
+        let ms: Vec<f64> = samples.iter().map(|s| s.latency_ms).collect();
+        let n = ms.len().max(1) as f64;
+        let mean = ms.iter().sum::<f64>() / n;
+        let stdev = (ms.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let mut sorted = ms.clone();
+        sorted.sort_by(f64::total_cmp);
+        let pct = |p: f64| sorted.get(((p * sorted.len() as f64).ceil() as usize).saturating_sub(1)).copied().unwrap_or(0.0);
+        println!(
+            "Processed {} frames of {size} bytes, average latency {mean:.3}[ms], max {:.3}[ms], min {:.3}[ms], stdev {stdev:.3}[ms], p50 {:.3}[ms], p99 {:.3}[ms]",
+            ms.len(),
+            sorted.last().copied().unwrap_or(0.0),
+            sorted.first().copied().unwrap_or(0.0),
+            pct(0.5),
+            pct(0.99),
+        );
+        let file = format!("{}{size}.txt", args.logfile);
+        let log: String = samples.iter().map(|s| format!("{} {}\n", s.latency_ms, s.copy_time)).collect();
+        std::fs::write(&file, log).map_err(|e| format!("{file}: {e}"))?;
+        println!("Test complete. Data saved to file: {file}");
     }
     Ok(())
 }
