@@ -192,3 +192,46 @@ fn a_peer_speaking_nonsense_is_dropped_and_the_port_goes_on() {
     assert_eq!(m.bottle(&Limits::default()).expect("bottle").0, vec![Value::String("still".into()), Value::String("here".into())]);
     assert_eq!(port.stats().bad_peers.load(std::sync::atomic::Ordering::Relaxed), 1);
 }
+
+#[test]
+fn a_stuck_reader_neither_stalls_the_writer_nor_starves_the_other_readers() {
+    let mut y = Yarp::start();
+    let rt = runtime();
+    // A reader that says hello and then never reads nor acknowledges again.
+    let stuck = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let stuck_port = stuck.local_addr().expect("addr").port();
+    rt.block_on(y.ns.register("/stuck", "tcp", "127.0.0.1", stuck_port)).expect("register /stuck");
+    std::thread::spawn(move || {
+        if let Ok((mut s, _)) = stuck.accept() {
+            let mut head = [0u8; 12];
+            let _ = std::io::Read::read_exact(&mut s, &mut head);
+            let mut name = vec![0u8; i32::from_le_bytes([head[8], head[9], head[10], head[11]]).clamp(0, 1000) as usize];
+            let _ = std::io::Read::read_exact(&mut s, &mut name);
+            let _ = s.write_all(&mimic_protocol::wire::yarp_number(i32::from(stuck_port)));
+            std::thread::sleep(Duration::from_secs(60));
+        }
+    });
+    let (port, _inbox) = rt.block_on(Port::open("/mimic/fan", y.ns.clone(), opts())).expect("open");
+    let reader = y.spawn("yarp", &["read", "/fine"]);
+    let out = lines(reader.stdout.take().expect("stdout"));
+    y.wait_for("/fine");
+    rt.block_on(port.connect("/stuck")).expect("connect stuck");
+    rt.block_on(port.connect("/fine")).expect("connect fine");
+    let started = std::time::Instant::now();
+    for i in 0..300 {
+        port.write(&Bottle(vec![Value::Int32(i), Value::Blob(vec![7; 4096])]), None);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(started.elapsed() < Duration::from_secs(10), "the writer was held up: {:?}", started.elapsed());
+    assert!(port.stats().dropped_out.load(std::sync::atomic::Ordering::Relaxed) > 0, "the stuck reader's messages are dropped");
+    // The other reader keeps getting messages written long after the stuck one stalled.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let late = loop {
+        let line = out.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())).expect("the fine reader keeps reading");
+        let n: i32 = line.split_whitespace().next().and_then(|s| s.parse().ok()).unwrap_or(-1);
+        if n >= 100 {
+            break n;
+        }
+    };
+    assert!(late >= 100);
+}
