@@ -336,7 +336,10 @@ async fn serve_text(
         let mut quit = false;
         match line.chars().next() {
             Some('d' | 'D') => {
-                let Command::Data { reply, envelope } = Command::parse(&line) else { unreachable!("d and D are data") };
+                let (reply, envelope) = match Command::parse(&line) {
+                    Command::Data { reply, envelope } => (reply, envelope),
+                    _ => (false, None),
+                };
                 let Some(data) = next_line(&mut reader).await? else { break };
                 let bottle = from_text(&data)?;
                 let mut payload = BytesMut::new();

@@ -145,7 +145,8 @@ async fn admin_command(ns: &NameServer, port: &str, cmd: Bottle) -> Result<(), S
     let mut client = RpcClient::connect(ns, "admin", port).await.map_err(|e| e.to_string())?;
     let reply = client.admin(&cmd).await.map_err(|e| format!("{port}: {e}"))?;
     let ok = reply.0.first().and_then(Value::as_i64) == Some(0);
-    let message = reply.0.get(1).and_then(Value::as_str).unwrap_or("").trim_end().to_string();
+    // YARP's messages end in \r\n and may hold several lines: one line for the terminal.
+    let message = reply.0.get(1).and_then(Value::as_str).unwrap_or("").lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join("; ");
     if ok {
         println!("Success: {message}");
         Ok(())
