@@ -77,12 +77,21 @@ impl Yarp {
         String::from_utf8_lossy(&out).into_owned()
     }
 
-    /// Blocks until `name` is registered.
+    /// Blocks until `name` is registered and its socket takes connections (YARP
+    /// registers a name a moment before it listens).
     pub fn wait_for(&self, name: &str) {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
         let deadline = Instant::now() + Duration::from_secs(20);
-        while rt.block_on(self.ns.query(name)).is_err() {
-            assert!(Instant::now() < deadline, "{name} never registered");
+        loop {
+            let listening = rt
+                .block_on(self.ns.query(name))
+                .ok()
+                .and_then(|c| c.socket_addr())
+                .is_some_and(|a| std::net::TcpStream::connect_timeout(&a, Duration::from_secs(1)).is_ok());
+            if listening {
+                return;
+            }
+            assert!(Instant::now() < deadline, "{name} never came up");
             std::thread::sleep(Duration::from_millis(50));
         }
     }
