@@ -235,3 +235,61 @@ fn a_stuck_reader_neither_stalls_the_writer_nor_starves_the_other_readers() {
     };
     assert!(late >= 100);
 }
+
+/// `mimic yarp ...` as a user runs it, beside real YARP programs.
+#[test]
+fn the_mimic_yarp_commands_work_with_real_yarp() {
+    let mut y = Yarp::start();
+    let ns = format!("{}", y.ns.addr);
+    let mimic = |args: &[&str]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"));
+        c.arg("yarp").arg("--name-server").arg(&ns).args(args).env("MIMIC_LOG", "warn");
+        c
+    };
+    // mimic yarp read <- yarp write
+    let mut reader = mimic(&["read", "/m/read"]).stdout(std::process::Stdio::piped()).spawn().expect("mimic yarp read");
+    let from_mimic = lines(reader.stdout.take().expect("stdout"));
+    y.wait_for("/m/read");
+    y.run("yarp", &["write", "/yw3", "/m/read"], "1 \"two words\" [ok] (3.5 x)\n");
+    assert_eq!(take_lines(&from_mimic, 1), vec!["1 \"two words\" [ok] (3.5 x)".to_string()]);
+
+    // mimic yarp write -> yarp read
+    let yr = y.spawn("yarp", &["read", "/yr3"]);
+    let from_yarp = lines(yr.stdout.take().expect("stdout"));
+    y.wait_for("/yr3");
+    let mut w = mimic(&["write", "/m/write", "/yr3"]).stdin(std::process::Stdio::piped()).spawn().expect("mimic yarp write");
+    w.stdin.take().expect("stdin").write_all(b"hello 2.5\n(nested (list))\n").expect("stdin");
+    assert!(w.wait().expect("exit").success());
+    assert_eq!(take_lines(&from_yarp, 2), vec!["hello 2.5".to_string(), "(nested (list))".to_string()]);
+
+    // name list and query
+    let list = mimic(&["name", "list"]).output().expect("name list");
+    assert!(String::from_utf8_lossy(&list.stdout).contains("registration name /m/read ip 127.0.0.1"));
+    let q = mimic(&["name", "query", "/yr3"]).output().expect("name query");
+    assert!(String::from_utf8_lossy(&q.stdout).starts_with("registration name /yr3 ip 127.0.0.1"));
+    let missing = mimic(&["name", "query", "/nobody"]).output().expect("name query");
+    assert_eq!(missing.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nobody is not registered"));
+
+    // mimic yarp connect / disconnect between two YARP ports
+    drop(y.spawn("yarp", &["write", "/yw4"]).stdout.take());
+    y.wait_for("/yw4");
+    let c = mimic(&["connect", "/yw4", "/m/read"]).output().expect("connect");
+    assert!(String::from_utf8_lossy(&c.stdout).contains("Success: Added connection from /yw4 to /m/read"), "{c:?}");
+    let d = mimic(&["disconnect", "/yw4", "/m/read"]).output().expect("disconnect");
+    assert!(String::from_utf8_lossy(&d.stdout).contains("Success: Removed connection from /yw4 to /m/read"), "{d:?}");
+
+    // mimic yarp rpc -> yarp rpcserver --echo
+    y.spawn("yarp", &["rpcserver", "--echo", "/yarp/echo2"]);
+    y.wait_for("/yarp/echo2");
+    let mut rpc = mimic(&["rpc", "/yarp/echo2"]).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().expect("rpc");
+    rpc.stdin.take().expect("stdin").write_all(b"get status 3\n").expect("stdin");
+    let out = rpc.wait_with_output().expect("rpc output");
+    assert_eq!(String::from_utf8_lossy(&out.stdout), "Response: get status 3\n");
+
+    // Ctrl-C (here SIGTERM) unregisters the reader's port
+    let _ = std::process::Command::new("kill").arg(reader.id().to_string()).status();
+    let _ = reader.wait();
+    let list = mimic(&["name", "list"]).output().expect("name list");
+    assert!(!String::from_utf8_lossy(&list.stdout).contains("/m/read"), "a stopped mimic yarp read unregisters");
+}
