@@ -46,7 +46,13 @@ impl Yarp {
         let config = tempfile::tempdir().expect("temp dir");
         let port = 20000 + 500 * NEXT.fetch_add(1, Ordering::SeqCst);
         let mut y = Yarp { prefix, config, ns: NameServer::at(SocketAddr::from(([127, 0, 0, 1], port))), children: Vec::new() };
-        let server = y.command("yarpserver").args(["--write", "--socket", &port.to_string()]).stdout(Stdio::null()).stderr(Stdio::null()).spawn();
+        let log = std::fs::File::create(y.config.path().join("yarpserver.log")).expect("log file");
+        let server = y
+            .command("yarpserver")
+            .args(["--write", "--socket", &port.to_string()])
+            .stdout(log.try_clone().expect("log file"))
+            .stderr(log)
+            .spawn();
         y.children.push(server.expect("start yarpserver"));
         y.wait_for("/root");
         y
@@ -81,7 +87,8 @@ impl Yarp {
     /// registers a name a moment before it listens).
     pub fn wait_for(&self, name: &str) {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
-        let deadline = Instant::now() + Duration::from_secs(20);
+        // Generous: on a loaded 2-core machine a dozen YARP programs start at once.
+        let deadline = Instant::now() + Duration::from_secs(60);
         loop {
             let listening = rt
                 .block_on(self.ns.query(name))
@@ -91,7 +98,10 @@ impl Yarp {
             if listening {
                 return;
             }
-            assert!(Instant::now() < deadline, "{name} never came up");
+            if Instant::now() > deadline {
+                let log = std::fs::read_to_string(self.config.path().join("yarpserver.log")).unwrap_or_default();
+                panic!("{name} never came up; yarpserver said:\n{log}");
+            }
             std::thread::sleep(Duration::from_millis(50));
         }
     }
