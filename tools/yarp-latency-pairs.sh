@@ -33,11 +33,11 @@ isolate=(unshare --net)
       sleep 1
       custom="($SIZES)"
       if [ $client = yarp ]; then
-        yarp latency-test --client --nframes "$FRAMES" --customtest "$custom" --logfile "$OUT/${client}-${server}_" >"$OUT/${client}-${server}.log" 2>&1 || true  # yarp exits -1 after --customtest
+        timeout 600 yarp latency-test --client --nframes "$FRAMES" --customtest "$custom" --logfile "$OUT/${client}-${server}_" >"$OUT/${client}-${server}.log" 2>&1 || true  # yarp exits -1 after --customtest
       else
-        "$MIMIC" yarp latency-test --client --nframes "$FRAMES" --customtest "$custom" --logfile "$OUT/${client}-${server}_" >"$OUT/${client}-${server}.log" 2>&1 || true  # yarp exits -1 after --customtest
+        timeout 600 "$MIMIC" yarp latency-test --client --nframes "$FRAMES" --customtest "$custom" --logfile "$OUT/${client}-${server}_" >"$OUT/${client}-${server}.log" 2>&1 || true  # yarp exits -1 after --customtest
       fi
-      kill $srv 2>/dev/null || true; wait $srv 2>/dev/null || true
+      kill $srv 2>/dev/null || true; wait $srv 2>/dev/null || true  # a client that timed out leaves its sizes "missing"
       sleep 0.5
     done
   done

@@ -81,11 +81,12 @@ pub struct Sample {
     pub copy_time: f64,
 }
 
-/// Runs one test of `frames` frames against [`SERVER`] with replies, as `yarp
-/// latency-test --client` does, and returns the samples.
-pub async fn client(ns: &NameServer, frames: usize, payload: usize, wait: Duration) -> Result<Vec<Sample>, PortError> {
+/// Runs one test of `frames` frames against [`SERVER`] with replies over `carrier`
+/// (`tcp` or `fast_tcp`), as `yarp latency-test --client` does, and returns the samples.
+pub async fn client(ns: &NameServer, carrier: &str, frames: usize, payload: usize, wait: Duration) -> Result<Vec<Sample>, PortError> {
+    let target = format!("{carrier}:/{SERVER}");
     let mut rpc = loop {
-        match RpcClient::connect(ns, CLIENT, SERVER).await {
+        match RpcClient::connect(ns, CLIENT, &target).await {
             Ok(c) => break c,
             Err(_) => {
                 eprintln!("Waiting for connection..");

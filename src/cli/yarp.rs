@@ -263,8 +263,8 @@ async fn latency_test(ns: &NameServer, args: LatencyArgs) -> Result<(), String> 
         }
         return Ok(());
     }
-    if args.protocol != "tcp" {
-        return Err(format!("latency-test: --protocol {}: this client measures replies on tcp only", args.protocol));
+    if !matches!(args.protocol.as_str(), "tcp" | "fast_tcp") {
+        return Err(format!("latency-test: --protocol {}: this client speaks tcp and fast_tcp", args.protocol));
     }
     let frames = args.nframes.ok_or("latency-test: --nframes is required with --client")?;
     let list = |s: &str| -> Result<Vec<f64>, String> {
@@ -283,7 +283,7 @@ async fn latency_test(ns: &NameServer, args: LatencyArgs) -> Result<(), String> 
         _ => return Err("latency-test: give one of --payload_size, --multitest and --customtest".into()),
     };
     for size in sizes {
-        let samples = latency::client(ns, frames, size, pause(args.client_wait)).await.map_err(|e| format!("latency-test client: {e}"))?;
+        let samples = latency::client(ns, &args.protocol, frames, size, pause(args.client_wait)).await.map_err(|e| format!("latency-test client: {e}"))?;
         let ms: Vec<f64> = samples.iter().map(|s| s.latency_ms).collect();
         let n = ms.len().max(1) as f64;
         let mean = ms.iter().sum::<f64>() / n;
