@@ -111,6 +111,10 @@ pub async fn client(ns: &NameServer, carrier: &str, frames: usize, payload: usiz
     }
     // YARP's server reads `stop` without replying; write it as data that wants no answer.
     rpc.send_only(&Bottle(vec![Value::String("stop".into())])).await?;
+    rpc.close().await?;
+    // The server closes its port and opens it again for the next test; give it the
+    // half second YARP's client gives it, so that the next test finds the new one.
+    tokio::time::sleep(Duration::from_millis(500)).await;
     Ok(samples)
 }
 

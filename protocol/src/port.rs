@@ -587,6 +587,15 @@ impl RpcClient {
         Ok(())
     }
 
+    /// Tells the server this connection is ending (YARP's `q`), as YARP's own ports do.
+    pub async fn close(mut self) -> Result<(), PortError> {
+        self.sink.send(Message { command: Command::Quit, payload: Bytes::new() }).await?;
+        if self.carrier.acknowledges() {
+            let _ = tokio::time::timeout(Duration::from_secs(1), self.back.next()).await;
+        }
+        Ok(())
+    }
+
     /// Sends `cmd` as an admin message (`yarp admin rpc`).
     pub async fn admin(&mut self, cmd: &Bottle) -> Result<Bottle, PortError> {
         self.send(cmd, Command::Admin).await
