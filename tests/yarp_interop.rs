@@ -16,6 +16,11 @@ fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime")
 }
 
+/// The next message on a port, within ten seconds.
+fn next(rt: &tokio::runtime::Runtime, inbox: &mut tokio::sync::mpsc::Receiver<mimic_protocol::port::Incoming>) -> mimic_protocol::port::Incoming {
+    rt.block_on(tokio::time::timeout(Duration::from_secs(10), inbox.recv())).expect("a message in time").expect("the port is open")
+}
+
 fn opts() -> PortOptions {
     PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() }
 }
@@ -46,7 +51,7 @@ fn yarp_write_reaches_a_mimic_input_port_with_every_type() {
     let input: String = every_type().iter().map(|(l, _)| format!("{l}\n")).collect();
     y.run("yarp", &["write", "/yw", "/mimic/in"], &input);
     for (line, want) in every_type() {
-        let m = rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await }).expect("in time").expect("message");
+        let m = next(&rt, &mut inbox);
         assert_eq!(m.from, "/yw");
         assert_eq!(m.bottle(&Limits::default()).expect("a bottle").0, want, "line {line:?}");
     }
@@ -146,7 +151,7 @@ fn mimic_reads_images_from_a_real_yarpdev_with_their_envelopes() {
     assert_eq!(said.0.first(), Some(&Value::Int32(0)), "{said:?}");
     let mut last_seq = None;
     for _ in 0..3 {
-        let m = rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await }).expect("a frame in time").expect("frame");
+        let m = next(&rt, &mut inbox);
         let h = ImageHeader::decode(&m.payload, 64 << 20).expect("image header");
         assert_eq!((h.code, h.width, h.height), (PixelCode::Rgb, 640, 480));
         assert_eq!(m.payload.len(), HEADER_LEN + h.image_bytes());
@@ -188,7 +193,7 @@ fn a_peer_speaking_nonsense_is_dropped_and_the_port_goes_on() {
     let _ = std::io::Read::read_to_string(&mut junk, &mut reply);
     assert!(reply.contains("Protocol not found"), "{reply}");
     y.run("yarp", &["write", "/yw2", "/mimic/sturdy"], "still here\n");
-    let m = rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await }).expect("in time").expect("message");
+    let m = next(&rt, &mut inbox);
     assert_eq!(m.bottle(&Limits::default()).expect("bottle").0, vec![Value::String("still".into()), Value::String("here".into())]);
     assert_eq!(port.stats().bad_peers.load(std::sync::atomic::Ordering::Relaxed), 1);
 }

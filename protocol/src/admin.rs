@@ -74,6 +74,16 @@ impl AdminRequest {
     }
 }
 
+/// `[add] target`: make the receiving port send its output to `target`.
+pub fn add_request(target: &str) -> Bottle {
+    Bottle(vec![Value::Vocab(vocab("add")), Value::String(target.to_string())])
+}
+
+/// `[del] port`: drop the receiving port's connections with `port`.
+pub fn del_request(port: &str) -> Bottle {
+    Bottle(vec![Value::Vocab(vocab("del")), Value::String(port.to_string())])
+}
+
 pub fn help_reply() -> Bottle {
     let mut items = vec![Value::Vocab(vocab("many"))];
     items.extend(HELP.iter().map(|s| Value::String(s.to_string())));

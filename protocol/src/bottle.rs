@@ -149,9 +149,14 @@ impl Bottle {
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {
+        self.payload().to_vec()
+    }
+
+    /// The binary form as a message payload.
+    pub fn payload(&self) -> bytes::Bytes {
         let mut out = BytesMut::new();
         self.encode(&mut out);
-        out.to_vec()
+        out.freeze()
     }
 
     /// Parses one Bottle from exactly `bytes`.

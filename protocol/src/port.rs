@@ -184,9 +184,7 @@ impl Port {
 
     /// Sends a Bottle to every reader.
     pub fn write(&self, b: &Bottle, envelope: Option<String>) {
-        let mut buf = BytesMut::new();
-        b.encode(&mut buf);
-        self.write_bytes(buf.freeze(), envelope);
+        self.write_bytes(b.payload(), envelope);
     }
 
     /// Sends an already encoded payload to every reader; a reader whose queue is
@@ -204,9 +202,7 @@ impl Port {
     /// Sends a Bottle to every reader, waiting for room in each queue: nothing is
     /// dropped, and a slow reader slows the writer. For tools, not for streams.
     pub async fn write_waiting(&self, b: &Bottle) {
-        let mut buf = BytesMut::new();
-        b.encode(&mut buf);
-        let payload = buf.freeze();
+        let payload = b.payload();
         let queues: Vec<mpsc::Sender<Message>> =
             self.shared.outputs.lock().map(|o| o.iter().map(|o| o.queue.clone()).collect()).unwrap_or_default();
         for q in queues {
@@ -342,9 +338,7 @@ async fn serve_text(
                 };
                 let Some(data) = next_line(&mut reader).await? else { break };
                 let bottle = from_text(&data)?;
-                let mut payload = BytesMut::new();
-                bottle.encode(&mut payload);
-                if let Some(answer) = deliver(shared, &hello.sender, envelope, payload.freeze(), reply).await {
+                if let Some(answer) = deliver(shared, &hello.sender, envelope, bottle.payload(), reply).await {
                     out.push_str(&to_text(&answer));
                     out.push_str("\r\n");
                 }
@@ -471,10 +465,7 @@ async fn add_output(shared: &Arc<Shared>, target: &str) -> Result<String, PortEr
         return Ok(format!("Desired connection already present from {} to {name}", shared.name));
     }
     let contact = shared.ns.query(&name).await?;
-    let carrier = match carrier.as_deref().or(Some(contact.carrier.as_str())) {
-        Some(c) => Carrier::from_name(c).filter(|c| !c.is_text()).ok_or_else(|| PortError::Refused(format!("carrier {c:?} is not one mimic sends on (tcp, fast_tcp)")))?,
-        None => Carrier::Tcp,
-    };
+    let carrier = sending_carrier(carrier.as_deref().unwrap_or(&contact.carrier))?;
     let stream = connect_as(&contact, &shared.name, carrier).await?;
     let (tx, rx) = mpsc::channel(shared.opts.queue.max(1));
     let shared2 = shared.clone();
@@ -497,6 +488,13 @@ fn remove_output(shared: &Shared, name: &str) -> bool {
     let before = o.len();
     o.retain(|o| o.to != name);
     o.len() != before
+}
+
+/// The carrier named `name`, if it is one mimic sends on.
+fn sending_carrier(name: &str) -> Result<Carrier, PortError> {
+    Carrier::from_name(name)
+        .filter(|c| !c.is_text())
+        .ok_or_else(|| PortError::Refused(format!("carrier {name:?} is not one mimic sends on (tcp, fast_tcp)")))
 }
 
 /// A TCP connection to `contact` on which the hello (as `sender`) has been exchanged.
@@ -559,10 +557,7 @@ impl RpcClient {
     pub async fn connect(ns: &NameServer, from: &str, target: &str) -> Result<Self, PortError> {
         let (carrier, name) = admin::split_target(target);
         let contact = ns.query(&name).await?;
-        let carrier = match carrier {
-            Some(c) => Carrier::from_name(&c).filter(|c| !c.is_text()).ok_or_else(|| PortError::Refused(format!("carrier {c:?} cannot carry RPC here")))?,
-            None => Carrier::Tcp,
-        };
+        let carrier = sending_carrier(carrier.as_deref().unwrap_or("tcp"))?;
         let (read, write) = connect_as(&contact, from, carrier).await?.into_split();
         Ok(RpcClient {
             sink: FramedWrite::new(write, MessageCodec::default()),
@@ -578,9 +573,7 @@ impl RpcClient {
 
     /// Sends `cmd` as data that wants no reply, and waits for the acknowledgement.
     pub async fn send_only(&mut self, cmd: &Bottle) -> Result<(), PortError> {
-        let mut payload = BytesMut::new();
-        cmd.encode(&mut payload);
-        self.sink.send(Message { command: Command::Data { reply: false, envelope: None }, payload: payload.freeze() }).await?;
+        self.sink.send(Message { command: Command::Data { reply: false, envelope: None }, payload: cmd.payload() }).await?;
         if self.carrier.acknowledges() {
             expect_ack(&mut self.back).await?;
         }
@@ -602,9 +595,7 @@ impl RpcClient {
     }
 
     async fn send(&mut self, cmd: &Bottle, command: Command) -> Result<Bottle, PortError> {
-        let mut payload = BytesMut::new();
-        cmd.encode(&mut payload);
-        self.sink.send(Message { command, payload: payload.freeze() }).await?;
+        self.sink.send(Message { command, payload: cmd.payload() }).await?;
         self.back.decoder_mut().expect_reply = true;
         let reply = match self.back.next().await {
             Some(Ok(Back::Reply(b))) => b,

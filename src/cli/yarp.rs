@@ -130,11 +130,11 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
                     Some(c) => format!("{c}:/{}", admin::split_target(&dest).1),
                     None => dest,
                 };
-                admin_command(&ns, &src, Bottle(vec![Value::Vocab(mimic_protocol::bottle::vocab("add")), Value::String(target)])).await
+                admin_command(&ns, &src, admin::add_request(&target)).await
             }
             YarpCommand::LatencyTest(args) => latency_test(&ns, args).await,
             YarpCommand::Disconnect { src, dest } => {
-                admin_command(&ns, &src, Bottle(vec![Value::Vocab(mimic_protocol::bottle::vocab("del")), Value::String(dest)])).await
+                admin_command(&ns, &src, admin::del_request(&dest)).await
             }
         }
     })
@@ -158,7 +158,7 @@ async fn admin_command(ns: &NameServer, port: &str, cmd: Bottle) -> Result<(), S
 async fn read(ns: &NameServer, name: &str, src: Option<&str>, envelope: bool) -> Result<(), String> {
     let (port, mut inbox) = Port::open(name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
     if let Some(src) = src {
-        admin_command(ns, src, Bottle(vec![Value::Vocab(mimic_protocol::bottle::vocab("add")), Value::String(name.to_string())])).await?;
+        admin_command(ns, src, admin::add_request(name)).await?;
     }
     let limits = Limits::default();
     loop {

@@ -117,9 +117,11 @@ impl<const D: usize> Planner<D> {
         if template.is_empty() {
             return Err(PlanError::EmptyPath);
         }
-        check_finite("task start", std::iter::once(&start))?;
-        check_finite("template point", template.iter())?;
-        check_finite("waypoint", waypoints.iter())?;
+        if start.iter().any(|v| !v.is_finite()) {
+            return Err(PlanError::NonFinite { what: "task start".into(), values: start.iter().copied().collect() });
+        }
+        check_finite("template point", template)?;
+        check_finite("waypoint", waypoints)?;
 
         self.controls.clear();
         self.controls.push(Control { from: template[0], to: start, label: Label::Start });
@@ -195,12 +197,9 @@ fn distance_to_path<const D: usize>(path: &[Point<D>], b: &Point<D>) -> f64 {
     path.iter().map(|p| (p - b).norm_squared()).fold(f64::INFINITY, f64::min).sqrt()
 }
 
-fn check_finite<'a, const D: usize>(what: &str, points: impl Iterator<Item = &'a Point<D>>) -> Result<(), PlanError> {
-    for (i, p) in points.enumerate() {
-        if p.iter().any(|v| !v.is_finite()) {
-            let what = if what == "task start" { what.to_string() } else { format!("{what} {i}") };
-            return Err(PlanError::NonFinite { what, values: p.iter().copied().collect() });
-        }
+fn check_finite<const D: usize>(what: &str, points: &[Point<D>]) -> Result<(), PlanError> {
+    match points.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+        Some(i) => Err(PlanError::NonFinite { what: format!("{what} {i}"), values: points[i].iter().copied().collect() }),
+        None => Ok(()),
     }
-    Ok(())
 }
