@@ -18,7 +18,8 @@ fn runtime() -> tokio::runtime::Runtime {
 
 /// The next message on a port, within ten seconds.
 fn next(rt: &tokio::runtime::Runtime, inbox: &mut tokio::sync::mpsc::Receiver<mimic_protocol::port::Incoming>) -> mimic_protocol::port::Incoming {
-    rt.block_on(tokio::time::timeout(Duration::from_secs(10), inbox.recv())).expect("a message in time").expect("the port is open")
+    // The timer must be made inside the runtime, hence the async block.
+    rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await }).expect("a message in time").expect("the port is open")
 }
 
 fn opts() -> PortOptions {
