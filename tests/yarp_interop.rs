@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use mimic_protocol::bottle::{vocab, Bottle, Limits, Value};
 use mimic_protocol::image::{ImageHeader, PixelCode, HEADER_LEN};
-use mimic_protocol::port::{Port, PortOptions, RpcClient};
-use support::{lines, take_lines, Yarp};
+use mimic_protocol::port::{Answer, Port, PortOptions, RpcClient};
+use support::{lines, take_lines, wait_output, Yarp};
 
 fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime")
@@ -117,7 +117,7 @@ fn yarp_rpc_talks_to_a_mimic_rpc_server() {
             let mut reply = m.bottle(&Limits::default()).unwrap_or_default();
             reply.0.insert(0, Value::Vocab(vocab("ok")));
             if let Some(r) = m.reply {
-                let _ = r.send(reply);
+                let _ = r.send(Answer::from(&reply));
             }
         }
     });
@@ -298,4 +298,64 @@ fn the_mimic_yarp_commands_work_with_real_yarp() {
     let _ = reader.wait();
     let list = mimic(&["name", "list"]).output().expect("name list");
     assert!(!String::from_utf8_lossy(&list.stdout).contains("/m/read"), "a stopped mimic yarp read unregisters");
+}
+
+/// Every line of a latency-test log is `latency_ms copy_s`; a round trip on loopback is
+/// positive and shorter than the test's own timeout.
+fn latency_log(path: &std::path::Path, frames: usize) {
+    let log = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let latencies: Vec<f64> = log.lines().map(|l| l.split_whitespace().next().and_then(|v| v.parse().ok()).expect("a number")).collect();
+    assert_eq!(latencies.len(), frames, "{}", path.display());
+    assert!(latencies.iter().all(|&ms| ms > 0.0 && ms < 20_000.0), "{latencies:?}");
+}
+
+#[test]
+fn latency_test_runs_between_mimic_and_real_yarp_both_ways() {
+    let mut y = Yarp::start();
+    let ns = format!("{}", y.ns.addr);
+    let logs = tempfile::tempdir().expect("temp dir");
+    let prefix = |who: &str| logs.path().join(who).display().to_string();
+    let mimic = |args: &[&str]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"));
+        c.arg("yarp").arg("--name-server").arg(&ns).arg("latency-test").args(args).env("MIMIC_LOG", "warn");
+        c.stdout(std::process::Stdio::piped());
+        c
+    };
+    let limit = Duration::from_secs(60);
+
+    // mimic client -> real server, replying and not, over tcp and fast_tcp
+    y.spawn("yarp", &["latency-test", "--server"]);
+    y.wait_for("/latencyTest/server");
+    let client = |extra: &[&str], log: &str| {
+        let mut args = vec!["--client", "--nframes", "20", "--logfile", log];
+        args.extend_from_slice(extra);
+        let out = wait_output(mimic(&args).spawn().expect("mimic client"), limit);
+        String::from_utf8_lossy(&out).into_owned()
+    };
+    let out = client(&["--customtest", "(1000 230400)"], &prefix("mr_"));
+    assert!(out.contains("Processed 20 frames of 230400 bytes"), "{out}");
+    latency_log(&logs.path().join("mr_1000.txt"), 20);
+    latency_log(&logs.path().join("mr_230400.txt"), 20);
+    client(&["--payload_size", "1000", "--no-reply"], &prefix("mn_"));
+    latency_log(&logs.path().join("mn_1000.txt"), 20);
+    client(&["--payload_size", "1000", "--protocol", "fast_tcp"], &prefix("mf_"));
+    latency_log(&logs.path().join("mf_1000.txt"), 20);
+    y.stop_last();
+
+    // real client -> mimic server, replying and not; SIGTERM then unregisters the server
+    let server = mimic(&["--server"]).spawn().expect("mimic server");
+    y.wait_for("/latencyTest/server");
+    for (extra, log) in [(None, "yr_"), (Some("--no-reply"), "yn_")] {
+        let mut args = vec!["latency-test", "--client", "--nframes", "20", "--payload_size", "1000"];
+        let log = prefix(log);
+        args.extend(["--logfile", &log]);
+        args.extend(extra);
+        y.run_for("yarp", &args, limit);
+        latency_log(std::path::Path::new(&format!("{log}1000.txt")), 20);
+    }
+    let _ = std::process::Command::new("kill").arg(server.id().to_string()).status();
+    let out = wait_output(server, limit);
+    assert!(String::from_utf8_lossy(&out).contains("Test 1 complete"), "{}", String::from_utf8_lossy(&out));
+    let rt = runtime();
+    assert!(rt.block_on(y.ns.query("/latencyTest/server")).is_err(), "a stopped server unregisters");
 }

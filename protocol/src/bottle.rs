@@ -181,6 +181,53 @@ impl Bottle {
     }
 }
 
+/// One top-level item of an encoded Bottle, not decoded: its tag and its payload bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RawItem<'a> {
+    pub tag: i32,
+    pub payload: &'a [u8],
+}
+
+impl RawItem<'_> {
+    pub fn value(&self, limits: &Limits) -> Result<Value> {
+        Reader { buf: self.payload, limits: *limits }.value(self.tag, 1)
+    }
+}
+
+/// The top-level items of the Bottle at the start of `bytes`, and how many bytes
+/// it takes, with strings, blobs and lists checked but not decoded: for a reader
+/// that wants a few numbers out of a large message.
+pub fn skim<'a>(bytes: &'a [u8], limits: &Limits) -> Result<(Vec<RawItem<'a>>, usize)> {
+    let mut r = Reader { buf: bytes, limits: *limits };
+    let top = r.i32("list tag")?;
+    if top & tag::LIST == 0 || top & tag::DICT != 0 {
+        return Err(WireError::UnknownTag { what: "bottle", tag: top });
+    }
+    let common = top & tag::UNIT_MASK;
+    let n = r.len("list length", if common == 0 { 4 } else { payload_min(common) })?;
+    let mut items = Vec::with_capacity(n.min(64));
+    for _ in 0..n {
+        let t = if common == 0 { r.i32("item tag")? } else { common };
+        let start = r.buf;
+        r.skip(t, 1)?;
+        items.push(RawItem { tag: t, payload: &start[..start.len() - r.buf.len()] });
+    }
+    Ok((items, bytes.len() - r.buf.len()))
+}
+
+/// Appends the head of a mixed list of `count` items, to be followed by `count`
+/// [`encode_item`]s: for messages built in pieces.
+pub fn encode_mixed_head(count: usize, out: &mut BytesMut) {
+    out.put_i32_le(tag::LIST);
+    out.put_i32_le(count as i32);
+}
+
+/// Appends one item of a mixed list: its tag and its payload.
+pub fn encode_item(v: &Value, out: &mut BytesMut) {
+    out.put_i32_le(v.tag());
+    encode_payload(v, out);
+}
+
 fn encode_list(items: &[Value], with_tag: bool, out: &mut BytesMut) {
     let common = common_tag(items);
     if with_tag {
@@ -271,6 +318,31 @@ impl<'a> Reader<'a> {
         Ok(items)
     }
 
+    /// Walks over one item as [`Reader::value`] would read it, keeping nothing.
+    fn skip(&mut self, t: i32, depth: usize) -> Result<()> {
+        match t {
+            tag::STRING | tag::BLOB => {
+                let n = self.len("string length", 1)?;
+                self.take(n, "string")?;
+            }
+            t if t & tag::LIST != 0 && t & tag::DICT == 0 => {
+                if depth + 1 > self.limits.max_depth {
+                    return Err(WireError::TooDeep { limit: self.limits.max_depth });
+                }
+                let common = t & tag::UNIT_MASK;
+                let n = self.len("list length", if common == 0 { 4 } else { payload_min(common) })?;
+                for _ in 0..n {
+                    let t = if common == 0 { self.i32("item tag")? } else { common };
+                    self.skip(t, depth + 1)?;
+                }
+            }
+            t => {
+                self.value(t, depth)?;
+            }
+        }
+        Ok(())
+    }
+
     fn value(&mut self, t: i32, depth: usize) -> Result<Value> {
         Ok(match t {
             tag::INT8 => Value::Int8(i8::from_le_bytes(self.array("int8")?)),
@@ -309,9 +381,17 @@ fn payload_min(t: i32) -> usize {
 mod tests {
     use super::*;
 
+    /// Decodes `b`'s bytes both ways, in full and skimmed, and checks they agree.
     fn round_trip(b: &Bottle) {
-        let bytes = b.to_bytes();
-        assert_eq!(&Bottle::decode(&bytes, &Limits::default()).unwrap(), b);
+        let limits = Limits::default();
+        let mut bytes = b.to_bytes();
+        assert_eq!(&Bottle::decode(&bytes, &limits).unwrap(), b);
+        let len = bytes.len();
+        bytes.extend_from_slice(b"next");
+        let (items, used) = skim(&bytes, &limits).unwrap();
+        assert_eq!(used, len);
+        let values: Vec<Value> = items.iter().map(|i| i.value(&limits).unwrap()).collect();
+        assert_eq!(&values, &b.0);
     }
 
     #[test]
@@ -362,7 +442,7 @@ mod tests {
         for _ in 0..10 {
             deep = Value::List(vec![deep]);
         }
-        let bytes = Bottle(vec![deep]).to_bytes();
+        let bytes = Bottle(vec![deep.clone()]).to_bytes();
         assert!(matches!(Bottle::decode(&bytes, &limits), Err(WireError::TooDeep { .. })));
         // invalid UTF-8 in a string
         let bytes = [0, 1, 0, 0, 1, 0, 0, 0, 4, 0, 0, 0, 2, 0, 0, 0, 0xc3, 0x28];
@@ -370,5 +450,18 @@ mod tests {
         // unknown tags and a truncated header
         assert!(matches!(Bottle::decode(&[0, 1, 0, 0, 1, 0, 0, 0, 99, 0, 0, 0], &limits), Err(WireError::UnknownTag { .. })));
         assert!(matches!(Bottle::decode(&[0, 1], &limits), Err(WireError::Truncated { .. })));
+        assert!(matches!(skim(&bytes[..6], &limits), Err(WireError::Truncated { .. })));
+        assert!(matches!(skim(&Bottle(vec![Value::List(vec![deep])]).to_bytes(), &limits), Err(WireError::TooDeep { .. })));
+    }
+
+    #[test]
+    fn a_bottle_built_in_pieces_is_a_bottle() {
+        let items = [Value::Int32(4), Value::String("big".into()), Value::Float64(0.5)];
+        let mut out = BytesMut::new();
+        encode_mixed_head(items.len(), &mut out);
+        for v in &items {
+            encode_item(v, &mut out);
+        }
+        assert_eq!(Bottle::decode(&out, &Limits::default()).unwrap().0, items);
     }
 }

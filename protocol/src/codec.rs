@@ -240,12 +240,16 @@ impl Encoder<Message> for MessageCodec {
 pub enum Back {
     Ack,
     Reply(Bottle),
+    /// A reply left in binary form, when the decoder is `raw`.
+    Raw(Bytes),
 }
 
 /// Decodes acks and raw reply Bottles; which comes next is set in `expect_reply`.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct BackCodec {
     pub expect_reply: bool,
+    /// Hand the reply over undecoded ([`Back::Raw`]).
+    pub raw: bool,
     pub limits: Limits,
 }
 
@@ -254,14 +258,24 @@ impl Decoder for BackCodec {
     type Error = WireError;
 
     fn decode(&mut self, src: &mut BytesMut) -> Result<Option<Back>, WireError> {
-        if self.expect_reply {
-            return match Bottle::decode_prefix(src, &self.limits) {
-                Ok((b, used)) => {
-                    src.advance(used);
+        // A server that acknowledges without replying (one closing its port does)
+        // sends an ack where the reply should be: it is not a Bottle.
+        let ack_next = src.len() >= 8 && parse_yarp_number(&src[..8]).is_some();
+        if self.expect_reply && !ack_next {
+            return match crate::bottle::skim(src, &self.limits) {
+                Ok((_, used)) => {
+                    let bytes = src.split_to(used).freeze();
                     self.expect_reply = false;
-                    Ok(Some(Back::Reply(b)))
+                    if self.raw {
+                        return Ok(Some(Back::Raw(bytes)));
+                    }
+                    Ok(Some(Back::Reply(Bottle::decode(&bytes, &self.limits)?)))
                 }
-                Err(WireError::Truncated { .. }) if src.len() <= self.limits.max_len => Ok(None),
+                Err(WireError::Truncated { need, .. }) if src.len() <= self.limits.max_len => {
+                    // `need` is within the limits (skim checked every length): read the rest in one buffer.
+                    src.reserve(need);
+                    Ok(None)
+                }
                 Err(e) => Err(e),
             };
         }
@@ -277,6 +291,7 @@ impl Decoder for BackCodec {
             return Ok(None);
         }
         src.advance(8 + n as usize);
+        self.expect_reply = false;
         Ok(Some(Back::Ack))
     }
 }
@@ -408,5 +423,20 @@ mod tests {
         assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Reply(reply)));
         assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Ack));
         assert!(buf.is_empty());
+        // an ack where a reply was expected (a server closing its port) is an ack
+        put_ack(&mut buf);
+        codec.expect_reply = true;
+        assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Ack));
+        assert!(!codec.expect_reply);
+        // a large reply is read into one buffer, reserved once its length is known
+        let big = Bottle(vec![Value::Blob(vec![7; 100_000])]);
+        big.encode(&mut buf);
+        let rest = buf.split_off(1000);
+        codec.expect_reply = true;
+        codec.raw = true;
+        assert_eq!(codec.decode(&mut buf).unwrap(), None);
+        assert!(buf.capacity() >= 100_000 + 12);
+        buf.extend_from_slice(&rest);
+        assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Raw(big.payload())));
     }
 }

@@ -9,9 +9,14 @@
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use crate::bottle::{Bottle, Limits, Value};
+use bytes::{Bytes, BytesMut};
+
+use tokio::sync::mpsc;
+
+use crate::admin::add_request;
+use crate::bottle::{encode_item, encode_mixed_head, skim, Bottle, Limits, Value};
 use crate::name::NameServer;
-use crate::port::{Port, PortError, PortOptions, RpcClient};
+use crate::port::{Answer, Incoming, Port, PortError, PortOptions, RpcClient};
 
 pub const SERVER: &str = "/latencyTest/server";
 pub const CLIENT: &str = "/latencyTest/client";
@@ -26,24 +31,35 @@ pub fn now() -> f64 {
 pub enum ServerEnd {
     Stopped,
     Quit,
+    /// `stop` completed (Ctrl-C): the port is closed and unregistered.
+    Interrupted,
 }
 
-/// Serves one test (one client's start to its stop) on [`SERVER`].
-pub async fn serve_one(ns: &NameServer, opts: PortOptions, wait: Duration) -> Result<ServerEnd, PortError> {
+/// Serves one test (one client's start to its stop) on [`SERVER`], or until `stop` completes.
+pub async fn serve_one<S>(ns: &NameServer, opts: PortOptions, wait: Duration, stop: &mut S) -> Result<ServerEnd, PortError>
+where
+    S: std::future::Future<Output = ()> + Unpin,
+{
     let (port, mut inbox) = Port::open(SERVER, ns.clone(), opts).await?;
     let limits = Limits::default();
-    let mut payload: Option<Value> = None;
+    // The payload string, encoded once as a list item: each reply refers to it, uncopied.
+    let mut payload: Option<Bytes> = None;
     let mut counter: i32 = 0;
     let end = loop {
-        let Some(m) = inbox.recv().await else { break ServerEnd::Stopped };
-        let mut b = m.bottle(&limits)?;
-        let first = b.0.first().and_then(Value::as_str).map(str::to_string);
-        match (first.as_deref(), payload.is_some()) {
+        let m = tokio::select! {
+            m = inbox.recv() => m,
+            _ = &mut *stop => break ServerEnd::Interrupted,
+        };
+        let Some(m) = m else { break ServerEnd::Stopped };
+        let b = m.bottle(&limits)?;
+        match (b.0.first().and_then(Value::as_str), payload.is_some()) {
             (Some("start"), false) => {
                 let size = b.0.get(1).and_then(Value::as_i64).unwrap_or(0).clamp(1, 1 << 30) as usize;
-                payload = Some(Value::String("p".repeat(size - 1)));
+                let mut item = BytesMut::new();
+                encode_item(&Value::String("p".repeat(size - 1)), &mut item);
+                payload = Some(item.freeze());
                 if let Some(r) = m.reply {
-                    let _ = r.send(Bottle::default());
+                    let _ = r.send(Answer::default());
                 }
                 continue;
             }
@@ -52,19 +68,23 @@ pub async fn serve_one(ns: &NameServer, opts: PortOptions, wait: Duration) -> Re
             (Some("quit"), true) => break ServerEnd::Quit,
             _ => {}
         }
+        // The frame, the payload, the time taken to add it and the counter.
         let t1 = now();
-        if let Some(p) = &payload {
-            b.0.push(p.clone());
-        }
+        let body = payload.clone().unwrap_or_default();
         let t2 = now();
-        b.0.push(Value::Float64(t2 - t1));
-        b.0.push(Value::Int32(counter));
+        let mut head = BytesMut::new();
+        encode_mixed_head(b.0.len() + 3, &mut head);
+        b.0.iter().for_each(|v| encode_item(v, &mut head));
+        let mut tail = BytesMut::new();
+        encode_item(&Value::Float64(t2 - t1), &mut tail);
+        encode_item(&Value::Int32(counter), &mut tail);
         counter = counter.wrapping_add(1);
+        let answer = Answer(vec![head.freeze(), body, tail.freeze()]);
         match m.reply {
             Some(r) => {
-                let _ = r.send(b);
+                let _ = r.send(answer);
             }
-            None => port.write(&b, None),
+            None => port.write_bytes(answer.0.concat().into(), None),
         }
         if !wait.is_zero() {
             tokio::time::sleep(wait).await;
@@ -81,41 +101,129 @@ pub struct Sample {
     pub copy_time: f64,
 }
 
-/// Runs one test of `frames` frames against [`SERVER`] with replies over `carrier`
-/// (`tcp` or `fast_tcp`), as `yarp latency-test --client` does, and returns the samples.
-pub async fn client(ns: &NameServer, carrier: &str, frames: usize, payload: usize, wait: Duration) -> Result<Vec<Sample>, PortError> {
-    let target = format!("{carrier}:/{SERVER}");
-    let mut rpc = loop {
-        match RpcClient::connect(ns, CLIENT, &target).await {
-            Ok(c) => break c,
-            Err(_) => {
-                eprintln!("Waiting for connection..");
+/// Runs one test of `frames` frames against [`SERVER`] over `carrier` (`tcp` or
+/// `fast_tcp`), as `yarp latency-test --client` does, and returns the samples.
+/// With `reply` the server answers on the same connection; without (`--no-reply`)
+/// the client opens [`CLIENT`] and the server writes back on a connection of its own.
+pub async fn client(ns: &NameServer, carrier: &str, frames: usize, payload: usize, wait: Duration, reply: bool) -> Result<Vec<Sample>, PortError> {
+    let limits = Limits::default();
+    let frame = |i: usize| {
+        let sent = now();
+        (sent, Bottle(vec![Value::Int32(i as i32), Value::Float64(sent)]))
+    };
+    let sample = |sent: f64, answer: &[u8]| -> Result<Sample, PortError> {
+        let done = now();
+        // Only the numbers are read: the payload string is checked, not copied.
+        let (items, _) = skim(answer, &limits)?;
+        let number = |i: usize| items.get(i).and_then(|item| item.value(&limits).ok()).and_then(|v| v.as_f64());
+        let time = number(1).unwrap_or(sent);
+        let copy_time = number(3).unwrap_or(0.0);
+        Ok(Sample { latency_ms: (done - time - copy_time) * 1000.0, copy_time })
+    };
+    // Connect, start and take the first frame until that works: the server may still
+    // be closing the port of the previous test, which takes `start` and never answers.
+    let (mut link, first) = loop {
+        let attempt = async {
+            let mut link = Link::open(ns, carrier, reply).await?;
+            // `start` goes as plain data, as YARP's client sends it: its server reads it without replying.
+            link.send(&Bottle(vec![Value::String("start".into()), Value::Int32(payload as i32), Value::Int32(reply.into())])).await?;
+            let (sent, b) = frame(0);
+            let answer = link.round_trip(&b).await?;
+            Ok::<_, PortError>((link, sample(sent, &answer)?))
+        };
+        match attempt.await {
+            Ok(ok) => break ok,
+            Err(e) => {
+                eprintln!("Waiting for connection.. ({e})");
                 tokio::time::sleep(Duration::from_millis(500)).await;
             }
         }
     };
-    // `start` goes as plain data, as YARP's client sends it: its server reads it without replying.
-    let start = Bottle(vec![Value::String("start".into()), Value::Int32(payload as i32), Value::Int32(1)]);
-    rpc.send_only(&start).await?;
     let mut samples = Vec::with_capacity(frames);
-    for i in 0..frames {
-        let sent = now();
-        let reply = rpc.call(&Bottle(vec![Value::Int32(i as i32), Value::Float64(sent)])).await?;
-        let done = now();
-        let time = reply.0.get(1).and_then(Value::as_f64).unwrap_or(sent);
-        let copy_time = reply.0.get(3).and_then(Value::as_f64).unwrap_or(0.0);
-        samples.push(Sample { latency_ms: (done - time - copy_time) * 1000.0, copy_time });
+    samples.push(first);
+    for i in 1..frames {
         if !wait.is_zero() {
             tokio::time::sleep(wait).await;
         }
+        let (sent, b) = frame(i);
+        let answer = link.round_trip(&b).await?;
+        samples.push(sample(sent, &answer)?);
     }
-    // YARP's server reads `stop` without replying; write it as data that wants no answer.
-    rpc.send_only(&Bottle(vec![Value::String("stop".into())])).await?;
-    rpc.close().await?;
+    link.send(&Bottle(vec![Value::String("stop".into())])).await?;
+    link.close().await?;
     // The server closes its port and opens it again for the next test; give it the
-    // half second YARP's client gives it, so that the next test finds the new one.
+    // half second YARP's client gives it.
     tokio::time::sleep(Duration::from_millis(500)).await;
     Ok(samples)
+}
+
+/// How long the client waits for the server's answer to one frame.
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// The client's way to the server: one RPC connection, or two ports connected both ways.
+enum Link {
+    Reply(RpcClient),
+    Ports(Port, mpsc::Receiver<Incoming>),
+}
+
+impl Link {
+    async fn open(ns: &NameServer, carrier: &str, reply: bool) -> Result<Link, PortError> {
+        if reply {
+            return Ok(Link::Reply(RpcClient::connect(ns, CLIENT, &format!("{carrier}:/{SERVER}")).await?));
+        }
+        let (port, inbox) = Port::open(CLIENT, ns.clone(), PortOptions::default()).await?;
+        let connected = async {
+            port.connect(&format!("{carrier}:/{SERVER}")).await?;
+            let mut admin = RpcClient::connect(ns, "admin", SERVER).await?;
+            let answer = admin.admin(&add_request(&format!("{carrier}:/{CLIENT}"))).await;
+            admin.close().await?;
+            match answer?.0.first().and_then(Value::as_i64) {
+                Some(0) => Ok(()),
+                _ => Err(PortError::Refused(format!("{SERVER} did not connect back to {CLIENT}"))),
+            }
+        };
+        match connected.await {
+            Ok(()) => Ok(Link::Ports(port, inbox)),
+            Err(e) => {
+                port.close().await?;
+                Err(e)
+            }
+        }
+    }
+
+    /// Sends data that wants no answer.
+    async fn send(&mut self, b: &Bottle) -> Result<(), PortError> {
+        match self {
+            Link::Reply(rpc) => rpc.send_only(b).await,
+            Link::Ports(port, _) => {
+                port.write_waiting(b).await;
+                Ok(())
+            }
+        }
+    }
+
+    /// Sends a frame and returns the server's answer, undecoded.
+    async fn round_trip(&mut self, b: &Bottle) -> Result<Bytes, PortError> {
+        let answer = async {
+            match self {
+                Link::Reply(rpc) => rpc.call_raw(b).await,
+                Link::Ports(port, inbox) => {
+                    port.write_waiting(b).await;
+                    inbox.recv().await.map(|m| m.payload).ok_or_else(|| PortError::Refused(format!("{CLIENT} closed")))
+                }
+            }
+        };
+        tokio::time::timeout(ANSWER_TIMEOUT, answer)
+            .await
+            .map_err(|_| PortError::Refused(format!("no answer from {SERVER} within {ANSWER_TIMEOUT:?}")))?
+    }
+
+    async fn close(self) -> Result<(), PortError> {
+        match self {
+            Link::Reply(rpc) => rpc.close().await,
+            Link::Ports(port, _) => port.close().await,
+        }
+    }
 }
 
 /// The payload sizes of `--multitest (min max)`: 1 2 4 8 10 20 40 80 100 ... within the bounds.

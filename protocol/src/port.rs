@@ -68,7 +68,18 @@ pub struct Incoming {
     /// The payload in binary form, whatever carrier it came by.
     pub payload: Bytes,
     /// Present when the writer waits for an answer; dropping it answers an empty Bottle.
-    pub reply: Option<oneshot::Sender<Bottle>>,
+    pub reply: Option<oneshot::Sender<Answer>>,
+}
+
+/// An answer to an RPC message in binary form. Its pieces go out back to back,
+/// so that a large blob is sent without first being copied into one buffer.
+#[derive(Debug, Default)]
+pub struct Answer(pub Vec<Bytes>);
+
+impl From<&Bottle> for Answer {
+    fn from(b: &Bottle) -> Self {
+        Answer(vec![b.payload()])
+    }
 }
 
 impl Incoming {
@@ -113,8 +124,8 @@ struct Shared {
     next_id: AtomicU64,
 }
 
-/// An open, registered port. Dropping it unregisters the name (best effort); call
-/// [`Port::close`] to wait for that.
+/// An open, registered port. Dropping it stops listening but leaves the name
+/// registered; call [`Port::close`] to unregister.
 pub struct Port {
     shared: Arc<Shared>,
     accept: tokio::task::JoinHandle<()>,
@@ -296,27 +307,36 @@ async fn serve_binary(
     let limits = Limits { max_len: shared.opts.max_message, ..Limits::default() };
     while let Some(m) = reader.next().await {
         let m = m?;
-        let mut out = BytesMut::new();
         let quit = m.command == Command::Quit;
-        match m.command {
-            Command::Data { reply, envelope } => {
-                if let Some(answer) = deliver(shared, &hello.sender, envelope, m.payload, reply).await {
-                    answer.encode(&mut out);
-                }
-            }
+        let mut answer = match m.command {
+            Command::Data { reply, envelope } => deliver(shared, &hello.sender, envelope, m.payload, reply).await.unwrap_or_default(),
             Command::Admin => {
                 let cmd = Bottle::decode(&m.payload, &limits)?;
-                answer_admin(shared, &cmd, hello).await.encode(&mut out);
+                Answer::from(&answer_admin(shared, &cmd, hello).await)
             }
-            Command::Quit | Command::Other(_) => {}
-        }
+            Command::Quit | Command::Other(_) => Answer::default(),
+        };
         if hello.carrier.acknowledges() {
-            out.extend_from_slice(&ACK);
+            answer.0.push(Bytes::from_static(&ACK));
         }
-        write.write_all(&out).await?;
+        write_pieces(&mut write, &answer.0).await?;
         if quit {
             break;
         }
+    }
+    Ok(())
+}
+
+/// Writes `pieces` back to back, in as few system calls as the socket allows.
+async fn write_pieces(write: &mut tokio::net::tcp::OwnedWriteHalf, pieces: &[Bytes]) -> std::io::Result<()> {
+    let mut slices: Vec<std::io::IoSlice> = pieces.iter().filter(|p| !p.is_empty()).map(|p| std::io::IoSlice::new(p)).collect();
+    let mut slices = &mut slices[..];
+    while !slices.is_empty() {
+        let n = write.write_vectored(slices).await?;
+        if n == 0 {
+            return Err(std::io::ErrorKind::WriteZero.into());
+        }
+        std::io::IoSlice::advance_slices(&mut slices, n);
     }
     Ok(())
 }
@@ -339,6 +359,8 @@ async fn serve_text(
                 let Some(data) = next_line(&mut reader).await? else { break };
                 let bottle = from_text(&data)?;
                 if let Some(answer) = deliver(shared, &hello.sender, envelope, bottle.payload(), reply).await {
+                    let bytes: Vec<u8> = answer.0.concat();
+                    let answer = Bottle::decode(&bytes, &Limits { max_len: shared.opts.max_message, ..Limits::default() })?;
                     out.push_str(&to_text(&answer));
                     out.push_str("\r\n");
                 }
@@ -374,7 +396,7 @@ async fn next_line(r: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, LinesCodec
 }
 
 /// Hands a payload to the owner; with `reply`, waits for the owner's answer.
-async fn deliver(shared: &Arc<Shared>, from: &str, envelope: Option<String>, payload: Bytes, reply: bool) -> Option<Bottle> {
+async fn deliver(shared: &Arc<Shared>, from: &str, envelope: Option<String>, payload: Bytes, reply: bool) -> Option<Answer> {
     if !reply {
         let m = Incoming { from: from.to_string(), envelope, payload, reply: None };
         if shared.inbox.try_send(m).is_err() {
@@ -384,10 +406,11 @@ async fn deliver(shared: &Arc<Shared>, from: &str, envelope: Option<String>, pay
     }
     let (tx, rx) = oneshot::channel();
     let m = Incoming { from: from.to_string(), envelope, payload, reply: Some(tx) };
+    let empty = || Answer::from(&Bottle::default());
     if shared.inbox.send(m).await.is_err() {
-        return Some(Bottle::default());
+        return Some(empty());
     }
-    Some(rx.await.unwrap_or_default())
+    Some(rx.await.unwrap_or_else(|_| empty()))
 }
 
 async fn answer_admin(shared: &Arc<Shared>, cmd: &Bottle, hello: &Hello) -> Bottle {
@@ -568,7 +591,23 @@ impl RpcClient {
 
     /// Sends `cmd` and waits for the reply.
     pub async fn call(&mut self, cmd: &Bottle) -> Result<Bottle, PortError> {
-        self.send(cmd, Command::Data { reply: true, envelope: None }).await
+        match self.send(cmd, Command::Data { reply: true, envelope: None }).await? {
+            Back::Reply(b) => Ok(b),
+            _ => Err(PortError::Refused("acknowledged without a reply".into())),
+        }
+    }
+
+    /// Sends `cmd` and returns the reply undecoded, checked to be one whole Bottle
+    /// (read it with [`crate::bottle::skim`] or [`Bottle::decode`]).
+    pub async fn call_raw(&mut self, cmd: &Bottle) -> Result<Bytes, PortError> {
+        self.back.decoder_mut().raw = true;
+        let reply = self.send(cmd, Command::Data { reply: true, envelope: None }).await;
+        self.back.decoder_mut().raw = false;
+        match reply? {
+            Back::Raw(b) => Ok(b),
+            Back::Reply(b) => Ok(b.payload()),
+            Back::Ack => Err(PortError::Refused("acknowledged without a reply".into())),
+        }
     }
 
     /// Sends `cmd` as data that wants no reply, and waits for the acknowledgement.
@@ -591,15 +630,18 @@ impl RpcClient {
 
     /// Sends `cmd` as an admin message (`yarp admin rpc`).
     pub async fn admin(&mut self, cmd: &Bottle) -> Result<Bottle, PortError> {
-        self.send(cmd, Command::Admin).await
+        match self.send(cmd, Command::Admin).await? {
+            Back::Reply(b) => Ok(b),
+            _ => Err(PortError::Refused("acknowledged without a reply".into())),
+        }
     }
 
-    async fn send(&mut self, cmd: &Bottle, command: Command) -> Result<Bottle, PortError> {
+    async fn send(&mut self, cmd: &Bottle, command: Command) -> Result<Back, PortError> {
         self.sink.send(Message { command, payload: cmd.payload() }).await?;
         self.back.decoder_mut().expect_reply = true;
         let reply = match self.back.next().await {
-            Some(Ok(Back::Reply(b))) => b,
             Some(Ok(Back::Ack)) => return Err(PortError::Refused("acknowledged without a reply".into())),
+            Some(Ok(reply)) => reply,
             Some(Err(e)) => return Err(e.into()),
             None => return Err(PortError::Refused("the server closed the connection".into())),
         };

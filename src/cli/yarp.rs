@@ -71,8 +71,9 @@ pub struct LatencyArgs {
     /// Bytes of payload the server adds to each frame.
     #[arg(long = "payload_size")]
     pub payload_size: Option<usize>,
-    /// Run the sizes 1 2 4 8 10 20 ... between min and max, e.g. "(1000 1000000)".
-    #[arg(long)]
+    /// Run the sizes 1 2 4 8 10 20 ... between min and max, e.g. "(1000 1000000)"
+    /// (alone: from 1 to 800 MB).
+    #[arg(long, num_args = 0..=1, default_missing_value = "()")]
     pub multitest: Option<String>,
     /// Run these sizes, e.g. "(1000 230400 921600)".
     #[arg(long)]
@@ -89,6 +90,10 @@ pub struct LatencyArgs {
     /// Carrier: tcp or fast_tcp.
     #[arg(long, default_value = "tcp")]
     pub protocol: String,
+    /// Have the server answer on a connection of its own (server -> client) instead of
+    /// replying on the client's connection.
+    #[arg(long = "no-reply")]
+    pub no_reply: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -105,7 +110,9 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
         .enable_all()
         .build()
         .map_err(|e| format!("cannot start the network runtime: {e}"))?;
-    runtime.block_on(async move {
+    // On a worker, not the calling thread: a message then goes from socket to
+    // owner and back without waking another thread.
+    let job = runtime.spawn(async move {
         let ns = match args.name_server {
             Some(addr) => NameServer::at(addr),
             None => NameServer::from_config().map_err(|e| e.to_string())?,
@@ -137,7 +144,8 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
                 admin_command(&ns, &src, admin::del_request(&dest)).await
             }
         }
-    })
+    });
+    runtime.block_on(job).map_err(|e| format!("the network runtime stopped: {e}"))?
 }
 
 /// Sends one admin Bottle to `port` and reports YARP's `0 "message"` / `-1 "message"` reply.
@@ -251,14 +259,16 @@ async fn latency_test(ns: &NameServer, args: LatencyArgs) -> Result<(), String> 
     }
     if args.server {
         let opts = PortOptions::default();
+        let mut stop = std::pin::pin!(stop());
         for n in 0.. {
-            let end = latency::serve_one(ns, opts.clone(), pause(args.server_wait)).await.map_err(|e| format!("latency-test server: {e}"))?;
+            let end = latency::serve_one(ns, opts.clone(), pause(args.server_wait), &mut stop).await.map_err(|e| format!("latency-test server: {e}"))?;
             match end {
                 latency::ServerEnd::Stopped => println!("Test {n} complete"),
                 latency::ServerEnd::Quit => {
                     println!("Test {n} complete, quitting");
                     break;
                 }
+                latency::ServerEnd::Interrupted => break,
             }
         }
         return Ok(());
@@ -283,7 +293,7 @@ async fn latency_test(ns: &NameServer, args: LatencyArgs) -> Result<(), String> 
         _ => return Err("latency-test: give one of --payload_size, --multitest and --customtest".into()),
     };
     for size in sizes {
-        let samples = latency::client(ns, &args.protocol, frames, size, pause(args.client_wait)).await.map_err(|e| format!("latency-test client: {e}"))?;
+        let samples = latency::client(ns, &args.protocol, frames, size, pause(args.client_wait), !args.no_reply).await.map_err(|e| format!("latency-test client: {e}"))?;
         let ms: Vec<f64> = samples.iter().map(|s| s.latency_ms).collect();
         let n = ms.len().max(1) as f64;
         let mean = ms.iter().sum::<f64>() / n;

@@ -41,21 +41,39 @@ fn prefix() -> PathBuf {
 
 impl Yarp {
     /// Starts a name server on a port of its own.
+    ///
+    /// Name servers start one at a time: each binds the shared multicast fallback
+    /// socket as it starts, and one that loses that race exits ("could not create
+    /// udp server"). One that exits anyway is started again, twice at most.
     pub fn start() -> Yarp {
+        static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         let prefix = prefix();
         let config = tempfile::tempdir().expect("temp dir");
         let port = 20000 + 500 * NEXT.fetch_add(1, Ordering::SeqCst);
         let mut y = Yarp { prefix, config, ns: NameServer::at(SocketAddr::from(([127, 0, 0, 1], port))), children: Vec::new() };
-        let log = std::fs::File::create(y.config.path().join("yarpserver.log")).expect("log file");
-        let server = y
-            .command("yarpserver")
-            .args(["--write", "--socket", &port.to_string()])
-            .stdout(log.try_clone().expect("log file"))
-            .stderr(log)
-            .spawn();
-        y.children.push(server.expect("start yarpserver"));
-        y.wait_for("/root");
-        y
+        let log_path = y.config.path().join("yarpserver.log");
+        for attempt in 1..=3 {
+            let log = std::fs::File::create(&log_path).expect("log file");
+            let server = y
+                .command("yarpserver")
+                .args(["--write", "--socket", &port.to_string()])
+                .stdout(log.try_clone().expect("log file"))
+                .stderr(log)
+                .spawn()
+                .expect("start yarpserver");
+            y.children.push(server);
+            if y.wait(&["/root"]) {
+                return y;
+            }
+            let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+            eprintln!("yarpserver on port {port} exited on start (attempt {attempt}):\n{log}");
+            if let Some(mut c) = y.children.pop() {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+        panic!("yarpserver on port {port} would not start; see its log above");
     }
 
     /// A YARP program with this network's environment.
@@ -83,28 +101,58 @@ impl Yarp {
         String::from_utf8_lossy(&out).into_owned()
     }
 
+    /// Runs a YARP program with no input for at most `limit` and returns its standard output.
+    pub fn run_for(&self, program: &str, args: &[&str], limit: Duration) -> String {
+        let child = self.command(program).args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().expect("start");
+        String::from_utf8_lossy(&wait_output(child, limit)).into_owned()
+    }
+
+    /// Kills the program started last by [`Yarp::spawn`].
+    pub fn stop_last(&mut self) {
+        if self.children.len() > 1 {
+            if let Some(mut c) = self.children.pop() {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+
     /// Blocks until `name` is registered and its socket takes connections (YARP
     /// registers a name a moment before it listens).
     pub fn wait_for(&self, name: &str) {
+        if !self.wait(&[name]) {
+            let log = std::fs::read_to_string(self.config.path().join("yarpserver.log")).unwrap_or_default();
+            panic!("{name} never came up (yarpserver gone?); yarpserver said:\n{log}");
+        }
+    }
+
+    /// True once every name in `names` is up; false if the name server exits or a
+    /// minute passes first.
+    fn wait(&self, names: &[&str]) -> bool {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
         // Generous: on a loaded 2-core machine a dozen YARP programs start at once.
         let deadline = Instant::now() + Duration::from_secs(60);
-        loop {
-            let listening = rt
-                .block_on(self.ns.query(name))
+        let up = |name: &str| {
+            rt.block_on(self.ns.query(name))
                 .ok()
                 .and_then(|c| c.socket_addr())
-                .is_some_and(|a| std::net::TcpStream::connect_timeout(&a, Duration::from_secs(1)).is_ok());
-            if listening {
-                return;
-            }
-            if Instant::now() > deadline {
-                let log = std::fs::read_to_string(self.config.path().join("yarpserver.log")).unwrap_or_default();
-                panic!("{name} never came up; yarpserver said:\n{log}");
+                .is_some_and(|a| std::net::TcpStream::connect_timeout(&a, Duration::from_secs(1)).is_ok())
+        };
+        while Instant::now() < deadline && self.children.first().is_some_and(running) {
+            if names.iter().all(|n| up(n)) {
+                return true;
             }
             std::thread::sleep(Duration::from_millis(50));
         }
+        false
     }
+}
+
+/// Whether a child is still running: a zombie (exited, not yet waited for) is not.
+fn running(c: &Child) -> bool {
+    let stat = std::fs::read_to_string(format!("/proc/{}/stat", c.id())).unwrap_or_default();
+    // The state follows the parenthesised command name.
+    stat.rsplit_once(')').is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X']))
 }
 
 impl Drop for Yarp {
@@ -116,7 +164,8 @@ impl Drop for Yarp {
     }
 }
 
-fn wait_output(mut child: Child, limit: Duration) -> Vec<u8> {
+/// Waits for `child` to end (killing it after `limit`) and returns its standard output.
+pub fn wait_output(mut child: Child, limit: Duration) -> Vec<u8> {
     let deadline = Instant::now() + limit;
     loop {
         if let Ok(Some(_)) = child.try_wait() {
