@@ -68,7 +68,7 @@ pub fn float_text(x: f64) -> String {
         let sci = format!("{:.*e}", (P - 1) as usize, x);
         let (mantissa, exp) = sci.split_once('e').unwrap_or((&sci, "0"));
         let exp: i32 = exp.parse().unwrap_or(0);
-        if exp < -4 || exp >= P {
+        if !(-4..P).contains(&exp) {
             let m = trim_zeros(mantissa);
             format!("{m}e{}{:02}", if exp < 0 { '-' } else { '+' }, exp.abs())
         } else {

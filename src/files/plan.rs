@@ -30,7 +30,7 @@ pub fn plan_json<const D: usize>(template: &str, plan: &Plan<D>) -> String {
 
 /// The path as CSV with a header `x,y` or `x,y,z`.
 pub fn plan_csv<const D: usize>(path: &[Point<D>]) -> String {
-    let mut out = String::from(["x", "y", "z"][..D].join(","));
+    let mut out = ["x", "y", "z"][..D].join(",");
     out.push('\n');
     for p in path {
         let row: Vec<String> = p.iter().map(|v| serde_json::Value::from(*v).to_string()).collect();
