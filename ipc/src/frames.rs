@@ -1,0 +1,239 @@
+//! A frame service per camera: a publish-subscribe service of `[u8]` pixels
+//! with a [`FrameHeader`], and an event service of the same name so that a
+//! subscriber sleeps until a frame is sent instead of polling.
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+
+use crate::header::{monotonic_ns, BadFrame, FrameHeader, PixelFormat};
+use crate::IpcError;
+
+/// Frames a subscriber's queue holds; the publisher overwrites the oldest when
+/// it is full, so a slow subscriber loses frames instead of stalling anyone.
+pub const QUEUE: usize = 4;
+/// Publishers one camera service admits (one live, plus room for a restarted one
+/// while a dead one's slot is being reclaimed).
+pub const MAX_PUBLISHERS: usize = 2;
+pub const MAX_SUBSCRIBERS: usize = 16;
+
+/// The service name of a camera: `mimic/frames/<camera>`.
+pub fn service_name(camera: &str) -> Result<ServiceName, IpcError> {
+    format!("{}{camera}", crate::PREFIX).as_str().try_into().map_err(|e| IpcError::new(format!("{camera:?} is not a camera name: {e:?}")))
+}
+
+/// A node that cleans up after dead nodes first, and leaves signals to its owner.
+pub fn node() -> Result<Node<ipc::Service>, IpcError> {
+    crate::inspect::remove_dead_nodes();
+    NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError::new(format!("cannot create an iceoryx2 node: {e:?}")))
+}
+
+type FrameService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], FrameHeader>;
+type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+fn open_services(node: &Node<ipc::Service>, camera: &str) -> Result<(FrameService, EventService), IpcError> {
+    let name = service_name(camera)?;
+    let frames = node
+        .service_builder(&name)
+        .publish_subscribe::<[u8]>()
+        .user_header::<FrameHeader>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(QUEUE)
+        .history_size(0)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .open_or_create()
+        .map_err(|e| IpcError::new(format!("{name}: cannot open the frame service: {e:?}")))?;
+    let events = node
+        .service_builder(&name)
+        .event()
+        .open_or_create()
+        .map_err(|e| IpcError::new(format!("{name}: cannot open the event service: {e:?}")))?;
+    Ok((frames, events))
+}
+
+/// Publishes one camera's frames.
+pub struct FramePublisher {
+    publisher: Publisher<ipc::Service, [u8], FrameHeader>,
+    notifier: Notifier<ipc::Service>,
+    sequence: u64,
+    _frames: FrameService,
+    _events: EventService,
+    _node: Node<ipc::Service>,
+}
+
+impl FramePublisher {
+    /// Opens (or creates) the service of `camera` for frames of up to `max_bytes`
+    /// (larger ones make the publisher grow its memory, once).
+    pub fn open(camera: &str, max_bytes: usize) -> Result<Self, IpcError> {
+        let node = node()?;
+        let (frames, events) = open_services(&node, camera)?;
+        let publisher = frames
+            .publisher_builder()
+            .initial_max_slice_len(max_bytes.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| IpcError::new(format!("{camera}: cannot create a publisher: {e:?}")))?;
+        let notifier = events.notifier_builder().create().map_err(|e| IpcError::new(format!("{camera}: cannot create a notifier: {e:?}")))?;
+        Ok(FramePublisher { publisher, notifier, sequence: 0, _frames: frames, _events: events, _node: node })
+    }
+
+    /// Loans shared memory for one frame described by `header`, lets `fill` write
+    /// the pixels in place, stamps the sequence number (and the capture time, if
+    /// `header` has none), sends it and wakes the subscribers. Returns the sequence number.
+    pub fn publish(&mut self, mut header: FrameHeader, fill: impl FnOnce(&mut [u8])) -> Result<u64, IpcError> {
+        let len = usize::try_from(header.payload_len()).map_err(|_| IpcError::new("frame too large"))?;
+        self.publish_raw(header_with(&mut header, self.sequence), len, fill)
+    }
+
+    /// As [`FramePublisher::publish`] but with a payload of `len` bytes whatever the
+    /// header says: for testing what subscribers do with a lying header.
+    pub fn publish_raw(&mut self, header: FrameHeader, len: usize, fill: impl FnOnce(&mut [u8])) -> Result<u64, IpcError> {
+        let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| IpcError::new(format!("cannot loan {len} bytes: {e:?}")))?;
+        *sample.user_header_mut() = header;
+        // Shared memory is zeroed by nothing: write every byte before it is read.
+        let payload = sample.payload_mut();
+        for b in payload.iter_mut() {
+            b.write(0);
+        }
+        // SAFETY: every byte was just initialised.
+        let mut sample = unsafe { sample.assume_init() };
+        fill(sample.payload_mut());
+        sample.send().map_err(|e| IpcError::new(format!("send failed: {e:?}")))?;
+        self.notifier.notify().map_err(|e| IpcError::new(format!("notify failed: {e:?}")))?;
+        let sequence = self.sequence;
+        self.sequence += 1;
+        Ok(sequence)
+    }
+}
+
+fn header_with(header: &mut FrameHeader, sequence: u64) -> FrameHeader {
+    header.sequence = sequence;
+    if header.capture_ns == 0 {
+        header.capture_ns = monotonic_ns();
+    }
+    *header
+}
+
+/// What a subscriber has seen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SubscriberStats {
+    /// Frames handed to the caller.
+    pub delivered: u64,
+    /// Frames never handed over: overwritten in the queue or skipped for a newer
+    /// one (counted from gaps in the sequence numbers).
+    pub dropped: u64,
+    /// Frames whose header disagreed with itself or with the payload.
+    pub malformed: u64,
+}
+
+/// One frame, pixels still in shared memory: valid while it is held.
+pub struct Frame {
+    sample: Sample<ipc::Service, [u8], FrameHeader>,
+    format: PixelFormat,
+}
+
+impl Frame {
+    pub fn header(&self) -> &FrameHeader {
+        self.sample.user_header()
+    }
+
+    pub fn format(&self) -> PixelFormat {
+        self.format
+    }
+
+    pub fn pixels(&self) -> &[u8] {
+        self.sample.payload()
+    }
+}
+
+/// Subscribes to one camera with "latest frame" semantics.
+pub struct FrameSubscriber {
+    subscriber: Subscriber<ipc::Service, [u8], FrameHeader>,
+    listener: Listener<ipc::Service>,
+    stats: SubscriberStats,
+    last: Option<u64>,
+    _frames: FrameService,
+    _events: EventService,
+    _node: Node<ipc::Service>,
+}
+
+impl FrameSubscriber {
+    pub fn open(camera: &str) -> Result<Self, IpcError> {
+        let node = node()?;
+        let (frames, events) = open_services(&node, camera)?;
+        let subscriber = frames
+            .subscriber_builder()
+            .buffer_size(QUEUE)
+            .create()
+            .map_err(|e| IpcError::new(format!("{camera}: cannot create a subscriber: {e:?}")))?;
+        let listener = events.listener_builder().create().map_err(|e| IpcError::new(format!("{camera}: cannot create a listener: {e:?}")))?;
+        Ok(FrameSubscriber { subscriber, listener, stats: SubscriberStats::default(), last: None, _frames: frames, _events: events, _node: node })
+    }
+
+    pub fn stats(&self) -> SubscriberStats {
+        self.stats
+    }
+
+    /// The newest good frame, waiting up to `timeout` for one (asleep, on the event
+    /// service); `None` if none came. Older queued frames are released and counted.
+    pub fn latest(&mut self, timeout: Duration) -> Result<Option<Frame>, IpcError> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(frame) = self.drain()? {
+                return Ok(Some(frame));
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            // Wakes on any notification; the samples are looked at again either way.
+            self.listener.timed_wait_all(|_| {}, left).map_err(|e| IpcError::new(format!("waiting for a frame: {e:?}")))?;
+        }
+    }
+
+    /// Takes everything queued and keeps the newest good frame.
+    fn drain(&mut self) -> Result<Option<Frame>, IpcError> {
+        let mut newest: Option<Frame> = None;
+        while let Some(sample) = self.subscriber.receive().map_err(|e| IpcError::new(format!("receive failed: {e:?}")))? {
+            let header = *sample.user_header();
+            let format = match header.check(sample.payload().len()) {
+                Ok(f) => f,
+                Err(e) => {
+                    self.stats.malformed += 1;
+                    log_bad(&e);
+                    continue;
+                }
+            };
+            self.count(&header);
+            if newest.replace(Frame { sample, format }).is_some() {
+                self.stats.dropped += 1;
+            }
+        }
+        if newest.is_some() {
+            self.stats.delivered += 1;
+        }
+        Ok(newest)
+    }
+
+    /// Counts the frames a sequence gap says were lost. A sequence that goes back
+    /// (a restarted publisher) starts the count afresh.
+    fn count(&mut self, header: &FrameHeader) {
+        if let Some(seq) = self.last {
+            self.stats.dropped += header.sequence.saturating_sub(seq + 1);
+        }
+        self.last = Some(header.sequence);
+    }
+}
+
+fn log_bad(e: &BadFrame) {
+    tracing::debug!("frame dropped: {e}");
+}
