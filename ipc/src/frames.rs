@@ -36,10 +36,10 @@ pub fn node() -> Result<Node<ipc::Service>, IpcError> {
         .map_err(|e| IpcError::new(format!("cannot create an iceoryx2 node: {e:?}")))
 }
 
-type FrameService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], FrameHeader>;
-type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+pub(crate) type FrameService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], FrameHeader>;
+pub(crate) type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
-fn open_services(node: &Node<ipc::Service>, camera: &str) -> Result<(FrameService, EventService), IpcError> {
+pub(crate) fn open_services(node: &Node<ipc::Service>, camera: &str) -> Result<(FrameService, EventService), IpcError> {
     let name = service_name(camera)?;
     let frames = node
         .service_builder(&name)
@@ -91,12 +91,19 @@ impl FramePublisher {
     /// `header` has none), sends it and wakes the subscribers. Returns the sequence number.
     pub fn publish(&mut self, mut header: FrameHeader, fill: impl FnOnce(&mut [u8])) -> Result<u64, IpcError> {
         let len = usize::try_from(header.payload_len()).map_err(|_| IpcError::new("frame too large"))?;
-        self.publish_raw(header_with(&mut header, self.sequence), len, fill)
+        header.sequence = self.sequence;
+        if header.capture_ns == 0 {
+            header.capture_ns = monotonic_ns();
+        }
+        self.publish_raw(header, len, fill)?;
+        self.sequence += 1;
+        Ok(header.sequence)
     }
 
-    /// As [`FramePublisher::publish`] but with a payload of `len` bytes whatever the
-    /// header says: for testing what subscribers do with a lying header.
-    pub fn publish_raw(&mut self, header: FrameHeader, len: usize, fill: impl FnOnce(&mut [u8])) -> Result<u64, IpcError> {
+    /// Sends `header` as it is with a payload of `len` bytes, whatever the header
+    /// says; the sequence number does not advance. For testing what subscribers do
+    /// with a lying header.
+    pub fn publish_raw(&mut self, header: FrameHeader, len: usize, fill: impl FnOnce(&mut [u8])) -> Result<(), IpcError> {
         let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| IpcError::new(format!("cannot loan {len} bytes: {e:?}")))?;
         *sample.user_header_mut() = header;
         // Shared memory is zeroed by nothing: write every byte before it is read.
@@ -109,18 +116,8 @@ impl FramePublisher {
         fill(sample.payload_mut());
         sample.send().map_err(|e| IpcError::new(format!("send failed: {e:?}")))?;
         self.notifier.notify().map_err(|e| IpcError::new(format!("notify failed: {e:?}")))?;
-        let sequence = self.sequence;
-        self.sequence += 1;
-        Ok(sequence)
+        Ok(())
     }
-}
-
-fn header_with(header: &mut FrameHeader, sequence: u64) -> FrameHeader {
-    header.sequence = sequence;
-    if header.capture_ns == 0 {
-        header.capture_ns = monotonic_ns();
-    }
-    *header
 }
 
 /// What a subscriber has seen.

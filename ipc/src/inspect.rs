@@ -8,6 +8,8 @@ use crate::IpcError;
 /// Removes what nodes of crashed processes left behind (their ports' slots and
 /// memory); returns how many such nodes were cleaned up.
 pub fn remove_dead_nodes() -> usize {
+    // iceoryx2's own log: errors only, unless IOX2_LOG_LEVEL says otherwise.
+    set_log_level_from_env_or(LogLevel::Error);
     let mut removed = 0;
     let listed = Node::<ipc::Service>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state {
@@ -36,21 +38,23 @@ pub struct ServiceInfo {
     /// Nodes attached, alive and dead.
     pub nodes: usize,
     pub dead_nodes: usize,
-    /// For publish-subscribe services: publishers and subscribers; for events:
-    /// notifiers and listeners.
-    pub senders: usize,
-    pub receivers: usize,
+    /// Ports now attached, for mimic's frame services: publishers and subscribers,
+    /// or notifiers and listeners. `None` for services of other programs, whose
+    /// types this program cannot open.
+    pub senders: Option<usize>,
+    pub receivers: Option<usize>,
 }
 
 /// Every iceoryx2 service on this host.
 pub fn services() -> Result<Vec<ServiceInfo>, IpcError> {
     let mut out = Vec::new();
+    let mut node = None;
     ipc::Service::list(Config::global_config(), |s| {
-        let (pattern, senders, receivers) = match s.static_details.messaging_pattern() {
-            Pattern::PublishSubscribe(c) => ("publish_subscribe", c.max_publishers(), c.max_subscribers()),
-            Pattern::Event(c) => ("event", c.max_notifiers(), c.max_listeners()),
-            Pattern::RequestResponse(_) => ("request_response", 0, 0),
-            _ => ("other", 0, 0),
+        let pattern = match s.static_details.messaging_pattern() {
+            Pattern::PublishSubscribe(_) => "publish_subscribe",
+            Pattern::Event(_) => "event",
+            Pattern::RequestResponse(_) => "request_response",
+            _ => "other",
         };
         let nodes = s.dynamic_details.as_ref().map(|d| d.nodes.as_slice()).unwrap_or_default();
         let dead = nodes.iter().filter(|n| matches!(n, NodeState::Dead(_))).count();
@@ -59,12 +63,24 @@ pub fn services() -> Result<Vec<ServiceInfo>, IpcError> {
             pattern,
             nodes: nodes.len(),
             dead_nodes: dead,
-            senders,
-            receivers,
+            senders: None,
+            receivers: None,
         });
         CallbackProgression::Continue
     })
     .map_err(|e| IpcError::new(format!("cannot list iceoryx2 services: {e:?}")))?;
+    for s in out.iter_mut().filter(|s| s.name.starts_with(crate::PREFIX)) {
+        if node.is_none() {
+            node = Some(crate::frames::node()?);
+        }
+        let Some(node) = &node else { continue };
+        let Ok((frames, events)) = crate::frames::open_services(node, &s.name[crate::PREFIX.len()..]) else { continue };
+        let counts = match s.pattern {
+            "publish_subscribe" => (frames.dynamic_config().number_of_publishers(), frames.dynamic_config().number_of_subscribers()),
+            _ => (events.dynamic_config().number_of_notifiers(), events.dynamic_config().number_of_listeners()),
+        };
+        (s.senders, s.receivers) = (Some(counts.0), Some(counts.1));
+    }
     out.sort_by(|a, b| (&a.name, a.pattern).cmp(&(&b.name, b.pattern)));
     Ok(out)
 }

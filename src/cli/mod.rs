@@ -1,6 +1,7 @@
 //! The `mimic` command line: argument parsing and the glue between files and
 //! the pure planner. `main` only calls [`run`].
 
+mod frames;
 mod plan;
 mod score;
 mod yarp;
@@ -30,6 +31,7 @@ pub enum Command {
     Plan(plan::PlanArgs),
     Score(score::ScoreArgs),
     Yarp(yarp::YarpArgs),
+    Frames(frames::FramesArgs),
 }
 
 /// Runs one command; the error is a single line for stderr.
@@ -38,6 +40,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Plan(args) => plan::run(args),
         Command::Score(args) => score::run(args),
         Command::Yarp(args) => yarp::run(args),
+        Command::Frames(args) => frames::run(args),
     }
 }
 

@@ -1,2 +1,4 @@
-//! Companions of the mimic daemon: the fake robot, the fake stereo camera and
-//! the latency tool, each a binary of this package.
+//! Companions of the mimic daemon: the fake camera and the latency tool, each a
+//! binary of this package.
+
+pub mod pattern;

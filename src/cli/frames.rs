@@ -1,0 +1,90 @@
+//! `mimic frames`: a look at the camera frames on this host's iceoryx2 system.
+
+use std::time::{Duration, Instant};
+
+use clap::{Args, Subcommand};
+use mimic_ipc::frames::FrameSubscriber;
+
+/// Camera frames over iceoryx2 shared memory (services mimic/frames/<camera>).
+#[derive(Debug, Args)]
+pub struct FramesArgs {
+    #[command(subcommand)]
+    command: FramesCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum FramesCommand {
+    /// Every iceoryx2 service on this host, with its pattern, nodes and port limits
+    /// (dead nodes are cleaned up first).
+    List,
+    /// Subscribe to one camera and print, each second, the frame rate, drops,
+    /// malformed frames, the frame size and how old frames are when they arrive.
+    Stat {
+        /// A camera name (`left`) or its service (`mimic/frames/left`).
+        service: String,
+        /// Stop after this many seconds (default: run until killed).
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// Stop after this many frames.
+        #[arg(long)]
+        count: Option<u64>,
+    },
+}
+
+pub fn run(args: FramesArgs) -> Result<(), String> {
+    match args.command {
+        FramesCommand::List => list(),
+        FramesCommand::Stat { service, seconds, count } => stat(&service, seconds, count),
+    }
+}
+
+fn list() -> Result<(), String> {
+    let removed = mimic_ipc::inspect::remove_dead_nodes();
+    if removed > 0 {
+        eprintln!("cleaned up after {removed} dead node(s)");
+    }
+    let services = mimic_ipc::inspect::services().map_err(|e| e.to_string())?;
+    println!("{:<40} {:<18} {:>6} {:>5} {:>11} {:>12}", "service", "pattern", "nodes", "dead", "publishers", "subscribers");
+    let count = |n: Option<usize>| n.map_or("-".to_string(), |n| n.to_string());
+    for s in services {
+        // For an event service the columns hold its notifiers and listeners.
+        println!("{:<40} {:<18} {:>6} {:>5} {:>11} {:>12}", s.name, s.pattern, s.nodes, s.dead_nodes, count(s.senders), count(s.receivers));
+    }
+    Ok(())
+}
+
+fn stat(service: &str, seconds: Option<f64>, count: Option<u64>) -> Result<(), String> {
+    let camera = service.strip_prefix(mimic_ipc::PREFIX).unwrap_or(service);
+    let mut sub = FrameSubscriber::open(camera).map_err(|e| e.to_string())?;
+    let end = seconds.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let mut window = (Instant::now(), 0u64, 0u64);
+    let mut ages_us: Vec<u64> = Vec::new();
+    let mut size = String::from("-");
+    println!("{:>8} {:>10} {:>8} {:>10} {:<26} {:>12}", "rate Hz", "frames", "dropped", "malformed", "size", "age p50 us");
+    loop {
+        if end.is_some_and(|e| Instant::now() >= e) || count.is_some_and(|c| sub.stats().delivered >= c) {
+            break;
+        }
+        if let Some(f) = sub.latest(Duration::from_millis(100)).map_err(|e| e.to_string())? {
+            let h = f.header();
+            ages_us.push(mimic_ipc::header::monotonic_ns().saturating_sub(h.capture_ns) / 1000);
+            size = format!("{}x{} {} ({} B)", h.width, h.height, f.format().name(), f.pixels().len());
+        }
+        if window.0.elapsed() >= Duration::from_secs(1) {
+            print_window(&sub, &mut window, &mut ages_us, &size);
+        }
+    }
+    print_window(&sub, &mut window, &mut ages_us, &size);
+    Ok(())
+}
+
+fn print_window(sub: &FrameSubscriber, window: &mut (Instant, u64, u64), ages_us: &mut Vec<u64>, size: &str) {
+    let s = sub.stats();
+    let secs = window.0.elapsed().as_secs_f64().max(1e-9);
+    let rate = (s.delivered + s.dropped - window.1 - window.2) as f64 / secs;
+    ages_us.sort_unstable();
+    let age = ages_us.get(ages_us.len() / 2).map_or("-".to_string(), |a| a.to_string());
+    println!("{rate:>8.1} {:>10} {:>8} {:>10} {size:<26} {age:>12}", s.delivered, s.dropped, s.malformed);
+    *window = (Instant::now(), s.delivered, s.dropped);
+    ages_us.clear();
+}
