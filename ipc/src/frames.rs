@@ -87,15 +87,14 @@ impl FramePublisher {
     }
 
     /// Loans shared memory for one frame described by `header`, lets `fill` write
-    /// the pixels in place, stamps the sequence number (and the capture time, if
-    /// `header` has none), sends it and wakes the subscribers. Returns the sequence number.
+    /// the pixels in place, stamps the sequence number (and, if `header` has no
+    /// capture time, the time of sending), sends it and wakes the subscribers.
+    /// Returns the sequence number.
     pub fn publish(&mut self, mut header: FrameHeader, fill: impl FnOnce(&mut [u8])) -> Result<u64, IpcError> {
         let len = usize::try_from(header.payload_len()).map_err(|_| IpcError::new("frame too large"))?;
         header.sequence = self.sequence;
-        if header.capture_ns == 0 {
-            header.capture_ns = monotonic_ns();
-        }
-        self.publish_raw(header, len, fill)?;
+        let stamp = header.capture_ns == 0;
+        self.send(header, len, fill, stamp)?;
         self.sequence += 1;
         Ok(header.sequence)
     }
@@ -104,6 +103,10 @@ impl FramePublisher {
     /// says; the sequence number does not advance. For testing what subscribers do
     /// with a lying header.
     pub fn publish_raw(&mut self, header: FrameHeader, len: usize, fill: impl FnOnce(&mut [u8])) -> Result<(), IpcError> {
+        self.send(header, len, fill, false)
+    }
+
+    fn send(&mut self, header: FrameHeader, len: usize, fill: impl FnOnce(&mut [u8]), stamp: bool) -> Result<(), IpcError> {
         let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| IpcError::new(format!("cannot loan {len} bytes: {e:?}")))?;
         *sample.user_header_mut() = header;
         // Shared memory is zeroed by nothing: write every byte before it is read.
@@ -114,6 +117,9 @@ impl FramePublisher {
         // SAFETY: every byte was just initialised.
         let mut sample = unsafe { sample.assume_init() };
         fill(sample.payload_mut());
+        if stamp {
+            sample.user_header_mut().capture_ns = monotonic_ns();
+        }
         sample.send().map_err(|e| IpcError::new(format!("send failed: {e:?}")))?;
         self.notifier.notify().map_err(|e| IpcError::new(format!("notify failed: {e:?}")))?;
         Ok(())

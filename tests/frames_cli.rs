@@ -1,0 +1,34 @@
+//! `mimic frames` as a process, looking at frames this test publishes.
+
+use std::time::{Duration, Instant};
+
+use mimic_ipc::frames::FramePublisher;
+use mimic_ipc::header::{FrameHeader, PixelFormat};
+
+#[test]
+fn frames_list_and_stat_see_a_camera_publishing_in_another_process() {
+    let camera = format!("cli-{}", std::process::id());
+    let mut publisher = FramePublisher::open(&camera, 64 * 48).expect("publisher");
+    let list = std::process::Command::new(env!("CARGO_BIN_EXE_mimic")).args(["frames", "list"]).output().expect("frames list");
+    let text = String::from_utf8_lossy(&list.stdout);
+    let row = text.lines().find(|l| l.starts_with(&format!("mimic/frames/{camera} ")) && l.contains("publish_subscribe")).unwrap_or_else(|| panic!("{text}"));
+    assert_eq!(row.split_whitespace().collect::<Vec<_>>()[4..], ["1", "0"], "one publisher, no subscriber: {row}");
+
+    let mut stat = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .args(["frames", "stat", &camera, "--count", "20", "--seconds", "30"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("frames stat");
+    let header = FrameHeader::new(64, 48, None, PixelFormat::Mono8, 1);
+    let start = Instant::now();
+    while stat.try_wait().expect("stat").is_none() && start.elapsed() < Duration::from_secs(30) {
+        publisher.publish(header, |px| px.fill(9)).expect("publish");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let out = stat.wait_with_output().expect("stat output");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let last = text.lines().last().unwrap_or_default();
+    assert!(last.contains("64x48 mono8 (3072 B)"), "{text}");
+    assert!(last.split_whitespace().nth(1).and_then(|n| n.parse::<u64>().ok()).is_some_and(|n| n >= 20), "{text}");
+}

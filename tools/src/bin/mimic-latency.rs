@@ -1,0 +1,270 @@
+//! Frame latency from one process to another, over iceoryx2 shared memory and
+//! over mimic's own YARP tcp port on loopback, in one run.
+//!
+//! The tool subscribes, then starts a copy of itself as the publisher. Each frame
+//! is written in full, stamped with CLOCK_MONOTONIC (the same clock in every
+//! process) just before it is sent, and timed on arrival.
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use bytes::{BufMut, BytesMut};
+use clap::{Parser, Subcommand, ValueEnum};
+use hdrhistogram::Histogram;
+use mimic_ipc::frames::{FramePublisher, FrameSubscriber};
+use mimic_ipc::header::{monotonic_ns, FrameHeader, PixelFormat};
+use mimic_protocol::bottle::{encode_item, encode_mixed_head, skim, tag, Limits, Value};
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Port, PortOptions};
+
+#[derive(Parser, Debug)]
+#[command(version, about = "Measures frame latency between two processes on this host.")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Publisher and subscriber in two processes; prints p50/p90/p99/p99.9/max in
+    /// microseconds and the frames lost, per transport. The YARP transport needs a
+    /// yarpserver (found through yarp.conf, or --name-server).
+    Transport(TransportArgs),
+    /// The publishing half (started by `transport`).
+    #[command(hide = true)]
+    Publish {
+        #[arg(long)]
+        transport: Transport,
+        #[arg(long)]
+        target: String,
+        #[command(flatten)]
+        load: Load,
+        #[arg(long)]
+        name_server: Option<std::net::SocketAddr>,
+    },
+}
+
+#[derive(clap::Args, Debug, Clone)]
+struct Load {
+    /// Bytes a frame (921600 is a 640x480 rgb8 image).
+    #[arg(long, default_value_t = 921_600)]
+    size: usize,
+    /// Frames a second.
+    #[arg(long, default_value_t = 30.0)]
+    rate: f64,
+    /// Frames to send.
+    #[arg(long, default_value_t = 1000)]
+    count: u64,
+}
+
+#[derive(clap::Args, Debug)]
+struct TransportArgs {
+    /// Transports to measure, one after the other.
+    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,yarp")]
+    transport: Vec<Transport>,
+    #[command(flatten)]
+    load: Load,
+    /// One JSON object per transport instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// The yarpserver for the YARP transport (default: yarp.conf).
+    #[arg(long)]
+    name_server: Option<std::net::SocketAddr>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Transport {
+    Iceoryx2,
+    Yarp,
+}
+
+impl Transport {
+    fn name(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Yarp => "yarp",
+        }
+    }
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Cmd::Transport(args) => transport(&args),
+        Cmd::Publish { transport, target, load, name_server } => match transport {
+            Transport::Iceoryx2 => publish_iceoryx2(&target, &load),
+            Transport::Yarp => runtime().and_then(|rt| rt.block_on(publish_yarp(&target, &load, name_server))),
+        },
+    };
+    if let Err(e) = result {
+        eprintln!("mimic-latency: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime, String> {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| e.to_string())
+}
+
+/// What one transport measured.
+struct Report {
+    transport: Transport,
+    hist: Histogram<u64>,
+    received: u64,
+    lost: u64,
+}
+
+fn transport(args: &TransportArgs) -> Result<(), String> {
+    if !(args.load.rate > 0.0 && args.load.rate.is_finite()) || args.load.size == 0 || args.load.count == 0 {
+        return Err("--size, --rate and --count must be positive".into());
+    }
+    let mut reports = Vec::new();
+    for &t in &args.transport {
+        reports.push(match t {
+            Transport::Iceoryx2 => measure_iceoryx2(&args.load)?,
+            Transport::Yarp => runtime()?.block_on(measure_yarp(&args.load, args.name_server))?,
+        });
+    }
+    if !args.json {
+        println!("{} frames of {} B at {} Hz, microseconds from send to receipt", args.load.count, args.load.size, args.load.rate);
+        println!("{:<10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6}", "transport", "p50", "p90", "p99", "p99.9", "max", "received", "lost");
+    }
+    for r in &reports {
+        let q = |p: f64| r.hist.value_at_quantile(p) as f64 / 1000.0;
+        let max = r.hist.max() as f64 / 1000.0;
+        if args.json {
+            println!(
+                "{{\"transport\":\"{}\",\"size\":{},\"rate\":{},\"count\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"received\":{},\"lost\":{}}}",
+                r.transport.name(), args.load.size, args.load.rate, args.load.count, q(0.5), q(0.9), q(0.99), q(0.999), max, r.received, r.lost
+            );
+        } else {
+            println!("{:<10} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9} {:>6}", r.transport.name(), q(0.5), q(0.9), q(0.99), q(0.999), max, r.received, r.lost);
+        }
+    }
+    Ok(())
+}
+
+fn publisher(transport: Transport, target: &str, load: &Load, name_server: Option<std::net::SocketAddr>) -> Result<Child, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut c = Command::new(exe);
+    c.args(["publish", "--transport", transport.name(), "--target", target])
+        .args(["--size", &load.size.to_string(), "--rate", &load.rate.to_string(), "--count", &load.count.to_string()]);
+    if let Some(ns) = name_server {
+        c.args(["--name-server", &ns.to_string()]);
+    }
+    c.stdout(Stdio::null()).spawn().map_err(|e| format!("cannot start the publisher: {e}"))
+}
+
+fn histogram() -> Histogram<u64> {
+    // nanoseconds, 1 ns to 100 s, three significant digits
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
+}
+
+/// How long the subscriber waits for a frame before it decides the publisher is done.
+fn idle(load: &Load) -> Duration {
+    Duration::from_secs_f64((10.0 / load.rate).max(2.0))
+}
+
+fn measure_iceoryx2(load: &Load) -> Result<Report, String> {
+    let camera = format!("latency-{}", std::process::id());
+    let mut sub = FrameSubscriber::open(&camera).map_err(|e| e.to_string())?;
+    let mut child = publisher(Transport::Iceoryx2, &camera, load, None)?;
+    let mut hist = histogram();
+    let mut started = false;
+    loop {
+        // The first frame may take as long as the publisher takes to start.
+        let wait = if started { idle(load) } else { Duration::from_secs(20) };
+        match sub.latest(wait).map_err(|e| e.to_string())? {
+            Some(f) => {
+                let now = monotonic_ns();
+                let _ = hist.record(now.saturating_sub(f.header().capture_ns).max(1));
+                started = true;
+                if f.header().sequence + 1 >= load.count {
+                    break;
+                }
+            }
+            None => break,
+        }
+    }
+    let _ = child.wait();
+    let received = hist.len();
+    Ok(Report { transport: Transport::Iceoryx2, hist, received, lost: load.count.saturating_sub(received) })
+}
+
+fn publish_iceoryx2(camera: &str, load: &Load) -> Result<(), String> {
+    let width = u32::try_from(load.size).map_err(|_| "--size too large")?;
+    let mut publisher = FramePublisher::open(camera, load.size).map_err(|e| e.to_string())?;
+    // Give the subscriber's side a moment to see the new publisher.
+    std::thread::sleep(Duration::from_millis(200));
+    let header = FrameHeader::new(width, 1, None, PixelFormat::Mono8, 0);
+    paced(load, |n| publisher.publish(header, |px| px.fill(n as u8)).map(|_| ()).map_err(|e| e.to_string()))
+}
+
+/// Calls `send` `load.count` times at `load.rate`.
+fn paced(load: &Load, mut send: impl FnMut(u64) -> Result<(), String>) -> Result<(), String> {
+    let period = Duration::from_secs_f64(1.0 / load.rate);
+    let start = Instant::now();
+    for n in 0..load.count {
+        send(n)?;
+        std::thread::sleep((start + period.mul_f64((n + 1) as f64)).saturating_duration_since(Instant::now()));
+    }
+    Ok(())
+}
+
+fn name_server(addr: Option<std::net::SocketAddr>) -> Result<NameServer, String> {
+    match addr {
+        Some(a) => Ok(NameServer::at(a)),
+        None => NameServer::from_config().map_err(|e| format!("the YARP transport needs a yarpserver: {e}")),
+    }
+}
+
+async fn measure_yarp(load: &Load, ns_addr: Option<std::net::SocketAddr>) -> Result<Report, String> {
+    let ns = name_server(ns_addr)?;
+    let name = format!("/mimic-latency/{}/in", std::process::id());
+    let opts = PortOptions { inbox: 4, ..PortOptions::default() };
+    let (port, mut inbox) = Port::open(&name, ns, opts).await.map_err(|e| e.to_string())?;
+    let mut child = publisher(Transport::Yarp, &name, load, ns_addr)?;
+    let mut hist = histogram();
+    let limits = Limits::default();
+    let mut started = false;
+    loop {
+        let wait = if started { idle(load) } else { Duration::from_secs(20) };
+        let Ok(Some(m)) = tokio::time::timeout(wait, inbox.recv()).await else { break };
+        let now = monotonic_ns();
+        let Ok((items, _)) = skim(&m.payload, &limits) else { continue };
+        let number = |i: usize| items.get(i).and_then(|it| it.value(&limits).ok()).and_then(|v| v.as_i64());
+        let (Some(seq), Some(stamp)) = (number(0), number(1)) else { continue };
+        let _ = hist.record(now.saturating_sub(stamp as u64).max(1));
+        started = true;
+        if seq as u64 + 1 >= load.count {
+            break;
+        }
+    }
+    let _ = child.wait();
+    port.close().await.map_err(|e| e.to_string())?;
+    let received = hist.len();
+    Ok(Report { transport: Transport::Yarp, hist, received, lost: load.count.saturating_sub(received) })
+}
+
+async fn publish_yarp(target: &str, load: &Load, ns_addr: Option<std::net::SocketAddr>) -> Result<(), String> {
+    let ns = name_server(ns_addr)?;
+    let (port, _inbox) = Port::open(&format!("{target}-source"), ns, PortOptions::default()).await.map_err(|e| e.to_string())?;
+    port.connect(target).await.map_err(|e| e.to_string())?;
+    let period = Duration::from_secs_f64(1.0 / load.rate);
+    let start = tokio::time::Instant::now();
+    for n in 0..load.count {
+        // (sequence, stamp, pixels): pixels written into the message, then the stamp.
+        let mut msg = BytesMut::with_capacity(load.size + 64);
+        encode_mixed_head(3, &mut msg);
+        encode_item(&Value::Int64(n as i64), &mut msg);
+        encode_item(&Value::Int64(0), &mut msg);
+        let stamp_at = msg.len() - 8;
+        msg.put_i32_le(tag::BLOB);
+        msg.put_i32_le(load.size as i32);
+        msg.put_bytes(n as u8, load.size);
+        msg[stamp_at..stamp_at + 8].copy_from_slice(&(monotonic_ns() as i64).to_le_bytes());
+        port.write_bytes(msg.freeze(), None);
+        tokio::time::sleep_until(start + period.mul_f64((n + 1) as f64)).await;
+    }
+    port.close().await.map_err(|e| e.to_string())
+}
