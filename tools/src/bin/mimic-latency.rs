@@ -155,9 +155,9 @@ fn publisher(transport: Transport, target: &str, load: &Load, name_server: Optio
     c.stdout(Stdio::null()).spawn().map_err(|e| format!("cannot start the publisher: {e}"))
 }
 
-fn histogram() -> Histogram<u64> {
+fn histogram() -> Result<Histogram<u64>, String> {
     // nanoseconds, 1 ns to 100 s, three significant digits
-    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).map_err(|e| format!("histogram: {e}"))
 }
 
 /// How long the subscriber waits for a frame before it decides the publisher is done.
@@ -169,7 +169,7 @@ fn measure_iceoryx2(load: &Load) -> Result<Report, String> {
     let camera = format!("latency-{}", std::process::id());
     let mut sub = FrameSubscriber::open(&camera).map_err(|e| e.to_string())?;
     let mut child = publisher(Transport::Iceoryx2, &camera, load, None)?;
-    let mut hist = histogram();
+    let mut hist = histogram()?;
     let mut started = false;
     loop {
         // The first frame may take as long as the publisher takes to start.
@@ -224,7 +224,7 @@ async fn measure_yarp(load: &Load, ns_addr: Option<std::net::SocketAddr>) -> Res
     let opts = PortOptions { inbox: 4, ..PortOptions::default() };
     let (port, mut inbox) = Port::open(&name, ns, opts).await.map_err(|e| e.to_string())?;
     let mut child = publisher(Transport::Yarp, &name, load, ns_addr)?;
-    let mut hist = histogram();
+    let mut hist = histogram()?;
     let limits = Limits::default();
     let mut started = false;
     loop {
