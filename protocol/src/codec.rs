@@ -7,7 +7,7 @@
 use bytes::{Buf, BufMut, Bytes, BytesMut};
 use tokio_util::codec::{Decoder, Encoder};
 
-use crate::bottle::{Bottle, Limits};
+use crate::bottle::Limits;
 use crate::error::WireError;
 use crate::wire::{parse_yarp_number, yarp_number, Carrier, ACK, INDEX_MARK};
 
@@ -239,17 +239,14 @@ impl Encoder<Message> for MessageCodec {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Back {
     Ack,
-    Reply(Bottle),
-    /// A reply left in binary form, when the decoder is `raw`.
-    Raw(Bytes),
+    /// A reply's bytes, checked to hold exactly one whole Bottle.
+    Reply(Bytes),
 }
 
 /// Decodes acks and raw reply Bottles; which comes next is set in `expect_reply`.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct BackCodec {
     pub expect_reply: bool,
-    /// Hand the reply over undecoded ([`Back::Raw`]).
-    pub raw: bool,
     pub limits: Limits,
 }
 
@@ -264,12 +261,8 @@ impl Decoder for BackCodec {
         if self.expect_reply && !ack_next {
             return match crate::bottle::skim(src, &self.limits) {
                 Ok((_, used)) => {
-                    let bytes = src.split_to(used).freeze();
                     self.expect_reply = false;
-                    if self.raw {
-                        return Ok(Some(Back::Raw(bytes)));
-                    }
-                    Ok(Some(Back::Reply(Bottle::decode(&bytes, &self.limits)?)))
+                    Ok(Some(Back::Reply(src.split_to(used).freeze())))
                 }
                 Err(WireError::Truncated { need, .. }) if src.len() <= self.limits.max_len => {
                     // `need` is within the limits (skim checked every length): read the rest in one buffer.
@@ -309,7 +302,7 @@ pub fn hello_reply(port: u16) -> [u8; 8] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bottle::Value;
+    use crate::bottle::{Bottle, Value};
 
     #[test]
     fn hello_round_trips_for_every_carrier() {
@@ -420,7 +413,7 @@ mod tests {
         reply.encode(&mut buf);
         put_ack(&mut buf);
         codec.expect_reply = true;
-        assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Reply(reply)));
+        assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Reply(reply.payload())));
         assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Ack));
         assert!(buf.is_empty());
         // an ack where a reply was expected (a server closing its port) is an ack
@@ -433,10 +426,9 @@ mod tests {
         big.encode(&mut buf);
         let rest = buf.split_off(1000);
         codec.expect_reply = true;
-        codec.raw = true;
         assert_eq!(codec.decode(&mut buf).unwrap(), None);
         assert!(buf.capacity() >= 100_000 + 12);
         buf.extend_from_slice(&rest);
-        assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Raw(big.payload())));
+        assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Reply(big.payload())));
     }
 }

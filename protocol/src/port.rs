@@ -591,23 +591,14 @@ impl RpcClient {
 
     /// Sends `cmd` and waits for the reply.
     pub async fn call(&mut self, cmd: &Bottle) -> Result<Bottle, PortError> {
-        match self.send(cmd, Command::Data { reply: true, envelope: None }).await? {
-            Back::Reply(b) => Ok(b),
-            _ => Err(PortError::Refused("acknowledged without a reply".into())),
-        }
+        let reply = self.call_raw(cmd).await?;
+        Ok(Bottle::decode(&reply, &self.back.decoder().limits)?)
     }
 
     /// Sends `cmd` and returns the reply undecoded, checked to be one whole Bottle
     /// (read it with [`crate::bottle::skim`] or [`Bottle::decode`]).
     pub async fn call_raw(&mut self, cmd: &Bottle) -> Result<Bytes, PortError> {
-        self.back.decoder_mut().raw = true;
-        let reply = self.send(cmd, Command::Data { reply: true, envelope: None }).await;
-        self.back.decoder_mut().raw = false;
-        match reply? {
-            Back::Raw(b) => Ok(b),
-            Back::Reply(b) => Ok(b.payload()),
-            Back::Ack => Err(PortError::Refused("acknowledged without a reply".into())),
-        }
+        self.send(cmd, Command::Data { reply: true, envelope: None }).await
     }
 
     /// Sends `cmd` as data that wants no reply, and waits for the acknowledgement.
@@ -630,18 +621,16 @@ impl RpcClient {
 
     /// Sends `cmd` as an admin message (`yarp admin rpc`).
     pub async fn admin(&mut self, cmd: &Bottle) -> Result<Bottle, PortError> {
-        match self.send(cmd, Command::Admin).await? {
-            Back::Reply(b) => Ok(b),
-            _ => Err(PortError::Refused("acknowledged without a reply".into())),
-        }
+        let reply = self.send(cmd, Command::Admin).await?;
+        Ok(Bottle::decode(&reply, &self.back.decoder().limits)?)
     }
 
-    async fn send(&mut self, cmd: &Bottle, command: Command) -> Result<Back, PortError> {
+    async fn send(&mut self, cmd: &Bottle, command: Command) -> Result<Bytes, PortError> {
         self.sink.send(Message { command, payload: cmd.payload() }).await?;
         self.back.decoder_mut().expect_reply = true;
         let reply = match self.back.next().await {
+            Some(Ok(Back::Reply(b))) => b,
             Some(Ok(Back::Ack)) => return Err(PortError::Refused("acknowledged without a reply".into())),
-            Some(Ok(reply)) => reply,
             Some(Err(e)) => return Err(e.into()),
             None => return Err(PortError::Refused("the server closed the connection".into())),
         };
