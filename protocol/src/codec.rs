@@ -265,8 +265,9 @@ impl Decoder for BackCodec {
                     Ok(Some(Back::Reply(src.split_to(used).freeze())))
                 }
                 Err(WireError::Truncated { need, .. }) if src.len() <= self.limits.max_len => {
-                    // `need` is within the limits (skim checked every length): read the rest in one buffer.
-                    src.reserve(need);
+                    // Read the rest into one buffer, but never reserve past the cap: a
+                    // hostile length passes skim's check item by item, not in total.
+                    src.reserve(need.min(self.limits.max_len.saturating_sub(src.len())));
                     Ok(None)
                 }
                 Err(e) => Err(e),
@@ -430,5 +431,10 @@ mod tests {
         assert!(buf.capacity() >= 100_000 + 12);
         buf.extend_from_slice(&rest);
         assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Reply(big.payload())));
+        // a list of float64s claiming the most items allowed reserves no more than the cap
+        let mut codec = BackCodec { expect_reply: true, limits: Limits { max_len: 1 << 16, max_depth: 4 } };
+        let mut hostile = BytesMut::from(&[0x0a, 0x01, 0, 0, 0, 0, 1, 0][..]);
+        assert_eq!(codec.decode(&mut hostile).unwrap(), None);
+        assert!(hostile.capacity() <= (1 << 16) + 64, "reserved {}", hostile.capacity());
     }
 }
