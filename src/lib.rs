@@ -8,3 +8,4 @@ pub mod cli;
 pub mod files;
 pub mod metrics;
 pub mod plan;
+pub mod vision;

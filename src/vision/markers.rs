@@ -1,0 +1,326 @@
+//! Marker regions: each row is cut into runs of pixels of one class (a pixel's
+//! class is the lowest bit of its mask), runs that touch the run above with the
+//! same class are joined by union-find, and each region keeps its area,
+//! bounding box and centroid. A class's marker is its largest region of at
+//! least `min_area` pixels.
+//!
+//! Every buffer is kept between frames: once warmed up, a frame allocates nothing.
+
+use super::classes::{ClassError, ColorClass, Lut};
+use super::image::{ImageView, Layout};
+
+/// One class's marker in a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Marker {
+    pub class: usize,
+    /// Centroid in pixel coordinates (pixel centres are whole numbers).
+    pub x: f64,
+    pub y: f64,
+    pub area: u32,
+    /// Bounding box, inclusive.
+    pub min: (u16, u16),
+    pub max: (u16, u16),
+}
+
+/// A connected region of one class.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Region {
+    pub class: u8,
+    pub area: u32,
+    pub min: (u16, u16),
+    pub max: (u16, u16),
+    /// Sums of x and y over the region's pixels.
+    sum_x: u64,
+    sum_y: u64,
+}
+
+impl Region {
+    fn marker(&self) -> Marker {
+        let a = f64::from(self.area);
+        Marker { class: self.class as usize, x: self.sum_x as f64 / a, y: self.sum_y as f64 / a, area: self.area, min: self.min, max: self.max }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    y: u16,
+    x0: u16,
+    /// One past the last pixel.
+    x1: u16,
+    class: u8,
+}
+
+/// A rectangle of the frame, half-open.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Window {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum TrackError {
+    #[error(transparent)]
+    Classes(#[from] ClassError),
+    #[error("the tracker was set up for {expected:?} images, this one is {got:?}")]
+    Layout { expected: Layout, got: Layout },
+}
+
+pub struct Tracker {
+    lut: Lut,
+    min_area: Vec<u32>,
+    /// Pixels searched around a marker's last bounding box in [`Tracker::track`].
+    pub margin: usize,
+    runs: Vec<Run>,
+    parent: Vec<u32>,
+    region_of: Vec<u32>,
+    regions: Vec<Region>,
+    markers: Vec<Option<Marker>>,
+    /// How many of the last [`Tracker::track`] calls searched the whole frame.
+    pub full_searches: u64,
+}
+
+const NO_REGION: u32 = u32::MAX;
+
+impl Tracker {
+    pub fn new(classes: &[ColorClass], layout: Layout) -> Result<Self, TrackError> {
+        let lut = Lut::compile(classes, layout)?;
+        Ok(Tracker {
+            lut,
+            min_area: classes.iter().map(|c| c.min_area.max(1)).collect(),
+            margin: 24,
+            runs: Vec::new(),
+            parent: Vec::new(),
+            region_of: Vec::new(),
+            regions: Vec::new(),
+            markers: vec![None; classes.len()],
+            full_searches: 0,
+        })
+    }
+
+    /// Every class's marker in the whole frame (`None`: not seen).
+    pub fn find(&mut self, img: &ImageView) -> Result<&[Option<Marker>], TrackError> {
+        self.check(img)?;
+        self.search(img, Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() });
+        Ok(&self.markers)
+    }
+
+    /// As [`Tracker::find`], but searching only around the markers of the last
+    /// frame when every class was seen there; the whole frame again when one is lost.
+    pub fn track(&mut self, img: &ImageView) -> Result<&[Option<Marker>], TrackError> {
+        self.check(img)?;
+        if let Some(w) = self.window_around_last(img) {
+            self.search(img, w);
+            if self.markers.iter().all(Option::is_some) {
+                return Ok(&self.markers);
+            }
+        }
+        self.full_searches += 1;
+        self.find(img)
+    }
+
+    /// The regions of the last search (all classes, any size).
+    pub fn regions(&self) -> &[Region] {
+        &self.regions
+    }
+
+    fn check(&self, img: &ImageView) -> Result<(), TrackError> {
+        if img.layout() != self.lut.layout {
+            return Err(TrackError::Layout { expected: self.lut.layout, got: img.layout() });
+        }
+        Ok(())
+    }
+
+    fn window_around_last(&self, img: &ImageView) -> Option<Window> {
+        let mut w: Option<Window> = None;
+        for m in &self.markers {
+            let m = (*m)?;
+            let g = self.margin;
+            let b = Window {
+                x0: usize::from(m.min.0).saturating_sub(g),
+                y0: usize::from(m.min.1).saturating_sub(g),
+                x1: (usize::from(m.max.0) + 1 + g).min(img.width()),
+                y1: (usize::from(m.max.1) + 1 + g).min(img.height()),
+            };
+            w = Some(match w {
+                None => b,
+                Some(a) => Window { x0: a.x0.min(b.x0), y0: a.y0.min(b.y0), x1: a.x1.max(b.x1), y1: a.y1.max(b.y1) },
+            });
+        }
+        w
+    }
+
+    fn search(&mut self, img: &ImageView, w: Window) {
+        self.runs.clear();
+        for y in w.y0..w.y1 {
+            match img.layout().bytes_per_pixel() {
+                1 => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
+                _ => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
+            }
+        }
+        self.join();
+        self.collect();
+        for m in self.markers.iter_mut().flatten() {
+            refine(img, m);
+        }
+    }
+
+    /// Union-find over the runs: a run joins every run of the row above that it
+    /// overlaps (4-connectivity) with the same class.
+    fn join(&mut self) {
+        let n = self.runs.len();
+        self.parent.clear();
+        self.parent.extend(0..n as u32);
+        let mut above = 0..0;
+        let mut i = 0;
+        while i < n {
+            let y = self.runs[i].y;
+            let row_start = i;
+            while i < n && self.runs[i].y == y {
+                i += 1;
+            }
+            let row = row_start..i;
+            if above.end > above.start && self.runs[above.start].y + 1 == y {
+                let (mut a, mut b) = (above.start, row.start);
+                while a < above.end && b < row.end {
+                    let (ra, rb) = (self.runs[a], self.runs[b]);
+                    if ra.x0 < rb.x1 && rb.x0 < ra.x1 && ra.class == rb.class {
+                        union(&mut self.parent, a as u32, b as u32);
+                    }
+                    if ra.x1 <= rb.x1 {
+                        a += 1;
+                    } else {
+                        b += 1;
+                    }
+                }
+            }
+            above = row;
+        }
+    }
+
+    fn collect(&mut self) {
+        self.regions.clear();
+        self.region_of.clear();
+        self.region_of.resize(self.runs.len(), NO_REGION);
+        for i in 0..self.runs.len() {
+            let root = find(&mut self.parent, i as u32) as usize;
+            let r = self.runs[i];
+            if self.region_of[root] == NO_REGION {
+                self.region_of[root] = self.regions.len() as u32;
+                self.regions.push(Region { class: r.class, area: 0, min: (r.x0, r.y), max: (r.x1 - 1, r.y), sum_x: 0, sum_y: 0 });
+            }
+            let g = &mut self.regions[self.region_of[root] as usize];
+            let len = u32::from(r.x1 - r.x0);
+            g.area += len;
+            // x0 + (x0+1) + ... + (x1-1)
+            g.sum_x += (u64::from(r.x0) + u64::from(r.x1) - 1) * u64::from(len) / 2;
+            g.sum_y += u64::from(r.y) * u64::from(len);
+            g.min = (g.min.0.min(r.x0), g.min.1.min(r.y));
+            g.max = (g.max.0.max(r.x1 - 1), g.max.1.max(r.y));
+        }
+        self.markers.iter_mut().for_each(|m| *m = None);
+        for g in &self.regions {
+            let k = g.class as usize;
+            if g.area >= self.min_area[k] && self.markers[k].is_none_or(|m| g.area > m.area) {
+                self.markers[k] = Some(g.marker());
+            }
+        }
+    }
+}
+
+/// Refines a marker's centroid from its thresholded pixels to the weighted mean of
+/// every pixel around it, each weighted by how much of it is marker: its colour's
+/// place between the background (the ring just outside the bounding box) and the
+/// marker's own mean colour. An anti-aliased edge pixel then counts by its
+/// coverage, which is what makes the centroid sub-pixel. Too little contrast
+/// keeps the thresholded centroid.
+fn refine(img: &ImageView, m: &mut Marker) {
+    let bpp = img.layout().bytes_per_pixel();
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let (x0, y0, x1, y1) = (i64::from(m.min.0), i64::from(m.min.1), i64::from(m.max.0), i64::from(m.max.1));
+    let inside = |x: i64, y: i64, g: i64| x >= x0 - g && x <= x1 + g && y >= y0 - g && y <= y1 + g;
+    let pixel = |x: i64, y: i64| -> [f64; 3] {
+        let p = &img.row(y as usize)[x as usize * bpp..x as usize * bpp + bpp];
+        [0, 1, 2].map(|c| f64::from(p[c.min(bpp - 1)]))
+    };
+    let mut bg = ([0.0; 3], 0.0);
+    let mut fg = ([0.0; 3], 0.0);
+    for y in (y0 - 2).max(0)..=(y1 + 2).min(h - 1) {
+        for x in (x0 - 2).max(0)..=(x1 + 2).min(w - 1) {
+            let p = pixel(x, y);
+            let acc = if !inside(x, y, 1) {
+                &mut bg
+            } else if x > x0 && x < x1 && y > y0 && y < y1 && inside(x, y, 0) {
+                &mut fg
+            } else {
+                continue;
+            };
+            (0..3).for_each(|c| acc.0[c] += p[c]);
+            acc.1 += 1.0;
+        }
+    }
+    if bg.1 == 0.0 || fg.1 == 0.0 {
+        return;
+    }
+    let (bg, fg) = (bg.0.map(|v| v / bg.1), fg.0.map(|v| v / fg.1));
+    let d = [0, 1, 2].map(|c| fg[c] - bg[c]);
+    let dd: f64 = d.iter().map(|v| v * v).sum();
+    if dd < 64.0 {
+        return;
+    }
+    let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+    for y in (y0 - 1).max(0)..=(y1 + 1).min(h - 1) {
+        for x in (x0 - 1).max(0)..=(x1 + 1).min(w - 1) {
+            let p = pixel(x, y);
+            let a = ((0..3).map(|c| (p[c] - bg[c]) * d[c]).sum::<f64>() / dd).clamp(0.0, 1.0);
+            sw += a;
+            sx += a * x as f64;
+            sy += a * y as f64;
+        }
+    }
+    if sw > 0.0 {
+        (m.x, m.y) = (sx / sw, sy / sw);
+    }
+}
+
+/// Cuts row `y` (within the window) into runs of one class.
+#[inline(always)]
+fn scan_row<const BPP: usize>(lut: &Lut, row: &[u8], y: usize, w: Window, runs: &mut Vec<Run>) {
+    let pixels = &row[w.x0 * BPP..w.x1 * BPP];
+    let mut current: u32 = 0;
+    let mut start = 0usize;
+    for (i, p) in pixels.chunks_exact(BPP).enumerate() {
+        let m = lut.mask(p);
+        // the lowest class bit, or 0 for none: classes are numbered from 1 here
+        let class = if m == 0 { 0 } else { m.trailing_zeros() + 1 };
+        if class != current {
+            if current != 0 {
+                runs.push(Run { y: y as u16, x0: (w.x0 + start) as u16, x1: (w.x0 + i) as u16, class: (current - 1) as u8 });
+            }
+            current = class;
+            start = i;
+        }
+    }
+    if current != 0 {
+        runs.push(Run { y: y as u16, x0: (w.x0 + start) as u16, x1: w.x1 as u16, class: (current - 1) as u8 });
+    }
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let up = parent[parent[i as usize] as usize];
+        parent[i as usize] = up; // path halving
+        i = up;
+    }
+    i
+}
+
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        // the older run stays the root: regions then come out in scan order
+        let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+        parent[hi as usize] = lo;
+    }
+}

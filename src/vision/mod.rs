@@ -1,0 +1,13 @@
+//! Vision: everything between pixels and the planner's paths. Pure code: no I/O,
+//! no threads.
+//!
+//! `markers` finds coloured markers in the spirit of CMVision: threshold boxes
+//! compiled to per-channel lookup tables, run-length encoding, union-find.
+
+pub mod classes;
+pub mod image;
+pub mod markers;
+
+pub use classes::{ClassError, ColorClass, Lut, MAX_CLASSES};
+pub use image::{ImageError, ImageView, Layout};
+pub use markers::{Marker, Region, TrackError, Tracker};

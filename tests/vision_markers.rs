@@ -1,0 +1,228 @@
+//! The marker tracker on rendered frames: anti-aliased discs, noise, blur,
+//! occlusion, two classes, no marker at all, strides and layouts.
+
+use mimic::vision::{ColorClass, ImageView, Layout, TrackError, Tracker};
+
+const W: usize = 640;
+const H: usize = 480;
+const BG: [f64; 3] = [90.0, 90.0, 90.0];
+const RED: [f64; 3] = [220.0, 40.0, 40.0];
+const GREEN: [f64; 3] = [40.0, 200.0, 60.0];
+
+fn classes() -> Vec<ColorClass> {
+    vec![
+        ColorClass { name: "red".into(), min: [150, 0, 0], max: [255, 80, 80], min_area: 20 },
+        ColorClass { name: "green".into(), min: [0, 140, 0], max: [80, 255, 110], min_area: 20 },
+    ]
+}
+
+/// An RGB frame as f64 so that discs, blur and noise compose before rounding.
+struct Canvas(Vec<[f64; 3]>);
+
+impl Canvas {
+    fn new() -> Self {
+        Canvas(vec![BG; W * H])
+    }
+
+    /// A disc with its edge anti-aliased by 8x8 supersampling.
+    fn disc(&mut self, cx: f64, cy: f64, r: f64, color: [f64; 3]) {
+        let (x0, x1) = ((cx - r - 1.0).floor().max(0.0) as usize, ((cx + r + 2.0) as usize).min(W));
+        let (y0, y1) = ((cy - r - 1.0).floor().max(0.0) as usize, ((cy + r + 2.0) as usize).min(H));
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let mut inside = 0;
+                for sy in 0..8 {
+                    for sx in 0..8 {
+                        let (px, py) = (x as f64 - 0.5 + (sx as f64 + 0.5) / 8.0, y as f64 - 0.5 + (sy as f64 + 0.5) / 8.0);
+                        inside += ((px - cx).powi(2) + (py - cy).powi(2) <= r * r) as u32;
+                    }
+                }
+                let a = f64::from(inside) / 64.0;
+                let p = &mut self.0[y * W + x];
+                for c in 0..3 {
+                    p[c] = p[c] * (1.0 - a) + color[c] * a;
+                }
+            }
+        }
+    }
+
+    fn rect(&mut self, x0: usize, y0: usize, x1: usize, y1: usize, color: [f64; 3]) {
+        for y in y0..y1 {
+            for x in x0..x1 {
+                self.0[y * W + x] = color;
+            }
+        }
+    }
+
+    fn blur(&mut self) {
+        let src = self.0.clone();
+        for y in 1..H - 1 {
+            for x in 1..W - 1 {
+                let mut s = [0.0; 3];
+                for (dx, dy) in (0..9).map(|k| (k % 3, k / 3)) {
+                    let p = src[(y + dy - 1) * W + x + dx - 1];
+                    (0..3).for_each(|c| s[c] += p[c] / 9.0);
+                }
+                self.0[y * W + x] = s;
+            }
+        }
+    }
+
+    /// Uniform noise of ± `amp`, the same every run.
+    fn noise(&mut self, amp: f64) {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        for p in &mut self.0 {
+            for c in p.iter_mut() {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                *c += ((state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * amp;
+            }
+        }
+    }
+
+    /// The frame as bytes of `layout`, rows padded to `stride`.
+    fn bytes(&self, layout: Layout, stride: usize) -> Vec<u8> {
+        let mut out = vec![0u8; stride * H];
+        for y in 0..H {
+            for x in 0..W {
+                let p = self.0[y * W + x].map(|v| v.round().clamp(0.0, 255.0) as u8);
+                let at = y * stride + x * layout.bytes_per_pixel();
+                match layout {
+                    Layout::Rgb8 => out[at..at + 3].copy_from_slice(&p),
+                    Layout::Bgr8 => out[at..at + 3].copy_from_slice(&[p[2], p[1], p[0]]),
+                    Layout::Mono8 => out[at] = p[0],
+                }
+            }
+        }
+        out
+    }
+}
+
+fn view(bytes: &[u8], layout: Layout, stride: usize) -> ImageView<'_> {
+    ImageView::new(bytes, W, H, stride, layout).expect("a valid view")
+}
+
+fn assert_near(found: (f64, f64), truth: (f64, f64), tol: f64) {
+    let e = ((found.0 - truth.0).powi(2) + (found.1 - truth.1).powi(2)).sqrt();
+    assert!(e <= tol, "centroid {found:?} is {e:.3} px from {truth:?}");
+}
+
+#[test]
+fn disc_centroids_are_within_a_quarter_pixel_under_noise_and_blur() {
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    let mut worst: f64 = 0.0;
+    for (i, r) in [4.0, 5.5, 8.0, 15.0].into_iter().enumerate() {
+        for (j, &(blur, noise)) in [(false, 0.0), (true, 0.0), (false, 12.0), (true, 12.0)].iter().enumerate() {
+            let (cx, cy) = (100.0 + 110.0 * i as f64 + 0.37 * j as f64, 120.0 + 61.3 * j as f64 + 0.21 * i as f64);
+            let mut c = Canvas::new();
+            c.disc(cx, cy, r, RED);
+            if blur {
+                c.blur();
+            }
+            c.noise(noise);
+            let bytes = c.bytes(Layout::Rgb8, W * 3);
+            let m = tracker.find(&view(&bytes, Layout::Rgb8, W * 3)).expect("find")[0].expect("the red disc is seen");
+            let e = ((m.x - cx).powi(2) + (m.y - cy).powi(2)).sqrt();
+            worst = worst.max(e);
+            assert_near((m.x, m.y), (cx, cy), 0.25);
+        }
+    }
+    eprintln!("worst centroid error: {worst:.3} px");
+    assert!(worst > 0.0, "rendering must not land exactly on the grid");
+}
+
+#[test]
+fn two_classes_in_every_layout_and_stride() {
+    let mut c = Canvas::new();
+    c.disc(200.3, 150.7, 9.0, RED);
+    c.disc(420.6, 330.2, 7.0, GREEN);
+    for layout in [Layout::Rgb8, Layout::Bgr8] {
+        for stride in [W * 3, W * 3 + 13] {
+            let bytes = c.bytes(layout, stride);
+            let mut tracker = Tracker::new(&classes(), layout).expect("tracker");
+            let found = tracker.find(&view(&bytes, layout, stride)).expect("find");
+            let (red, green) = (found[0].expect("red"), found[1].expect("green"));
+            assert_near((red.x, red.y), (200.3, 150.7), 0.25);
+            assert_near((green.x, green.y), (420.6, 330.2), 0.25);
+        }
+    }
+}
+
+#[test]
+fn mono_images_threshold_on_brightness() {
+    let mut c = Canvas::new();
+    c.disc(300.4, 200.6, 6.0, [250.0, 250.0, 250.0]);
+    let bytes = c.bytes(Layout::Mono8, W);
+    let bright = [ColorClass { name: "bright".into(), min: [170, 0, 0], max: [255, 0, 0], min_area: 10 }];
+    let mut tracker = Tracker::new(&bright, Layout::Mono8).expect("tracker");
+    let m = tracker.find(&view(&bytes, Layout::Mono8, W)).expect("find")[0].expect("seen");
+    assert_near((m.x, m.y), (300.4, 200.6), 0.25);
+}
+
+#[test]
+fn no_marker_means_not_seen_never_a_stray_point() {
+    let mut c = Canvas::new();
+    c.noise(20.0);
+    // a few reddish specks, smaller than the minimum area
+    c.disc(50.0, 50.0, 1.2, RED);
+    c.disc(500.0, 400.0, 1.5, RED);
+    let bytes = c.bytes(Layout::Rgb8, W * 3);
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    assert_eq!(tracker.find(&view(&bytes, Layout::Rgb8, W * 3)).expect("find"), &[None, None]);
+}
+
+#[test]
+fn a_partly_occluded_marker_is_still_found_on_its_visible_part() {
+    let mut c = Canvas::new();
+    c.disc(320.0, 240.0, 12.0, RED);
+    c.rect(320, 200, 360, 280, BG); // the right half hidden
+    let bytes = c.bytes(Layout::Rgb8, W * 3);
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    let m = tracker.find(&view(&bytes, Layout::Rgb8, W * 3)).expect("find")[0].expect("seen");
+    // the visible half-disc's centroid lies 4r/3π left of the centre
+    assert_near((m.x, m.y), (320.0 - 4.0 * 12.0 / (3.0 * std::f64::consts::PI) - 0.5, 240.0), 0.5);
+    assert!(m.max.0 < 320);
+}
+
+#[test]
+fn roi_mode_follows_a_moving_marker_and_falls_back_when_it_jumps() {
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    let frame = |x: f64, y: f64| {
+        let mut c = Canvas::new();
+        c.disc(x, y, 6.0, RED);
+        c.disc(600.0, 440.0, 6.0, GREEN);
+        c.bytes(Layout::Rgb8, W * 3)
+    };
+    let first = frame(100.0, 100.0);
+    tracker.track(&view(&first, Layout::Rgb8, W * 3)).expect("track");
+    assert_eq!(tracker.full_searches, 1, "nothing known yet: the whole frame");
+    for k in 1..10 {
+        let (x, y) = (100.0 + 5.0 * k as f64, 100.0 + 3.0 * k as f64);
+        let bytes = frame(x, y);
+        let m = tracker.track(&view(&bytes, Layout::Rgb8, W * 3)).expect("track")[0].expect("seen");
+        assert_near((m.x, m.y), (x, y), 0.25);
+    }
+    assert_eq!(tracker.full_searches, 1, "small moves stay within the window");
+    let jumped = frame(50.0, 400.0);
+    let m = tracker.track(&view(&jumped, Layout::Rgb8, W * 3)).expect("track")[0].expect("found again");
+    assert_near((m.x, m.y), (50.0, 400.0), 0.25);
+    assert_eq!(tracker.full_searches, 2);
+}
+
+#[test]
+fn bad_images_and_classes_are_errors() {
+    let bytes = vec![0u8; 100];
+    assert!(ImageView::new(&bytes, 10, 10, 30, Layout::Rgb8).is_err(), "too short");
+    assert!(ImageView::new(&bytes, 10, 3, 20, Layout::Rgb8).is_err(), "stride below a row");
+    assert!(ImageView::new(&bytes, 0, 3, 30, Layout::Rgb8).is_err(), "empty");
+    assert!(ImageView::new(&bytes, 10, 3, 30, Layout::Rgb8).is_ok(), "exactly enough (last row unpadded)");
+    let inverted = [ColorClass { name: "x".into(), min: [200, 0, 0], max: [100, 255, 255], min_area: 1 }];
+    assert!(Tracker::new(&inverted, Layout::Rgb8).is_err());
+    assert!(Tracker::new(&[], Layout::Rgb8).is_err());
+    let many: Vec<ColorClass> = (0..33).map(|i| ColorClass { name: format!("c{i}"), min: [0; 3], max: [255; 3], min_area: 1 }).collect();
+    assert!(Tracker::new(&many, Layout::Rgb8).is_err());
+    let mono = vec![0u8; W * H];
+    let mut t = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    assert!(matches!(t.find(&ImageView::new(&mono, W, H, W, Layout::Mono8).expect("view")), Err(TrackError::Layout { .. })));
+}
