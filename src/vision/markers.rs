@@ -77,6 +77,8 @@ pub struct Tracker {
     region_of: Vec<u32>,
     regions: Vec<Region>,
     markers: Vec<Option<Marker>>,
+    previous: Vec<Option<Marker>>,
+    found: Vec<Option<Marker>>,
     /// How many of the last [`Tracker::track`] calls searched the whole frame.
     pub full_searches: u64,
 }
@@ -95,6 +97,8 @@ impl Tracker {
             region_of: Vec::new(),
             regions: Vec::new(),
             markers: vec![None; classes.len()],
+            previous: vec![None; classes.len()],
+            found: vec![None; classes.len()],
             full_searches: 0,
         })
     }
@@ -110,14 +114,29 @@ impl Tracker {
     /// frame when every class was seen there; the whole frame again when one is lost.
     pub fn track(&mut self, img: &ImageView) -> Result<&[Option<Marker>], TrackError> {
         self.check(img)?;
-        if let Some(w) = self.window_around_last(img) {
-            self.search(img, w);
-            if self.markers.iter().all(Option::is_some) {
-                return Ok(&self.markers);
+        // Each class in a window around its own last box: two markers far apart
+        // cost two small windows, not the rectangle that spans both.
+        self.previous.clone_from(&self.markers);
+        let mut lost = false;
+        for k in 0..self.previous.len() {
+            match self.previous[k].map(|m| self.window_around(img, &m)) {
+                Some(w) => {
+                    self.search(img, w);
+                    self.found[k] = self.markers[k];
+                    lost |= self.found[k].is_none();
+                }
+                None => lost = true,
+            }
+            if lost {
+                break;
             }
         }
-        self.full_searches += 1;
-        self.find(img)
+        if lost {
+            self.full_searches += 1;
+            return self.find(img);
+        }
+        self.markers.clone_from(&self.found);
+        Ok(&self.markers)
     }
 
     /// The regions of the last search (all classes, any size).
@@ -132,23 +151,14 @@ impl Tracker {
         Ok(())
     }
 
-    fn window_around_last(&self, img: &ImageView) -> Option<Window> {
-        let mut w: Option<Window> = None;
-        for m in &self.markers {
-            let m = (*m)?;
-            let g = self.margin;
-            let b = Window {
-                x0: usize::from(m.min.0).saturating_sub(g),
-                y0: usize::from(m.min.1).saturating_sub(g),
-                x1: (usize::from(m.max.0) + 1 + g).min(img.width()),
-                y1: (usize::from(m.max.1) + 1 + g).min(img.height()),
-            };
-            w = Some(match w {
-                None => b,
-                Some(a) => Window { x0: a.x0.min(b.x0), y0: a.y0.min(b.y0), x1: a.x1.max(b.x1), y1: a.y1.max(b.y1) },
-            });
+    fn window_around(&self, img: &ImageView, m: &Marker) -> Window {
+        let g = self.margin;
+        Window {
+            x0: usize::from(m.min.0).saturating_sub(g),
+            y0: usize::from(m.min.1).saturating_sub(g),
+            x1: (usize::from(m.max.0) + 1 + g).min(img.width()),
+            y1: (usize::from(m.max.1) + 1 + g).min(img.height()),
         }
-        w
     }
 
     fn search(&mut self, img: &ImageView, w: Window) {
@@ -284,27 +294,60 @@ fn refine(img: &ImageView, m: &mut Marker) {
     }
 }
 
-/// Cuts row `y` (within the window) into runs of one class.
+/// Cuts row `y` (within the window) into runs of one class. The class is worked
+/// out only where the mask changes, and stretches of eight background pixels are
+/// passed over in one test.
 #[inline(always)]
 fn scan_row<const BPP: usize>(lut: &Lut, row: &[u8], y: usize, w: Window, runs: &mut Vec<Run>) {
+    let [t0, t1, t2] = &lut.tables;
+    let mask = |p: &[u8]| if BPP == 1 { t0[p[0] as usize] } else { t0[p[0] as usize] & t1[p[1] as usize] & t2[p[2] as usize] };
     let pixels = &row[w.x0 * BPP..w.x1 * BPP];
-    let mut current: u32 = 0;
+    let mut current: u32 = 0; // class + 1, 0 for none
+    let mut current_mask: u32 = 0;
     let mut start = 0usize;
-    for (i, p) in pixels.chunks_exact(BPP).enumerate() {
-        let m = lut.mask(p);
-        // the lowest class bit, or 0 for none: classes are numbered from 1 here
-        let class = if m == 0 { 0 } else { m.trailing_zeros() + 1 };
-        if class != current {
-            if current != 0 {
-                runs.push(Run { y: y as u16, x0: (w.x0 + start) as u16, x1: (w.x0 + i) as u16, class: (current - 1) as u8 });
-            }
-            current = class;
-            start = i;
+    let mut i = 0usize;
+    let push = |runs: &mut Vec<Run>, class: u32, from: usize, to: usize| {
+        runs.push(Run { y: y as u16, x0: (w.x0 + from) as u16, x1: (w.x0 + to) as u16, class: (class - 1) as u8 });
+    };
+    let n = pixels.len() / BPP;
+    while i < n {
+        if current == 0 && i + 8 <= n && block_mask::<BPP>(&lut.tables, &pixels[i * BPP..(i + 8) * BPP]) == 0 {
+            i += 8;
+            continue;
         }
+        let m = mask(&pixels[i * BPP..i * BPP + BPP]);
+        if m != current_mask {
+            current_mask = m;
+            let class = if m == 0 { 0 } else { m.trailing_zeros() + 1 };
+            if class != current {
+                if current != 0 {
+                    push(runs, current, start, i);
+                }
+                current = class;
+                start = i;
+            }
+        }
+        i += 1;
     }
     if current != 0 {
-        runs.push(Run { y: y as u16, x0: (w.x0 + start) as u16, x1: w.x1 as u16, class: (current - 1) as u8 });
+        push(runs, current, start, n);
     }
+}
+
+/// The OR of eight pixels' masks. The bytes come out of word loads by shifts,
+/// which leaves the load ports to the table lookups.
+#[inline(always)]
+fn block_mask<const BPP: usize>(t: &[[u32; 256]; 3], block: &[u8]) -> u32 {
+    let mut words = [0u64; 3];
+    for (w, chunk) in words.iter_mut().zip(block.chunks_exact(8)) {
+        *w = u64::from_le_bytes(chunk.try_into().unwrap_or_default());
+    }
+    let byte = |k: usize| ((words[k / 8] >> (8 * (k % 8))) & 0xff) as usize;
+    let mut m = 0;
+    for j in 0..8 {
+        m |= if BPP == 1 { t[0][byte(j)] } else { t[0][byte(3 * j)] & t[1][byte(3 * j + 1)] & t[2][byte(3 * j + 2)] };
+    }
+    m
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {

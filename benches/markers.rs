@@ -1,0 +1,59 @@
+//! The marker tracker on a 640x480 rgb8 frame with two markers and noise: the
+//! whole frame, ROI tracking, and the floor (one pass that only reads every byte).
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use mimic::vision::{ColorClass, ImageView, Layout, Tracker};
+use std::hint::black_box;
+
+const W: usize = 640;
+const H: usize = 480;
+
+fn frame() -> Vec<u8> {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut bytes = Vec::with_capacity(W * H * 3);
+    for y in 0..H {
+        for x in 0..W {
+            let d = |cx: f64, cy: f64| ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
+            let base = if d(200.0, 150.0) < 10.0 {
+                [220, 40, 40]
+            } else if d(450.0, 330.0) < 8.0 {
+                [40, 200, 60]
+            } else {
+                // a textured background: a gradient plus noise
+                [(60 + x / 8) as u8, (70 + y / 8) as u8, 90]
+            };
+            for c in base {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                bytes.push((c as i32 + (state % 17) as i32 - 8).clamp(0, 255) as u8);
+            }
+        }
+    }
+    bytes
+}
+
+fn classes() -> Vec<ColorClass> {
+    vec![
+        ColorClass { name: "red".into(), min: [150, 0, 0], max: [255, 80, 80], min_area: 20 },
+        ColorClass { name: "green".into(), min: [0, 140, 0], max: [80, 255, 110], min_area: 20 },
+    ]
+}
+
+fn bench(c: &mut Criterion) {
+    let bytes = frame();
+    let img = ImageView::new(&bytes, W, H, W * 3, Layout::Rgb8).expect("view");
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    assert!(tracker.find(&img).expect("find").iter().all(Option::is_some), "both markers in the frame");
+    let mut g = c.benchmark_group("markers 640x480 rgb8");
+    g.bench_function("read every byte (floor)", |b| b.iter(|| {
+        // eight bytes a load, the widest a plain loop reads: memory's own pace
+        black_box(&bytes).chunks_exact(8).fold(0u64, |a, w| a.wrapping_add(u64::from_le_bytes(w.try_into().unwrap_or_default())))
+    }));
+    g.bench_function("full frame", |b| b.iter(|| tracker.find(black_box(&img)).map(|m| m[0])));
+    g.bench_function("roi", |b| b.iter(|| tracker.track(black_box(&img)).map(|m| m[0])));
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
