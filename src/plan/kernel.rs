@@ -91,7 +91,7 @@ mod tests {
         let mut x = f64::MIN_POSITIVE;
         let mut worst = 0;
         while x < 1e300 {
-            for t in [1.0, 1.0 + 1e-12, 1.3, std::f64::consts::SQRT_2, 1.4142135623730951 + 1e-15, 1.5, 1.99999] {
+            for t in [1.0, 1.0 + 1e-12, 1.3, std::f64::consts::SQRT_2, std::f64::consts::SQRT_2 + 1e-15, 1.5, 1.99999] {
                 let v = x * t;
                 if v.is_finite() {
                     worst = worst.max(ulps(ln(v), v.ln()));

@@ -8,6 +8,8 @@ pub mod calib;
 pub mod classes;
 pub mod image;
 pub mod markers;
+pub mod segment;
+pub mod track;
 
 pub use classes::{ClassError, ColorClass, Lut, MAX_CLASSES};
 pub use image::{ImageError, ImageView, Layout};

@@ -1,0 +1,102 @@
+//! Cutting a demonstration out of a marker track: it starts when the hand's
+//! speed stays above one threshold for a few frames and ends when it stays below
+//! another; frames where the hand was not seen, if few, neither start nor end it.
+
+use super::track::Stamped;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SegmentParams {
+    /// Speed (pixels a second) above which the hand is moving.
+    pub start_speed: f64,
+    /// Speed below which it has stopped (below `start_speed`, so that noise at
+    /// one threshold does not start and stop it by turns).
+    pub stop_speed: f64,
+    /// Frames the speed must stay above `start_speed` for an onset.
+    pub start_frames: usize,
+    /// Frames it must stay below `stop_speed` for an offset.
+    pub stop_frames: usize,
+    /// Consecutive unseen frames a demonstration survives.
+    pub max_dropout: usize,
+}
+
+impl Default for SegmentParams {
+    fn default() -> Self {
+        SegmentParams { start_speed: 40.0, stop_speed: 15.0, start_frames: 3, stop_frames: 5, max_dropout: 5 }
+    }
+}
+
+/// A demonstration: frames `[onset, offset)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Segment {
+    pub onset: usize,
+    pub offset: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum State {
+    Still { above: usize, first: usize },
+    Moving { below: usize, first: usize, unseen: usize, last_seen: usize },
+}
+
+/// Every demonstration in `track`. An onset is the first frame of the run of fast
+/// frames; an offset the first frame of the run of slow ones (or the frame after
+/// the last one seen, when the hand vanished for longer than `max_dropout`, or
+/// the end of the track).
+pub fn segments(track: &[Stamped], p: &SegmentParams) -> Vec<Segment> {
+    let mut out = Vec::new();
+    let mut state = State::Still { above: 0, first: 0 };
+    let mut onset = 0;
+    let mut prev: Option<(f64, nalgebra::Point2<f64>)> = None;
+    for (i, s) in track.iter().enumerate() {
+        let t = s.stamp_ns as f64 * 1e-9;
+        // the speed since the last frame the hand was seen (across a drop-out)
+        let speed = match (s.point, prev) {
+            (Some(q), Some((tp, pp))) if t > tp => Some((q - pp).norm() / (t - tp)),
+            _ => None,
+        };
+        if let Some(q) = s.point {
+            prev = Some((t, q));
+        }
+        state = match (state, speed, s.point.is_some()) {
+            (State::Still { above, first }, Some(v), _) if v > p.start_speed => {
+                // the hand was moving from the frame before the first fast sample
+                let first = if above == 0 { i.saturating_sub(1) } else { first };
+                if above + 1 >= p.start_frames {
+                    onset = first;
+                    State::Moving { below: 0, first: 0, unseen: 0, last_seen: i }
+                } else {
+                    State::Still { above: above + 1, first }
+                }
+            }
+            (State::Still { .. }, Some(_), _) => State::Still { above: 0, first: 0 },
+            (still @ State::Still { .. }, None, _) => still,
+            (State::Moving { below, first, .. }, Some(v), true) => {
+                if v < p.stop_speed {
+                    let first = if below == 0 { i } else { first };
+                    if below + 1 >= p.stop_frames {
+                        out.push(Segment { onset, offset: first });
+                        State::Still { above: 0, first: 0 }
+                    } else {
+                        State::Moving { below: below + 1, first, unseen: 0, last_seen: i }
+                    }
+                } else {
+                    State::Moving { below: 0, first: 0, unseen: 0, last_seen: i }
+                }
+            }
+            (State::Moving { below, first, unseen, last_seen }, _, seen) => {
+                let unseen = if seen { 0 } else { unseen + 1 };
+                if unseen > p.max_dropout {
+                    out.push(Segment { onset, offset: last_seen + 1 });
+                    prev = None;
+                    State::Still { above: 0, first: 0 }
+                } else {
+                    State::Moving { below, first, unseen, last_seen: if seen { i } else { last_seen } }
+                }
+            }
+        };
+    }
+    if let State::Moving { last_seen, .. } = state {
+        out.push(Segment { onset, offset: last_seen + 1 });
+    }
+    out
+}
