@@ -38,3 +38,24 @@ impl TemplateFile {
         Ok(Template { name: self.name.clone(), path: points(file, "path", &self.path)?, features: features(file, &self.features)? })
     }
 }
+
+impl<const D: usize> Template<D> {
+    /// The template file of version 1, one path point a line; reads back with
+    /// [`TemplateFile::parse`].
+    pub fn to_json(&self) -> String {
+        let point = |p: &Point<D>| serde_json::Value::from(p.iter().copied().collect::<Vec<f64>>()).to_string();
+        let path: Vec<String> = self.path.iter().map(|p| format!("\n    {}", point(p))).collect();
+        let features: Vec<String> = self
+            .features
+            .iter()
+            .map(|f| format!("\n    {{\"name\": {}, \"pos\": {}}}", serde_json::Value::from(f.name.as_str()), point(&f.pos)))
+            .collect();
+        format!(
+            "{{\n  \"version\": {},\n  \"name\": {},\n  \"dim\": {D},\n  \"path\": [{}\n  ],\n  \"features\": [{}\n  ]\n}}\n",
+            super::VERSION,
+            serde_json::Value::from(self.name.as_str()),
+            path.join(","),
+            features.join(","),
+        )
+    }
+}

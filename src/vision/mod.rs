@@ -6,6 +6,7 @@
 
 pub mod calib;
 pub mod classes;
+pub mod demo;
 pub mod image;
 pub mod markers;
 pub mod segment;

@@ -1,0 +1,56 @@
+//! From a hand's track to a template: cut the first demonstration out, fill its
+//! short gaps, smooth it, and take the scene's features as they were at onset.
+
+use super::segment::{segments, Segment, SegmentParams};
+use super::track::{fill_gaps, smooth, Stamped, SMOOTHING, WIDTH_FRAMES};
+use crate::files::Template;
+use crate::plan::{Feature, Point};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DemoParams {
+    pub segment: SegmentParams,
+    /// Longest run of unseen frames filled in.
+    pub max_gap: usize,
+    /// The RBF smoothing parameter; 0 leaves the path as tracked.
+    pub smoothing: f64,
+    pub width_frames: f64,
+}
+
+impl Default for DemoParams {
+    fn default() -> Self {
+        DemoParams { segment: SegmentParams::default(), max_gap: 5, smoothing: SMOOTHING, width_frames: WIDTH_FRAMES }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum DemoError {
+    #[error("no demonstration in {frames} frames: the hand never moved for long enough")]
+    None { frames: usize },
+    #[error("the hand was not seen in frames {from}..{to} of the demonstration, too long a gap to fill")]
+    Gap { from: usize, to: usize },
+    #[error("the demonstration of {frames} frames is too short to smooth")]
+    TooShort { frames: usize },
+    #[error("{scene} frames of scene features for {hand} frames of the hand")]
+    Mismatch { scene: usize, hand: usize },
+}
+
+/// The first demonstration in `hand` as a template named `name`, with the
+/// features of `scene` (one list a frame, beside `hand`) at its onset.
+pub fn template_from_track(name: &str, hand: &[Stamped], scene: &[Vec<Feature<2>>], p: &DemoParams) -> Result<(Template<2>, Segment), DemoError> {
+    if scene.len() != hand.len() {
+        return Err(DemoError::Mismatch { scene: scene.len(), hand: hand.len() });
+    }
+    let seg = *segments(hand, &p.segment).first().ok_or(DemoError::None { frames: hand.len() })?;
+    let (filled, gaps) = fill_gaps(&hand[seg.onset..seg.offset], p.max_gap);
+    if let Some(g) = gaps.first() {
+        return Err(DemoError::Gap { from: seg.onset + g.from, to: seg.onset + g.to });
+    }
+    let path: Vec<nalgebra::Point2<f64>> = filled.into_iter().flatten().collect();
+    let smoothed = if p.smoothing == 0.0 { path } else { smooth(&path, p.smoothing, p.width_frames).ok_or(DemoError::TooShort { frames: path.len() })? };
+    let template = Template {
+        name: name.to_string(),
+        path: smoothed.iter().map(|q| Point::<2>::new(q.x, q.y)).collect(),
+        features: scene[seg.onset].clone(),
+    };
+    Ok((template, seg))
+}
