@@ -2,8 +2,7 @@
 //! marker are tracked, queued, segmented and written as a template file.
 
 use mimic::files::TemplateFile;
-use mimic::plan::{Feature, Point};
-use mimic::vision::demo::{template_from_track, DemoParams};
+use mimic::vision::demo::{marker_features, template_from_track, DemoParams};
 use mimic::vision::track::{track_ring, Stamped};
 use mimic::vision::{ColorClass, ImageView, Layout, Tracker};
 use nalgebra::Point2;
@@ -57,7 +56,7 @@ fn a_rendered_demonstration_becomes_a_template_file() {
         let frame = render(&discs);
         let found = tracker.track(&ImageView::new(&frame, W, H, W * 3, Layout::Rgb8).expect("view")).expect("track");
         writer.push(Stamped { stamp_ns: i as u64 * 33_333_333, point: found[0].map(|m| Point2::new(m.x, m.y)) });
-        scene.push(found[1].map(|m| vec![Feature { name: "cup".into(), pos: Point::<2>::new(m.x, m.y) }]).unwrap_or_default());
+        scene.push(marker_features(&classes, found, 0));
     }
     let mut track = Vec::new();
     reader.drain_into(&mut track);

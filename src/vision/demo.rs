@@ -1,6 +1,8 @@
 //! From a hand's track to a template: cut the first demonstration out, fill its
 //! short gaps, smooth it, and take the scene's features as they were at onset.
 
+use super::classes::ColorClass;
+use super::markers::Marker;
 use super::segment::{segments, Segment, SegmentParams};
 use super::track::{fill_gaps, smooth, Stamped, SMOOTHING, WIDTH_FRAMES};
 use crate::files::Template;
@@ -53,4 +55,17 @@ pub fn template_from_track(name: &str, hand: &[Stamped], scene: &[Vec<Feature<2>
         features: scene[seg.onset].clone(),
     };
     Ok((template, seg))
+}
+
+/// The scene's features from one frame's markers: every class but the hand's
+/// that was seen, named by its class (the default correspondence: features of
+/// the same name match across scenes).
+pub fn marker_features(classes: &[ColorClass], markers: &[Option<Marker>], hand: usize) -> Vec<Feature<2>> {
+    classes
+        .iter()
+        .zip(markers)
+        .enumerate()
+        .filter(|(k, _)| *k != hand)
+        .filter_map(|(_, (c, m))| m.map(|m| Feature { name: c.name.clone(), pos: Point::<2>::new(m.x, m.y) }))
+        .collect()
 }
