@@ -52,7 +52,31 @@ fn bench(c: &mut Criterion) {
     }));
     g.bench_function("full frame", |b| b.iter(|| tracker.find(black_box(&img)).map(|m| m[0])));
     g.bench_function("roi", |b| b.iter(|| tracker.track(black_box(&img)).map(|m| m[0])));
+    #[cfg(feature = "opencv")]
+    opencv_baseline(&mut g, &bytes, &classes());
     g.finish();
+}
+
+/// The same work in OpenCV: per class, `inRange` and `connectedComponentsWithStats`.
+#[cfg(feature = "opencv")]
+fn opencv_baseline(g: &mut criterion::BenchmarkGroup<criterion::measurement::WallTime>, bytes: &[u8], classes: &[ColorClass]) {
+    use opencv::core::{in_range, Mat, Scalar, CV_32S};
+    use opencv::imgproc::connected_components_with_stats;
+    use opencv::prelude::*;
+    let flat = Mat::new_rows_cols_with_data::<u8>(H as i32, (W * 3) as i32, bytes).expect("mat");
+    let frame = flat.reshape(3, H as i32).expect("3 channels");
+    let (mut mask, mut labels, mut stats, mut centroids) = (Mat::default(), Mat::default(), Mat::default(), Mat::default());
+    g.bench_function("opencv inRange + connectedComponentsWithStats", |b| {
+        b.iter(|| {
+            for c in classes {
+                let lo = Scalar::new(f64::from(c.min[0]), f64::from(c.min[1]), f64::from(c.min[2]), 0.0);
+                let hi = Scalar::new(f64::from(c.max[0]), f64::from(c.max[1]), f64::from(c.max[2]), 0.0);
+                in_range(&frame, &lo, &hi, &mut mask).expect("inRange");
+                connected_components_with_stats(&mask, &mut labels, &mut stats, &mut centroids, 8, CV_32S).expect("components");
+            }
+            black_box(stats.rows())
+        })
+    });
 }
 
 criterion_group!(benches, bench);

@@ -10,6 +10,8 @@ pub mod demo;
 pub mod image;
 pub mod markers;
 pub mod segment;
+#[cfg(feature = "opencv")]
+pub mod sift;
 pub mod track;
 
 pub use classes::{ClassError, ColorClass, Lut, MAX_CLASSES};
