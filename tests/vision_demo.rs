@@ -21,9 +21,9 @@ fn render(discs: &[(f64, f64, f64, [u8; 3])]) -> Vec<u8> {
                     (sx - cx).powi(2) + (sy - cy).powi(2) <= r * r
                 });
                 let a = inside.count() as f64 / 16.0;
-                for c in 0..3 {
+                for (c, &v) in color.iter().enumerate() {
                     let at = (y * W + x) * 3 + c;
-                    px[at] = (f64::from(px[at]) * (1.0 - a) + f64::from(color[c]) * a).round() as u8;
+                    px[at] = (f64::from(px[at]) * (1.0 - a) + f64::from(v) * a).round() as u8;
                 }
             }
         }
