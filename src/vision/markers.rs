@@ -343,11 +343,28 @@ fn block_mask<const BPP: usize>(t: &[[u32; 256]; 3], block: &[u8]) -> u32 {
         *w = u64::from_le_bytes(chunk.try_into().unwrap_or_default());
     }
     let byte = |k: usize| ((words[k / 8] >> (8 * (k % 8))) & 0xff) as usize;
-    let mut m = 0;
-    for j in 0..8 {
-        m |= if BPP == 1 { t[0][byte(j)] } else { t[0][byte(3 * j)] & t[1][byte(3 * j + 1)] & t[2][byte(3 * j + 2)] };
+    if BPP == 1 {
+        return (0..8).fold(0, |m, j| m | t[0][byte(j)]);
     }
-    m
+    // Channel by channel, stopping as soon as no pixel of the block is left in any
+    // class: most background fails on its first channel already.
+    let mut m = [0u32; 8];
+    let mut any = 0;
+    for (j, v) in m.iter_mut().enumerate() {
+        *v = t[0][byte(3 * j)];
+        any |= *v;
+    }
+    for c in 1..3 {
+        if any == 0 {
+            return 0;
+        }
+        any = 0;
+        for (j, v) in m.iter_mut().enumerate() {
+            *v &= t[c][byte(3 * j + c)];
+            any |= *v;
+        }
+    }
+    any
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
