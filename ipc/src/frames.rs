@@ -95,7 +95,7 @@ impl FramePublisher {
         header.sequence = self.sequence;
         let stamp = header.capture_ns == 0;
         self.send(header, len, fill, stamp)?;
-        self.sequence += 1;
+        self.sequence = self.sequence.wrapping_add(1);
         Ok(header.sequence)
     }
 
@@ -231,12 +231,33 @@ impl FrameSubscriber {
     /// (a restarted publisher) starts the count afresh.
     fn count(&mut self, header: &FrameHeader) {
         if let Some(seq) = self.last {
-            self.stats.dropped += header.sequence.saturating_sub(seq + 1);
+            self.stats.dropped = self.stats.dropped.saturating_add(lost_between(seq, header.sequence));
         }
         self.last = Some(header.sequence);
     }
 }
 
+/// Frames lost between sequence numbers `last` and `next`: none when `next` goes
+/// back (a restart) or when `last` is the largest there is (a lying header).
+fn lost_between(last: u64, next: u64) -> u64 {
+    next.saturating_sub(last.saturating_add(1))
+}
+
 fn log_bad(e: &BadFrame) {
     tracing::debug!("frame dropped: {e}");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::lost_between;
+
+    #[test]
+    fn sequence_gaps_count_lost_frames_without_overflow() {
+        assert_eq!(lost_between(4, 5), 0);
+        assert_eq!(lost_between(4, 9), 4);
+        assert_eq!(lost_between(9, 0), 0, "a restarted publisher");
+        assert_eq!(lost_between(u64::MAX, 0), 0);
+        assert_eq!(lost_between(u64::MAX, u64::MAX), 0);
+        assert_eq!(lost_between(0, u64::MAX), u64::MAX - 1);
+    }
 }

@@ -59,6 +59,16 @@ impl Default for Limits {
     }
 }
 
+/// Decoding `n` wire bytes may allocate at most `EXPANSION * n + FLOOR` bytes of
+/// values. A decoded item takes [`VALUE_BYTES`] whatever it is, so most Bottles
+/// stay within 4x of their wire size (a specialised list of int32 or float32 8x);
+/// only specialised lists of int8 or int16, one or two wire bytes an item, can
+/// exceed it, and they are refused before the list is allocated.
+pub const EXPANSION: usize = 8;
+pub const FLOOR: usize = 64 << 10;
+/// What one decoded item takes in memory.
+pub const VALUE_BYTES: usize = std::mem::size_of::<Value>();
+
 /// Packs up to four characters the way YARP's `createVocab32` does.
 pub fn vocab(s: &str) -> u32 {
     s.bytes().take(4).enumerate().fold(0, |v, (i, b)| v | (u32::from(b) << (8 * i)))
@@ -171,7 +181,7 @@ impl Bottle {
     /// Parses the Bottle at the start of `bytes` and says how many bytes it took;
     /// [`WireError::Truncated`] means more bytes are needed.
     pub fn decode_prefix(bytes: &[u8], limits: &Limits) -> Result<(Self, usize)> {
-        let mut r = Reader { buf: bytes, limits: *limits };
+        let mut r = Reader::new(bytes, limits);
         let top = r.i32("list tag")?;
         if top & tag::LIST == 0 || top & tag::DICT != 0 {
             return Err(WireError::UnknownTag { what: "bottle", tag: top });
@@ -190,7 +200,7 @@ pub struct RawItem<'a> {
 
 impl RawItem<'_> {
     pub fn value(&self, limits: &Limits) -> Result<Value> {
-        Reader { buf: self.payload, limits: *limits }.value(self.tag, 1)
+        Reader::new(self.payload, limits).value(self.tag, 1)
     }
 }
 
@@ -198,7 +208,7 @@ impl RawItem<'_> {
 /// it takes, with strings, blobs and lists checked but not decoded: for a reader
 /// that wants a few numbers out of a large message.
 pub fn skim<'a>(bytes: &'a [u8], limits: &Limits) -> Result<(Vec<RawItem<'a>>, usize)> {
-    let mut r = Reader { buf: bytes, limits: *limits };
+    let mut r = Reader::new(bytes, limits);
     let top = r.i32("list tag")?;
     if top & tag::LIST == 0 || top & tag::DICT != 0 {
         return Err(WireError::UnknownTag { what: "bottle", tag: top });
@@ -207,6 +217,7 @@ pub fn skim<'a>(bytes: &'a [u8], limits: &Limits) -> Result<(Vec<RawItem<'a>>, u
     let n = r.len("list length", if common == 0 { 4 } else { payload_min(common) })?;
     let mut items = Vec::with_capacity(n.min(64));
     for _ in 0..n {
+        r.charge(std::mem::size_of::<RawItem>())?;
         let t = if common == 0 { r.i32("item tag")? } else { common };
         let start = r.buf;
         r.skip(t, 1)?;
@@ -266,9 +277,27 @@ fn encode_payload(v: &Value, out: &mut BytesMut) {
 struct Reader<'a> {
     buf: &'a [u8],
     limits: Limits,
+    /// Bytes of decoded values still allowed (see [`EXPANSION`]).
+    budget: usize,
+    wire: usize,
 }
 
 impl<'a> Reader<'a> {
+    fn new(buf: &'a [u8], limits: &Limits) -> Self {
+        let budget = buf.len().saturating_mul(EXPANSION).saturating_add(FLOOR);
+        Reader { buf, limits: *limits, budget, wire: buf.len() }
+    }
+
+    /// Takes `bytes` from the budget before they are allocated.
+    fn charge(&mut self, bytes: usize) -> Result<()> {
+        if bytes > self.budget {
+            let limit = self.wire.saturating_mul(EXPANSION).saturating_add(FLOOR);
+            return Err(WireError::TooLong { what: "decoded bottle", len: (limit - self.budget).saturating_add(bytes) as u64, limit: limit as u64 });
+        }
+        self.budget -= bytes;
+        Ok(())
+    }
+
     fn take(&mut self, n: usize, what: &'static str) -> Result<&'a [u8]> {
         if self.buf.len() < n {
             return Err(WireError::Truncated { what, need: n - self.buf.len() });
@@ -310,6 +339,7 @@ impl<'a> Reader<'a> {
         }
         let min_item = if common == 0 { 4 } else { payload_min(common) };
         let n = self.len("list length", min_item)?;
+        self.charge(n.saturating_mul(VALUE_BYTES))?;
         let mut items = Vec::with_capacity(n);
         for _ in 0..n {
             let t = if common == 0 { self.i32("item tag")? } else { common };
@@ -355,11 +385,14 @@ impl<'a> Reader<'a> {
             tag::STRING => {
                 let n = self.len("string length", 1)?;
                 let bytes = self.take(n, "string")?;
+                self.charge(n)?;
                 Value::String(std::str::from_utf8(bytes).map_err(|_| WireError::NotUtf8 { what: "string" })?.to_string())
             }
             tag::BLOB => {
                 let n = self.len("blob length", 1)?;
-                Value::Blob(self.take(n, "blob")?.to_vec())
+                let bytes = self.take(n, "blob")?;
+                self.charge(n)?;
+                Value::Blob(bytes.to_vec())
             }
             t if t & tag::LIST != 0 && t & tag::DICT == 0 => Value::List(self.list(t & tag::UNIT_MASK, depth + 1)?),
             t => return Err(WireError::UnknownTag { what: "item", tag: t }),

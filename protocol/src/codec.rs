@@ -111,7 +111,8 @@ impl Command {
         let mut chars = text.chars();
         match chars.next() {
             Some(c @ ('D' | 'd')) => {
-                let envelope = (text.len() > 2).then(|| text[2..].to_string());
+                // "d <envelope>": whatever follows the letter and one separator
+                let envelope = chars.as_str().get(1..).filter(|e| !e.is_empty()).map(str::to_string);
                 Command::Data { reply: c == 'd', envelope }
             }
             Some('a') => Command::Admin,
@@ -157,11 +158,13 @@ impl Decoder for MessageCodec {
     type Error = WireError;
 
     fn decode(&mut self, src: &mut BytesMut) -> Result<Option<Message>, WireError> {
+        // A wrong mark is refused as soon as its bytes are in, not when 18 are.
+        let mark = src.len().min(8);
+        if src[..mark] != INDEX_MARK[..mark] {
+            return Err(WireError::Malformed { what: "message", detail: format!("index mark {:02x?}", &src[..mark]) });
+        }
         if src.len() < 18 {
             return Ok(None);
-        }
-        if src[..8] != INDEX_MARK {
-            return Err(WireError::Malformed { what: "message", detail: format!("index mark {:02x?}", &src[..8]) });
         }
         let blocks = src[8] as usize + src[9] as usize;
         let index_end = 18 + 4 * blocks;
@@ -182,7 +185,7 @@ impl Decoder for MessageCodec {
         }
         let total = total as usize;
         if src.len() < index_end + total {
-            src.reserve(index_end + total - src.len());
+            reserve_as_it_arrives(src, index_end + total - src.len());
             return Ok(None);
         }
         src.advance(index_end);
@@ -265,9 +268,9 @@ impl Decoder for BackCodec {
                     Ok(Some(Back::Reply(src.split_to(used).freeze())))
                 }
                 Err(WireError::Truncated { need, .. }) if src.len() <= self.limits.max_len => {
-                    // Read the rest into one buffer, but never reserve past the cap: a
-                    // hostile length passes skim's check item by item, not in total.
-                    src.reserve(need.min(self.limits.max_len.saturating_sub(src.len())));
+                    // Never reserve past the cap: a hostile length passes skim's
+                    // check item by item, not in total.
+                    reserve_as_it_arrives(src, need.min(self.limits.max_len.saturating_sub(src.len())));
                     Ok(None)
                 }
                 Err(e) => Err(e),
@@ -288,6 +291,17 @@ impl Decoder for BackCodec {
         self.expect_reply = false;
         Ok(Some(Back::Ack))
     }
+}
+
+/// Bytes reserved ahead of what has arrived, at least.
+pub const RESERVE_STEP: usize = 64 << 10;
+
+/// Makes room for the `need` bytes a length announced, but never more than has
+/// already arrived (plus [`RESERVE_STEP`]): a peer that claims 64 MiB and sends
+/// nothing more holds 64 KiB, and a real large message still grows in a few
+/// doublings, not byte by byte.
+fn reserve_as_it_arrives(src: &mut BytesMut, need: usize) {
+    src.reserve(need.min(src.len().max(RESERVE_STEP)));
 }
 
 /// The ack a `tcp` receiver sends after each message.
@@ -407,6 +421,46 @@ mod tests {
     }
 
     #[test]
+    fn a_claimed_length_is_reserved_only_as_bytes_arrive() {
+        let mut codec = MessageCodec::default();
+        let mut buf = BytesMut::new();
+        buf.put_slice(&INDEX_MARK);
+        buf.put_slice(&[2, 1, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
+        buf.put_i32_le(8);
+        buf.put_i32_le(60 << 20);
+        buf.put_i32_le(0);
+        assert_eq!(codec.decode(&mut buf).unwrap(), None);
+        assert!(buf.capacity() <= 2 * RESERVE_STEP, "60 MiB claimed, {} reserved", buf.capacity());
+        // a megabyte later, room for about twice that, not for 60 MiB
+        buf.put_slice(&vec![0u8; 1 << 20]);
+        assert_eq!(codec.decode(&mut buf).unwrap(), None);
+        assert!(buf.capacity() <= 3 << 20, "{} reserved after 1 MiB", buf.capacity());
+    }
+
+    #[test]
+    fn non_ascii_port_commands_are_data_or_errors_never_panics() {
+        for text in ["dé", "Dé", "d", "D ", "dé 1 2", "é", "d\u{0}x"] {
+            let _ = Command::parse(text);
+        }
+        assert_eq!(Command::parse("dé"), Command::Data { reply: true, envelope: None });
+        assert_eq!(Command::parse("D 5 1.5"), Command::Data { reply: false, envelope: Some("5 1.5".into()) });
+        assert_eq!(Command::parse("d ü"), Command::Data { reply: true, envelope: Some("ü".into()) });
+        // the same through a binary message whose command string is "dé"
+        let mut buf = BytesMut::new();
+        let cmd = "dé".as_bytes();
+        buf.put_slice(&INDEX_MARK);
+        buf.put_slice(&[1, 1, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
+        buf.put_i32_le(8 + cmd.len() as i32 + 1);
+        buf.put_i32_le(0);
+        buf.put_i32_le(cmd.len() as i32 + 1);
+        buf.put_slice(&[b'~', 0, 0, 1]);
+        buf.put_slice(cmd);
+        buf.put_u8(0);
+        let m = MessageCodec::default().decode(&mut buf).unwrap().unwrap();
+        assert_eq!(m.command, Command::Data { reply: true, envelope: None });
+    }
+
+    #[test]
     fn acks_and_replies_come_back_in_order() {
         let mut codec = BackCodec::default();
         let mut buf = BytesMut::new();
@@ -422,13 +476,13 @@ mod tests {
         codec.expect_reply = true;
         assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Ack));
         assert!(!codec.expect_reply);
-        // a large reply is read into one buffer, reserved once its length is known
-        let big = Bottle(vec![Value::Blob(vec![7; 100_000])]);
+        // a large reply is reserved as it arrives: at most what came, or a step
+        let big = Bottle(vec![Value::Blob(vec![7; 1_000_000])]);
         big.encode(&mut buf);
         let rest = buf.split_off(1000);
         codec.expect_reply = true;
         assert_eq!(codec.decode(&mut buf).unwrap(), None);
-        assert!(buf.capacity() >= 100_000 + 12);
+        assert!(buf.capacity() >= RESERVE_STEP && buf.capacity() <= 2 * RESERVE_STEP + 1000, "reserved {}", buf.capacity());
         buf.extend_from_slice(&rest);
         assert_eq!(codec.decode(&mut buf).unwrap(), Some(Back::Reply(big.payload())));
         // a list of float64s claiming the most items allowed reserves no more than the cap

@@ -114,10 +114,13 @@ impl ImageHeader {
             return Err(bad(format!("width {width}, height {height}, quantum {quantum}")));
         }
         let header = ImageHeader { code, width: width as usize, height: height as usize, quantum };
-        let want = (header.width as u64 * code.depth() as u64).div_ceil(quantum as u64) * quantum as u64 * header.height as u64;
-        if want > max_bytes as u64 {
-            return Err(WireError::TooLong { what: "image", len: want, limit: max_bytes as u64 });
+        // In u128 the product of two i32s, a depth and a quantum cannot overflow.
+        let q = quantum as u128;
+        let want = (width as u128 * code.depth() as u128).div_ceil(q) * q * height as u128;
+        if want > max_bytes as u128 {
+            return Err(WireError::TooLong { what: "image", len: u64::try_from(want).unwrap_or(u64::MAX), limit: max_bytes as u64 });
         }
+        let want = want as u64;
         if size as u64 != want || blob as u64 != want {
             return Err(bad(format!("size {size} and blob {blob} disagree with {width}x{height} [{}] quantum {quantum} ({want} bytes)", code.name())));
         }
@@ -159,6 +162,14 @@ mod tests {
         huge[44..48].copy_from_slice(&100_000i32.to_le_bytes());
         huge[48..52].copy_from_slice(&100_000i32.to_le_bytes());
         assert!(matches!(ImageHeader::decode(&huge, 64 << 20), Err(WireError::TooLong { .. })));
+        // a geometry whose size passes u64 (rgba rows rounded up to a quantum of 65521): no overflow
+        let mut most = out.to_vec();
+        most[20..24].copy_from_slice(&vocab("rgba").to_le_bytes());
+        most[32..36].copy_from_slice(&4i32.to_le_bytes());
+        most[40..44].copy_from_slice(&65521i32.to_le_bytes());
+        most[44..48].copy_from_slice(&i32::MAX.to_le_bytes());
+        most[48..52].copy_from_slice(&i32::MAX.to_le_bytes());
+        assert!(matches!(ImageHeader::decode(&most, usize::MAX), Err(WireError::TooLong { .. })));
         assert!(matches!(ImageHeader::decode(&out[..20], 1 << 20), Err(WireError::Truncated { .. })));
         let mut code = out.to_vec();
         code[20..24].copy_from_slice(&vocab("yuv").to_le_bytes());

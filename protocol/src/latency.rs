@@ -33,6 +33,13 @@ pub enum ServerEnd {
     Quit,
     /// `stop` completed (Ctrl-C): the port is closed and unregistered.
     Interrupted,
+    /// The client asked for something the server will not do; the test is over.
+    Refused(String),
+}
+
+/// Bytes of reply the server adds to each frame, at most: what fits in a message.
+pub fn max_payload(opts: &PortOptions) -> usize {
+    opts.max_message.saturating_sub(1024)
 }
 
 /// Serves one test (one client's start to its stop) on [`SERVER`], or until `stop` completes.
@@ -40,6 +47,7 @@ pub async fn serve_one<S>(ns: &NameServer, opts: PortOptions, wait: Duration, st
 where
     S: std::future::Future<Output = ()> + Unpin,
 {
+    let most = max_payload(&opts);
     let (port, mut inbox) = Port::open(SERVER, ns.clone(), opts).await?;
     let limits = Limits::default();
     // The payload string, encoded once as a list item: each reply refers to it, uncopied.
@@ -51,10 +59,17 @@ where
             _ = &mut *stop => break ServerEnd::Interrupted,
         };
         let Some(m) = m else { break ServerEnd::Stopped };
-        let b = m.bottle(&limits)?;
+        let b = match m.bottle(&limits) {
+            Ok(b) => b,
+            Err(e) => break ServerEnd::Refused(format!("{} sent a message that is not a Bottle: {e}", m.from)),
+        };
         match (b.0.first().and_then(Value::as_str), payload.is_some()) {
             (Some("start"), false) => {
-                let size = b.0.get(1).and_then(Value::as_i64).unwrap_or(0).clamp(1, 1 << 30) as usize;
+                let asked = b.0.get(1).and_then(Value::as_i64).unwrap_or(0);
+                if asked > most as i64 {
+                    break ServerEnd::Refused(format!("{} asked for a payload of {asked} bytes; the most a reply can carry is {most}", m.from));
+                }
+                let size = asked.max(1) as usize;
                 let mut item = BytesMut::new();
                 encode_item(&Value::String("p".repeat(size - 1)), &mut item);
                 payload = Some(item.freeze());
@@ -63,7 +78,7 @@ where
                 }
                 continue;
             }
-            (_, false) => return Err(PortError::Refused("Invalid command received from the client".into())),
+            (_, false) => break ServerEnd::Refused(format!("invalid command from {}: a test begins with start", m.from)),
             (Some("stop"), true) => break ServerEnd::Stopped,
             (Some("quit"), true) => break ServerEnd::Quit,
             _ => {}

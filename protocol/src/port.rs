@@ -8,16 +8,17 @@
 //! readers. A peer that sends something malformed is dropped and counted.
 
 use std::net::{IpAddr, SocketAddr};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use bytes::{Bytes, BytesMut};
-use futures_util::{SinkExt, StreamExt};
+use futures_util::{FutureExt, SinkExt, StreamExt};
 use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{mpsc, oneshot};
-use tokio_util::codec::{FramedRead, FramedWrite, LinesCodec};
+use tokio_util::codec::{Decoder, FramedRead, FramedWrite, LinesCodec, LinesCodecError};
 
 use crate::admin::{self, AdminRequest};
 use crate::bottle::{Bottle, Limits};
@@ -40,11 +41,17 @@ pub struct PortOptions {
     pub queue: usize,
     /// Messages queued for the port's owner before new ones are dropped.
     pub inbox: usize,
+    /// Incoming connections served at once; more are closed at once and counted.
+    pub max_connections: usize,
+    /// Bytes the port holds for all its incoming connections together: what they
+    /// have sent that is not yet a whole message, and messages waiting for the
+    /// owner. A connection that would pass it is dropped; a message, refused.
+    pub max_buffered: usize,
 }
 
 impl Default for PortOptions {
     fn default() -> Self {
-        PortOptions { ip: None, max_message: Limits::default().max_len, queue: 4, inbox: 64 }
+        PortOptions { ip: None, max_message: Limits::default().max_len, queue: 4, inbox: 64, max_connections: 64, max_buffered: 256 << 20 }
     }
 }
 
@@ -60,6 +67,12 @@ pub enum PortError {
     Refused(String),
 }
 
+impl From<LinesCodecError> for PortError {
+    fn from(e: LinesCodecError) -> Self {
+        PortError::Refused(format!("bad text line: {e}"))
+    }
+}
+
 /// One message for the port's owner.
 #[derive(Debug)]
 pub struct Incoming {
@@ -69,6 +82,8 @@ pub struct Incoming {
     pub payload: Bytes,
     /// Present when the writer waits for an answer; dropping it answers an empty Bottle.
     pub reply: Option<oneshot::Sender<Answer>>,
+    /// The payload's share of the port's buffer budget, given back when this is dropped.
+    _held: Held,
 }
 
 /// An answer to an RPC message in binary form. Its pieces go out back to back,
@@ -93,10 +108,40 @@ impl Incoming {
 pub struct Stats {
     /// Messages not delivered to a slow reader.
     pub dropped_out: AtomicU64,
-    /// Messages the owner did not take in time.
+    /// Messages the owner did not take in time, or that did not fit the buffer budget.
     pub dropped_in: AtomicU64,
-    /// Connections closed for sending something malformed.
+    /// Connections closed for sending something malformed (panics included).
     pub bad_peers: AtomicU64,
+    /// Connections closed at once because `max_connections` were being served.
+    pub refused_connections: AtomicU64,
+    /// Connections closed because they would have passed `max_buffered`.
+    pub over_budget: AtomicU64,
+    /// Panics caught in the port's tasks.
+    pub panics: AtomicU64,
+}
+
+impl Stats {
+    /// One line for people: every counter by name.
+    pub fn summary(&self) -> String {
+        let n = |c: &AtomicU64| c.load(Ordering::Relaxed);
+        format!(
+            "{} dropped in, {} dropped out, {} bad peers, {} refused connections, {} over the buffer budget, {} panics",
+            n(&self.dropped_in),
+            n(&self.dropped_out),
+            n(&self.bad_peers),
+            n(&self.refused_connections),
+            n(&self.over_budget),
+            n(&self.panics)
+        )
+    }
+}
+
+/// What one incoming connection has delivered.
+#[derive(Debug, Default)]
+struct InputStats {
+    messages: AtomicU64,
+    bytes: AtomicU64,
+    dropped: AtomicU64,
 }
 
 struct Output {
@@ -110,6 +155,7 @@ struct Input {
     id: u64,
     from: String,
     carrier: Carrier,
+    stats: Arc<InputStats>,
 }
 
 struct Shared {
@@ -122,6 +168,10 @@ struct Shared {
     inbox: mpsc::Sender<Incoming>,
     stats: Stats,
     next_id: AtomicU64,
+    /// Incoming connections being served.
+    connections: AtomicUsize,
+    /// Bytes held for incoming connections (see [`PortOptions::max_buffered`]).
+    buffered: Arc<AtomicUsize>,
 }
 
 /// An open, registered port. Dropping it stops listening but leaves the name
@@ -156,6 +206,8 @@ impl Port {
             inbox: tx,
             stats: Stats::default(),
             next_id: AtomicU64::new(1),
+            connections: AtomicUsize::new(0),
+            buffered: Arc::new(AtomicUsize::new(0)),
         });
         let accept = tokio::spawn(accept_loop(listener, shared.clone()));
         tracing::info!("port {name} active at tcp://{addr}/");
@@ -249,12 +301,16 @@ async fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
     loop {
         match listener.accept().await {
             Ok((stream, peer)) => {
+                if shared.connections.load(Ordering::Relaxed) >= shared.opts.max_connections {
+                    shared.stats.refused_connections.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!("{}: refused a connection from {peer}: {} connections are being served already", shared.name, shared.opts.max_connections);
+                    continue;
+                }
+                shared.connections.fetch_add(1, Ordering::Relaxed);
                 let shared = shared.clone();
                 tokio::spawn(async move {
-                    if let Err(e) = serve(stream, &shared).await {
-                        shared.stats.bad_peers.fetch_add(1, Ordering::Relaxed);
-                        tracing::warn!("{}: dropped connection from {peer}: {e}", shared.name);
-                    }
+                    supervise(&shared, &peer.to_string(), serve(stream, &shared)).await;
+                    shared.connections.fetch_sub(1, Ordering::Relaxed);
                 });
             }
             Err(e) => {
@@ -263,6 +319,111 @@ async fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
             }
         }
     }
+}
+
+/// Runs one connection's task to its end: an error drops the peer, a panic is
+/// caught; both are logged with the peer and counted, and the port serves on.
+async fn supervise(shared: &Shared, peer: &str, task: impl std::future::Future<Output = Result<(), PortError>>) {
+    match AssertUnwindSafe(task).catch_unwind().await {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => {
+            shared.stats.bad_peers.fetch_add(1, Ordering::Relaxed);
+            if matches!(e, PortError::Refused(ref m) if m.starts_with(OVER_BUDGET)) {
+                shared.stats.over_budget.fetch_add(1, Ordering::Relaxed);
+            }
+            tracing::warn!("{}: dropped connection from {peer}: {e}", shared.name);
+        }
+        Err(panic) => {
+            shared.stats.panics.fetch_add(1, Ordering::Relaxed);
+            shared.stats.bad_peers.fetch_add(1, Ordering::Relaxed);
+            let what = panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned()).unwrap_or_default();
+            tracing::error!("{}: the task serving {peer} panicked ({what}); the connection is closed, the port serves on", shared.name);
+        }
+    }
+}
+
+const OVER_BUDGET: &str = "over the port's buffer budget";
+
+/// A decoder that charges the bytes its connection holds (read, not yet handed
+/// on) to the port's budget, and refuses the connection that would pass it.
+struct Metered<D> {
+    inner: D,
+    buffered: Arc<AtomicUsize>,
+    limit: usize,
+    held: usize,
+}
+
+impl<D> Metered<D> {
+    fn new(inner: D, shared: &Shared) -> Self {
+        Metered { inner, buffered: shared.buffered.clone(), limit: shared.opts.max_buffered, held: 0 }
+    }
+}
+
+impl<D: Decoder> Decoder for Metered<D>
+where
+    PortError: From<D::Error>,
+{
+    type Item = D::Item;
+    type Error = PortError;
+
+    fn decode(&mut self, src: &mut BytesMut) -> Result<Option<D::Item>, PortError> {
+        let item = self.inner.decode(src)?;
+        let now = src.capacity();
+        if now > self.held {
+            let total = self.buffered.fetch_add(now - self.held, Ordering::Relaxed) + (now - self.held);
+            self.held = now;
+            if total > self.limit {
+                return Err(PortError::Refused(format!("{OVER_BUDGET}: {total} bytes held, the limit is {}", self.limit)));
+            }
+        } else {
+            self.buffered.fetch_sub(self.held - now, Ordering::Relaxed);
+            self.held = now;
+        }
+        Ok(item)
+    }
+}
+
+impl<D> Drop for Metered<D> {
+    fn drop(&mut self) {
+        self.buffered.fetch_sub(self.held, Ordering::Relaxed);
+    }
+}
+
+/// A share of the port's buffer budget, given back on drop.
+#[derive(Debug)]
+struct Held {
+    buffered: Arc<AtomicUsize>,
+    bytes: usize,
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        self.buffered.fetch_sub(self.bytes, Ordering::Relaxed);
+    }
+}
+
+/// Keeps an incoming connection in the port's list for exactly as long as it is served.
+struct Listed<'a> {
+    shared: &'a Shared,
+    id: u64,
+}
+
+impl Drop for Listed<'_> {
+    fn drop(&mut self) {
+        if let Ok(mut inputs) = self.shared.inputs.lock() {
+            inputs.retain(|i| i.id != self.id);
+        }
+    }
+}
+
+/// Lists the connection once its handshake is answered; it leaves the list when dropped.
+fn list_input<'a>(shared: &'a Shared, hello: &Hello) -> (Listed<'a>, Arc<InputStats>) {
+    let id = shared.next_id.fetch_add(1, Ordering::Relaxed);
+    let stats = Arc::new(InputStats::default());
+    if let Ok(mut inputs) = shared.inputs.lock() {
+        inputs.push(Input { id, from: hello.sender.clone(), carrier: hello.carrier, stats: stats.clone() });
+    }
+    (Listed { shared, id }, stats)
 }
 
 /// One incoming connection, from its first byte to its end.
@@ -279,37 +440,32 @@ async fn serve(stream: TcpStream, shared: &Arc<Shared>) -> Result<(), PortError>
         Ok(None) => return Ok(()),
         Err(_) => return Err(PortError::Refused("no connection header within the timeout".into())),
     };
-    let id = shared.next_id.fetch_add(1, Ordering::Relaxed);
-    if let Ok(mut inputs) = shared.inputs.lock() {
-        inputs.push(Input { id, from: hello.sender.clone(), carrier: hello.carrier });
-    }
-    let result = if hello.carrier.is_text() {
+    if hello.carrier.is_text() {
         write.write_all(format!("Welcome {}\r\n", hello.sender).as_bytes()).await?;
-        let reader = hello_reader.map_decoder(|_| LinesCodec::new_with_max_length(shared.opts.max_message.min(1 << 20)));
-        serve_text(reader, write, &hello, shared).await
+        let (_listed, stats) = list_input(shared, &hello);
+        let reader = hello_reader.map_decoder(|_| Metered::new(LinesCodec::new_with_max_length(shared.opts.max_message.min(1 << 20)), shared));
+        serve_text(reader, write, &hello, shared, &stats).await
     } else {
         write.write_all(&hello_reply(shared.addr.port())).await?;
-        let reader = hello_reader.map_decoder(|_| MessageCodec { max_len: shared.opts.max_message });
-        serve_binary(reader, write, &hello, shared).await
-    };
-    if let Ok(mut inputs) = shared.inputs.lock() {
-        inputs.retain(|i| i.id != id);
+        let (_listed, stats) = list_input(shared, &hello);
+        let reader = hello_reader.map_decoder(|_| Metered::new(MessageCodec { max_len: shared.opts.max_message }, shared));
+        serve_binary(reader, write, &hello, shared, &stats).await
     }
-    result
 }
 
 async fn serve_binary(
-    mut reader: FramedRead<tokio::net::tcp::OwnedReadHalf, MessageCodec>,
+    mut reader: FramedRead<tokio::net::tcp::OwnedReadHalf, Metered<MessageCodec>>,
     mut write: tokio::net::tcp::OwnedWriteHalf,
     hello: &Hello,
     shared: &Arc<Shared>,
+    stats: &InputStats,
 ) -> Result<(), PortError> {
     let limits = Limits { max_len: shared.opts.max_message, ..Limits::default() };
     while let Some(m) = reader.next().await {
         let m = m?;
         let quit = m.command == Command::Quit;
         let mut answer = match m.command {
-            Command::Data { reply, envelope } => deliver(shared, &hello.sender, envelope, m.payload, reply).await.unwrap_or_default(),
+            Command::Data { reply, envelope } => deliver(shared, stats, &hello.sender, envelope, m.payload, reply).await.unwrap_or_default(),
             Command::Admin => {
                 let cmd = Bottle::decode(&m.payload, &limits)?;
                 Answer::from(&answer_admin(shared, &cmd, hello).await)
@@ -342,10 +498,11 @@ async fn write_pieces(write: &mut tokio::net::tcp::OwnedWriteHalf, pieces: &[Byt
 }
 
 async fn serve_text(
-    mut reader: FramedRead<tokio::net::tcp::OwnedReadHalf, LinesCodec>,
+    mut reader: FramedRead<tokio::net::tcp::OwnedReadHalf, Metered<LinesCodec>>,
     mut write: tokio::net::tcp::OwnedWriteHalf,
     hello: &Hello,
     shared: &Arc<Shared>,
+    stats: &InputStats,
 ) -> Result<(), PortError> {
     while let Some(line) = next_line(&mut reader).await? {
         let mut out = String::new();
@@ -358,7 +515,7 @@ async fn serve_text(
                 };
                 let Some(data) = next_line(&mut reader).await? else { break };
                 let bottle = from_text(&data)?;
-                if let Some(answer) = deliver(shared, &hello.sender, envelope, bottle.payload(), reply).await {
+                if let Some(answer) = deliver(shared, stats, &hello.sender, envelope, bottle.payload(), reply).await {
                     let bytes: Vec<u8> = answer.0.concat();
                     let answer = Bottle::decode(&bytes, &Limits { max_len: shared.opts.max_message, ..Limits::default() })?;
                     out.push_str(&to_text(&answer));
@@ -387,25 +544,32 @@ async fn serve_text(
     Ok(())
 }
 
-async fn next_line(r: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, LinesCodec>) -> Result<Option<String>, PortError> {
+async fn next_line(r: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, Metered<LinesCodec>>) -> Result<Option<String>, PortError> {
     match r.next().await {
         Some(Ok(line)) => Ok(Some(line.trim_end_matches('\r').to_string())),
-        Some(Err(e)) => Err(PortError::Refused(format!("bad text line: {e}"))),
+        Some(Err(e)) => Err(e),
         None => Ok(None),
     }
 }
 
-/// Hands a payload to the owner; with `reply`, waits for the owner's answer.
-async fn deliver(shared: &Arc<Shared>, from: &str, envelope: Option<String>, payload: Bytes, reply: bool) -> Option<Answer> {
+/// Hands a payload to the owner; with `reply`, waits for the owner's answer. Data
+/// that does not fit the buffer budget, or finds the owner's queue full, is dropped
+/// and counted.
+async fn deliver(shared: &Arc<Shared>, stats: &InputStats, from: &str, envelope: Option<String>, payload: Bytes, reply: bool) -> Option<Answer> {
+    stats.messages.fetch_add(1, Ordering::Relaxed);
+    stats.bytes.fetch_add(payload.len() as u64, Ordering::Relaxed);
+    let held = Held { buffered: shared.buffered.clone(), bytes: payload.len() };
+    let total = shared.buffered.fetch_add(held.bytes, Ordering::Relaxed) + held.bytes;
     if !reply {
-        let m = Incoming { from: from.to_string(), envelope, payload, reply: None };
-        if shared.inbox.try_send(m).is_err() {
+        let m = Incoming { from: from.to_string(), envelope, payload, reply: None, _held: held };
+        if total > shared.opts.max_buffered || shared.inbox.try_send(m).is_err() {
             shared.stats.dropped_in.fetch_add(1, Ordering::Relaxed);
+            stats.dropped.fetch_add(1, Ordering::Relaxed);
         }
         return None;
     }
     let (tx, rx) = oneshot::channel();
-    let m = Incoming { from: from.to_string(), envelope, payload, reply: Some(tx) };
+    let m = Incoming { from: from.to_string(), envelope, payload, reply: Some(tx), _held: held };
     let empty = || Answer::from(&Bottle::default());
     if shared.inbox.send(m).await.is_err() {
         return Some(empty());
@@ -454,8 +618,15 @@ async fn answer_admin(shared: &Arc<Shared>, cmd: &Bottle, hello: &Hello) -> Bott
         }
         AdminRequest::ListIn(Some(p)) => {
             let (_, name) = admin::split_target(&p);
-            let found = shared.inputs.lock().ok().and_then(|i| i.iter().find(|i| i.from == name).map(|i| i.carrier));
-            found.map(|c| admin::connection_reply(&name, &shared.name, c.name())).unwrap_or_default()
+            let found = shared.inputs.lock().ok().and_then(|i| i.iter().find(|i| i.from == name).map(|i| (i.carrier, i.stats.clone())));
+            let Some((carrier, stats)) = found else { return Bottle::default() };
+            // YARP's three pairs, then what this connection delivered and lost
+            let mut reply = admin::connection_reply(&name, &shared.name, carrier.name());
+            let n = |c: &AtomicU64| c.load(Ordering::Relaxed) as i64;
+            for (key, value) in [("messages", n(&stats.messages)), ("bytes", n(&stats.bytes)), ("dropped", n(&stats.dropped))] {
+                reply.0.push(crate::bottle::Value::List(vec![crate::bottle::Value::String(key.into()), crate::bottle::Value::Int64(value)]));
+            }
+            reply
         }
         AdminRequest::Unknown => admin::unknown_reply(),
     }
@@ -478,6 +649,7 @@ fn describe(shared: &Shared) -> String {
     for (from, c) in inputs {
         s.push_str(&format!("There is an input connection from {from} to {} using {}\r\n", shared.name, c.name()));
     }
+    s.push_str(&format!("Counters: {}\r\n", shared.stats.summary()));
     s
 }
 
@@ -494,8 +666,13 @@ async fn add_output(shared: &Arc<Shared>, target: &str) -> Result<String, PortEr
     let shared2 = shared.clone();
     let to = name.clone();
     let task = tokio::spawn(async move {
-        if let Err(e) = output_task(stream, carrier, rx, shared2.opts.max_message).await {
-            tracing::warn!("{}: output to {to} ended: {e}", shared2.name);
+        match AssertUnwindSafe(output_task(stream, carrier, rx, shared2.opts.max_message)).catch_unwind().await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => tracing::warn!("{}: output to {to} ended: {e}", shared2.name),
+            Err(_) => {
+                shared2.stats.panics.fetch_add(1, Ordering::Relaxed);
+                tracing::error!("{}: the task sending to {to} panicked; the connection is closed", shared2.name);
+            }
         }
         remove_output(&shared2, &to);
     });

@@ -47,7 +47,7 @@ impl Carrier {
             b"NAME_SER" => return Some(Carrier::NameSer),
             _ => {}
         }
-        let spec = parse_yarp_number(h)? - MAGIC;
+        let spec = parse_yarp_number(h)?.checked_sub(MAGIC)?;
         if spec < 0 || spec % 16 != TCP_SPECIFIER {
             return None;
         }
@@ -100,6 +100,10 @@ mod tests {
         }
         assert_eq!(Carrier::from_header(b"GET / HT"), None);
         assert_eq!(Carrier::from_header(&yarp_number(5)), None);
+        // numbers near the ends of i32 are no carrier, and no overflow
+        for n in [i32::MIN, i32::MIN + 1, i32::MIN + 7776, i32::MAX, -1] {
+            assert_eq!(Carrier::from_header(&yarp_number(n)), None, "{n}");
+        }
         assert_eq!(ACK, [0x59, 0x41, 0, 0, 0, 0, 0x52, 0x50]);
     }
 }

@@ -269,6 +269,7 @@ async fn latency_test(ns: &NameServer, args: LatencyArgs) -> Result<(), String> 
                     break;
                 }
                 latency::ServerEnd::Interrupted => break,
+                latency::ServerEnd::Refused(why) => eprintln!("Test {n} refused: {why}"),
             }
         }
         return Ok(());

@@ -1,0 +1,240 @@
+//! Hostile peers against a real port on loopback: every malformed, truncated,
+//! oversized, non-ASCII or deeply nested input drops its peer (counted), panics
+//! nothing, and leaves the port serving everyone else.
+
+mod support;
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use bytes::{BufMut, Bytes, BytesMut};
+use mimic_protocol::bottle::{tag, Bottle, Limits, Value};
+use mimic_protocol::codec::{Command, Hello, Message, MessageCodec};
+use mimic_protocol::port::{Incoming, Port, PortOptions, RpcClient};
+use mimic_protocol::wire::{yarp_number, Carrier, INDEX_MARK};
+use mimic_protocol::WireError;
+use tokio::sync::mpsc::Receiver;
+use tokio_util::codec::Encoder;
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime")
+}
+
+fn opts() -> PortOptions {
+    PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() }
+}
+
+fn hello(carrier: Carrier, sender: &str) -> Vec<u8> {
+    let mut b = BytesMut::new();
+    Hello { carrier, sender: sender.into() }.encode(&mut b);
+    b.to_vec()
+}
+
+fn message(command: Command, payload: &[u8]) -> Vec<u8> {
+    let mut b = BytesMut::new();
+    MessageCodec::default().encode(Message { command, payload: Bytes::copy_from_slice(payload) }, &mut b).expect("encode");
+    b.to_vec()
+}
+
+fn data(payload: &[u8]) -> Vec<u8> {
+    message(Command::Data { reply: false, envelope: None }, payload)
+}
+
+/// An index claiming one block of `len` bytes, and nothing after it.
+fn claim(len: i32) -> Vec<u8> {
+    let mut b = INDEX_MARK.to_vec();
+    b.extend_from_slice(&[1, 1, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
+    b.extend_from_slice(&len.to_le_bytes());
+    b.extend_from_slice(&0i32.to_le_bytes());
+    b
+}
+
+/// Sends `bytes`, then reads until the port closes the connection; false when it
+/// keeps the connection open for `wait`.
+fn dropped_after(addr: SocketAddr, bytes: &[u8], wait: Duration) -> bool {
+    let mut s = TcpStream::connect(addr).expect("connect");
+    let _ = s.write_all(bytes);
+    s.set_read_timeout(Some(Duration::from_millis(100))).expect("timeout");
+    let end = Instant::now() + wait;
+    let mut sink = [0u8; 4096];
+    while Instant::now() < end {
+        match s.read(&mut sink) {
+            Ok(0) => return true,
+            Ok(_) => {}
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(_) => return true,
+        }
+    }
+    false
+}
+
+/// Waits up to 10 s for `cond`.
+fn wait_until(cond: impl Fn() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !cond() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn recv(rt: &tokio::runtime::Runtime, inbox: &mut Receiver<Incoming>) -> Incoming {
+    rt.block_on(async { tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await }).expect("a message within 10 s").expect("inbox open")
+}
+
+#[test]
+fn hostile_inputs_drop_their_peer_and_the_port_serves_on() {
+    let rt = runtime();
+    let ns = support::name_server();
+    let (port, mut inbox) = rt.block_on(Port::open("/victim", ns.clone(), opts())).expect("open");
+    let addr = port.addr();
+    let tcp = |rest: &[u8]| [hello(Carrier::Tcp, "/evil"), rest.to_vec()].concat();
+    let deep = {
+        let mut v = Value::List(vec![]);
+        for _ in 0..100 {
+            v = Value::List(vec![v]);
+        }
+        Bottle(vec![v]).to_bytes()
+    };
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("an HTTP request", b"GET / HTTP/1.1\r\nHost: x\r\n\r\n".to_vec()),
+        ("a carrier number at i32::MIN", yarp_number(i32::MIN).to_vec()),
+        ("a carrier number at i32::MAX", yarp_number(i32::MAX).to_vec()),
+        ("a negative sender name length", [&Carrier::Tcp.header()[..], &(-5i32).to_le_bytes()].concat()),
+        ("a sender name of 2^30 bytes", [&Carrier::Tcp.header()[..], &(1i32 << 30).to_le_bytes()].concat()),
+        ("a non-UTF-8 sender name", [&Carrier::Tcp.header()[..], &4i32.to_le_bytes(), b"/\xff\xfe\0"].concat()),
+        ("a text sender name of 2,000 bytes", [b"CONNECT ".to_vec(), vec![b'x'; 2000]].concat()),
+        ("a wrong index mark", tcp(&yarp_number(11))),
+        ("a negative block length", tcp(&claim(-1))),
+        ("a message over the 64 MiB cap", tcp(&claim(i32::MAX))),
+        ("a port command that is not one", tcp(&[&claim(8)[..], b"\0\0\0\0XXXX"].concat())),
+        ("a port command string longer than its block", tcp(&[&claim(8)[..], &[100, 0, 0, 0, b'~', 0, 0, 1]].concat())),
+        ("a non-UTF-8 port command string", tcp(&[&claim(11)[..], &[3, 0, 0, 0, b'~', 0, 0, 1, b'd', 0xff, 0]].concat())),
+        ("an admin message with an unknown tag", tcp(&message(Command::Admin, &[0, 1, 0, 0, 1, 0, 0, 0, 99, 0, 0, 0]))),
+        ("an admin message nested 100 deep", tcp(&message(Command::Admin, &deep))),
+        ("an admin message with a negative string length", tcp(&message(Command::Admin, &[0, 1, 0, 0, 1, 0, 0, 0, 4, 0, 0, 0, 0xff, 0xff, 0xff, 0xff]))),
+        ("an admin list claiming 2^31-1 items", tcp(&message(Command::Admin, &[0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f]))),
+        ("a text line that is not UTF-8", [hello(Carrier::Text, "/evil"), b"d\r\n\xff\xfe\r\n".to_vec()].concat()),
+        ("text data that nests 100 deep", [hello(Carrier::Text, "/evil"), b"d\r\n".to_vec(), "(".repeat(100).into_bytes(), ")".repeat(100).into_bytes(), b"\r\n".to_vec()].concat()),
+    ];
+    for (what, bytes) in &cases {
+        assert!(dropped_after(addr, bytes, Duration::from_secs(10)), "the port kept a peer that sent {what}");
+    }
+    let bad = || port.stats().bad_peers.load(Ordering::Relaxed);
+    wait_until(|| bad() == cases.len() as u64);
+    assert_eq!(bad(), cases.len() as u64, "every one is counted: {}", port.stats().summary());
+    // A message cut off mid-block by a peer that then hangs up.
+    let mut cut = TcpStream::connect(addr).expect("connect");
+    cut.write_all(&tcp(&data(&Bottle(vec![Value::Int32(1)]).to_bytes())[..30])).expect("write");
+    cut.shutdown(std::net::Shutdown::Write).expect("shutdown");
+    wait_until(|| bad() > cases.len() as u64);
+    assert_eq!(bad(), cases.len() as u64 + 1, "a truncated message is a bad peer");
+    // Non-ASCII where a command letter is expected: harmless data, never a panic.
+    let mut text = TcpStream::connect(addr).expect("connect");
+    text.write_all(&[hello(Carrier::Text, "/tourist"), "dé\r\n1 \"ü\"\r\n".as_bytes().to_vec()].concat()).expect("write");
+    let m = recv(&rt, &mut inbox);
+    assert_eq!(m.bottle(&Limits::default()).expect("decode").0, vec![Value::Int32(1), Value::String("ü".into())]);
+    // The same through a binary port command string "dé".
+    let mut bin = TcpStream::connect(addr).expect("connect");
+    let cmd = "dé".as_bytes();
+    let payload = Bottle(vec![Value::Int32(2)]).to_bytes();
+    let mut msg = INDEX_MARK.to_vec();
+    msg.extend_from_slice(&[2, 1, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
+    msg.extend_from_slice(&(8 + cmd.len() as i32 + 1).to_le_bytes());
+    msg.extend_from_slice(&(payload.len() as i32).to_le_bytes());
+    msg.extend_from_slice(&0i32.to_le_bytes());
+    msg.extend_from_slice(&(cmd.len() as i32 + 1).to_le_bytes());
+    msg.extend_from_slice(&[b'~', 0, 0, 1]);
+    msg.extend_from_slice(cmd);
+    msg.push(0);
+    msg.extend_from_slice(&payload);
+    bin.write_all(&[hello(Carrier::FastTcp, "/tourist2"), msg].concat()).expect("write");
+    // "dé" asks for a reply: answer it, and the writer reads the answer.
+    let m = recv(&rt, &mut inbox);
+    assert_eq!(m.bottle(&Limits::default()).expect("decode").0, vec![Value::Int32(2)]);
+    drop(m);
+    // A specialised list of 16 million int8 reaches the owner as bytes and is
+    // refused when decoded, before the 512 MB of values it would take.
+    let mut bomb = BytesMut::new();
+    bomb.put_i32_le(tag::LIST | tag::INT8);
+    bomb.put_i32_le(16_000_000);
+    bomb.put_slice(&vec![7u8; 16_000_000]);
+    let mut w = TcpStream::connect(addr).expect("connect");
+    w.write_all(&[hello(Carrier::FastTcp, "/bomber"), data(&bomb)].concat()).expect("write");
+    let m = recv(&rt, &mut inbox);
+    assert!(matches!(m.bottle(&Limits::default()), Err(WireError::TooLong { what: "decoded bottle", .. })));
+    // After all that, a well-behaved writer gets through, and nothing panicked.
+    let mut good = rt.block_on(RpcClient::connect(&ns, "/good", "/victim")).expect("connect");
+    rt.block_on(good.send_only(&Bottle(vec![Value::String("still here".into())]))).expect("send");
+    let m = recv(&rt, &mut inbox);
+    assert_eq!(m.bottle(&Limits::default()).expect("decode").0, vec![Value::String("still here".into())]);
+    let stats = port.stats();
+    assert_eq!(stats.panics.load(Ordering::Relaxed), 0);
+    assert_eq!(bad(), cases.len() as u64 + 1, "{}", stats.summary());
+    drop((text, bin, w));
+}
+
+#[test]
+fn connections_past_the_limit_are_closed_at_once_and_counted() {
+    let rt = runtime();
+    let ns = support::name_server();
+    let (port, _inbox) = rt.block_on(Port::open("/crowded", ns, PortOptions { max_connections: 3, ..opts() })).expect("open");
+    let idle: Vec<TcpStream> = (0..3)
+        .map(|_| {
+            let mut s = TcpStream::connect(port.addr()).expect("connect");
+            s.write_all(&hello(Carrier::Tcp, "/idle")).expect("hello");
+            let mut reply = [0u8; 8];
+            s.read_exact(&mut reply).expect("hello reply");
+            s
+        })
+        .collect();
+    assert!(dropped_after(port.addr(), &hello(Carrier::Tcp, "/late"), Duration::from_secs(5)));
+    assert!(port.stats().refused_connections.load(Ordering::Relaxed) >= 1);
+    drop(idle);
+    // once they are gone, there is room again
+    wait_until(|| port.inputs().is_empty());
+    assert!(!dropped_after(port.addr(), &hello(Carrier::Tcp, "/later"), Duration::from_millis(500)));
+}
+
+#[test]
+fn a_peer_that_would_pass_the_buffer_budget_is_dropped_and_counted() {
+    let rt = runtime();
+    let ns = support::name_server();
+    let (port, mut inbox) = rt.block_on(Port::open("/budget", ns.clone(), PortOptions { max_buffered: 1 << 20, ..opts() })).expect("open");
+    // claims 8 MiB (under the message cap) and sends 2 MiB of it
+    let mut s = TcpStream::connect(port.addr()).expect("connect");
+    let _ = s.write_all(&[hello(Carrier::FastTcp, "/hog"), claim(8 << 20), vec![0u8; 2 << 20]].concat());
+    wait_until(|| port.stats().over_budget.load(Ordering::Relaxed) > 0);
+    assert_eq!(port.stats().over_budget.load(Ordering::Relaxed), 1, "{}", port.stats().summary());
+    // what it held is given back: a small message still gets through
+    let mut good = rt.block_on(RpcClient::connect(&ns, "/good", "/budget")).expect("connect");
+    rt.block_on(good.send_only(&Bottle(vec![Value::Int32(5)]))).expect("send");
+    assert_eq!(recv(&rt, &mut inbox).bottle(&Limits::default()).expect("decode").0, vec![Value::Int32(5)]);
+}
+
+#[test]
+fn inputs_are_listed_only_while_served_and_say_what_they_delivered() {
+    let rt = runtime();
+    let ns = support::name_server();
+    let (port, mut inbox) = rt.block_on(Port::open("/listed", ns.clone(), opts())).expect("open");
+    // peers that vanish (a reset) right after their hello leave no input behind
+    for _ in 0..20 {
+        let s = TcpStream::connect(port.addr()).expect("connect");
+        (&s).write_all(&hello(Carrier::Tcp, "/ghost")).expect("hello");
+        let s = socket2::Socket::from(s);
+        s.set_linger(Some(Duration::ZERO)).expect("linger");
+        drop(s);
+    }
+    let mut w = rt.block_on(RpcClient::connect(&ns, "/writer", "/listed")).expect("connect");
+    for i in 0..3 {
+        rt.block_on(w.send_only(&Bottle(vec![Value::Int32(i)]))).expect("send");
+        recv(&rt, &mut inbox);
+    }
+    wait_until(|| port.inputs() == ["/writer"]);
+    assert_eq!(port.inputs(), ["/writer"]);
+    let mut admin = rt.block_on(RpcClient::connect(&ns, "/admin", "/listed")).expect("connect");
+    let detail = rt.block_on(admin.admin(&mimic_protocol::text::from_text("[list] [in] /writer").expect("parse"))).expect("list in");
+    let text = mimic_protocol::text::to_text(&detail);
+    assert!(text.starts_with("(from \"/writer\") (to \"/listed\") (carrier tcp)"), "{text}");
+    assert!(text.contains("(messages 3)") && text.contains("(dropped 0)"), "{text}");
+}
