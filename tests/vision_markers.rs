@@ -211,6 +211,26 @@ fn roi_mode_follows_a_moving_marker_and_falls_back_when_it_jumps() {
 }
 
 #[test]
+fn roi_mode_never_reports_a_marker_clipped_by_its_window() {
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    let frame = |x: f64| {
+        let mut c = Canvas::new();
+        c.disc(x, 200.0, 10.0, RED);
+        c.disc(600.0, 440.0, 6.0, GREEN);
+        c.bytes(Layout::Rgb8, W * 3)
+    };
+    let first = frame(100.0);
+    tracker.track(&view(&first, Layout::Rgb8, W * 3)).expect("track");
+    // moved by more than the margin, still overlapping the old window: the
+    // window holds only part of it
+    let x = 100.0 + tracker.margin as f64 + 12.0;
+    let moved = frame(x);
+    let m = tracker.track(&view(&moved, Layout::Rgb8, W * 3)).expect("track")[0].expect("seen");
+    assert_near((m.x, m.y), (x, 200.0), 0.25);
+    assert_eq!(tracker.full_searches, 2, "a marker at the window's edge sends the tracker to the whole frame");
+}
+
+#[test]
 fn bad_images_and_classes_are_errors() {
     let bytes = vec![0u8; 100];
     assert!(ImageView::new(&bytes, 10, 10, 30, Layout::Rgb8).is_err(), "too short");

@@ -112,3 +112,38 @@ fn demonstrations_are_cut_at_the_right_frames_through_pauses_and_drop_outs() {
     let shaky: Vec<Option<Point2<f64>>> = (0..100).map(|i| Some(Point2::new(100.0 + 0.5 * (i % 2) as f64, 200.0))).collect();
     assert!(segments(&stamped(&shaky), &p).is_empty());
 }
+
+#[test]
+fn repeated_or_reordered_stamps_never_fill_a_gap_with_nan() {
+    let mut samples = stamped(&(0..12).map(|i| Some(Point2::new(10.0 * i as f64, 5.0))).collect::<Vec<_>>());
+    samples[5].point = None;
+    samples[6].point = None;
+    // a camera that sent the same stamp twice, then one that went back in time
+    for broken in [[4, 4], [4, 3]] {
+        let mut s = samples.clone();
+        s[7].stamp_ns = s[broken[0]].stamp_ns;
+        s[8].stamp_ns = s[broken[1]].stamp_ns;
+        let (filled, gaps) = fill_gaps(&s, 4);
+        assert!(gaps.is_empty());
+        for (i, p) in filled.iter().enumerate() {
+            let p = p.expect("filled");
+            assert!(p.x.is_finite() && p.y.is_finite(), "frame {i}: {p:?} for stamps {broken:?}");
+        }
+        // by frame index the hand moves 10 px a frame, so the gap is filled on the line
+        assert!((filled[5].expect("filled").x - 50.0).abs() < 1e-6, "{:?}", filled[5]);
+    }
+    // all stamps equal: no speed, no demonstration, no panic
+    let flat: Vec<Stamped> = samples.iter().map(|s| Stamped { stamp_ns: 7, point: s.point }).collect();
+    assert!(segments(&flat, &SegmentParams::default()).is_empty());
+}
+
+#[test]
+fn an_onset_after_a_drop_out_lies_on_a_frame_where_the_hand_was_seen() {
+    // still, unseen on the frame just before it starts moving fast
+    let mut pts = script(&[(11, 0.0), (30, 300.0)]);
+    pts[11] = None;
+    let found = segments(&stamped(&pts), &SegmentParams::default());
+    assert_eq!(found.len(), 1);
+    assert!(pts[found[0].onset].is_some(), "onset {} is a frame where the hand was not seen", found[0].onset);
+    assert_eq!(found[0].onset, 10);
+}

@@ -215,9 +215,9 @@ pub fn skim<'a>(bytes: &'a [u8], limits: &Limits) -> Result<(Vec<RawItem<'a>>, u
     }
     let common = top & tag::UNIT_MASK;
     let n = r.len("list length", if common == 0 { 4 } else { payload_min(common) })?;
-    let mut items = Vec::with_capacity(n.min(64));
+    r.charge(n.saturating_mul(std::mem::size_of::<RawItem>()))?;
+    let mut items = Vec::with_capacity(n);
     for _ in 0..n {
-        r.charge(std::mem::size_of::<RawItem>())?;
         let t = if common == 0 { r.i32("item tag")? } else { common };
         let start = r.buf;
         r.skip(t, 1)?;

@@ -834,3 +834,41 @@ D       The same as \"d\" except replies should be suppressed (\"data-only\")\r\
 q       Disconnects\r\n\
 a       Signals the beginning of an administrative message\r\n\
 ?       Gives this help\r\n";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn a_panic_in_a_connection_task_is_caught_logged_and_counted() {
+        let (inbox, _rx) = mpsc::channel(1);
+        let shared = Shared {
+            name: "/t".into(),
+            addr: SocketAddr::from(([127, 0, 0, 1], 1)),
+            ns: NameServer::at(SocketAddr::from(([127, 0, 0, 1], 1))),
+            opts: PortOptions::default(),
+            outputs: Mutex::default(),
+            inputs: Mutex::default(),
+            inbox,
+            stats: Stats::default(),
+            next_id: AtomicU64::new(1),
+            connections: AtomicUsize::new(0),
+            buffered: Arc::default(),
+        };
+        let listed = async {
+            let (_listed, _) = list_input(&shared, &Hello { carrier: Carrier::Tcp, sender: "/doomed".into() });
+            assert_eq!(shared.inputs.lock().map(|i| i.len()).unwrap_or(0), 1);
+            if shared.opts.queue > 0 {
+                panic!("a bug reached by a peer");
+            }
+            Ok(())
+        };
+        supervise(&shared, "127.0.0.1:5", listed).await;
+        assert_eq!(shared.stats.panics.load(Ordering::Relaxed), 1);
+        assert_eq!(shared.stats.bad_peers.load(Ordering::Relaxed), 1);
+        assert!(shared.inputs.lock().map(|i| i.is_empty()).unwrap_or(false), "the input left the list as the task unwound");
+        supervise(&shared, "127.0.0.1:6", async { Err(PortError::Refused("malformed".into())) }).await;
+        assert_eq!(shared.stats.panics.load(Ordering::Relaxed), 1);
+        assert_eq!(shared.stats.bad_peers.load(Ordering::Relaxed), 2);
+    }
+}

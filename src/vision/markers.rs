@@ -59,6 +59,17 @@ struct Window {
     y1: usize,
 }
 
+impl Window {
+    /// Whether `m` touches an edge of this window that is not an edge of the image.
+    fn clips(&self, m: &Marker, img: &ImageView) -> bool {
+        let (x0, y0, x1, y1) = (usize::from(m.min.0), usize::from(m.min.1), usize::from(m.max.0) + 1, usize::from(m.max.1) + 1);
+        (x0 == self.x0 && self.x0 > 0)
+            || (y0 == self.y0 && self.y0 > 0)
+            || (x1 == self.x1 && self.x1 < img.width())
+            || (y1 == self.y1 && self.y1 < img.height())
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum TrackError {
     #[error(transparent)]
@@ -123,7 +134,9 @@ impl Tracker {
                 Some(w) => {
                     self.search(img, w);
                     self.found[k] = self.markers[k];
-                    lost |= self.found[k].is_none();
+                    // A marker that reaches the window's edge may go on beyond it:
+                    // its box and centroid would be clipped, so look at the whole frame.
+                    lost |= self.found[k].is_none_or(|m| w.clips(&m, img));
                 }
                 None => lost = true,
             }

@@ -46,21 +46,24 @@ pub fn segments(track: &[Stamped], p: &SegmentParams) -> Vec<Segment> {
     let mut out = Vec::new();
     let mut state = State::Still { above: 0, first: 0 };
     let mut onset = 0;
-    let mut prev: Option<(f64, nalgebra::Point2<f64>)> = None;
+    // the last frame the hand was seen: its index, time and place
+    let mut prev: Option<(usize, f64, nalgebra::Point2<f64>)> = None;
     for (i, s) in track.iter().enumerate() {
         let t = s.stamp_ns as f64 * 1e-9;
         // the speed since the last frame the hand was seen (across a drop-out)
         let speed = match (s.point, prev) {
-            (Some(q), Some((tp, pp))) if t > tp => Some((q - pp).norm() / (t - tp)),
+            (Some(q), Some((_, tp, pp))) if t > tp => Some((q - pp).norm() / (t - tp)),
             _ => None,
         };
+        let seen_before = prev.map_or(i.saturating_sub(1), |(k, _, _)| k);
         if let Some(q) = s.point {
-            prev = Some((t, q));
+            prev = Some((i, t, q));
         }
         state = match (state, speed, s.point.is_some()) {
             (State::Still { above, first }, Some(v), _) if v > p.start_speed => {
-                // the hand was moving from the frame before the first fast sample
-                let first = if above == 0 { i.saturating_sub(1) } else { first };
+                // the hand was moving from the last frame it was seen before the
+                // first fast sample: an onset is always on a frame where it was seen
+                let first = if above == 0 { seen_before } else { first };
                 if above + 1 >= p.start_frames {
                     onset = first;
                     State::Moving { below: 0, first: 0, unseen: 0, last_seen: i }

@@ -77,7 +77,12 @@ pub fn fill_gaps(samples: &[Stamped], max_gap: usize) -> (Vec<Option<Point2<f64>
             gaps.push(Gap { from, to });
             continue;
         }
-        let t = |k: usize| samples[k].stamp_ns as f64 * 1e-9;
+        // Time from the stamps where they increase across the gap and its
+        // neighbours; where a camera repeated or reordered stamps, from the frame
+        // index, so that no interval is zero or negative.
+        let (lo, hi) = (from.saturating_sub(3), (to + 2).min(samples.len() - 1));
+        let increasing = (lo..hi).all(|k| samples[k + 1].stamp_ns > samples[k].stamp_ns);
+        let t = |k: usize| if increasing { samples[k].stamp_ns as f64 * 1e-9 } else { k as f64 };
         let p = |k: usize| samples[k].point;
         let (a, b) = (from - 1, to);
         let (Some(pa), Some(pb)) = (p(a), p(b)) else { continue };
