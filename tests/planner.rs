@@ -176,28 +176,54 @@ fn template() -> impl Strategy<Value = Vec<P2>> {
     })
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+/// One random problem: the template, the start, the features (some reusing a
+/// template point, to reach the degenerate cases), waypoints and parameters.
+fn problem() -> impl Strategy<Value = (Vec<P2>, P2, Vec<(P2, P2, bool)>, Vec<P2>, f64, f64, f64)> {
+    (
+        template(),
+        point(),
+        prop::collection::vec((point(), point(), prop::bool::weighted(0.15)), 0..6),
+        prop::collection::vec(point(), 0..3),
+        0.1..5.0f64,
+        0.2..3.0f64,
+        prop::sample::select(vec![0.0, 0.0, 1e-3, 1.0, 100.0]),
+    )
+}
 
-    #[test]
-    fn random_problems_never_panic_and_keep_their_promises(
-        template in template(),
-        start in point(),
-        feats in prop::collection::vec((point(), point(), prop::bool::weighted(0.15)), 0..6),
-        waypoints in prop::collection::vec(point(), 0..3),
-        r in 0.1..5.0f64,
-        h in 0.2..3.0f64,
-        lambda in prop::sample::select(vec![0.0, 0.0, 1e-3, 1.0, 100.0]),
-    ) {
-        // Some features reuse a template point as their source, to reach the degenerate cases.
-        let controls: Vec<Control<2>> = feats.iter().enumerate().map(|(i, (a, b, reuse))| Control {
-            from: if *reuse { template[i % template.len()] } else { *a },
-            to: *b,
-            label: Label::Feature(format!("f{i}")),
-        }).collect();
+/// Random problems never panic; a plan keeps the planner's promises; a refusal
+/// is one that the input explains (coincident or degenerate control points,
+/// unreachable waypoints), and refusals stay a minority: a planner that always
+/// failed would fail this test.
+#[test]
+fn random_problems_never_panic_and_keep_their_promises() {
+    const CASES: u32 = 300;
+    let refused = std::cell::RefCell::new(std::collections::BTreeMap::<String, u32>::new());
+    // A fixed seed: the share of refusals is a property of the generator, and a
+    // bound on it must not flake.
+    let rng = proptest::test_runner::TestRng::deterministic_rng(proptest::test_runner::RngAlgorithm::ChaCha);
+    let mut runner = proptest::test_runner::TestRunner::new_with_rng(ProptestConfig::with_cases(CASES), rng);
+    let result = runner.run(&problem(), |(template, start, feats, waypoints, r, h, lambda)| {
+        let controls: Vec<Control<2>> = feats
+            .iter()
+            .enumerate()
+            .map(|(i, (a, b, reuse))| Control { from: if *reuse { template[i % template.len()] } else { *a }, to: *b, label: Label::Feature(format!("f{i}")) })
+            .collect();
         let params = Params { relax_radius: r, lattice: h, lambda, waypoint_tolerance: None };
         let problem = Problem { template: &template, start, features: &controls, waypoints: &waypoints, params };
-        let Ok(plan) = plan(&problem) else { return Ok(()) };
+        let plan = match plan(&problem) {
+            Ok(plan) => plan,
+            Err(e) => {
+                let kind = match &e {
+                    PlanError::Coincident { .. } => "coincident",
+                    PlanError::Singular => "singular",
+                    PlanError::OffLattice { .. } => "off lattice",
+                    PlanError::UnmetWaypoints(_) => "unmet waypoints",
+                    other => return Err(TestCaseError::fail(format!("refused a well-formed problem: {other}"))),
+                };
+                *refused.borrow_mut().entry(kind.to_string()).or_default() += 1;
+                return Ok(());
+            }
+        };
         prop_assert_eq!(plan.path.len(), template.len());
         prop_assert_eq!(plan.path[0], start);
         prop_assert!(plan.cost.is_finite() && plan.cost >= 0.0);
@@ -215,5 +241,13 @@ proptest! {
                 prop_assert!(d <= bound, "point {:?} is {} from its warped point (bound {})", m, d, bound);
             }
         }
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
     }
+    let refused = refused.into_inner();
+    let total: u32 = refused.values().sum();
+    eprintln!("refused {total} of {CASES}: {refused:?}");
+    assert!(total * 4 <= CASES, "{total} of {CASES} random problems refused ({refused:?}): more than a quarter");
 }

@@ -139,7 +139,24 @@ fn degenerate_pairs_are_refused() {
     let s = Stereo::from_ini(ICUB_EYES).expect("parse");
     // a point behind the cameras: the same pixel offset the wrong way round
     let behind = s.triangulate(Point2::new(100.0, 100.0), Point2::new(300.0, 100.0));
-    assert!(behind.is_none_or(|t| t.point.z > 0.0));
+    assert_eq!(behind, None, "a point behind the cameras is refused");
+    // the mirror image of that pair is in front, so the refusal is about depth
+    assert!(s.triangulate(Point2::new(300.0, 100.0), Point2::new(100.0, 100.0)).is_some_and(|t| t.point.z > 0.0));
+    for bad in [f64::NAN, f64::INFINITY] {
+        assert_eq!(s.triangulate(Point2::new(bad, 100.0), Point2::new(100.0, 100.0)), None);
+        assert_eq!(s.triangulate(Point2::new(100.0, 100.0), Point2::new(100.0, bad)), None);
+    }
+    // transforms that are not rigid, or not 16 finite numbers
+    let mut scaled = [0.0; 16];
+    for (i, v) in [2.0, 2.0, 2.0, 1.0].into_iter().enumerate() {
+        scaled[5 * i] = v;
+    }
+    assert!(RootFromCamera::from_row_major(&scaled).is_err());
+    let mut nan = [0.0; 16];
+    (0..4).for_each(|i| nan[5 * i] = 1.0);
+    nan[3] = f64::NAN;
+    assert!(RootFromCamera::from_row_major(&nan).is_err());
+    assert!(RootFromCamera::from_row_major(&[1.0; 12]).is_err());
     let root = RootFromCamera::from_row_major(&[0.0, 0.0, 1.0, 0.1, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0]).expect("rigid");
     assert_eq!(root.apply(&Point3::new(0.0, 0.0, 0.5)), Point3::new(0.6, 0.0, 0.3));
     assert_eq!(root.r, Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0));

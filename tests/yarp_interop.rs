@@ -224,22 +224,25 @@ fn a_stuck_reader_neither_stalls_the_writer_nor_starves_the_other_readers() {
     rt.block_on(port.connect("/stuck")).expect("connect stuck");
     rt.block_on(port.connect("/fine")).expect("connect fine");
     let started = std::time::Instant::now();
+    let mut first_drop = None;
     for i in 0..300 {
         port.write(&Bottle(vec![Value::Int32(i), Value::Blob(vec![7; 4096])]), None);
+        if first_drop.is_none() && port.stats().dropped_out.load(std::sync::atomic::Ordering::Relaxed) > 0 {
+            first_drop = Some(i);
+        }
         std::thread::sleep(Duration::from_millis(2));
     }
     assert!(started.elapsed() < Duration::from_secs(10), "the writer was held up: {:?}", started.elapsed());
-    assert!(port.stats().dropped_out.load(std::sync::atomic::Ordering::Relaxed) > 0, "the stuck reader's messages are dropped");
-    // The other reader keeps getting messages written long after the stuck one stalled.
+    let first_drop = first_drop.expect("the stuck reader's messages are dropped");
+    // The other reader keeps getting messages written long after the stuck one
+    // stalled: the newest it reads within 20 s is far past the first drop.
     let deadline = std::time::Instant::now() + Duration::from_secs(20);
-    let late = loop {
-        let line = out.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())).expect("the fine reader keeps reading");
-        let n: i32 = line.split_whitespace().next().and_then(|s| s.parse().ok()).unwrap_or(-1);
-        if n >= 100 {
-            break n;
-        }
-    };
-    assert!(late >= 100);
+    let mut newest = -1;
+    while newest < 299 {
+        let Ok(line) = out.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())) else { break };
+        newest = newest.max(line.split_whitespace().next().and_then(|s| s.parse().ok()).unwrap_or(-1));
+    }
+    assert!(newest >= first_drop + 100, "the fine reader's newest message is {newest}; the stuck one stalled at {first_drop}");
 }
 
 /// `mimic yarp ...` as a user runs it, beside real YARP programs.

@@ -40,8 +40,9 @@ fn take_checked(sub: &mut FrameSubscriber, n: usize) -> Vec<u64> {
 
 /// Run as a second subscriber process by `two_subscribers_in_two_processes_see_every_frame_intact`.
 #[test]
+#[ignore = "the second subscriber of two_subscribers_in_two_processes_see_every_frame_intact, run by it"]
 fn child_subscriber() {
-    let Ok(camera) = std::env::var("MIMIC_TEST_SUBSCRIBE") else { return };
+    let camera = std::env::var("MIMIC_TEST_SUBSCRIBE").expect("MIMIC_TEST_SUBSCRIBE names the camera (this runs as a child of another test)");
     let mut sub = FrameSubscriber::open(&camera).expect("subscribe");
     let seqs = take_checked(&mut sub, 20);
     println!("CHILD-OK {}", seqs.len());
@@ -52,7 +53,7 @@ fn two_subscribers_in_two_processes_see_every_frame_intact() {
     let cam = camera("two");
     let mut sub = FrameSubscriber::open(&cam).expect("subscribe");
     let child = Command::new(std::env::current_exe().expect("test binary"))
-        .args(["--exact", "child_subscriber", "--nocapture", "--test-threads", "1"])
+        .args(["--exact", "child_subscriber", "--ignored", "--nocapture", "--test-threads", "1"])
         .env("MIMIC_TEST_SUBSCRIBE", &cam)
         .stdout(Stdio::piped())
         .spawn()
