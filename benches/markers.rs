@@ -46,10 +46,12 @@ fn bench(c: &mut Criterion) {
     let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
     assert!(tracker.find(&img).expect("find").iter().all(Option::is_some), "both markers in the frame");
     let mut g = c.benchmark_group("markers 640x480 rgb8");
-    g.bench_function("read every byte (floor)", |b| b.iter(|| {
-        // eight bytes a load, the widest a plain loop reads: memory's own pace
-        black_box(&bytes).chunks_exact(8).fold(0u64, |a, w| a.wrapping_add(u64::from_le_bytes(w.try_into().unwrap_or_default())))
-    }));
+    g.bench_function("read every byte (floor)", |b| {
+        b.iter(|| {
+            // eight bytes a load, the widest a plain loop reads: memory's own pace
+            black_box(&bytes).chunks_exact(8).fold(0u64, |a, w| a.wrapping_add(u64::from_le_bytes(w.try_into().unwrap_or_default())))
+        })
+    });
     g.bench_function("full frame", |b| b.iter(|| tracker.find(black_box(&img)).map(|m| m[0])));
     g.bench_function("roi", |b| b.iter(|| tracker.track(black_box(&img)).map(|m| m[0])));
     #[cfg(feature = "opencv")]

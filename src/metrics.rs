@@ -153,9 +153,6 @@ mod tests {
     #[test]
     fn bad_paths_are_errors() {
         assert_eq!(score::<2>(&[], &[p(0.0, 0.0)]), Err(MetricsError::Empty("reference")));
-        assert_eq!(
-            score(&[p(0.0, 0.0)], &[p(0.0, f64::NAN)]),
-            Err(MetricsError::NonFinite { which: "candidate", index: 0 })
-        );
+        assert_eq!(score(&[p(0.0, 0.0)], &[p(0.0, f64::NAN)]), Err(MetricsError::NonFinite { which: "candidate", index: 0 }));
     }
 }

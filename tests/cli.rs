@@ -118,7 +118,10 @@ fn bad_templates_name_the_file_field_and_index() {
         (r#"{"version":1,"dim":2,"path":[[0,0]]}"#, &["t.json", "name"]),
         (r#"{"version":1,"name":"x","dim":2,"path":[[0,"a"]]}"#, &["t.json", "path[0][1]"]),
         (r#"{"version":1,"name":"x","dim":2,"path":[[0,0]],"features":[{"name":"a","pos":[1]}]}"#, &["t.json", "features[0].pos"]),
-        (r#"{"version":1,"name":"x","dim":2,"path":[[0,0]],"features":[{"name":"a","pos":[1,1]},{"name":"a","pos":[2,2]}]}"#, &["t.json", "features[1].name", "duplicate"]),
+        (
+            r#"{"version":1,"name":"x","dim":2,"path":[[0,0]],"features":[{"name":"a","pos":[1,1]},{"name":"a","pos":[2,2]}]}"#,
+            &["t.json", "features[1].name", "duplicate"],
+        ),
         (r#"{"version":1,"name":"x","dim":2,"path":[[0,NaN]]}"#, &["t.json", "not valid JSON"]),
         (r#"{"version":1,"name":"x","dim":2,"path":[[0,1e999]]}"#, &["t.json", "not valid JSON"]),
         (r#"{"version":1,"name":"x","dim":2,"path":[[0,0]],"extra":1}"#, &["t.json", "extra"]),
@@ -142,8 +145,14 @@ fn bad_tasks_name_the_file_field_and_index() {
         (r#"{"version":1,"dim":2}"#, &["k.json", "start", "missing"]),
         (r#"{"version":1,"dim":3,"start":[0,0,0]}"#, &["t.json", "dim", "k.json"]),
         (r#"{"version":1,"dim":2,"start":[0,0],"waypoints":[[1,1],[2]]}"#, &["k.json", "waypoints[1]"]),
-        (r#"{"version":1,"dim":2,"start":[0,0],"features":[{"name":"cup","pos":[1,1]},{"name":"mug","pos":[1,1]}]}"#, &["k.json", "features[1].name", "\"mug\"", "matches none"]),
-        (r#"{"version":1,"dim":2,"start":[0,0],"waypoints":[[100,100],[-100,50],[70,-90],[0,300],[9,9],[200,0],[1,-300],[50,50],[60,60],[70,70],[80,80],[90,90]]}"#, &["k.json", "waypoint"]),
+        (
+            r#"{"version":1,"dim":2,"start":[0,0],"features":[{"name":"cup","pos":[1,1]},{"name":"mug","pos":[1,1]}]}"#,
+            &["k.json", "features[1].name", "\"mug\"", "matches none"],
+        ),
+        (
+            r#"{"version":1,"dim":2,"start":[0,0],"waypoints":[[100,100],[-100,50],[70,-90],[0,300],[9,9],[200,0],[1,-300],[50,50],[60,60],[70,70],[80,80],[90,90]]}"#,
+            &["k.json", "waypoint"],
+        ),
     ];
     for (task, needles) in cases {
         let out = plan(&dir, TEMPLATE, task);

@@ -21,11 +21,7 @@ fn features() -> Vec<P2> {
 }
 
 fn controls_through(map: impl Fn(P2) -> P2) -> Vec<Control<2>> {
-    features()
-        .into_iter()
-        .enumerate()
-        .map(|(i, f)| Control { from: f, to: map(f), label: Label::Feature(format!("f{i}")) })
-        .collect()
+    features().into_iter().enumerate().map(|(i, f)| Control { from: f, to: map(f), label: Label::Feature(format!("f{i}")) }).collect()
 }
 
 #[test]
@@ -50,13 +46,14 @@ fn an_affine_scene_moves_every_point_to_within_r_plus_half_a_cell() {
 fn an_affine_scene_in_3d_moves_every_point_to_within_r_plus_half_a_cell() {
     type P3 = Point<3>;
     let map = |p: P3| P3::new(0.9 * p.x - 0.1 * p.z + 0.05, 0.2 * p.x + p.y, 1.1 * p.z + 0.1 * p.y - 0.02);
-    let template: Vec<P3> = (0..80).map(|i| {
-        let t = i as f64 / 79.0;
-        P3::new(0.1 + 0.3 * t, 0.2 * (3.0 * t).sin(), 0.05 + 0.2 * t * t)
-    }).collect();
+    let template: Vec<P3> = (0..80)
+        .map(|i| {
+            let t = i as f64 / 79.0;
+            P3::new(0.1 + 0.3 * t, 0.2 * (3.0 * t).sin(), 0.05 + 0.2 * t * t)
+        })
+        .collect();
     let feats = [P3::new(0.4, 0.0, 0.3), P3::new(0.45, 0.05, 0.2), P3::new(0.35, 0.1, 0.25), P3::new(0.2, -0.1, 0.1)];
-    let controls: Vec<Control<3>> =
-        feats.iter().enumerate().map(|(i, f)| Control { from: *f, to: map(*f), label: Label::Feature(format!("f{i}")) }).collect();
+    let controls: Vec<Control<3>> = feats.iter().enumerate().map(|(i, f)| Control { from: *f, to: map(*f), label: Label::Feature(format!("f{i}")) }).collect();
     let params = Params { relax_radius: 0.004, lattice: 0.002, ..Params::default() };
     let problem = Problem { template: &template, start: map(template[0]), features: &controls, waypoints: &[], params };
     let plan = plan(&problem).unwrap();

@@ -47,7 +47,8 @@ fn an_icub_eyes_file_reads_as_stereo_calib_wrote_it() {
     assert!(s.left.check_size(320, 240).is_ok());
     assert_eq!(s.left.check_size(640, 480), Err(CalibError::Size { calibrated: (320, 240), actual: (640, 480) }));
     // the gaze controller's short form: intrinsics only, no size, no distortion
-    let short = Intrinsics::from_ini("[CAMERA_CALIBRATION_LEFT]\nfx 219.057 // focal\nfy 219.028\ncx 174.742\ncy 102.874\n", "CAMERA_CALIBRATION_LEFT").expect("short");
+    let short =
+        Intrinsics::from_ini("[CAMERA_CALIBRATION_LEFT]\nfx 219.057 // focal\nfy 219.028\ncx 174.742\ncy 102.874\n", "CAMERA_CALIBRATION_LEFT").expect("short");
     assert_eq!((short.size, short.k1), (None, 0.0));
 }
 

@@ -53,10 +53,12 @@ fn smoothing_keeps_uniform_motion_and_damps_jitter() {
     let s = smooth(&line, 0.5, 3.0).expect("smooth");
     assert!(line.iter().zip(&s).all(|(a, b)| (a - b).norm() < 1e-6), "uniform motion passes unchanged");
 
-    let truth: Vec<Point2<f64>> = (0..300).map(|i| {
-        let t = i as f64 / 300.0;
-        Point2::new(50.0 + 400.0 * t, 200.0 - 120.0 * (std::f64::consts::PI * t).sin())
-    }).collect();
+    let truth: Vec<Point2<f64>> = (0..300)
+        .map(|i| {
+            let t = i as f64 / 300.0;
+            Point2::new(50.0 + 400.0 * t, 200.0 - 120.0 * (std::f64::consts::PI * t).sin())
+        })
+        .collect();
     let mut state = 0x51_7cc1_b727_220au64;
     let mut jitter = || {
         state ^= state << 13;
@@ -94,7 +96,7 @@ fn script(parts: &[(usize, f64)]) -> Vec<Option<Point2<f64>>> {
 #[test]
 fn demonstrations_are_cut_at_the_right_frames_through_pauses_and_drop_outs() {
     let p = SegmentParams::default(); // start 40 px/s for 3 frames, stop 15 px/s for 5, drop-outs up to 5
-    // 20 still, 30 moving (300 px/s), 15 still, a 2-frame twitch, 10 still, 25 moving, 10 still
+                                      // 20 still, 30 moving (300 px/s), 15 still, a 2-frame twitch, 10 still, 25 moving, 10 still
     let mut pts = script(&[(20, 0.0), (30, 300.0), (15, 0.0), (2, 300.0), (10, 0.0), (25, 200.0), (10, 0.0)]);
     // the hand vanishes for 4 frames mid-movement: not an end
     pts[30..34].iter_mut().for_each(|p| *p = None);

@@ -31,15 +31,17 @@ fn every_type() -> Vec<(&'static str, Vec<Value>)> {
     vec![
         ("1 -2 3000000000", vec![Value::Int32(1), Value::Int32(-2), Value::Int64(3_000_000_000)]),
         ("2.5 -1e-3 [ok] [add]", vec![Value::Float64(2.5), Value::Float64(-1e-3), Value::Vocab(vocab("ok")), Value::Vocab(vocab("add"))]),
-        ("\"with spaces\" \"say \\\"hi\\\"\" ünïcödé", vec![
-            Value::String("with spaces".into()),
-            Value::String("say \"hi\"".into()),
-            Value::String("ünïcödé".into()),
-        ]),
-        ("(1 (2.5 x) ()) {1 2 255}", vec![
-            Value::List(vec![Value::Int32(1), Value::List(vec![Value::Float64(2.5), Value::String("x".into())]), Value::List(vec![])]),
-            Value::Blob(vec![1, 2, 255]),
-        ]),
+        (
+            "\"with spaces\" \"say \\\"hi\\\"\" ünïcödé",
+            vec![Value::String("with spaces".into()), Value::String("say \"hi\"".into()), Value::String("ünïcödé".into())],
+        ),
+        (
+            "(1 (2.5 x) ()) {1 2 255}",
+            vec![
+                Value::List(vec![Value::Int32(1), Value::List(vec![Value::Float64(2.5), Value::String("x".into())]), Value::List(vec![])]),
+                Value::Blob(vec![1, 2, 255]),
+            ],
+        ),
         ("(1.0 2.0 3.0)", vec![Value::List(vec![Value::Float64(1.0), Value::Float64(2.0), Value::Float64(3.0)])]),
     ]
 }

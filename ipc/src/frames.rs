@@ -52,11 +52,7 @@ pub(crate) fn open_services(node: &Node<ipc::Service>, camera: &str) -> Result<(
         .max_subscribers(MAX_SUBSCRIBERS)
         .open_or_create()
         .map_err(|e| IpcError::new(format!("{name}: cannot open the frame service: {e:?}")))?;
-    let events = node
-        .service_builder(&name)
-        .event()
-        .open_or_create()
-        .map_err(|e| IpcError::new(format!("{name}: cannot open the event service: {e:?}")))?;
+    let events = node.service_builder(&name).event().open_or_create().map_err(|e| IpcError::new(format!("{name}: cannot open the event service: {e:?}")))?;
     Ok((frames, events))
 }
 
@@ -173,11 +169,8 @@ impl FrameSubscriber {
     pub fn open(camera: &str) -> Result<Self, IpcError> {
         let node = node()?;
         let (frames, events) = open_services(&node, camera)?;
-        let subscriber = frames
-            .subscriber_builder()
-            .buffer_size(QUEUE)
-            .create()
-            .map_err(|e| IpcError::new(format!("{camera}: cannot create a subscriber: {e:?}")))?;
+        let subscriber =
+            frames.subscriber_builder().buffer_size(QUEUE).create().map_err(|e| IpcError::new(format!("{camera}: cannot create a subscriber: {e:?}")))?;
         let listener = events.listener_builder().create().map_err(|e| IpcError::new(format!("{camera}: cannot create a listener: {e:?}")))?;
         Ok(FrameSubscriber { subscriber, listener, stats: SubscriberStats::default(), last: None, _frames: frames, _events: events, _node: node })
     }

@@ -58,14 +58,7 @@ pub fn services() -> Result<Vec<ServiceInfo>, IpcError> {
         };
         let nodes = s.dynamic_details.as_ref().map(|d| d.nodes.as_slice()).unwrap_or_default();
         let dead = nodes.iter().filter(|n| matches!(n, NodeState::Dead(_))).count();
-        out.push(ServiceInfo {
-            name: s.static_details.name().to_string(),
-            pattern,
-            nodes: nodes.len(),
-            dead_nodes: dead,
-            senders: None,
-            receivers: None,
-        });
+        out.push(ServiceInfo { name: s.static_details.name().to_string(), pattern, nodes: nodes.len(), dead_nodes: dead, senders: None, receivers: None });
         CallbackProgression::Continue
     })
     .map_err(|e| IpcError::new(format!("cannot list iceoryx2 services: {e:?}")))?;

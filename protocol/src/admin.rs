@@ -9,9 +9,14 @@ pub enum AdminRequest {
     Help,
     Version,
     /// Add an output connection to `port` (`tcp://b` or `/b`), with an optional carrier.
-    Add { port: String, carrier: Option<String> },
+    Add {
+        port: String,
+        carrier: Option<String>,
+    },
     /// Remove any connection to or from `port`.
-    Del { port: String },
+    Del {
+        port: String,
+    },
     ListIn(Option<String>),
     ListOut(Option<String>),
     Unknown,

@@ -48,14 +48,10 @@ impl Decoder for HelloCodec {
         if src.len() < 8 {
             return Ok(None);
         }
-        let carrier = Carrier::from_header(&src[..8]).ok_or_else(|| WireError::Malformed {
-            what: "connection header",
-            detail: format!("{:02x?} names no carrier this port speaks", &src[..8]),
-        })?;
+        let carrier = Carrier::from_header(&src[..8])
+            .ok_or_else(|| WireError::Malformed { what: "connection header", detail: format!("{:02x?} names no carrier this port speaks", &src[..8]) })?;
         let sender = match carrier {
-            Carrier::NameSer => {
-                return Err(WireError::Malformed { what: "connection header", detail: "name server protocol sent to a port".into() })
-            }
+            Carrier::NameSer => return Err(WireError::Malformed { what: "connection header", detail: "name server protocol sent to a port".into() }),
             Carrier::Text | Carrier::TextAck => {
                 let Some(end) = src[8..].iter().position(|&b| b == b'\n') else {
                     if src.len() > 8 + MAX_NAME {
@@ -279,8 +275,7 @@ impl Decoder for BackCodec {
         if src.len() < 8 {
             return Ok(None);
         }
-        let n = parse_yarp_number(&src[..8])
-            .ok_or_else(|| WireError::Malformed { what: "acknowledgement", detail: format!("{:02x?}", &src[..8]) })?;
+        let n = parse_yarp_number(&src[..8]).ok_or_else(|| WireError::Malformed { what: "acknowledgement", detail: format!("{:02x?}", &src[..8]) })?;
         if n < 0 || n as usize > MAX_NAME {
             return Err(WireError::Malformed { what: "acknowledgement", detail: format!("length {n}") });
         }

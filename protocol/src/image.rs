@@ -102,8 +102,8 @@ impl ImageHeader {
         if word(3) as u32 != vocab("mat") {
             return Err(bad(format!("not an image: [{}]", crate::bottle::vocab_str(word(3) as u32))));
         }
-        let code = PixelCode::from_vocab(word(5) as u32)
-            .ok_or_else(|| bad(format!("unsupported pixel code [{}]", crate::bottle::vocab_str(word(5) as u32))))?;
+        let code =
+            PixelCode::from_vocab(word(5) as u32).ok_or_else(|| bad(format!("unsupported pixel code [{}]", crate::bottle::vocab_str(word(5) as u32))))?;
         let (depth, size, width, height, blob) = (word(8), word(9), word(11), word(12), word(14));
         // Only the low half of the quantum word is the quantum.
         let quantum = (word(10) & 0xffff) as usize;

@@ -228,9 +228,7 @@ impl Link {
                 }
             }
         };
-        tokio::time::timeout(ANSWER_TIMEOUT, answer)
-            .await
-            .map_err(|_| PortError::Refused(format!("no answer from {SERVER} within {ANSWER_TIMEOUT:?}")))?
+        tokio::time::timeout(ANSWER_TIMEOUT, answer).await.map_err(|_| PortError::Refused(format!("no answer from {SERVER} within {ANSWER_TIMEOUT:?}")))?
     }
 
     async fn close(self) -> Result<(), PortError> {

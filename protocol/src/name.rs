@@ -60,9 +60,7 @@ pub struct NameServer {
 /// `$XDG_CONFIG_HOME/yarp`, else `~/.config/yarp`.
 pub fn config_home() -> Option<PathBuf> {
     let var = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
-    var("YARP_CONFIG_HOME")
-        .or_else(|| var("XDG_CONFIG_HOME").map(|p| p.join("yarp")))
-        .or_else(|| var("HOME").map(|p| p.join(".config").join("yarp")))
+    var("YARP_CONFIG_HOME").or_else(|| var("XDG_CONFIG_HOME").map(|p| p.join("yarp"))).or_else(|| var("HOME").map(|p| p.join(".config").join("yarp")))
 }
 
 impl NameServer {
@@ -132,10 +130,10 @@ impl NameServer {
     /// Registers `name` at a port already listening, and returns what the server recorded.
     pub async fn register(&self, name: &str, carrier: &str, host: &str, port: u16) -> Result<Contact, NameError> {
         let lines = self.command(&format!("register {name} {carrier} {host} {port}")).await?;
-        let contact = lines.iter().find_map(|l| Contact::parse(l)).ok_or_else(|| NameError::BadReply {
-            addr: self.addr,
-            detail: format!("no registration in the reply to register {name}: {lines:?}"),
-        })?;
+        let contact = lines
+            .iter()
+            .find_map(|l| Contact::parse(l))
+            .ok_or_else(|| NameError::BadReply { addr: self.addr, detail: format!("no registration in the reply to register {name}: {lines:?}") })?;
         // What YARP's own ports announce, so that its tools treat this one alike.
         self.command(&format!("set {name} offers tcp fast_tcp text text_ack")).await?;
         self.command(&format!("set {name} accepts tcp fast_tcp text text_ack")).await?;

@@ -266,8 +266,7 @@ impl Port {
     /// dropped, and a slow reader slows the writer. For tools, not for streams.
     pub async fn write_waiting(&self, b: &Bottle) {
         let payload = b.payload();
-        let queues: Vec<mpsc::Sender<Message>> =
-            self.shared.outputs.lock().map(|o| o.iter().map(|o| o.queue.clone()).collect()).unwrap_or_default();
+        let queues: Vec<mpsc::Sender<Message>> = self.shared.outputs.lock().map(|o| o.iter().map(|o| o.queue.clone()).collect()).unwrap_or_default();
         for q in queues {
             let m = Message { command: Command::Data { reply: false, envelope: None }, payload: payload.clone() };
             let _ = q.send(m).await;
@@ -594,16 +593,13 @@ async fn answer_admin(shared: &Arc<Shared>, cmd: &Bottle, hello: &Hello) -> Bott
         AdminRequest::Del { port } => {
             let (_, name) = admin::split_target(&port);
             let out = remove_output(shared, &name);
-            let msg = if out {
-                format!("Removed connection from {} to {name}", shared.name)
-            } else {
-                format!("Could not find an outgoing connection to {name}")
-            };
+            let msg =
+                if out { format!("Removed connection from {} to {name}", shared.name) } else { format!("Could not find an outgoing connection to {name}") };
             admin::status_reply(out, &msg)
         }
-        AdminRequest::ListOut(None) => Bottle(
-            shared.outputs.lock().map(|o| o.iter().map(|o| crate::bottle::Value::String(o.to.clone())).collect()).unwrap_or_default(),
-        ),
+        AdminRequest::ListOut(None) => {
+            Bottle(shared.outputs.lock().map(|o| o.iter().map(|o| crate::bottle::Value::String(o.to.clone())).collect()).unwrap_or_default())
+        }
         AdminRequest::ListIn(None) => Bottle(
             shared
                 .inputs
@@ -692,9 +688,7 @@ fn remove_output(shared: &Shared, name: &str) -> bool {
 
 /// The carrier named `name`, if it is one mimic sends on.
 fn sending_carrier(name: &str) -> Result<Carrier, PortError> {
-    Carrier::from_name(name)
-        .filter(|c| !c.is_text())
-        .ok_or_else(|| PortError::Refused(format!("carrier {name:?} is not one mimic sends on (tcp, fast_tcp)")))
+    Carrier::from_name(name).filter(|c| !c.is_text()).ok_or_else(|| PortError::Refused(format!("carrier {name:?} is not one mimic sends on (tcp, fast_tcp)")))
 }
 
 /// A TCP connection to `contact` on which the hello (as `sender`) has been exchanged.
@@ -759,11 +753,7 @@ impl RpcClient {
         let contact = ns.query(&name).await?;
         let carrier = sending_carrier(carrier.as_deref().unwrap_or("tcp"))?;
         let (read, write) = connect_as(&contact, from, carrier).await?.into_split();
-        Ok(RpcClient {
-            sink: FramedWrite::new(write, MessageCodec::default()),
-            back: FramedRead::new(read, BackCodec::default()),
-            carrier,
-        })
+        Ok(RpcClient { sink: FramedWrite::new(write, MessageCodec::default()), back: FramedRead::new(read, BackCodec::default()), carrier })
     }
 
     /// Sends `cmd` and waits for the reply.

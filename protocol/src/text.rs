@@ -63,7 +63,11 @@ pub fn float_text(x: f64) -> String {
     }
     const P: i32 = 21;
     let mut s = if x == 0.0 {
-        if x.is_sign_negative() { "-0".to_string() } else { "0".to_string() }
+        if x.is_sign_negative() {
+            "-0".to_string()
+        } else {
+            "0".to_string()
+        }
     } else {
         let sci = format!("{:.*e}", (P - 1) as usize, x);
         let (mantissa, exp) = sci.split_once('e').unwrap_or((&sci, "0"));

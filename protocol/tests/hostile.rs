@@ -115,7 +115,10 @@ fn hostile_inputs_drop_their_peer_and_the_port_serves_on() {
         ("an admin message with a negative string length", tcp(&message(Command::Admin, &[0, 1, 0, 0, 1, 0, 0, 0, 4, 0, 0, 0, 0xff, 0xff, 0xff, 0xff]))),
         ("an admin list claiming 2^31-1 items", tcp(&message(Command::Admin, &[0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f]))),
         ("a text line that is not UTF-8", [hello(Carrier::Text, "/evil"), b"d\r\n\xff\xfe\r\n".to_vec()].concat()),
-        ("text data that nests 100 deep", [hello(Carrier::Text, "/evil"), b"d\r\n".to_vec(), "(".repeat(100).into_bytes(), ")".repeat(100).into_bytes(), b"\r\n".to_vec()].concat()),
+        (
+            "text data that nests 100 deep",
+            [hello(Carrier::Text, "/evil"), b"d\r\n".to_vec(), "(".repeat(100).into_bytes(), ")".repeat(100).into_bytes(), b"\r\n".to_vec()].concat(),
+        ),
     ];
     for (what, bytes) in &cases {
         assert!(dropped_after(addr, bytes, Duration::from_secs(10)), "the port kept a peer that sent {what}");

@@ -84,13 +84,7 @@ fn plan_dim<const D: usize>(templates: &[Loaded], task: &TaskFile, task_name: &s
     let mut best: Option<(usize, &Loaded, &str, Plan<D>)> = None;
     let mut failures = Vec::new();
     for (loaded, template, controls) in &candidates {
-        let problem = Problem {
-            template: &template.path,
-            start: task.start,
-            features: controls,
-            waypoints: &task.waypoints,
-            params: task.params,
-        };
+        let problem = Problem { template: &template.path, start: task.start, features: controls, waypoints: &task.waypoints, params: task.params };
         match planner.plan(&problem) {
             Ok(plan) => {
                 let pairs = controls.len();

@@ -29,13 +29,7 @@ pub fn run(args: ScoreArgs) -> Result<(), String> {
     };
     let (a, b) = (load(&args.reference)?, load(&args.candidate)?);
     if a.dim != b.dim {
-        return Err(format!(
-            "{} has {}-D points but {} has {}-D points",
-            args.reference.display(),
-            a.dim,
-            args.candidate.display(),
-            b.dim
-        ));
+        return Err(format!("{} has {}-D points but {} has {}-D points", args.reference.display(), a.dim, args.candidate.display(), b.dim));
     }
     let result = match a.dim {
         2 => score_dim::<2>(&a, &b),

@@ -105,11 +105,8 @@ pub enum NameCommand {
 }
 
 pub fn run(args: YarpArgs) -> Result<(), String> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(|e| format!("cannot start the network runtime: {e}"))?;
+    let runtime =
+        tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| format!("cannot start the network runtime: {e}"))?;
     // On a worker, not the calling thread: a message then goes from socket to
     // owner and back without waking another thread.
     let job = runtime.spawn(async move {
@@ -140,9 +137,7 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
                 admin_command(&ns, &src, admin::add_request(&target)).await
             }
             YarpCommand::LatencyTest(args) => latency_test(&ns, args).await,
-            YarpCommand::Disconnect { src, dest } => {
-                admin_command(&ns, &src, admin::del_request(&dest)).await
-            }
+            YarpCommand::Disconnect { src, dest } => admin_command(&ns, &src, admin::del_request(&dest)).await,
         }
     });
     runtime.block_on(job).map_err(|e| format!("the network runtime stopped: {e}"))?
@@ -294,7 +289,9 @@ async fn latency_test(ns: &NameServer, args: LatencyArgs) -> Result<(), String> 
         _ => return Err("latency-test: give one of --payload_size, --multitest and --customtest".into()),
     };
     for size in sizes {
-        let samples = latency::client(ns, &args.protocol, frames, size, pause(args.client_wait), !args.no_reply).await.map_err(|e| format!("latency-test client: {e}"))?;
+        let samples = latency::client(ns, &args.protocol, frames, size, pause(args.client_wait), !args.no_reply)
+            .await
+            .map_err(|e| format!("latency-test client: {e}"))?;
         let ms: Vec<f64> = samples.iter().map(|s| s.latency_ms).collect();
         let n = ms.len().max(1) as f64;
         let mean = ms.iter().sum::<f64>() / n;

@@ -49,17 +49,14 @@ impl FileError {
 
 /// Parses `text` as JSON of version 1 into `T`, naming the failing field.
 fn parse_versioned<T: DeserializeOwned>(file: &str, text: &str) -> Result<T, FileError> {
-    let value: serde_json::Value = serde_json::from_str(text)
-        .map_err(|e| FileError::new(file, "", format!("not valid JSON: {e}")))?;
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| FileError::new(file, "", format!("not valid JSON: {e}")))?;
     if !value.is_object() {
         return Err(FileError::new(file, "", "expected a JSON object"));
     }
     match value.get("version") {
         None => return Err(FileError::new(file, "version", "missing field")),
         Some(v) if v.as_u64() == Some(VERSION) => {}
-        Some(v) => {
-            return Err(FileError::new(file, "version", format!("unknown version {v} (this mimic reads version {VERSION})")))
-        }
+        Some(v) => return Err(FileError::new(file, "version", format!("unknown version {v} (this mimic reads version {VERSION})"))),
     }
     serde_path_to_error::deserialize(&value).map_err(|e| {
         let path = e.path().to_string();

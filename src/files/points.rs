@@ -17,11 +17,7 @@ struct WithPath {
 
 /// Reads a path from `text`; JSON when it starts with `{`, CSV otherwise.
 pub fn read_points(file: &str, text: &str) -> Result<Points, FileError> {
-    let coords = if text.trim_start().starts_with('{') {
-        parse_versioned::<WithPath>(file, text)?.path
-    } else {
-        read_csv(file, text)?
-    };
+    let coords = if text.trim_start().starts_with('{') { parse_versioned::<WithPath>(file, text)?.path } else { read_csv(file, text)? };
     let Some(first) = coords.first() else {
         return Err(FileError::new(file, "path", "empty path"));
     };

@@ -45,11 +45,8 @@ impl<const D: usize> Template<D> {
     pub fn to_json(&self) -> String {
         let point = |p: &Point<D>| serde_json::Value::from(p.iter().copied().collect::<Vec<f64>>()).to_string();
         let path: Vec<String> = self.path.iter().map(|p| format!("\n    {}", point(p))).collect();
-        let features: Vec<String> = self
-            .features
-            .iter()
-            .map(|f| format!("\n    {{\"name\": {}, \"pos\": {}}}", serde_json::Value::from(f.name.as_str()), point(&f.pos)))
-            .collect();
+        let features: Vec<String> =
+            self.features.iter().map(|f| format!("\n    {{\"name\": {}, \"pos\": {}}}", serde_json::Value::from(f.name.as_str()), point(&f.pos))).collect();
         format!(
             "{{\n  \"version\": {},\n  \"name\": {},\n  \"dim\": {D},\n  \"path\": [{}\n  ],\n  \"features\": [{}\n  ]\n}}\n",
             super::VERSION,

@@ -49,14 +49,7 @@ pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> R
 impl<const D: usize> Clouds<D> {
     /// Fills one cloud per warped point. Stage 0 is exactly `start`; a pinned stage
     /// (`pins` sorted by stage) is exactly its waypoint.
-    pub fn build(
-        &mut self,
-        warped: &[Point<D>],
-        start: &Point<D>,
-        pins: &[(usize, Point<D>)],
-        lattice: f64,
-        radius: f64,
-    ) -> Result<(), PlanError> {
+    pub fn build(&mut self, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], lattice: f64, radius: f64) -> Result<(), PlanError> {
         check_size::<D>(radius, lattice, warped.len())?;
         const LIMIT: f64 = (1u64 << 52) as f64;
         if let Some(index) = warped.iter().position(|w| w.iter().any(|v| !((v.abs() + radius) / lattice < LIMIT))) {
@@ -125,14 +118,7 @@ fn span(c: f64, reach: f64, inv_h: f64) -> (f64, f64) {
 /// axis's range following from the radius the axes before it leave, so that no
 /// point is made and then rejected; the nearest lattice point when none is in.
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
-fn fill<const D: usize>(
-    clouds: &mut Clouds<D>,
-    warped: &[Point<D>],
-    start: &Point<D>,
-    pins: &[(usize, Point<D>)],
-    h: f64,
-    r: f64,
-) {
+fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], h: f64, r: f64) {
     let r2 = r * r;
     let inv_h = 1.0 / h;
     let mut pins = pins.iter().peekable();

@@ -45,7 +45,9 @@ pub enum PlanError {
     Singular,
     #[error("{name} must be {want}, got {value}")]
     BadParam { name: &'static str, value: f64, want: &'static str },
-    #[error("relax_radius {radius} over lattice {lattice} gives up to {estimate} candidates a point (limit {limit}): raise the lattice spacing or lower the radius")]
+    #[error(
+        "relax_radius {radius} over lattice {lattice} gives up to {estimate} candidates a point (limit {limit}): raise the lattice spacing or lower the radius"
+    )]
     CloudTooLarge { radius: f64, lattice: f64, estimate: f64, limit: usize },
     #[error("{points} path points with up to {per_point} candidates each exceed the limit of {limit} candidates: shorten the path or coarsen the lattice")]
     TooManyCandidates { points: usize, per_point: usize, limit: usize },
@@ -56,9 +58,6 @@ pub enum PlanError {
 }
 
 fn unmet_list(unmet: &[Unmet]) -> String {
-    let parts: Vec<String> = unmet
-        .iter()
-        .map(|u| format!("waypoint {} {:?} stays {:.3} away", u.index, u.point, u.distance))
-        .collect();
+    let parts: Vec<String> = unmet.iter().map(|u| format!("waypoint {} {:?} stays {:.3} away", u.index, u.point, u.distance)).collect();
     parts.join("; ")
 }

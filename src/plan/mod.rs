@@ -134,16 +134,12 @@ impl<const D: usize> Planner<D> {
             let warp = Warp::fit(&self.controls, params.lambda)?;
             warp.apply_cached(template, &mut self.kernels, &mut self.warped);
             if let Some(i) = self.warped.iter().position(|w| w.iter().any(|v| !v.is_finite())) {
-                return Err(PlanError::NonFinite {
-                    what: format!("warped template point {i}"),
-                    values: self.warped[i].iter().copied().collect(),
-                });
+                return Err(PlanError::NonFinite { what: format!("warped template point {i}"), values: self.warped[i].iter().copied().collect() });
             }
             self.clouds.build(&self.warped, &start, &self.pins, params.lattice, params.relax_radius)?;
             let cost = self.router.route(&self.clouds, &self.warped, &mut path);
 
-            let missed: Vec<usize> =
-                (0..waypoints.len()).filter(|&j| distance_to_path(&path, &waypoints[j]) > tol).collect();
+            let missed: Vec<usize> = (0..waypoints.len()).filter(|&j| distance_to_path(&path, &waypoints[j]) > tol).collect();
             if missed.is_empty() {
                 return Ok(Plan {
                     path,
@@ -168,11 +164,7 @@ impl<const D: usize> Planner<D> {
             if self.pins.len() == pinned_before {
                 let unmet = missed
                     .iter()
-                    .map(|&j| Unmet {
-                        index: j,
-                        point: waypoints[j].iter().copied().collect(),
-                        distance: distance_to_path(&path, &waypoints[j]),
-                    })
+                    .map(|&j| Unmet { index: j, point: waypoints[j].iter().copied().collect(), distance: distance_to_path(&path, &waypoints[j]) })
                     .collect();
                 return Err(PlanError::UnmetWaypoints(unmet));
             }

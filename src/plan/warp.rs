@@ -111,15 +111,7 @@ impl<const D: usize> Warp<D> {
     }
 
     fn affine(kind: WarpKind, linear: SMatrix<f64, D, D>, offset: Point<D>, control_points: usize) -> Self {
-        Warp {
-            kind,
-            linear,
-            offset,
-            centres: Vec::new(),
-            weights: Vec::new(),
-            bending_energy: 0.0,
-            control_points,
-        }
+        Warp { kind, linear, offset, centres: Vec::new(), weights: Vec::new(), bending_energy: 0.0, control_points }
     }
 
     /// Least-squares similarity (Umeyama) for control points that span at least a plane.
@@ -155,11 +147,7 @@ impl<const D: usize> Warp<D> {
             t2 += t * t;
         }
         let len = w.norm();
-        let linear = if len > 0.0 {
-            minimal_rotation(&axis, &(w / len)) * (len / t2)
-        } else {
-            SMatrix::zeros()
-        };
+        let linear = if len > 0.0 { minimal_rotation(&axis, &(w / len)) * (len / t2) } else { SMatrix::zeros() };
         Self::affine(WarpKind::Similarity, linear, my - linear * mx, count)
     }
 
@@ -293,11 +281,7 @@ fn dynamic<const D: usize>(m: &SMatrix<f64, D, D>) -> DMatrix<f64> {
 fn svd<const D: usize>(m: &SMatrix<f64, D, D>) -> Option<(SMatrix<f64, D, D>, SVector<f64, D>, SMatrix<f64, D, D>)> {
     let svd = dynamic(m).svd(true, true);
     let (u, v_t) = (svd.u?, svd.v_t?);
-    Some((
-        SMatrix::from_column_slice(u.as_slice()),
-        SVector::from_column_slice(svd.singular_values.as_slice()),
-        SMatrix::from_column_slice(v_t.as_slice()),
-    ))
+    Some((SMatrix::from_column_slice(u.as_slice()), SVector::from_column_slice(svd.singular_values.as_slice()), SMatrix::from_column_slice(v_t.as_slice())))
 }
 
 /// Basis values `U(|x_l - c|)` of one point set against the centres seen so far.
@@ -389,7 +373,13 @@ mod tests {
 
     #[test]
     fn interpolates_every_control_point_in_2d_and_3d() {
-        let c2 = [([10.0, 20.0], [12.0, 25.0]), ([200.0, 30.0], [190.0, 41.0]), ([120.0, 180.0], [140.0, 170.0]), ([60.0, 90.0], [66.0, 99.0]), ([250.0, 200.0], [230.0, 215.0])];
+        let c2 = [
+            ([10.0, 20.0], [12.0, 25.0]),
+            ([200.0, 30.0], [190.0, 41.0]),
+            ([120.0, 180.0], [140.0, 170.0]),
+            ([60.0, 90.0], [66.0, 99.0]),
+            ([250.0, 200.0], [230.0, 215.0]),
+        ];
         let controls: Vec<Control<2>> = c2.iter().enumerate().map(|(i, (a, b))| ctl(*a, *b, i)).collect();
         let w = Warp::fit(&controls, 0.0).unwrap();
         assert_eq!(w.kind(), WarpKind::Tps);
@@ -397,7 +387,13 @@ mod tests {
         for c in &controls {
             assert!(close(&w.apply(&c.from), &c.to, 1e-9), "{:?} -> {:?}", c.from, w.apply(&c.from));
         }
-        let c3 = [([0.1, 0.2, 0.5], [0.12, 0.2, 0.55]), ([0.3, 0.0, 0.6], [0.31, 0.02, 0.6]), ([0.0, 0.3, 0.4], [0.0, 0.33, 0.41]), ([0.2, 0.2, 0.2], [0.2, 0.25, 0.22]), ([0.4, 0.4, 0.45], [0.42, 0.41, 0.44])];
+        let c3 = [
+            ([0.1, 0.2, 0.5], [0.12, 0.2, 0.55]),
+            ([0.3, 0.0, 0.6], [0.31, 0.02, 0.6]),
+            ([0.0, 0.3, 0.4], [0.0, 0.33, 0.41]),
+            ([0.2, 0.2, 0.2], [0.2, 0.25, 0.22]),
+            ([0.4, 0.4, 0.45], [0.42, 0.41, 0.44]),
+        ];
         let controls: Vec<Control<3>> = c3.iter().enumerate().map(|(i, (a, b))| ctl(*a, *b, i)).collect();
         let w = Warp::fit(&controls, 0.0).unwrap();
         assert_eq!(w.kind(), WarpKind::Tps);

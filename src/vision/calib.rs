@@ -46,11 +46,11 @@ fn group<'a>(text: &'a str, name: &str) -> Result<Vec<(&'a str, &'a str)>, Calib
 }
 
 fn number(group: &str, key: &str, value: &str) -> Result<f64, CalibError> {
-    value
-        .parse::<f64>()
-        .ok()
-        .filter(|v| v.is_finite())
-        .ok_or_else(|| CalibError::NotANumber { group: group.to_string(), key: key.to_string(), value: value.to_string() })
+    value.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| CalibError::NotANumber {
+        group: group.to_string(),
+        key: key.to_string(),
+        value: value.to_string(),
+    })
 }
 
 fn field(lines: &[(&str, &str)], group: &str, key: &'static str) -> Result<Option<f64>, CalibError> {
@@ -115,10 +115,7 @@ impl Intrinsics {
         let (x, y) = (u.x, u.y);
         let r2 = x * x + y * y;
         let radial = 1.0 + self.k1 * r2 + self.k2 * r2 * r2;
-        Vector2::new(
-            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
-            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
-        )
+        Vector2::new(x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x), y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y)
     }
 
     /// Where a point in the camera's frame lands on the image (with distortion).

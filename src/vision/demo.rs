@@ -49,11 +49,7 @@ pub fn template_from_track(name: &str, hand: &[Stamped], scene: &[Vec<Feature<2>
     }
     let path: Vec<nalgebra::Point2<f64>> = filled.into_iter().flatten().collect();
     let smoothed = if p.smoothing == 0.0 { path } else { smooth(&path, p.smoothing, p.width_frames).ok_or(DemoError::TooShort { frames: path.len() })? };
-    let template = Template {
-        name: name.to_string(),
-        path: smoothed.iter().map(|q| Point::<2>::new(q.x, q.y)).collect(),
-        features: scene[seg.onset].clone(),
-    };
+    let template = Template { name: name.to_string(), path: smoothed.iter().map(|q| Point::<2>::new(q.x, q.y)).collect(), features: scene[seg.onset].clone() };
     Ok((template, seg))
 }
 

@@ -27,14 +27,13 @@ pub struct Yarp {
 }
 
 fn prefix() -> PathBuf {
-    let p = std::env::var_os("MIMIC_YARP_PREFIX").map(PathBuf::from).unwrap_or_else(|| {
-        panic!("these tests talk to real YARP programs: run them with .ci/test, which builds YARP 3.5 and sets MIMIC_YARP_PREFIX")
-    });
+    let p = std::env::var_os("MIMIC_YARP_PREFIX")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("these tests talk to real YARP programs: run them with .ci/test, which builds YARP 3.5 and sets MIMIC_YARP_PREFIX"));
     assert!(p.join("bin/yarpserver").exists(), "no yarpserver under MIMIC_YARP_PREFIX={}", p.display());
     // /proc/self/net belongs to this process's network namespace (/sys/class/net may not).
     let dev = std::fs::read_to_string("/proc/self/net/dev").unwrap_or_default();
-    let others: Vec<&str> =
-        dev.lines().skip(2).filter_map(|l| l.split(':').next()).map(str::trim).filter(|n| *n != "lo").collect();
+    let others: Vec<&str> = dev.lines().skip(2).filter_map(|l| l.split(':').next()).map(str::trim).filter(|n| *n != "lo").collect();
     assert!(others.is_empty(), "YARP tests must run in a loopback-only network namespace (.ci/test makes one); found {others:?}");
     p
 }

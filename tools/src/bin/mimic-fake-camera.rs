@@ -55,7 +55,16 @@ fn run(args: &Args) -> Result<(), String> {
     header.check(header.payload_len() as usize).map_err(|e| format!("bad geometry: {e}"))?;
     let len = header.payload_len() as usize;
     let mut camera = FramePublisher::open(&args.camera, len).map_err(|e| e.to_string())?;
-    eprintln!("mimic-fake-camera: {} {}x{} {} at {} Hz on {}{}", args.camera, args.width, args.height, format.name(), args.rate, mimic_ipc::PREFIX, args.camera);
+    eprintln!(
+        "mimic-fake-camera: {} {}x{} {} at {} Hz on {}{}",
+        args.camera,
+        args.width,
+        args.height,
+        format.name(),
+        args.rate,
+        mimic_ipc::PREFIX,
+        args.camera
+    );
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let start = Instant::now();
     let mut sequence = 0;

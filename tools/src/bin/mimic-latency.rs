@@ -138,7 +138,17 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
                 r.transport.name(), args.load.size, args.load.rate, args.load.count, q(0.5), q(0.9), q(0.99), q(0.999), max, r.received, r.lost
             );
         } else {
-            println!("{:<10} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9} {:>6}", r.transport.name(), q(0.5), q(0.9), q(0.99), q(0.999), max, r.received, r.lost);
+            println!(
+                "{:<10} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9} {:>6}",
+                r.transport.name(),
+                q(0.5),
+                q(0.9),
+                q(0.99),
+                q(0.999),
+                max,
+                r.received,
+                r.lost
+            );
         }
     }
     Ok(())
@@ -147,8 +157,14 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
 fn publisher(transport: Transport, target: &str, load: &Load, name_server: Option<std::net::SocketAddr>) -> Result<Child, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut c = Command::new(exe);
-    c.args(["publish", "--transport", transport.name(), "--target", target])
-        .args(["--size", &load.size.to_string(), "--rate", &load.rate.to_string(), "--count", &load.count.to_string()]);
+    c.args(["publish", "--transport", transport.name(), "--target", target]).args([
+        "--size",
+        &load.size.to_string(),
+        "--rate",
+        &load.rate.to_string(),
+        "--count",
+        &load.count.to_string(),
+    ]);
     if let Some(ns) = name_server {
         c.args(["--name-server", &ns.to_string()]);
     }
