@@ -175,7 +175,9 @@ fn template() -> impl Strategy<Value = Vec<P2>> {
 
 /// One random problem: the template, the start, the features (some reusing a
 /// template point, to reach the degenerate cases), waypoints and parameters.
-fn problem() -> impl Strategy<Value = (Vec<P2>, P2, Vec<(P2, P2, bool)>, Vec<P2>, f64, f64, f64)> {
+type Random = (Vec<P2>, P2, Vec<(P2, P2, bool)>, Vec<P2>, f64, f64, f64);
+
+fn problem() -> impl Strategy<Value = Random> {
     (
         template(),
         point(),

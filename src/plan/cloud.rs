@@ -36,7 +36,8 @@ impl<const D: usize> Default for Clouds<D> {
 /// `stages` points stay within [`MAX_CLOUD`] each and [`MAX_CANDIDATES`] in all.
 pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> Result<(), PlanError> {
     let estimate = (2.0 * radius / lattice + 1.0).powi(D as i32);
-    if !(estimate <= MAX_CLOUD as f64) {
+    // NaN (a NaN radius or lattice) must fail too
+    if estimate.is_nan() || estimate > MAX_CLOUD as f64 {
         return Err(PlanError::CloudTooLarge { radius, lattice, estimate, limit: MAX_CLOUD });
     }
     let padded = (estimate.ceil() as usize).div_ceil(LANES) * LANES;
@@ -52,7 +53,11 @@ impl<const D: usize> Clouds<D> {
     pub fn build(&mut self, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], lattice: f64, radius: f64) -> Result<(), PlanError> {
         check_size::<D>(radius, lattice, warped.len())?;
         const LIMIT: f64 = (1u64 << 52) as f64;
-        if let Some(index) = warped.iter().position(|w| w.iter().any(|v| !((v.abs() + radius) / lattice < LIMIT))) {
+        let off = |v: f64| {
+            let steps = (v.abs() + radius) / lattice;
+            steps.is_nan() || steps >= LIMIT
+        };
+        if let Some(index) = warped.iter().position(|w| w.iter().any(|&v| off(v))) {
             return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice });
         }
         for c in &mut self.coords {
@@ -66,8 +71,8 @@ impl<const D: usize> Clouds<D> {
     }
 
     fn push(&mut self, p: &[f64; D]) {
-        for d in 0..D {
-            self.coords[d].push(p[d]);
+        for (c, v) in self.coords.iter_mut().zip(p) {
+            c.push(*v);
         }
     }
 

@@ -48,6 +48,7 @@ pub fn kernel_column<const D: usize>(points: &[Point<D>], centre: &Point<D>, out
 
 /// Natural logarithm of a positive normal `x`, branch-free (fdlibm's `e_log.c`).
 #[inline(always)]
+#[allow(clippy::excessive_precision)] // fdlibm's coefficients, digit for digit
 pub fn ln(x: f64) -> f64 {
     const LG1: f64 = 6.666666666666735130e-01;
     const LG2: f64 = 3.999999999940941908e-01;

@@ -67,6 +67,7 @@ impl Router {
 
 /// `CE` and the best predecessor of every candidate, stage after stage.
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
+#[allow(clippy::needless_range_loop)] // a stage indexes the clouds and the warped path together
 fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64], back: &mut [u32]) {
     let coords = clouds.coords();
     let mut best = [f64::INFINITY; MAX_CLOUD];
