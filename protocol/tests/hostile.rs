@@ -241,3 +241,72 @@ fn inputs_are_listed_only_while_served_and_say_what_they_delivered() {
     assert!(text.starts_with("(from \"/writer\") (to \"/listed\") (carrier tcp)"), "{text}");
     assert!(text.contains("(messages 3)") && text.contains("(dropped 0)"), "{text}");
 }
+
+/// A server on loopback that answers every connection with `reply` (after
+/// reading what the client sends first), then closes.
+fn liar(reply: Vec<u8>, hello_reply: bool) -> SocketAddr {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    std::thread::spawn(move || {
+        for mut s in listener.incoming().flatten() {
+            let mut first = [0u8; 512];
+            let _ = s.set_read_timeout(Some(Duration::from_millis(200)));
+            let _ = s.read(&mut first);
+            if hello_reply {
+                let _ = s.write_all(&yarp_number(1));
+                let _ = s.read(&mut first);
+            }
+            let _ = s.write_all(&reply);
+        }
+    });
+    addr
+}
+
+#[test]
+fn a_lying_name_server_is_an_error_never_a_panic() {
+    let rt = runtime();
+    // (what the server says, whether registering must fail: a host the client
+    // cannot parse is the server's to record, and a query hands out no address for it)
+    let replies: Vec<(&str, Vec<u8>, bool)> = vec![
+        ("nothing", vec![], true),
+        ("a line that is not UTF-8", b"registration name /x ip \xff\xfe port 1 type tcp\n*** end of message\n".to_vec(), true),
+        ("a reply without its end", b"registration name /x ip 127.0.0.1 port 1 type tcp\n".to_vec(), true),
+        ("a port number that is not one", b"registration name /x ip 127.0.0.1 port 99999999 type tcp\n*** end of message\n".to_vec(), true),
+        ("an address that is not one", b"registration name /x ip n\xc3\xb6where port 5 type tcp\n*** end of message\n".to_vec(), false),
+        ("a 4 MiB line", [vec![b'a'; 4 << 20], b"\n".to_vec()].concat(), true),
+    ];
+    for (what, reply, register_fails) in replies {
+        let ns = mimic_protocol::name::NameServer::at(liar(reply, false));
+        let got = rt.block_on(async { (ns.query("/x").await, ns.register("/x", "tcp", "127.0.0.1", 1).await.map(|_| ())) });
+        assert!(got.0.is_err() || got.0.as_ref().is_ok_and(|c| c.socket_addr().is_none()), "{what}: query gave {:?}", got.0);
+        assert_eq!(got.1.is_err(), register_fails, "{what}: register gave {:?}", got.1);
+    }
+}
+
+#[test]
+fn a_lying_rpc_server_is_an_error_never_a_panic() {
+    let rt = runtime();
+    let ns = support::name_server();
+    let mut bomb = BytesMut::new();
+    bomb.put_i32_le(tag::LIST | tag::INT8);
+    bomb.put_i32_le(4_000_000);
+    bomb.put_slice(&vec![1u8; 4_000_000]);
+    let replies: Vec<(&str, Vec<u8>)> = vec![
+        ("nothing", vec![]),
+        ("an unknown tag", vec![0, 1, 0, 0, 1, 0, 0, 0, 99, 0, 0, 0]),
+        ("a list of 2^31-1 items", vec![0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f]),
+        ("a string that is not UTF-8", vec![0, 1, 0, 0, 1, 0, 0, 0, 4, 0, 0, 0, 2, 0, 0, 0, 0xc3, 0x28]),
+        ("4 million int8", bomb.to_vec()),
+        ("half a reply", vec![0, 1, 0, 0, 2, 0, 0, 0, 1, 0]),
+    ];
+    for (i, (what, reply)) in replies.into_iter().enumerate() {
+        let name = format!("/liar{i}");
+        let addr = liar(reply, true);
+        rt.block_on(ns.register(&name, "tcp", "127.0.0.1", addr.port())).expect("register");
+        let got = rt.block_on(async {
+            let mut c = RpcClient::connect(&ns, "/asker", &name).await?;
+            c.call(&Bottle(vec![Value::String("get".into())])).await
+        });
+        assert!(got.is_err(), "{what}: {got:?}");
+    }
+}
