@@ -32,3 +32,14 @@ fn frames_list_and_stat_see_a_camera_publishing_in_another_process() {
     assert!(last.contains("64x48 mono8 (3072 B)"), "{text}");
     assert!(last.split_whitespace().nth(1).and_then(|n| n.parse::<u64>().ok()).is_some_and(|n| n >= 20), "{text}");
 }
+
+#[test]
+fn frames_stat_with_no_camera_says_so_and_fails() {
+    let camera = format!("nobody-{}", std::process::id());
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mimic")).args(["frames", "stat", &camera, "--seconds", "1"]).output().expect("frames stat");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains(&format!("no publisher on mimic/frames/{camera}")), "{err}");
+    assert!(err.contains(&format!("no frame arrived on mimic/frames/{camera} in 1 s")), "{err}");
+    assert!(String::from_utf8_lossy(&out.stdout).trim().lines().count() <= 1, "no rows of zeros: {}", String::from_utf8_lossy(&out.stdout));
+}

@@ -60,6 +60,9 @@ pub struct FrameHeader {
     pub capture_ns: u64,
 }
 
+/// The widest and tallest frame accepted, in pixels (a 16K sensor fits).
+pub const MAX_SIDE: u32 = 16_384;
+
 /// Why a frame was not trusted.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum BadFrame {
@@ -71,12 +74,14 @@ pub enum BadFrame {
     Stride { stride: u32, width: u32, bpp: usize },
     #[error("the header describes {expected} bytes, the payload holds {actual}")]
     Length { expected: u64, actual: usize },
+    #[error("{width}x{height} pixels: width and height must be 1 to {MAX_SIDE}")]
+    Size { width: u32, height: u32 },
 }
 
 impl FrameHeader {
     /// A header for a frame of this geometry (tightly packed rows when `stride` is `None`).
     pub fn new(width: u32, height: u32, stride: Option<u32>, format: PixelFormat, camera: u32) -> Self {
-        let stride = stride.unwrap_or(width * format.bytes_per_pixel() as u32);
+        let stride = stride.unwrap_or(width.saturating_mul(format.bytes_per_pixel() as u32));
         FrameHeader { version: VERSION, width, height, stride, format: format as u32, camera, sequence: 0, capture_ns: 0 }
     }
 
@@ -91,6 +96,9 @@ impl FrameHeader {
             return Err(BadFrame::Version(self.version));
         }
         let format = PixelFormat::from_code(self.format).ok_or(BadFrame::Format(self.format))?;
+        if !(1..=MAX_SIDE).contains(&self.width) || !(1..=MAX_SIDE).contains(&self.height) {
+            return Err(BadFrame::Size { width: self.width, height: self.height });
+        }
         let bpp = format.bytes_per_pixel();
         if u64::from(self.stride) < u64::from(self.width) * bpp as u64 {
             return Err(BadFrame::Stride { stride: self.stride, width: self.width, bpp });
@@ -125,7 +133,12 @@ mod tests {
         assert_eq!(FrameHeader { format: 77, ..h }.check(640 * 480 * 3), Err(BadFrame::Format(77)));
         assert!(matches!(FrameHeader { stride: 100, ..h }.check(48_000), Err(BadFrame::Stride { .. })));
         // sizes that overflow 32 bits are compared in 64
-        let huge = FrameHeader { stride: u32::MAX, height: u32::MAX, ..h };
+        let huge = FrameHeader { stride: u32::MAX, height: MAX_SIDE, ..h };
         assert!(matches!(huge.check(0), Err(BadFrame::Length { .. })));
+        // no frame without pixels, none past the largest sensor
+        for (w, h2) in [(0, 480), (640, 0), (MAX_SIDE + 1, 480), (100_000, 100_000), (u32::MAX, 1)] {
+            let bad = FrameHeader::new(w, h2, None, PixelFormat::Rgb8, 0);
+            assert_eq!(bad.check(bad.payload_len() as usize), Err(BadFrame::Size { width: w, height: h2 }));
+        }
     }
 }

@@ -2,7 +2,7 @@
 //! and registers, queries, lists and unregisters port names with the text
 //! commands YARP's own tools send (`NAME_SERVER query /port`).
 
-use std::net::{IpAddr, SocketAddr};
+use std::net::{IpAddr, SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -15,11 +15,15 @@ pub const TIMEOUT: Duration = Duration::from_secs(5);
 const MAX_LINE: usize = 64 * 1024;
 const MAX_LINES: usize = 100_000;
 
+/// What to do when no name server can be found or reached.
+pub const START_ONE: &str = "start one with `yarpserver --write`, point to a running one with \
+`yarp conf HOST PORT`, or pass --name-server HOST:PORT";
+
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum NameError {
-    #[error("no name server configured: {0}")]
+    #[error("no name server configured: {0} ({START_ONE})")]
     NoConfig(String),
-    #[error("name server at {addr}: {detail}")]
+    #[error("name server at {addr}: {detail} (is it running? {START_ONE})")]
     Unreachable { addr: SocketAddr, detail: String },
     #[error("name server at {addr} sent a reply mimic cannot read: {detail}")]
     BadReply { addr: SocketAddr, detail: String },
@@ -63,15 +67,68 @@ pub fn config_home() -> Option<PathBuf> {
     var("YARP_CONFIG_HOME").or_else(|| var("XDG_CONFIG_HOME").map(|p| p.join("yarp"))).or_else(|| var("HOME").map(|p| p.join(".config").join("yarp")))
 }
 
+/// The YARP namespace in use: `namespace` when given, else `$YARP_NAMESPACE`, else
+/// the first word of `yarp_namespace.conf` (what `yarp namespace /x` writes), else `/root`.
+pub fn namespace(namespace: Option<&str>) -> String {
+    let first = |s: &str| s.split_whitespace().next().map(str::to_string);
+    namespace
+        .and_then(first)
+        .or_else(|| std::env::var("YARP_NAMESPACE").ok().as_deref().and_then(first))
+        .or_else(|| config_home().and_then(|d| std::fs::read_to_string(d.join("yarp_namespace.conf")).ok()).as_deref().and_then(first))
+        .unwrap_or_else(|| "/root".to_string())
+}
+
+/// The file that holds the name server of `namespace`, as YARP names it:
+/// `yarp.conf` for `/root`, else the namespace with `/` made `_` (`/icub` is `_icub.conf`).
+pub fn config_file_name(namespace: &str) -> String {
+    if namespace == "/root" {
+        "yarp.conf".to_string()
+    } else {
+        format!("{}.conf", namespace.replace('/', "_"))
+    }
+}
+
+/// `host` and `port` as an address, resolving a host name as YARP does (an IPv4
+/// address first, since that is what a YARP name server registers).
+pub fn resolve(host: &str, port: u16) -> Result<SocketAddr, String> {
+    if let Ok(ip) = host.parse::<IpAddr>() {
+        return Ok(SocketAddr::new(ip, port));
+    }
+    let addrs: Vec<SocketAddr> = (host, port).to_socket_addrs().map_err(|e| format!("cannot resolve host {host:?}: {e}"))?.collect();
+    addrs.iter().find(|a| a.is_ipv4()).or(addrs.first()).copied().ok_or_else(|| format!("host {host:?} has no address"))
+}
+
 impl NameServer {
     pub fn at(addr: SocketAddr) -> Self {
         NameServer { addr }
     }
 
-    /// The name server that `yarp.conf` names.
-    pub fn from_config() -> Result<Self, NameError> {
+    /// `HOST:PORT` as given on a command line; the host may be a name (`icubsrv:10000`).
+    pub fn parse(text: &str) -> Result<Self, NameError> {
+        let bad = |detail: String| NameError::NoConfig(format!("--name-server {text:?}: {detail}"));
+        let (host, port) = text.rsplit_once(':').ok_or_else(|| bad("expected HOST:PORT, e.g. 127.0.0.1:10000".into()))?;
+        let host = host.trim_start_matches('[').trim_end_matches(']');
+        let port: u16 = port.parse().map_err(|_| bad(format!("{port:?} is not a port number")))?;
+        Ok(NameServer { addr: resolve(host, port).map_err(bad)? })
+    }
+
+    /// The name server to use: `address` (`HOST:PORT`) when given, else the one the
+    /// configuration file of the namespace names (see [`namespace`]).
+    pub fn locate(address: Option<&str>, ns: Option<&str>) -> Result<Self, NameError> {
+        if let Some(a) = address {
+            return Self::parse(a);
+        }
         let dir = config_home().ok_or_else(|| NameError::NoConfig("neither YARP_CONFIG_HOME nor HOME is set".into()))?;
-        Self::from_file(&dir.join("yarp.conf"))
+        let space = namespace(ns);
+        Self::from_file(&dir.join(config_file_name(&space))).map_err(|e| match e {
+            NameError::NoConfig(d) if space != "/root" => NameError::NoConfig(format!("{d}, the file of namespace {space}")),
+            other => other,
+        })
+    }
+
+    /// The name server of the namespace in use, as YARP finds it.
+    pub fn from_config() -> Result<Self, NameError> {
+        Self::locate(None, None)
     }
 
     /// Reads `host port [mode]`, the form `yarp conf` and `yarpserver --write` store.
@@ -81,9 +138,9 @@ impl NameServer {
         let (Some(host), Some(port)) = (t.next(), t.next()) else {
             return Err(NameError::NoConfig(format!("{}: expected \"host port\"", path.display())));
         };
-        let ip: IpAddr = host.parse().map_err(|_| NameError::NoConfig(format!("{}: {host:?} is not an IP address", path.display())))?;
         let port: u16 = port.parse().map_err(|_| NameError::NoConfig(format!("{}: {port:?} is not a port number", path.display())))?;
-        Ok(NameServer { addr: SocketAddr::new(ip, port) })
+        let addr = resolve(host, port).map_err(|e| NameError::NoConfig(format!("{}: {e}", path.display())))?;
+        Ok(NameServer { addr })
     }
 
     fn unreachable(&self, detail: impl ToString) -> NameError {
@@ -181,6 +238,30 @@ mod tests {
         assert_eq!(NameServer::from_file(&f).unwrap().addr, "127.0.0.1:10000".parse().unwrap());
         std::fs::write(&f, "localhost-ish\n").unwrap();
         assert!(NameServer::from_file(&f).unwrap_err().to_string().contains("yarp.conf"));
+        // what `yarp conf localhost 10000` writes: a host name
+        std::fs::write(&f, "localhost 10000 yarp\n").unwrap();
+        assert_eq!(NameServer::from_file(&f).unwrap().addr, "127.0.0.1:10000".parse().unwrap());
+        std::fs::write(&f, "no-such-host.invalid 10000\n").unwrap();
+        assert!(NameServer::from_file(&f).unwrap_err().to_string().contains("cannot resolve"));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn name_server_addresses_take_host_names() {
+        assert_eq!(NameServer::parse("localhost:10000").unwrap().addr, "127.0.0.1:10000".parse().unwrap());
+        assert_eq!(NameServer::parse("127.0.0.1:10001").unwrap().addr, "127.0.0.1:10001".parse().unwrap());
+        assert_eq!(NameServer::parse("[::1]:10002").unwrap().addr, "[::1]:10002".parse().unwrap());
+        for bad in ["localhost", "localhost:port", "localhost:99999", "no-such-host.invalid:10000"] {
+            let e = NameServer::parse(bad).unwrap_err().to_string();
+            assert!(e.contains(bad) && e.contains("--name-server"), "{e}");
+        }
+    }
+
+    #[test]
+    fn namespaces_name_their_files_as_yarp_does() {
+        assert_eq!(config_file_name("/root"), "yarp.conf");
+        assert_eq!(config_file_name("/icub"), "_icub.conf");
+        assert_eq!(config_file_name("/lab/icub"), "_lab_icub.conf");
+        assert_eq!(namespace(Some("/icub /other")), "/icub");
     }
 }

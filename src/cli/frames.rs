@@ -44,6 +44,10 @@ fn list() -> Result<(), String> {
         eprintln!("cleaned up after {removed} dead node(s)");
     }
     let services = mimic_ipc::inspect::services().map_err(|e| e.to_string())?;
+    if services.is_empty() {
+        println!("no services: no camera or other iceoryx2 program is running on this host");
+        return Ok(());
+    }
     println!("{:<40} {:<18} {:>6} {:>5} {:>11} {:>12}", "service", "pattern", "nodes", "dead", "publishers", "subscribers");
     let count = |n: Option<usize>| n.map_or("-".to_string(), |n| n.to_string());
     for s in services {
@@ -53,8 +57,18 @@ fn list() -> Result<(), String> {
     Ok(())
 }
 
+/// How many publishers the frame service of `camera` has (0 when there is no such service).
+fn publishers(camera: &str) -> usize {
+    let name = format!("{}{camera}", mimic_ipc::PREFIX);
+    mimic_ipc::inspect::services().ok().and_then(|list| list.into_iter().find(|s| s.name == name && s.senders.is_some())).and_then(|s| s.senders).unwrap_or(0)
+}
+
 fn stat(service: &str, seconds: Option<f64>, count: Option<u64>) -> Result<(), String> {
     let camera = service.strip_prefix(mimic_ipc::PREFIX).unwrap_or(service);
+    let service = format!("{}{camera}", mimic_ipc::PREFIX);
+    if publishers(camera) == 0 {
+        eprintln!("mimic frames stat: no publisher on {service} yet: waiting for one (is the camera running? `mimic frames list` shows what is)");
+    }
     let mut sub = FrameSubscriber::open(camera).map_err(|e| e.to_string())?;
     let end = seconds.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
     let mut window = (Instant::now(), 0u64, 0u64);
@@ -70,9 +84,14 @@ fn stat(service: &str, seconds: Option<f64>, count: Option<u64>) -> Result<(), S
             ages_us.push(mimic_ipc::header::monotonic_ns().saturating_sub(h.capture_ns) / 1000);
             size = format!("{}x{} {} ({} B)", h.width, h.height, f.format().name(), f.pixels().len());
         }
-        if window.0.elapsed() >= Duration::from_secs(1) {
+        // Rows of zeros say nothing until a first frame has come.
+        if window.0.elapsed() >= Duration::from_secs(1) && sub.stats().delivered > 0 {
             print_window(&sub, &mut window, &mut ages_us, &size);
         }
+    }
+    if sub.stats().delivered == 0 {
+        let waited = seconds.map_or(String::new(), |s| format!(" in {s} s"));
+        return Err(format!("no frame arrived on {service}{waited} ({} publisher(s))", publishers(camera)));
     }
     print_window(&sub, &mut window, &mut ages_us, &size);
     Ok(())

@@ -1,8 +1,6 @@
 //! `mimic yarp ...`: look at and drive a YARP network without YARP installed,
 //! with text in and out like the YARP companion's.
 
-use std::net::SocketAddr;
-
 use clap::{Args, Subcommand};
 use mimic_protocol::admin;
 use mimic_protocol::bottle::{Bottle, Limits, Value};
@@ -14,10 +12,15 @@ use tokio::io::AsyncBufReadExt;
 /// Talk to a YARP network: read, write, rpc, name server, connections.
 #[derive(Debug, Args)]
 pub struct YarpArgs {
-    /// The name server to use, instead of the one yarp.conf names
-    /// ($YARP_CONFIG_HOME/yarp.conf, else ~/.config/yarp/yarp.conf).
+    /// The name server to use, instead of the one YARP's configuration names; the host
+    /// may be a name (icubsrv:10000).
     #[arg(long, value_name = "HOST:PORT", global = true)]
-    pub name_server: Option<SocketAddr>,
+    pub name_server: Option<String>,
+    /// The YARP namespace whose name server to use, as `yarp namespace` sets it: its file
+    /// is yarp.conf for /root, _icub.conf for /icub, in $YARP_CONFIG_HOME (else
+    /// ~/.config/yarp). Default: $YARP_NAMESPACE, else yarp_namespace.conf, else /root.
+    #[arg(long, value_name = "NS", global = true)]
+    pub namespace: Option<String>,
     #[command(subcommand)]
     pub command: YarpCommand,
 }
@@ -110,10 +113,7 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
     // On a worker, not the calling thread: a message then goes from socket to
     // owner and back without waking another thread.
     let job = runtime.spawn(async move {
-        let ns = match args.name_server {
-            Some(addr) => NameServer::at(addr),
-            None => NameServer::from_config().map_err(|e| e.to_string())?,
-        };
+        let ns = NameServer::locate(args.name_server.as_deref(), args.namespace.as_deref()).map_err(|e| e.to_string())?;
         match args.command {
             YarpCommand::Read { port, src, envelope } => read(&ns, &port, src.as_deref(), envelope).await,
             YarpCommand::Write { port, dest } => write(&ns, &port, &dest).await,

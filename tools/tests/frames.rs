@@ -127,3 +127,19 @@ fn frames_whose_header_lies_are_counted_not_trusted() {
     let _ = publisher.wait();
     assert!(sub.stats().malformed >= 6, "{:?} after {seqs:?}", sub.stats());
 }
+
+#[test]
+fn the_fake_camera_refuses_sizes_no_camera_has() {
+    for (w, h) in [("0", "480"), ("640", "0"), ("100000", "100000"), ("16385", "8")] {
+        let cam = camera(&format!("size-{w}x{h}"));
+        let started = Instant::now();
+        let out = Command::new(env!("CARGO_BIN_EXE_mimic-fake-camera"))
+            .args(["--camera", &cam, "--width", w, "--height", h, "--count", "1"])
+            .output()
+            .expect("run mimic-fake-camera");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{w}x{h}: {err}");
+        assert!(err.contains("width and height must be 1 to 16384"), "{w}x{h}: {err}");
+        assert!(started.elapsed() < WAIT, "{w}x{h} took {:?}", started.elapsed());
+    }
+}

@@ -8,7 +8,7 @@ use mimic_ipc::frames::FramePublisher;
 use mimic_ipc::header::{FrameHeader, PixelFormat};
 
 #[derive(Parser, Debug)]
-#[command(version, about = "Publishes test-pattern frames over iceoryx2 as a camera would (mimic/frames/<camera>).")]
+#[command(name = "mimic-fake-camera", version, about = "Publishes test-pattern frames over iceoryx2 as a camera would (mimic/frames/<camera>).")]
 struct Args {
     /// Camera name: the service is mimic/frames/<camera>.
     #[arg(long, default_value = "left")]
@@ -16,8 +16,10 @@ struct Args {
     /// Camera id written in every header.
     #[arg(long, default_value_t = 0)]
     id: u32,
+    /// Pixels across, 1 to 16384.
     #[arg(long, default_value_t = 640)]
     width: u32,
+    /// Pixels down, 1 to 16384.
     #[arg(long, default_value_t = 480)]
     height: u32,
     /// Row stride in bytes (default: rows tightly packed).

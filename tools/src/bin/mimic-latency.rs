@@ -18,7 +18,7 @@ use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Port, PortOptions};
 
 #[derive(Parser, Debug)]
-#[command(version, about = "Measures frame latency between two processes on this host.")]
+#[command(name = "mimic-latency", version, about = "Measures frame latency between two processes on this host.")]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -40,7 +40,7 @@ enum Cmd {
         #[command(flatten)]
         load: Load,
         #[arg(long)]
-        name_server: Option<std::net::SocketAddr>,
+        name_server: Option<String>,
     },
 }
 
@@ -67,9 +67,10 @@ struct TransportArgs {
     /// One JSON object per transport instead of a table.
     #[arg(long)]
     json: bool,
-    /// The yarpserver for the YARP transport (default: yarp.conf).
-    #[arg(long)]
-    name_server: Option<std::net::SocketAddr>,
+    /// The name server for the YARP transport (HOST:PORT; default: the one YARP's
+    /// configuration names, as `mimic yarp` finds it).
+    #[arg(long, value_name = "HOST:PORT")]
+    name_server: Option<String>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -93,7 +94,7 @@ fn main() {
         Cmd::Transport(args) => transport(&args),
         Cmd::Publish { transport, target, load, name_server } => match transport {
             Transport::Iceoryx2 => publish_iceoryx2(&target, &load),
-            Transport::Yarp => runtime().and_then(|rt| rt.block_on(publish_yarp(&target, &load, name_server))),
+            Transport::Yarp => runtime().and_then(|rt| rt.block_on(publish_yarp(&target, &load, name_server.as_deref()))),
         },
     };
     if let Err(e) = result {
@@ -118,11 +119,21 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
     if !(args.load.rate > 0.0 && args.load.rate.is_finite()) || args.load.size == 0 || args.load.count == 0 {
         return Err("--size, --rate and --count must be positive".into());
     }
+    let ns = args.name_server.as_deref();
+    // Checked before anything is measured, so that a missing name server skips YARP
+    // with a note instead of throwing away what the other transports measured.
+    let mut transports = args.transport.clone();
+    if transports.contains(&Transport::Yarp) {
+        if let Err(e) = runtime()?.block_on(yarp_ready(ns)) {
+            eprintln!("mimic-latency: yarp skipped: {e}");
+            transports.retain(|t| *t != Transport::Yarp);
+        }
+    }
     let mut reports = Vec::new();
-    for &t in &args.transport {
+    for t in transports {
         reports.push(match t {
             Transport::Iceoryx2 => measure_iceoryx2(&args.load)?,
-            Transport::Yarp => runtime()?.block_on(measure_yarp(&args.load, args.name_server))?,
+            Transport::Yarp => runtime()?.block_on(measure_yarp(&args.load, ns))?,
         });
     }
     if !args.json {
@@ -154,7 +165,7 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn publisher(transport: Transport, target: &str, load: &Load, name_server: Option<std::net::SocketAddr>) -> Result<Child, String> {
+fn publisher(transport: Transport, target: &str, load: &Load, name_server: Option<&str>) -> Result<Child, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut c = Command::new(exe);
     c.args(["publish", "--transport", transport.name(), "--target", target]).args([
@@ -166,7 +177,7 @@ fn publisher(transport: Transport, target: &str, load: &Load, name_server: Optio
         &load.count.to_string(),
     ]);
     if let Some(ns) = name_server {
-        c.args(["--name-server", &ns.to_string()]);
+        c.args(["--name-server", ns]);
     }
     c.stdout(Stdio::null()).spawn().map_err(|e| format!("cannot start the publisher: {e}"))
 }
@@ -227,14 +238,17 @@ fn paced(load: &Load, mut send: impl FnMut(u64) -> Result<(), String>) -> Result
     Ok(())
 }
 
-fn name_server(addr: Option<std::net::SocketAddr>) -> Result<NameServer, String> {
-    match addr {
-        Some(a) => Ok(NameServer::at(a)),
-        None => NameServer::from_config().map_err(|e| format!("the YARP transport needs a yarpserver: {e}")),
-    }
+fn name_server(addr: Option<&str>) -> Result<NameServer, String> {
+    NameServer::locate(addr, None).map_err(|e| format!("the YARP transport needs a name server: {e}"))
 }
 
-async fn measure_yarp(load: &Load, ns_addr: Option<std::net::SocketAddr>) -> Result<Report, String> {
+/// Whether the YARP transport can run: a name server found and answering.
+async fn yarp_ready(addr: Option<&str>) -> Result<(), String> {
+    let ns = name_server(addr)?;
+    ns.list().await.map(|_| ()).map_err(|e| format!("the YARP transport needs a name server: {e}"))
+}
+
+async fn measure_yarp(load: &Load, ns_addr: Option<&str>) -> Result<Report, String> {
     let ns = name_server(ns_addr)?;
     let name = format!("/mimic-latency/{}/in", std::process::id());
     let opts = PortOptions { inbox: 4, ..PortOptions::default() };
@@ -262,7 +276,7 @@ async fn measure_yarp(load: &Load, ns_addr: Option<std::net::SocketAddr>) -> Res
     Ok(Report { transport: Transport::Yarp, hist, received, lost: load.count.saturating_sub(received) })
 }
 
-async fn publish_yarp(target: &str, load: &Load, ns_addr: Option<std::net::SocketAddr>) -> Result<(), String> {
+async fn publish_yarp(target: &str, load: &Load, ns_addr: Option<&str>) -> Result<(), String> {
     let ns = name_server(ns_addr)?;
     let (port, _inbox) = Port::open(&format!("{target}-source"), ns, PortOptions::default()).await.map_err(|e| e.to_string())?;
     port.connect(target).await.map_err(|e| e.to_string())?;
