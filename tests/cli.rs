@@ -204,3 +204,155 @@ fn help_explains_the_commands() {
     let out = Command::new(env!("CARGO_BIN_EXE_mimic")).args(["score", "--help"]).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stdout).contains("msd"));
 }
+
+/// A reach of 30 cm in metres, in the iCub's root frame, 50 points at 30 Hz.
+fn reach_3d() -> String {
+    let path: Vec<String> = (0..50)
+        .map(|i| {
+            let s = i as f64 / 49.0;
+            format!("[{:.5},{:.5},{:.5}]", -0.30 + 0.05 * s, -0.15 + 0.30 * s, 0.05 + 0.08 * (std::f64::consts::PI * s).sin())
+        })
+        .collect();
+    format!(
+        r#"{{"version":1,"name":"reach3","dim":3,"frame":"root","dt":0.0333,"path":[{}],
+        "features":[{{"name":"cup","pos":[-0.25,0.15,0.0]}},{{"name":"box","pos":[-0.35,-0.1,0.0]}},{{"name":"pen","pos":[-0.2,0.0,0.1]}}]}}"#,
+        path.join(",")
+    )
+}
+
+const TASK_3D: &str = r#"{"version":1,"dim":3,"start":[-0.31,-0.14,0.06],
+  "features":[{"name":"cup","pos":[-0.24,0.17,0.02]},{"name":"box","pos":[-0.36,-0.08,0.01]},{"name":"pen","pos":[-0.19,0.02,0.12]}]}"#;
+
+#[test]
+fn plans_in_metres_get_metre_defaults_and_pixel_settings_are_refused() {
+    let dir = Dir::new();
+    let out = plan(&dir, &reach_3d(), TASK_3D);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan: serde_json::Value = serde_json::from_slice(&out.stdout).expect("plan json");
+    assert_eq!((plan["units"].as_str(), plan["frame"].as_str(), plan["dt"].as_f64()), (Some("m"), Some("root"), Some(0.0333)));
+    let path = plan["path"].as_array().expect("path");
+    let at_origin = path.iter().filter(|p| p.as_array().is_some_and(|c| c.iter().all(|v| v.as_f64() == Some(0.0)))).count();
+    assert_eq!(at_origin, 0, "no point collapses to the origin");
+    let spread = |k: usize| {
+        let v: Vec<f64> = path.iter().filter_map(|p| p[k].as_f64()).collect();
+        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    assert!(spread(1) > 0.25, "the reach keeps its 30 cm: {}", spread(1));
+    // the settings of a path in pixels are refused with the reason, in the file or on the command line
+    let pixel = TASK_3D.replace("\"start\"", r#""params":{"relax_radius":2,"lattice":1},"start""#);
+    assert_one_line_error(&plan_in(&dir, &reach_3d(), &pixel, &[]), &["coarse", "lattice 1", "relax_radius 2", "0.0025"]);
+    assert_one_line_error(&plan_in(&dir, &reach_3d(), TASK_3D, &["--lattice", "1", "--relax-radius", "2"]), &["coarse"]);
+}
+
+fn plan_in(dir: &Dir, template: &str, task: &str, extra: &[&str]) -> Output {
+    let t = dir.file("t.json", template);
+    let k = dir.file("k.json", task);
+    let mut args: Vec<PathBuf> = ["plan", "--template"].iter().map(PathBuf::from).collect();
+    args.extend([t, arg("--task"), k]);
+    args.extend(extra.iter().map(PathBuf::from));
+    let refs: Vec<&Path> = args.iter().map(PathBuf::as_path).collect();
+    mimic(&refs)
+}
+
+#[test]
+fn absurd_plans_warn_and_strict_refuses_them() {
+    let dir = Dir::new();
+    // a task without the template's "pen", and a waypoint 150 away from a scene 12 across
+    let task = r#"{"version":1,"dim":2,"start":[1,1],"features":[{"name":"cup","pos":[12,9]},{"name":"box","pos":[1,10]}],
+      "waypoints":[[150,150]],"params":{"relax_radius":1.0,"lattice":0.5}}"#;
+    let out = plan_in(&dir, TEMPLATE, task, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("warning: template feature \"pen\" is not in the task"), "{err}");
+    assert!(err.contains("warning: waypoint 0 at [150.0, 150.0] lies"), "{err}");
+    assert!(err.contains("warning: planned point"), "{err}");
+    let plan: serde_json::Value = serde_json::from_slice(&out.stdout).expect("plan json");
+    assert_eq!(plan["warnings"].as_array().map(Vec::len), Some(3), "{plan}");
+    let strict = plan_in(&dir, TEMPLATE, task, &["--strict"]);
+    assert_eq!(strict.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&strict.stderr).contains("--strict: 3 warning(s)"));
+    assert!(strict.stdout.is_empty());
+    // the plain task warns of nothing
+    let plain = plan_in(&dir, TEMPLATE, TASK, &["--strict"]);
+    assert!(plain.status.success(), "{}", String::from_utf8_lossy(&plain.stderr));
+}
+
+#[test]
+fn errors_say_what_to_do() {
+    let dir = Dir::new();
+    // a misspelt feature: the template's names and the nearest
+    let task = TASK.replace(r#""name":"cup""#, r#""name":"cupp""#);
+    assert_one_line_error(&plan_in(&dir, TEMPLATE, &task, &[]), &["\"cupp\" matches none", "(cup, box, pen)", "nearest is \"cup\""]);
+    // a template given as the task, and the reverse
+    assert_one_line_error(&plan_in(&dir, TEMPLATE, TEMPLATE, &[]), &["k.json", "this is a template", "--template"]);
+    assert_one_line_error(&plan_in(&dir, TASK, TASK, &[]), &["t.json", "this is a task", "--task"]);
+    // no Rust type names
+    let out = plan_in(&dir, &TEMPLATE.replace("\"dim\":2", "\"dim\":2.5"), TASK, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("usize") && !err.contains("f64") && err.contains("whole number"), "{err}");
+    // units that do not fit the dimension, and files that disagree
+    assert_one_line_error(&plan_in(&dir, &TEMPLATE.replace("\"dim\":2", "\"dim\":2,\"units\":\"m\""), TASK, &[]), &["units", "pixels are 2-D"]);
+    let mm = TASK_3D.replace("\"dim\":3", "\"dim\":3,\"units\":\"mm\"");
+    assert_one_line_error(&plan_in(&dir, &reach_3d().replace("\"dim\":3", "\"dim\":3,\"units\":\"m\""), &mm, &[]), &["units: m", "mm"]);
+    // an output folder that is not there fails before anything is planned or printed
+    let out = plan_in(&dir, TEMPLATE, TASK, &["-o", "/nonexistent-folder/plan.json"]);
+    assert_one_line_error(&out, &["/nonexistent-folder", "does not exist"]);
+}
+
+#[test]
+fn timing_and_csv_headers_travel_with_the_path() {
+    let dir = Dir::new();
+    let timed = TEMPLATE.replace("\"dim\":2,", "\"dim\":2,\"t\":[0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0],");
+    let c = dir.path("plan.csv");
+    let out = plan_in(&dir, &timed, TASK, &["--csv", c.to_str().expect("utf-8 path")]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan: serde_json::Value = serde_json::from_slice(&out.stdout).expect("plan json");
+    assert_eq!(plan["t"].as_array().map(Vec::len), Some(11));
+    let csv = std::fs::read_to_string(&c).expect("csv");
+    assert!(csv.starts_with("t,x,y\n0.0,1.0,1.0\n"), "{csv}");
+    // t,x,y reads back as 2-D, and scores against the plan itself
+    let o = dir.file("plan.json", &String::from_utf8_lossy(&out.stdout));
+    let score = mimic(&[&arg("score"), &o, &c]);
+    assert!(score.status.success(), "{score:?}");
+    let s: serde_json::Value = serde_json::from_slice(&score.stdout).expect("score json");
+    assert_eq!((s["msd"].as_f64(), s["msd_unit"].as_str()), (Some(0.0), Some("px^2")));
+    // times that go back are refused
+    let back = TEMPLATE.replace("\"dim\":2,", "\"dim\":2,\"t\":[0,0.1,0.2,0.3,0.2,0.5,0.6,0.7,0.8,0.9,1.0],");
+    assert_one_line_error(&plan_in(&dir, &back, TASK, &[]), &["t[4]", "must increase"]);
+}
+
+#[test]
+fn name_servers_are_found_by_host_name_and_namespace() {
+    let dir = Dir::new();
+    let conf = dir.0.path();
+    let yarp = |args: &[&str], envs: &[(&str, &str)]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_mimic"));
+        c.arg("yarp").args(args).env("YARP_CONFIG_HOME", conf).env_remove("YARP_NAMESPACE");
+        for (k, v) in envs {
+            c.env(k, v);
+        }
+        c.output().expect("run mimic yarp")
+    };
+    // nothing configured: say how to start one
+    let out = yarp(&["name", "list"], &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("yarp.conf") && err.contains("yarpserver --write") && err.contains("--name-server"), "{err}");
+    // what `yarp conf localhost 1` writes: a host name, resolved (port 1 has no server)
+    std::fs::write(conf.join("yarp.conf"), "localhost 1 yarp\n").expect("write");
+    let err = String::from_utf8_lossy(&yarp(&["name", "list"], &[]).stderr).to_string();
+    assert!(err.contains("name server at 127.0.0.1:1") && err.contains("is it running?"), "{err}");
+    let err = String::from_utf8_lossy(&yarp(&["--name-server", "localhost:2", "name", "list"], &[]).stderr).to_string();
+    assert!(err.contains("name server at 127.0.0.1:2"), "{err}");
+    // `yarp namespace /icub` writes yarp_namespace.conf; the server is then in _icub.conf
+    std::fs::write(conf.join("_icub.conf"), "127.0.0.1 3 yarp\n").expect("write");
+    std::fs::write(conf.join("yarp_namespace.conf"), "/icub\n").expect("write");
+    let err = String::from_utf8_lossy(&yarp(&["name", "list"], &[]).stderr).to_string();
+    assert!(err.contains("127.0.0.1:3"), "yarp_namespace.conf is followed: {err}");
+    std::fs::write(conf.join("_lab.conf"), "127.0.0.1 4 yarp\n").expect("write");
+    let err = String::from_utf8_lossy(&yarp(&["name", "list"], &[("YARP_NAMESPACE", "/lab")]).stderr).to_string();
+    assert!(err.contains("127.0.0.1:4"), "YARP_NAMESPACE wins over the file: {err}");
+    let err = String::from_utf8_lossy(&yarp(&["--namespace", "/root", "name", "list"], &[("YARP_NAMESPACE", "/lab")]).stderr).to_string();
+    assert!(err.contains("127.0.0.1:1"), "--namespace wins over both: {err}");
+    let err = String::from_utf8_lossy(&yarp(&["--namespace", "/nowhere", "name", "list"], &[]).stderr).to_string();
+    assert!(err.contains("_nowhere.conf") && err.contains("namespace /nowhere"), "{err}");
+}

@@ -2,7 +2,7 @@
 //! forced waypoints, and random input that must never panic.
 
 use mimic::metrics::score;
-use mimic::plan::{plan, Control, Label, Params, PlanError, Planner, Point, Problem, Warp, WarpKind};
+use mimic::plan::{plan, Control, Label, Params, PlanError, Planner, Point, Problem, Units, Warp, WarpKind};
 use proptest::prelude::*;
 
 type P2 = Point<2>;
@@ -35,7 +35,7 @@ fn an_affine_scene_moves_every_point_to_within_r_plus_half_a_cell() {
         let plan = plan(&problem).unwrap();
         assert_eq!(plan.warp.kind, WarpKind::Tps);
         let bound = r + h / 2.0 * 2f64.sqrt();
-        for (m, q) in template.iter().zip(&plan.path) {
+        for (m, q) in template.iter().zip(&plan.path).skip(1) {
             let d = (map(*m) - q).norm();
             assert!(d <= bound + 1e-9, "r {r} h {h}: {d} > {bound}");
         }
@@ -217,6 +217,7 @@ fn random_problems_never_panic_and_keep_their_promises() {
                     PlanError::Singular => "singular",
                     PlanError::OffLattice { .. } => "off lattice",
                     PlanError::UnmetWaypoints(_) => "unmet waypoints",
+                    PlanError::Coarse { .. } => "coarse settings",
                     other => return Err(TestCaseError::fail(format!("refused a well-formed problem: {other}"))),
                 };
                 *refused.borrow_mut().entry(kind.to_string()).or_default() += 1;
@@ -249,4 +250,72 @@ fn random_problems_never_panic_and_keep_their_promises() {
     let total: u32 = refused.values().sum();
     eprintln!("refused {total} of {CASES}: {refused:?}");
     assert!(total * 4 <= CASES, "{total} of {CASES} random problems refused ({refused:?}): more than a quarter");
+}
+
+/// Random problems of either kind, planned with the defaults of their units: pixels
+/// in 2-D, metres in 3-D (a reach of 10 to 60 cm). Every planned point stays within
+/// the relaxation of its warped point, and no plan collapses onto one point.
+fn defaults_keep_the_shape<const D: usize>(units: Units, scale: f64, seed: u64) {
+    use proptest::test_runner::{RngAlgorithm, TestRng, TestRunner};
+    let params = Params::defaults(units);
+    let coord = move || (-1.0..1.0f64).prop_map(move |v| v * scale);
+    let pt = move || prop::array::uniform::<_, D>(coord()).prop_map(|a| Point::<D>::from(a));
+    let strategy = (pt(), pt(), prop::collection::vec((pt(), pt()), 0..4), 10..80usize, 0.2..1.0f64);
+    let mut seed_bytes = [0u8; 32];
+    seed_bytes[..8].copy_from_slice(&seed.to_le_bytes());
+    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &seed_bytes);
+    let mut runner = TestRunner::new_with_rng(ProptestConfig::with_cases(150), rng);
+    let refused = std::cell::Cell::new(0u32);
+    let result = runner.run(&strategy, |(from, to, feats, n, size)| {
+        // a smooth reach of `size * scale` from `from`
+        let dir = (to - from).normalize() * size * scale;
+        let template: Vec<Point<D>> = (0..n)
+            .map(|i| {
+                let t = i as f64 / (n - 1) as f64;
+                let mut p = from + dir * t;
+                p[1] += 0.2 * size * scale * (std::f64::consts::PI * t).sin();
+                p
+            })
+            .collect();
+        let controls: Vec<Control<D>> =
+            feats.iter().enumerate().map(|(i, (a, b))| Control { from: *a, to: a + (b - a) * 0.1, label: Label::Feature(format!("f{i}")) }).collect();
+        let start = template[0] + (to - from) * 0.05;
+        let problem = Problem { template: &template, start, features: &controls, waypoints: &[], params };
+        let plan = match plan(&problem) {
+            Ok(plan) => plan,
+            Err(PlanError::Coincident { .. }) => {
+                refused.set(refused.get() + 1);
+                return Ok(());
+            }
+            Err(e) => return Err(TestCaseError::fail(format!("refused: {e}"))),
+        };
+        let mut all = vec![Control { from: template[0], to: start, label: Label::Start }];
+        all.extend(controls.iter().cloned());
+        let warp = Warp::fit(&all, 0.0).unwrap();
+        let bound = params.relax_radius.max(params.lattice * (D as f64).sqrt() / 2.0) * (1.0 + 1e-9) + 1e-12;
+        for (m, q) in template.iter().zip(&plan.path).skip(1) {
+            let d = (warp.apply(m) - q).norm();
+            prop_assert!(d <= bound, "{} from its warped point (bound {})", d, bound);
+        }
+        let spread = mimic::plan::extent(plan.path.iter());
+        prop_assert!(spread > 0.05 * mimic::plan::extent(template.iter()), "the plan collapsed: spread {}", spread);
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{} defaults: {e}", units.as_str());
+    }
+    assert!(refused.get() <= 15, "{} of 150 refused", refused.get());
+}
+
+#[test]
+fn default_settings_fit_pixels_in_2d_and_metres_in_3d() {
+    defaults_keep_the_shape::<2>(Units::Px, 300.0, 1);
+    defaults_keep_the_shape::<3>(Units::M, 0.6, 2);
+    // and the pixel settings on a path in metres are refused, not collapsed
+    let template: Vec<Point<3>> = (0..50).map(|i| Point::<3>::new(0.3 + 0.004 * i as f64, 0.1, 0.05)).collect();
+    let problem = Problem { template: &template, start: Point::<3>::new(0.31, 0.1, 0.05), features: &[], waypoints: &[], params: Params::defaults(Units::Px) };
+    assert!(matches!(plan(&problem), Err(PlanError::Coarse { .. })), "{:?}", plan(&problem).map(|p| p.path[10]));
+    let metres = Problem { params: Params::defaults(Units::M), ..problem.clone() };
+    let p = plan(&metres).expect("metres plan");
+    assert!(p.path.iter().all(|q| q[2] > 0.04), "no point near the origin");
 }

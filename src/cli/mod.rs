@@ -19,7 +19,7 @@ use clap::{Parser, Subcommand};
         A template is one demonstrated path with the scene's features; a task is a new scene.\n\
         `mimic plan` warps the template into the task through the features that match by name,\n\
         relaxes every warped point to nearby lattice points, takes the minimum-energy route and\n\
-        adjusts it until it passes every forced waypoint. File formats: docs/files.md."
+        adjusts it until it passes every forced waypoint. `mimic formats` prints the file formats."
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -32,6 +32,8 @@ pub enum Command {
     Score(score::ScoreArgs),
     Yarp(yarp::YarpArgs),
     Frames(frames::FramesArgs),
+    /// Print the file formats (templates, tasks, plans, CSV paths) and exit.
+    Formats,
 }
 
 /// Runs one command; the error is a single line for stderr.
@@ -41,6 +43,10 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Score(args) => score::run(args),
         Command::Yarp(args) => yarp::run(args),
         Command::Frames(args) => frames::run(args),
+        Command::Formats => {
+            print!("{}", include_str!("../../docs/files.md"));
+            Ok(())
+        }
     }
 }
 

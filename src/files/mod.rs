@@ -7,16 +7,16 @@ mod points;
 mod task;
 mod template;
 
-pub use plan::{plan_csv, plan_json};
+pub use plan::{plan_csv, plan_json, PlanMeta};
 pub use points::{read_points, Points};
-pub use task::{Task, TaskFile};
-pub use template::{Template, TemplateFile};
+pub use task::{RawParams, Task, TaskFile};
+pub use template::{Template, TemplateFile, Timing};
 
 use std::fmt;
 
 use serde::de::DeserializeOwned;
 
-use crate::plan::Point;
+use crate::plan::{Point, Units};
 
 /// The one format version this build reads and writes.
 pub const VERSION: u64 = 1;
@@ -47,11 +47,17 @@ impl FileError {
     }
 }
 
-/// Parses `text` as JSON of version 1 into `T`, naming the failing field.
-fn parse_versioned<T: DeserializeOwned>(file: &str, text: &str) -> Result<T, FileError> {
+/// Parses `text` as JSON of version 1 into `T`, naming the failing field; a file
+/// of another kind than `want` is named for what it is.
+fn parse_versioned<T: DeserializeOwned>(file: &str, text: &str, want: Option<Kind>) -> Result<T, FileError> {
     let value: serde_json::Value = serde_json::from_str(text).map_err(|e| FileError::new(file, "", format!("not valid JSON: {e}")))?;
     if !value.is_object() {
         return Err(FileError::new(file, "", "expected a JSON object"));
+    }
+    if let (Some(want), Some(is)) = (want, Kind::of(&value)) {
+        if want != is {
+            return Err(FileError::new(file, "", format!("this is {}, not {}", is.describe(), want.describe().split(" (").next().unwrap_or_default())));
+        }
     }
     match value.get("version") {
         None => return Err(FileError::new(file, "version", "missing field")),
@@ -61,8 +67,68 @@ fn parse_versioned<T: DeserializeOwned>(file: &str, text: &str) -> Result<T, Fil
     serde_path_to_error::deserialize(&value).map_err(|e| {
         let path = e.path().to_string();
         let field = if path == "." { String::new() } else { path };
-        FileError::new(file, field, e.into_inner().to_string())
+        FileError::new(file, field, plain(e.into_inner().to_string()))
     })
+}
+
+/// A file's `units` (`px`, `m` or `mm`), checked against its dimension; when
+/// absent, `px` in 2-D and `m` in 3-D.
+fn units(file: &str, dim: usize, name: Option<&str>) -> Result<Units, FileError> {
+    let Some(name) = name else { return Ok(Units::default_for(dim)) };
+    let units = Units::parse(name).ok_or_else(|| FileError::new(file, "units", format!("{name:?} is not px, m or mm")))?;
+    match (units, dim) {
+        (Units::Px, 2) | (Units::M | Units::Mm, 3) => Ok(units),
+        _ => Err(FileError::new(file, "units", format!("{name} with dim {dim}: pixels are 2-D, m and mm 3-D"))),
+    }
+}
+
+/// The kinds of file, told apart by a field only one of them has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    Template,
+    Task,
+    Plan,
+}
+
+impl Kind {
+    fn of(value: &serde_json::Value) -> Option<Kind> {
+        let has = |k: &str| value.get(k).is_some();
+        if has("warp") {
+            Some(Kind::Plan)
+        } else if has("start") {
+            Some(Kind::Task)
+        } else if has("path") {
+            Some(Kind::Template)
+        } else {
+            None
+        }
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            Kind::Template => "a template (it has a path and no start; give it as --template)",
+            Kind::Task => "a task (it has a start; give it as --task)",
+            Kind::Plan => "a plan (it has a warp: what mimic plan wrote)",
+        }
+    }
+}
+
+/// Makes a deserialiser's message one for people: no Rust type names.
+fn plain(message: String) -> String {
+    [
+        ("expected usize", "expected a whole number"),
+        ("expected u64", "expected a whole number"),
+        ("expected u32", "expected a whole number"),
+        ("expected f64", "expected a number"),
+        ("expected a sequence", "expected a list"),
+        ("expected a string", "expected text in quotes"),
+        ("expected struct RawFeature", "expected {\"name\": .., \"pos\": [..]}"),
+        ("expected struct RawParams", "expected an object of planner settings"),
+        ("floating point", "number"),
+        ("invalid type: ", ""),
+    ]
+    .iter()
+    .fold(message, |m, (rust, plain)| m.replace(rust, plain))
 }
 
 /// The dimension a file declares: 2 (pixels) or 3 (metres).

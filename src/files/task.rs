@@ -1,7 +1,7 @@
 //! Task files: the new scene (start, features, forced waypoints) and the planner's settings.
 
-use super::{check_dim, features, parse_versioned, point, points, FileError, RawFeature};
-use crate::plan::{Feature, Params, PlanError, Point};
+use super::{check_dim, features, parse_versioned, point, points, units, FileError, Kind, RawFeature};
+use crate::plan::{Feature, Params, PlanError, Point, Units};
 
 #[derive(Debug, Clone, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -9,6 +9,10 @@ pub struct TaskFile {
     #[allow(dead_code)]
     version: u64,
     pub dim: usize,
+    #[serde(default)]
+    units: Option<String>,
+    #[serde(default)]
+    pub frame: Option<String>,
     start: Vec<f64>,
     #[serde(default)]
     features: Vec<RawFeature>,
@@ -18,13 +22,26 @@ pub struct TaskFile {
     params: RawParams,
 }
 
-#[derive(Debug, Clone, Default, serde::Deserialize)]
+/// Planner settings as a file or a command line gives them: each may be absent.
+#[derive(Debug, Clone, Copy, Default, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawParams {
-    relax_radius: Option<f64>,
-    lattice: Option<f64>,
-    lambda: Option<f64>,
-    waypoint_tolerance: Option<f64>,
+pub struct RawParams {
+    pub relax_radius: Option<f64>,
+    pub lattice: Option<f64>,
+    pub lambda: Option<f64>,
+    pub waypoint_tolerance: Option<f64>,
+}
+
+impl RawParams {
+    /// These settings where given, `under` where not.
+    pub fn over(self, under: Params) -> Params {
+        Params {
+            relax_radius: self.relax_radius.unwrap_or(under.relax_radius),
+            lattice: self.lattice.unwrap_or(under.lattice),
+            lambda: self.lambda.unwrap_or(under.lambda),
+            waypoint_tolerance: self.waypoint_tolerance.or(under.waypoint_tolerance),
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -33,24 +50,26 @@ pub struct Task<const D: usize> {
     pub features: Vec<Feature<D>>,
     pub waypoints: Vec<Point<D>>,
     pub params: Params,
+    pub units: Units,
 }
 
 impl TaskFile {
     pub fn parse(file: &str, text: &str) -> Result<Self, FileError> {
-        let raw: TaskFile = parse_versioned(file, text)?;
+        let raw: TaskFile = parse_versioned(file, text, Some(Kind::Task))?;
         check_dim(file, raw.dim)?;
+        units(file, raw.dim, raw.units.as_deref())?;
         Ok(raw)
     }
 
-    pub fn typed<const D: usize>(&self, file: &str) -> Result<Task<D>, FileError> {
-        let defaults = Params::default();
-        let p = &self.params;
-        let params = Params {
-            relax_radius: p.relax_radius.unwrap_or(defaults.relax_radius),
-            lattice: p.lattice.unwrap_or(defaults.lattice),
-            lambda: p.lambda.unwrap_or(defaults.lambda),
-            waypoint_tolerance: p.waypoint_tolerance,
-        };
+    /// The units the task gives, if it gives them.
+    pub fn declared_units(&self) -> Option<&str> {
+        self.units.as_deref()
+    }
+
+    /// The task for planning in `units`: the defaults of those units, under the
+    /// task's `params`, under `overrides` (the command line's).
+    pub fn typed<const D: usize>(&self, file: &str, units: Units, overrides: RawParams) -> Result<Task<D>, FileError> {
+        let params = overrides.over(self.params.over(Params::defaults(units)));
         if let Err(PlanError::BadParam { name, value, want }) = params.validate() {
             return Err(FileError::new(file, format!("params.{name}"), format!("must be {want}, got {value}")));
         }
@@ -59,6 +78,7 @@ impl TaskFile {
             features: features(file, &self.features)?,
             waypoints: points(file, "waypoints", &self.waypoints)?,
             params,
+            units,
         })
     }
 }

@@ -1,7 +1,8 @@
-//! Template files: a demonstrated path and the scene's features at its start.
+//! Template files: a demonstrated path, its units, frame and timing, and the
+//! scene's features at its start.
 
-use super::{check_dim, features, parse_versioned, points, FileError, RawFeature};
-use crate::plan::{Feature, Point};
+use super::{check_dim, features, parse_versioned, points, units, FileError, Kind, RawFeature};
+use crate::plan::{Feature, Point, Units};
 
 #[derive(Debug, Clone, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -10,14 +11,49 @@ pub struct TemplateFile {
     version: u64,
     pub name: String,
     pub dim: usize,
+    #[serde(default)]
+    units: Option<String>,
+    #[serde(default)]
+    frame: Option<String>,
+    #[serde(default)]
+    dt: Option<f64>,
+    #[serde(default)]
+    t: Option<Vec<f64>>,
     path: Vec<Vec<f64>>,
     #[serde(default)]
     features: Vec<RawFeature>,
 }
 
+/// When each point of a path was demonstrated, so that it can be replayed at the
+/// demonstrated pace.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Timing {
+    /// Not known.
+    None,
+    /// A fixed interval, seconds.
+    Dt(f64),
+    /// Each point's time, seconds from the first (which is 0), increasing.
+    T(Vec<f64>),
+}
+
+impl Timing {
+    /// The `dt` or `t` field of a file, or nothing.
+    pub fn json_field(&self) -> Option<(&'static str, serde_json::Value)> {
+        match self {
+            Timing::None => None,
+            Timing::Dt(dt) => Some(("dt", serde_json::Value::from(*dt))),
+            Timing::T(t) => Some(("t", serde_json::Value::from(t.clone()))),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Template<const D: usize> {
     pub name: String,
+    pub units: Units,
+    /// The frame the coordinates are in (`root`, `left`, ...), when the file says.
+    pub frame: Option<String>,
+    pub timing: Timing,
     /// The demonstrated path; its first point is the template's start.
     pub path: Vec<Point<D>>,
     pub features: Vec<Feature<D>>,
@@ -26,16 +62,53 @@ pub struct Template<const D: usize> {
 impl TemplateFile {
     /// Parses and checks everything that does not depend on the dimension.
     pub fn parse(file: &str, text: &str) -> Result<Self, FileError> {
-        let raw: TemplateFile = parse_versioned(file, text)?;
+        let raw: TemplateFile = parse_versioned(file, text, Some(Kind::Template))?;
         check_dim(file, raw.dim)?;
+        units(file, raw.dim, raw.units.as_deref())?;
         if raw.path.is_empty() {
             return Err(FileError::new(file, "path", "empty path: a template needs at least its start point"));
         }
+        raw.timing(file)?;
         Ok(raw)
     }
 
+    /// The frame the template says it is in.
+    pub fn frame(&self) -> Option<&str> {
+        self.frame.as_deref()
+    }
+
+    /// The units the template gives, if it gives them.
+    pub fn declared_units(&self) -> Option<&str> {
+        self.units.as_deref()
+    }
+
+    fn timing(&self, file: &str) -> Result<Timing, FileError> {
+        match (self.dt, &self.t) {
+            (Some(_), Some(_)) => Err(FileError::new(file, "t", "give dt or t, not both")),
+            (Some(dt), None) if dt > 0.0 && dt.is_finite() => Ok(Timing::Dt(dt)),
+            (Some(dt), None) => Err(FileError::new(file, "dt", format!("must be a positive number of seconds, got {dt}"))),
+            (None, Some(t)) => {
+                if t.len() != self.path.len() {
+                    return Err(FileError::new(file, "t", format!("{} times for {} path points", t.len(), self.path.len())));
+                }
+                if let Some(i) = (1..t.len()).find(|&i| !(t[i] > t[i - 1]) || !t[i].is_finite()) {
+                    return Err(FileError::new(file, format!("t[{i}]"), format!("{} does not come after {}: times must increase", t[i], t[i - 1])));
+                }
+                Ok(Timing::T(t.clone()))
+            }
+            (None, None) => Ok(Timing::None),
+        }
+    }
+
     pub fn typed<const D: usize>(&self, file: &str) -> Result<Template<D>, FileError> {
-        Ok(Template { name: self.name.clone(), path: points(file, "path", &self.path)?, features: features(file, &self.features)? })
+        Ok(Template {
+            name: self.name.clone(),
+            units: units(file, self.dim, self.units.as_deref())?,
+            frame: self.frame.clone(),
+            timing: self.timing(file)?,
+            path: points(file, "path", &self.path)?,
+            features: features(file, &self.features)?,
+        })
     }
 }
 
@@ -47,8 +120,15 @@ impl<const D: usize> Template<D> {
         let path: Vec<String> = self.path.iter().map(|p| format!("\n    {}", point(p))).collect();
         let features: Vec<String> =
             self.features.iter().map(|f| format!("\n    {{\"name\": {}, \"pos\": {}}}", serde_json::Value::from(f.name.as_str()), point(&f.pos))).collect();
+        let mut head = format!("  \"units\": \"{}\",\n", self.units.as_str());
+        if let Some(frame) = &self.frame {
+            head.push_str(&format!("  \"frame\": {},\n", serde_json::Value::from(frame.as_str())));
+        }
+        if let Some((key, value)) = self.timing.json_field() {
+            head.push_str(&format!("  \"{key}\": {value},\n"));
+        }
         format!(
-            "{{\n  \"version\": {},\n  \"name\": {},\n  \"dim\": {D},\n  \"path\": [{}\n  ],\n  \"features\": [{}\n  ]\n}}\n",
+            "{{\n  \"version\": {},\n  \"name\": {},\n  \"dim\": {D},\n{head}  \"path\": [{}\n  ],\n  \"features\": [{}\n  ]\n}}\n",
             super::VERSION,
             serde_json::Value::from(self.name.as_str()),
             path.join(","),

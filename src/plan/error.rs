@@ -53,6 +53,13 @@ pub enum PlanError {
     TooManyCandidates { points: usize, per_point: usize, limit: usize },
     #[error("warped point {index} at {at:?} is too far out for a lattice of spacing {lattice}")]
     OffLattice { index: usize, at: Vec<f64>, lattice: f64 },
+    #[error(
+        "lattice {lattice} and relax_radius {radius} are coarse for a warped path {extent:.4} across: the lattice may be at most 1/8 of it \
+         and the radius 1/4 (in metres try lattice 0.0025 and relax_radius 0.005; `mimic help plan` lists the defaults)"
+    )]
+    Coarse { lattice: f64, radius: f64, extent: f64 },
+    #[error("planned point {index} at {at:?} lies more than {margin} outside the warped path: refused")]
+    OutsideWarp { index: usize, at: Vec<f64>, margin: f64 },
     #[error("forced waypoints not met: {}", unmet_list(.0))]
     UnmetWaypoints(Vec<Unmet>),
 }

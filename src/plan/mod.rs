@@ -7,16 +7,53 @@ mod cloud;
 mod correspond;
 mod error;
 mod kernel;
+mod review;
 mod route;
 mod warp;
 
 pub use cloud::MAX_CLOUD;
 pub use correspond::{correspond, Feature};
 pub use error::{Label, PlanError, Unmet};
+pub use review::{review, Warning};
 pub use warp::{Control, KernelCache, Point, Warp, WarpKind};
 
 use cloud::Clouds;
 use route::Router;
+
+/// What coordinates are measured in. Each has planner defaults of its own, so
+/// that settings sized for pixels never meet a path in metres.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Units {
+    /// Pixels of one camera (2-D).
+    Px,
+    /// Metres (3-D, the iCub's root frame).
+    M,
+    /// Millimetres (3-D).
+    Mm,
+}
+
+impl Units {
+    pub fn parse(s: &str) -> Option<Self> {
+        [Units::Px, Units::M, Units::Mm].into_iter().find(|u| u.as_str() == s)
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Units::Px => "px",
+            Units::M => "m",
+            Units::Mm => "mm",
+        }
+    }
+
+    /// What a file of dimension `dim` is in when it does not say: pixels in 2-D, metres in 3-D.
+    pub fn default_for(dim: usize) -> Self {
+        if dim == 3 {
+            Units::M
+        } else {
+            Units::Px
+        }
+    }
+}
 
 /// Planner settings; the defaults are the paper's (2 px relaxation, lambda 0).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,11 +70,22 @@ pub struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        Params { relax_radius: 2.0, lattice: 1.0, lambda: 0.0, waypoint_tolerance: None }
+        Params::defaults(Units::Px)
     }
 }
 
 impl Params {
+    /// The defaults for coordinates in `units`: the paper's 2 px radius over a 1 px
+    /// lattice in images; 5 mm over 2.5 mm in space (125 candidates a point).
+    pub fn defaults(units: Units) -> Self {
+        let (relax_radius, lattice) = match units {
+            Units::Px => (2.0, 1.0),
+            Units::M => (0.005, 0.0025),
+            Units::Mm => (5.0, 2.5),
+        };
+        Params { relax_radius, lattice, lambda: 0.0, waypoint_tolerance: None }
+    }
+
     pub fn tolerance(&self) -> f64 {
         self.waypoint_tolerance.unwrap_or(self.relax_radius)
     }
@@ -136,8 +184,10 @@ impl<const D: usize> Planner<D> {
             if let Some(i) = self.warped.iter().position(|w| w.iter().any(|v| !v.is_finite())) {
                 return Err(PlanError::NonFinite { what: format!("warped template point {i}"), values: self.warped[i].iter().copied().collect() });
             }
+            check_scale(&self.warped, &params)?;
             self.clouds.build(&self.warped, &start, &self.pins, params.lattice, params.relax_radius)?;
             let cost = self.router.route(&self.clouds, &self.warped, &mut path);
+            self.check_near_warp(&path, &start, waypoints, &params)?;
 
             let missed: Vec<usize> = (0..waypoints.len()).filter(|&j| distance_to_path(&path, &waypoints[j]) > tol).collect();
             if missed.is_empty() {
@@ -182,6 +232,53 @@ impl<const D: usize> Planner<D> {
             .filter(|&l| self.controls.iter().all(|c| (c.from - template[l]).norm() > tol))
             .min_by(|&a, &b2| (path[a] - b).norm_squared().total_cmp(&(path[b2] - b).norm_squared()))
     }
+}
+
+impl<const D: usize> Planner<D> {
+    /// Every planned point lies within the bounding box of the warped path, the
+    /// start and the waypoints, grown by the relaxation: a candidate is never
+    /// farther from its warped point. A point outside is a fault, never a plan.
+    fn check_near_warp(&self, path: &[Point<D>], start: &Point<D>, waypoints: &[Point<D>], params: &Params) -> Result<(), PlanError> {
+        let (lo, hi) = bounds(self.warped.iter().chain([start]).chain(waypoints));
+        let margin = params.relax_radius.max(params.lattice * (D as f64).sqrt() / 2.0) * (1.0 + 1e-9) + 1e-12;
+        let outside = |p: &Point<D>| (0..D).any(|d| p[d] < lo[d] - margin || p[d] > hi[d] + margin);
+        match path.iter().position(outside) {
+            Some(index) => Err(PlanError::OutsideWarp { index, at: path[index].iter().copied().collect(), margin }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The smallest box holding `points`: its lowest and highest corner.
+pub(crate) fn bounds<'a, const D: usize>(points: impl Iterator<Item = &'a Point<D>>) -> ([f64; D], [f64; D]) {
+    points.fold(([f64::INFINITY; D], [f64::NEG_INFINITY; D]), |(mut lo, mut hi), p| {
+        for d in 0..D {
+            lo[d] = lo[d].min(p[d]);
+            hi[d] = hi[d].max(p[d]);
+        }
+        (lo, hi)
+    })
+}
+
+/// The longest side of the smallest box holding `points` (0 for fewer than two).
+pub fn extent<'a, const D: usize>(points: impl Iterator<Item = &'a Point<D>>) -> f64 {
+    let (lo, hi) = bounds(points);
+    (0..D).map(|d| hi[d] - lo[d]).fold(0.0, f64::max)
+}
+
+/// Largest lattice spacing and relaxation radius, as shares of the warped path's extent.
+pub const MAX_LATTICE_SHARE: f64 = 1.0 / 8.0;
+pub const MAX_RADIUS_SHARE: f64 = 1.0 / 4.0;
+
+/// Refuses settings coarse against the path: a lattice or radius of the path's
+/// own size snaps the plan onto a few lattice points (settings for pixels on a
+/// path in metres put it all at the origin).
+fn check_scale<const D: usize>(warped: &[Point<D>], params: &Params) -> Result<(), PlanError> {
+    let extent = extent(warped.iter());
+    if extent > 0.0 && (params.lattice > extent * MAX_LATTICE_SHARE || params.relax_radius > extent * MAX_RADIUS_SHARE) {
+        return Err(PlanError::Coarse { lattice: params.lattice, radius: params.relax_radius, extent });
+    }
+    Ok(())
 }
 
 /// Distance from `b` to the nearest point of `path`.

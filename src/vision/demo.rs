@@ -5,8 +5,8 @@ use super::classes::ColorClass;
 use super::markers::Marker;
 use super::segment::{segments, Segment, SegmentParams};
 use super::track::{fill_gaps, smooth, Stamped, SMOOTHING, WIDTH_FRAMES};
-use crate::files::Template;
-use crate::plan::{Feature, Point};
+use crate::files::{Template, Timing};
+use crate::plan::{Feature, Point, Units};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DemoParams {
@@ -49,8 +49,25 @@ pub fn template_from_track(name: &str, hand: &[Stamped], scene: &[Vec<Feature<2>
     }
     let path: Vec<nalgebra::Point2<f64>> = filled.into_iter().flatten().collect();
     let smoothed = if p.smoothing == 0.0 { path } else { smooth(&path, p.smoothing, p.width_frames).ok_or(DemoError::TooShort { frames: path.len() })? };
-    let template = Template { name: name.to_string(), path: smoothed.iter().map(|q| Point::<2>::new(q.x, q.y)).collect(), features: scene[seg.onset].clone() };
+    let template = Template {
+        name: name.to_string(),
+        units: Units::Px,
+        frame: None,
+        timing: timing(&hand[seg.onset..seg.offset]),
+        path: smoothed.iter().map(|q| Point::<2>::new(q.x, q.y)).collect(),
+        features: scene[seg.onset].clone(),
+    };
     Ok((template, seg))
+}
+
+/// Each frame's time from the demonstration's first, in seconds, from the capture
+/// stamps; unknown when the stamps do not increase (a camera that repeats them).
+fn timing(frames: &[Stamped]) -> Timing {
+    let Some(first) = frames.first() else { return Timing::None };
+    if frames.windows(2).any(|w| w[1].stamp_ns <= w[0].stamp_ns) {
+        return Timing::None;
+    }
+    Timing::T(frames.iter().map(|s| (s.stamp_ns - first.stamp_ns) as f64 * 1e-9).collect())
 }
 
 /// The scene's features from one frame's markers: every class but the hand's
