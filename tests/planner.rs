@@ -259,7 +259,7 @@ fn defaults_keep_the_shape<const D: usize>(units: Units, scale: f64, seed: u64) 
     use proptest::test_runner::{RngAlgorithm, TestRng, TestRunner};
     let params = Params::defaults(units);
     let coord = move || (-1.0..1.0f64).prop_map(move |v| v * scale);
-    let pt = move || prop::array::uniform::<_, D>(coord()).prop_map(|a| Point::<D>::from(a));
+    let pt = move || prop::array::uniform::<_, D>(coord()).prop_map(Point::<D>::from);
     let strategy = (pt(), pt(), prop::collection::vec((pt(), pt()), 0..4), 10..80usize, 0.2..1.0f64);
     let mut seed_bytes = [0u8; 32];
     seed_bytes[..8].copy_from_slice(&seed.to_le_bytes());

@@ -43,7 +43,7 @@ pub fn run(args: ScoreArgs) -> Result<(), String> {
         _ => score_dim::<3>(&a, &b),
     }?;
     let units = a.units.clone().or(b.units.clone()).unwrap_or_else(|| crate::plan::Units::default_for(a.dim).as_str().to_string());
-    let mut out = serde_json::to_value(&result).map_err(|e| e.to_string())?;
+    let mut out = serde_json::to_value(result).map_err(|e| e.to_string())?;
     out["msd_unit"] = serde_json::Value::from(format!("{units}^2"));
     println!("{out}");
     Ok(())

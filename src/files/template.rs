@@ -91,7 +91,7 @@ impl TemplateFile {
                 if t.len() != self.path.len() {
                     return Err(FileError::new(file, "t", format!("{} times for {} path points", t.len(), self.path.len())));
                 }
-                if let Some(i) = (1..t.len()).find(|&i| !(t[i] > t[i - 1]) || !t[i].is_finite()) {
+                if let Some(i) = (1..t.len()).find(|&i| t[i] <= t[i - 1] || !t[i].is_finite()) {
                     return Err(FileError::new(file, format!("t[{i}]"), format!("{} does not come after {}: times must increase", t[i], t[i - 1])));
                 }
                 Ok(Timing::T(t.clone()))
