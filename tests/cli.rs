@@ -203,6 +203,28 @@ fn help_explains_the_commands() {
     assert!(help.contains("--template") && help.contains("--task") && help.contains("matched"), "{help}");
     let out = Command::new(env!("CARGO_BIN_EXE_mimic")).args(["score", "--help"]).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stdout).contains("msd"));
+    // the planner's settings, with units and defaults, and no path into a source tree
+    let out = Command::new(env!("CARGO_BIN_EXE_mimic")).args(["help", "plan"]).output().unwrap();
+    let help = String::from_utf8_lossy(&out.stdout);
+    for needle in ["--relax-radius", "--lattice", "--lambda", "--waypoint-tolerance", "--strict", "Default 2 px, 0.005 m, 5 mm", "0.0025 m"] {
+        assert!(help.contains(needle), "{needle} missing from mimic help plan");
+    }
+    let top = Command::new(env!("CARGO_BIN_EXE_mimic")).args(["--help"]).output().unwrap();
+    assert!(!String::from_utf8_lossy(&top.stdout).contains("docs/"), "help names a path of the source tree");
+    let formats = Command::new(env!("CARGO_BIN_EXE_mimic")).args(["formats"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&formats.stdout).starts_with("# mimic file formats, version 1"));
+    // every argument of every yarp command says what it is
+    for cmd in ["read", "write", "rpc", "connect", "disconnect", "latency-test"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_mimic")).args(["yarp", cmd, "--help"]).output().unwrap();
+        let help = String::from_utf8_lossy(&out.stdout).to_string();
+        let args = help.split("Arguments:").nth(1).map(|a| a.split("Options:").next().unwrap_or_default()).unwrap_or_default();
+        for line in args.lines().filter(|l| !l.trim().is_empty()) {
+            assert!(line.trim().split_once("  ").is_some_and(|(_, d)| !d.trim().is_empty()), "mimic yarp {cmd}: {line:?} has no description");
+        }
+    }
+    let bogus = Command::new(env!("CARGO_BIN_EXE_mimic")).args(["yarp", "connect", "/a", "/b", "bogus"]).output().unwrap();
+    let err = String::from_utf8_lossy(&bogus.stderr);
+    assert!(!bogus.status.success() && err.contains("possible values: tcp, fast_tcp"), "{err}");
 }
 
 /// A reach of 30 cm in metres, in the iCub's root frame, 50 points at 30 Hz.

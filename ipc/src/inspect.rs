@@ -1,5 +1,6 @@
 //! What is on the host's iceoryx2 system: services, their ports, dead nodes.
 
+use iceoryx2::node::NodeCleanupFailure;
 use iceoryx2::prelude::*;
 use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Pattern;
 
@@ -15,6 +16,8 @@ pub fn remove_dead_nodes() -> usize {
         if let NodeState::Dead(view) = state {
             match view.try_remove_stale_resources() {
                 Ok(_) => removed += 1,
+                // another process (a camera starting beside a subscriber) is at it already
+                Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => {}
                 Err(e) => tracing::warn!("cannot clean up after a dead iceoryx2 node: {e:?}"),
             }
         }

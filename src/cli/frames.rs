@@ -39,10 +39,8 @@ pub fn run(args: FramesArgs) -> Result<(), String> {
 }
 
 fn list() -> Result<(), String> {
-    let removed = mimic_ipc::inspect::remove_dead_nodes();
-    if removed > 0 {
-        eprintln!("cleaned up after {removed} dead node(s)");
-    }
+    // logs what it cleaned up, once
+    mimic_ipc::inspect::remove_dead_nodes();
     let services = mimic_ipc::inspect::services().map_err(|e| e.to_string())?;
     if services.is_empty() {
         println!("no services: no camera or other iceoryx2 program is running on this host");

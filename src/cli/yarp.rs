@@ -29,8 +29,9 @@ pub struct YarpArgs {
 pub enum YarpCommand {
     /// Open PORT and print every Bottle that arrives, one a line (like `yarp read`).
     Read {
+        /// The name of the port to open, e.g. /mimic/read.
         port: String,
-        /// Connect this port's output to PORT first.
+        /// A port whose output to connect to PORT first, e.g. /icub/cam/left.
         src: Option<String>,
         /// Print each message's envelope (e.g. sequence number and time) on a line before it.
         #[arg(long)]
@@ -38,21 +39,39 @@ pub enum YarpCommand {
     },
     /// Open PORT and send every line of standard input as a Bottle (like `yarp write`).
     Write {
+        /// The name of the port to open, e.g. /mimic/write.
         port: String,
-        /// Ports to connect to first.
+        /// Ports to connect it to first.
         dest: Vec<String>,
     },
     /// Send every line of standard input to the RPC port PORT and print the replies (like `yarp rpc`).
-    Rpc { port: String },
+    Rpc {
+        /// The RPC port, e.g. /icub/cartesianController/left_arm/rpc:i.
+        port: String,
+    },
     /// Ask the name server.
     Name {
         #[command(subcommand)]
         command: NameCommand,
     },
     /// Make SRC send its output to DEST (like `yarp connect`), optionally with a carrier.
-    Connect { src: String, dest: String, carrier: Option<String> },
+    Connect {
+        /// The port that sends.
+        src: String,
+        /// The port that receives.
+        dest: String,
+        /// The carrier SRC is to use (YARP's own ports take the others too; mimic's ports
+        /// send tcp and fast_tcp). Default: what DEST registered, usually tcp.
+        #[arg(value_parser = ["tcp", "fast_tcp", "udp", "mcast", "text", "text_ack", "shmem", "unix_stream"])]
+        carrier: Option<String>,
+    },
     /// Stop SRC sending to DEST (like `yarp disconnect`).
-    Disconnect { src: String, dest: String },
+    Disconnect {
+        /// The port that sends.
+        src: String,
+        /// The port that receives.
+        dest: String,
+    },
     /// Round-trip latency, speaking `yarp latency-test`'s protocol and taking its options,
     /// so that either side can be real YARP. The client prints YARP's summary line plus
     /// the median and 99th percentile, and writes `<logfile><size>.txt` (latency ms, copy s).
@@ -90,8 +109,8 @@ pub struct LatencyArgs {
     /// Prefix of the log files.
     #[arg(long, default_value = "log_")]
     pub logfile: String,
-    /// Carrier: tcp or fast_tcp.
-    #[arg(long, default_value = "tcp")]
+    /// The carrier of the client's connection.
+    #[arg(long, default_value = "tcp", value_parser = ["tcp", "fast_tcp"])]
     pub protocol: String,
     /// Have the server answer on a connection of its own (server -> client) instead of
     /// replying on the client's connection.
@@ -104,7 +123,10 @@ pub enum NameCommand {
     /// Every registered port.
     List,
     /// Where one port is.
-    Query { port: String },
+    Query {
+        /// The port's name, e.g. /icub/cam/left.
+        port: String,
+    },
 }
 
 pub fn run(args: YarpArgs) -> Result<(), String> {
