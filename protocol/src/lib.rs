@@ -8,7 +8,9 @@ pub mod error;
 pub mod image;
 pub mod latency;
 pub mod name;
+pub mod name_server;
 pub mod port;
+pub mod registry;
 pub mod text;
 pub mod wire;
 

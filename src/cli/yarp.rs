@@ -77,6 +77,24 @@ pub enum YarpCommand {
     /// the median and 99th percentile, and writes `<logfile><size>.txt` (latency ms, copy s).
     #[command(name = "latency-test")]
     LatencyTest(LatencyArgs),
+    /// Run a name server in place of yarpserver: real YARP 3 programs and mimic's ports
+    /// register, query, list and unregister their names with it. A name registered
+    /// again replaces the old entry (a program restarted after a crash), as yarpserver
+    /// does. Runs until Ctrl-C or SIGTERM.
+    Server {
+        /// The address to listen on and to give out as /root's; another host reaches
+        /// the server only on an address of an interface it can route to.
+        #[arg(long, default_value = "127.0.0.1")]
+        ip: std::net::IpAddr,
+        /// The port to listen on.
+        #[arg(long, default_value_t = 10000)]
+        socket: u16,
+        /// Write the server's address to the configuration file of the namespace
+        /// (yarp.conf, or _icub.conf for /icub) in $YARP_CONFIG_HOME, as
+        /// `yarpserver --write` does, so that programs on this host find it.
+        #[arg(long)]
+        write: bool,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -135,6 +153,9 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
     // On a worker, not the calling thread: a message then goes from socket to
     // owner and back without waking another thread.
     let job = runtime.spawn(async move {
+        if let YarpCommand::Server { ip, socket, write } = args.command {
+            return server(ip, socket, write, args.namespace.as_deref()).await;
+        }
         let ns = NameServer::locate(args.name_server.as_deref(), args.namespace.as_deref()).map_err(|e| e.to_string())?;
         match args.command {
             YarpCommand::Read { port, src, envelope } => read(&ns, &port, src.as_deref(), envelope).await,
@@ -160,6 +181,7 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
             }
             YarpCommand::LatencyTest(args) => latency_test(&ns, args).await,
             YarpCommand::Disconnect { src, dest } => admin_command(&ns, &src, admin::del_request(&dest)).await,
+            YarpCommand::Server { .. } => Ok(()),
         }
     });
     runtime.block_on(job).map_err(|e| format!("the network runtime stopped: {e}"))?
@@ -211,6 +233,29 @@ async fn read(ns: &NameServer, name: &str, src: Option<&str>, envelope: bool) ->
         }
     }
     port.close().await.map_err(|e| e.to_string())
+}
+
+/// `mimic yarp server`: serves until Ctrl-C or SIGTERM.
+async fn server(ip: std::net::IpAddr, socket: u16, write: bool, namespace: Option<&str>) -> Result<(), String> {
+    use mimic_protocol::name;
+    let task = mimic_protocol::name_server::NameServerTask::start(std::net::SocketAddr::new(ip, socket))
+        .await
+        .map_err(|e| format!("cannot listen on {ip}:{socket}: {e} (is another name server there? choose another with --socket)"))?;
+    let addr = task.addr;
+    if write {
+        let dir = name::config_home().ok_or("--write: neither YARP_CONFIG_HOME nor HOME is set")?;
+        let file = dir.join(name::config_file_name(&name::namespace(namespace)));
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        super::write_atomic(&file, &format!("{} {} yarp\n", addr.ip(), addr.port()))?;
+        eprintln!("mimic yarp server: wrote {}", file.display());
+    }
+    eprintln!("mimic yarp server: name server at {addr}");
+    stop().await;
+    let stats = &task.stats;
+    let n = |c: &std::sync::atomic::AtomicU64| c.load(std::sync::atomic::Ordering::Relaxed);
+    eprintln!("mimic yarp server: stopped after {} commands ({} bad peers)", n(&stats.commands), n(&stats.bad_peers));
+    task.stop();
+    Ok(())
 }
 
 /// Ctrl-C or SIGTERM: either ends a command cleanly, unregistering its port.

@@ -75,6 +75,27 @@ impl Yarp {
         panic!("yarpserver on port {port} would not start; see its log above");
     }
 
+    /// Starts `mimic yarp server --write` on a port of its own, in place of yarpserver.
+    pub fn start_mimic() -> Yarp {
+        let prefix = prefix();
+        let config = tempfile::tempdir().expect("temp dir");
+        // beside the yarpservers' ports, clear of them
+        let port = 20250 + 500 * NEXT.fetch_add(1, Ordering::SeqCst);
+        let mut y = Yarp { prefix, config, ns: NameServer::at(SocketAddr::from(([127, 0, 0, 1], port))), children: Vec::new() };
+        let log = std::fs::File::create(y.config.path().join("yarpserver.log")).expect("log file");
+        let server = Command::new(env!("CARGO_BIN_EXE_mimic"))
+            .args(["yarp", "server", "--write", "--socket", &port.to_string()])
+            .env("YARP_CONFIG_HOME", y.config.path())
+            .env_remove("YARP_NAMESPACE")
+            .stdout(log.try_clone().expect("log file"))
+            .stderr(log)
+            .spawn()
+            .expect("start mimic yarp server");
+        y.children.push(server);
+        assert!(y.wait(&["/root"]), "mimic yarp server on port {port} did not come up");
+        y
+    }
+
     /// A YARP program with this network's environment.
     pub fn command(&self, program: &str) -> Command {
         let mut c = Command::new(self.prefix.join("bin").join(program));

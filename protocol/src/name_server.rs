@@ -1,0 +1,147 @@
+//! A name server on a socket, in place of `yarpserver`: YARP's text protocol, one
+//! `NAME_SERVER <command>` line after another (what YARP 3 programs and mimic's
+//! own ports send), each answered by [`Registry::handle`].
+//!
+//! A peer that sends something else, a line over 64 KiB or text that is not
+//! UTF-8 is dropped and counted; a peer silent for a minute is closed; a panic
+//! in a connection's task is caught. Port numbers it hands out on this host are
+//! ones nothing listens on.
+
+use std::net::{IpAddr, SocketAddr};
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use futures_util::{FutureExt, StreamExt};
+use tokio::io::AsyncWriteExt;
+use tokio::net::{TcpListener, TcpStream};
+use tokio_util::codec::{FramedRead, LinesCodec};
+
+use crate::registry::Registry;
+
+/// Longest command line.
+pub const MAX_LINE: usize = 64 << 10;
+/// Connections served at once.
+pub const MAX_CONNECTIONS: usize = 256;
+/// How long a connection may stay silent.
+pub const IDLE: Duration = Duration::from_secs(60);
+
+#[derive(Debug, Default)]
+pub struct ServerStats {
+    pub commands: AtomicU64,
+    pub bad_peers: AtomicU64,
+    pub refused_connections: AtomicU64,
+    pub panics: AtomicU64,
+}
+
+/// A running name server.
+pub struct NameServerTask {
+    pub addr: SocketAddr,
+    pub registry: Arc<Mutex<Registry>>,
+    pub stats: Arc<ServerStats>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl NameServerTask {
+    /// Listens on `addr` (port 0: any) and registers `/root` there.
+    pub async fn start(addr: SocketAddr) -> std::io::Result<Self> {
+        let listener = TcpListener::bind(addr).await?;
+        let addr = listener.local_addr()?;
+        let registry = Arc::new(Mutex::new(Registry::new(&addr.ip().to_string(), addr.port())));
+        let stats = Arc::new(ServerStats::default());
+        let task = tokio::spawn(accept_loop(listener, registry.clone(), stats.clone()));
+        tracing::info!("name server listening on {addr}");
+        Ok(NameServerTask { addr, registry, stats, task })
+    }
+
+    pub fn stop(self) {
+        self.task.abort();
+    }
+}
+
+impl Drop for NameServerTask {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+async fn accept_loop(listener: TcpListener, registry: Arc<Mutex<Registry>>, stats: Arc<ServerStats>) {
+    let open = Arc::new(AtomicUsize::new(0));
+    loop {
+        let (stream, peer) = match listener.accept().await {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::warn!("name server: accept failed: {e}");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
+            stats.refused_connections.fetch_add(1, Ordering::Relaxed);
+            tracing::warn!("name server: refused {peer}: {MAX_CONNECTIONS} connections open");
+            continue;
+        }
+        open.fetch_add(1, Ordering::Relaxed);
+        let (registry, stats, open) = (registry.clone(), stats.clone(), open.clone());
+        tokio::spawn(async move {
+            match AssertUnwindSafe(serve(stream, peer, &registry, &stats)).catch_unwind().await {
+                Ok(Ok(())) => {}
+                Ok(Err(why)) => {
+                    stats.bad_peers.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!("name server: dropped {peer}: {why}");
+                }
+                Err(_) => {
+                    stats.panics.fetch_add(1, Ordering::Relaxed);
+                    stats.bad_peers.fetch_add(1, Ordering::Relaxed);
+                    tracing::error!("name server: the task serving {peer} panicked; the connection is closed");
+                }
+            }
+            open.fetch_sub(1, Ordering::Relaxed);
+        });
+    }
+}
+
+async fn serve(stream: TcpStream, peer: SocketAddr, registry: &Mutex<Registry>, stats: &ServerStats) -> Result<(), String> {
+    let (read, mut write) = stream.into_split();
+    let mut lines = FramedRead::new(read, LinesCodec::new_with_max_length(MAX_LINE));
+    let remote = peer.ip().to_string();
+    loop {
+        let line = match tokio::time::timeout(IDLE, lines.next()).await {
+            Err(_) => return Ok(()),
+            Ok(None) => return Ok(()),
+            Ok(Some(Err(e))) => return Err(format!("bad line: {e}")),
+            Ok(Some(Ok(line))) => line,
+        };
+        let line = line.trim_end_matches('\r');
+        if line.trim().is_empty() {
+            continue;
+        }
+        if !line.starts_with("NAME_SERVER") {
+            let shown: String = line.chars().take(40).collect();
+            return Err(format!("{shown:?} is not a name server command (NAME_SERVER ...); YARP's port protocol to /root is not served"));
+        }
+        stats.commands.fetch_add(1, Ordering::Relaxed);
+        let reply = match registry.lock() {
+            Ok(mut r) => r.handle(line, &remote, port_free),
+            Err(_) => return Err("the registry is poisoned".into()),
+        };
+        write.write_all(reply.as_bytes()).await.map_err(|e| e.to_string())?;
+    }
+}
+
+/// Whether nothing listens on `port` of `host`, when `host` is this machine's;
+/// a host elsewhere is its own business.
+fn port_free(host: &str, port: u16) -> bool {
+    let ip: IpAddr = match host {
+        "localhost" => IpAddr::from([127, 0, 0, 1]),
+        h => match h.parse() {
+            Ok(ip) => ip,
+            Err(_) => return true,
+        },
+    };
+    match std::net::TcpListener::bind((ip, port)) {
+        Ok(_) => true,
+        Err(e) => e.kind() != std::io::ErrorKind::AddrInUse,
+    }
+}

@@ -1,0 +1,278 @@
+//! The name server's memory, as yarpserver 3.5 keeps it: port names with their
+//! contact (host, port number, carrier) and properties (`offers`, `ips`,
+//! `process`, ...), and the text replies of its commands (`register`, `query`,
+//! `list`, `set`, ...). Pure: the caller says who asked and which port numbers
+//! are free; [`crate::name_server`] puts it on a socket.
+//!
+//! A name registered again replaces the old entry, as yarpserver does: that is
+//! how a program restarted after a crash gets its name back.
+
+use std::collections::BTreeMap;
+
+/// What one reply ends with.
+pub const END: &str = "*** end of message\r\n";
+
+/// Most names held at once; a `register` past it is refused (and logged).
+pub const MAX_NAMES: usize = 10_000;
+/// Most values one property may hold.
+pub const MAX_VALUES: usize = 64;
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Entry {
+    pub host: String,
+    pub port: u16,
+    pub carrier: String,
+    pub properties: BTreeMap<String, Vec<String>>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Registry {
+    entries: BTreeMap<String, Entry>,
+    /// Port numbers handed out start here (yarpserver: its own socket + 2).
+    first_free: u16,
+    /// Names made up for `register ...`.
+    made_up: u64,
+}
+
+impl Registry {
+    /// A registry whose own port `/root` is at `host:port`, with YARP's multicast
+    /// fallback entry beside it.
+    pub fn new(host: &str, port: u16) -> Self {
+        let mut entries = BTreeMap::new();
+        let entry = |host: &str, port: u16, carrier: &str| Entry { host: host.into(), port, carrier: carrier.into(), properties: BTreeMap::new() };
+        entries.insert("/root".to_string(), entry(host, port, "tcp"));
+        entries.insert("fallback".to_string(), entry("224.2.1.1", 10000, "mcast"));
+        Registry { entries, first_free: port.saturating_add(2), made_up: 0 }
+    }
+
+    pub fn get(&self, name: &str) -> Option<&Entry> {
+        self.entries.get(name)
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// Answers one command line (`NAME_SERVER query /x`, or without the prefix)
+    /// from `remote` (the asker's address as the server sees it). `free(host,
+    /// port)` says whether a port number may be handed out on a host.
+    pub fn handle(&mut self, line: &str, remote: &str, free: impl Fn(&str, u16) -> bool) -> String {
+        let mut words: Vec<&str> = line.split_whitespace().collect();
+        if words.first() == Some(&"NAME_SERVER") {
+            words.remove(0);
+        }
+        let arg = |i: usize| words.get(i).copied();
+        match (arg(0), arg(1)) {
+            (Some("register"), Some(name)) => self.register(name, &words[2..], remote, free),
+            (Some("unregister"), Some(name)) => {
+                if self.entries.remove(name).is_some() {
+                    tracing::info!("name server: unregistered {name}");
+                }
+                END.to_string()
+            }
+            (Some("query"), Some(name)) => self.query(name),
+            (Some("list"), prefix) => self.list(prefix),
+            (Some("set"), Some(name)) => self.set(name, arg(2), &words[3.min(words.len())..]),
+            (Some("get"), Some(name)) => self.get_property(name, arg(2)),
+            (Some("check"), Some(name)) => {
+                let (key, value) = (arg(2).unwrap_or(""), arg(3).unwrap_or(""));
+                match self.entries.get(name) {
+                    Some(e) => {
+                        let present = e.properties.get(key).is_some_and(|v| v.iter().any(|x| x == value));
+                        format!("port {name} property {key} value {value} present {present}\r\n{END}")
+                    }
+                    None => END.to_string(),
+                }
+            }
+            (Some("route"), Some(from)) => {
+                let to = arg(2).unwrap_or("");
+                format!("port {from} route {to} = tcp:/{to}\r\n{END}")
+            }
+            (Some("announce"), _) => "[ok]\r\n".to_string(),
+            (Some("gc"), _) => format!("garbage collection done.\r\n{END}"),
+            (Some("help"), _) => format!("{HELP}{END}"),
+            _ => END.to_string(),
+        }
+    }
+
+    /// `register NAME [CARRIER [HOST [PORT [TYPE]]]]`; `...` (or a port below 1)
+    /// leaves a field for the server to choose: tcp, the asker's host, a free port.
+    fn register(&mut self, name: &str, rest: &[&str], remote: &str, free: impl Fn(&str, u16) -> bool) -> String {
+        let given = |i: usize| rest.get(i).copied().filter(|w| *w != "...");
+        let carrier = given(0).unwrap_or("tcp").to_string();
+        let host = given(1).map_or_else(|| if remote.is_empty() { "localhost".to_string() } else { remote.to_string() }, str::to_string);
+        let name = if name == "..." {
+            self.made_up += 1;
+            format!("/tmp/port/{}", self.made_up)
+        } else {
+            name.to_string()
+        };
+        if !self.entries.contains_key(&name) && self.entries.len() >= MAX_NAMES {
+            tracing::warn!("name server: refused to register {name}: {MAX_NAMES} names are registered already");
+            return END.to_string();
+        }
+        // A name registered again replaces its entry (a restarted program).
+        if self.entries.remove(&name).is_some() {
+            tracing::info!("name server: {name} registered again, the old entry is replaced");
+        }
+        let port = match given(2).and_then(|p| p.parse::<i64>().ok()) {
+            Some(p) if (1..=65535).contains(&p) => p as u16,
+            _ if carrier == "mcast" => 10000,
+            _ => match self.allocate(&host, &free) {
+                Some(p) => p,
+                None => {
+                    tracing::warn!("name server: no free port number for {name} on {host}");
+                    return END.to_string();
+                }
+            },
+        };
+        tracing::info!("name server: registered {name} at {carrier}://{host}:{port}");
+        self.entries.insert(name.clone(), Entry { host, port, carrier, properties: BTreeMap::new() });
+        self.query(&name)
+    }
+
+    /// The lowest port number from the first free one up that no entry holds (on
+    /// any host, so that a number names one port) and `free` allows on `host`.
+    fn allocate(&self, host: &str, free: &impl Fn(&str, u16) -> bool) -> Option<u16> {
+        let taken: std::collections::BTreeSet<u16> = self.entries.values().map(|e| e.port).collect();
+        (self.first_free..=u16::MAX).find(|p| !taken.contains(p) && free(host, *p))
+    }
+
+    fn registration(name: &str, e: &Entry) -> String {
+        format!("registration name {name} ip {} port {} type {}\r\n", e.host, e.port, e.carrier)
+    }
+
+    fn query(&self, name: &str) -> String {
+        match self.entries.get(name) {
+            Some(e) => format!("{}{END}", Self::registration(name, e)),
+            None => END.to_string(),
+        }
+    }
+
+    /// Every entry, or those under `prefix` (the name itself or below its `/`).
+    fn list(&self, prefix: Option<&str>) -> String {
+        let under = |n: &str| match prefix {
+            None => true,
+            Some(p) => n.starts_with(p) && (n.len() == p.len() || n[p.len()..].starts_with('/') || p.ends_with('/')),
+        };
+        let mut out: String = self.entries.iter().filter(|(n, _)| under(n)).map(|(n, e)| Self::registration(n, e)).collect();
+        out.push_str(END);
+        out
+    }
+
+    fn set(&mut self, name: &str, key: Option<&str>, values: &[&str]) -> String {
+        let (Some(e), Some(key)) = (self.entries.get_mut(name), key) else { return END.to_string() };
+        let mut v: Vec<String> = values.iter().take(MAX_VALUES).map(|s| s.to_string()).collect();
+        // yarpserver keeps a property's values as a set, and gives them back sorted
+        v.sort();
+        v.dedup();
+        e.properties.insert(key.to_string(), v);
+        self.get_property(name, Some(key))
+    }
+
+    fn get_property(&self, name: &str, key: Option<&str>) -> String {
+        let (Some(e), Some(key)) = (self.entries.get(name), key) else { return END.to_string() };
+        let values = e.properties.get(key).map(|v| v.join(" ")).unwrap_or_default();
+        let sep = if values.is_empty() { "" } else { " " };
+        format!("port {name} property {key} ={sep}{values}\r\n{END}")
+    }
+}
+
+const HELP: &str = "Here are some ways to use the name server:\r\n\
++ help\r\n\
++ list [$prefix]\r\n\
++ register $portname\r\n\
++ register $portname $carrier $ipAddress $portNumber\r\n\
+  (if you want a field set automatically, write '...')\r\n\
++ unregister $portname\r\n\
++ query $portname\r\n\
++ set $portname $property $value\r\n\
++ get $portname $property\r\n\
++ check $portname $property\r\n\
++ route $port1 $port2\r\n";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn any(_: &str, _: u16) -> bool {
+        true
+    }
+
+    #[test]
+    fn replies_are_yarpservers_word_for_word() {
+        // as captured between yarp 3.5's companion and yarpserver --socket 10100
+        let mut r = Registry::new("127.0.0.1", 10100);
+        assert_eq!(r.handle("NAME_SERVER register /r", "127.0.0.1", any), "registration name /r ip 127.0.0.1 port 10102 type tcp\r\n*** end of message\r\n");
+        assert_eq!(
+            r.handle("NAME_SERVER set /r offers http name_ser local tcp fast_tcp mcast udp text text_ack", "127.0.0.1", any),
+            "port /r property offers = fast_tcp http local mcast name_ser tcp text text_ack udp\r\n*** end of message\r\n"
+        );
+        assert_eq!(r.handle("NAME_SERVER set /r ips 127.0.0.1 ::1", "127.0.0.1", any), "port /r property ips = 127.0.0.1 ::1\r\n*** end of message\r\n");
+        assert_eq!(r.handle("NAME_SERVER announce /r", "127.0.0.1", any), "[ok]\r\n");
+        assert_eq!(r.handle("NAME_SERVER register /w", "127.0.0.1", any), "registration name /w ip 127.0.0.1 port 10103 type tcp\r\n*** end of message\r\n");
+        assert_eq!(
+            r.handle("NAME_SERVER register /grabber ... ... -1 yarp/image", "127.0.0.1", any),
+            "registration name /grabber ip 127.0.0.1 port 10104 type tcp\r\n*** end of message\r\n"
+        );
+        assert_eq!(r.handle("NAME_SERVER query /r", "127.0.0.1", any), "registration name /r ip 127.0.0.1 port 10102 type tcp\r\n*** end of message\r\n");
+        assert_eq!(r.handle("NAME_SERVER unregister /r", "127.0.0.1", any), END);
+        assert_eq!(r.handle("NAME_SERVER query /r", "127.0.0.1", any), END);
+        assert_eq!(
+            r.handle("NAME_SERVER list", "127.0.0.1", any),
+            "registration name /grabber ip 127.0.0.1 port 10104 type tcp\r\n\
+             registration name /root ip 127.0.0.1 port 10100 type tcp\r\n\
+             registration name /w ip 127.0.0.1 port 10103 type tcp\r\n\
+             registration name fallback ip 224.2.1.1 port 10000 type mcast\r\n*** end of message\r\n"
+        );
+        // a freed number is handed out again
+        assert!(r.handle("register /again", "127.0.0.1", any).contains("port 10102"));
+        // mimic's own ports register an address of their own
+        assert_eq!(r.handle("register /m tcp 10.0.0.2 40000", "10.0.0.9", any), "registration name /m ip 10.0.0.2 port 40000 type tcp\r\n*** end of message\r\n");
+    }
+
+    #[test]
+    fn a_name_registered_again_replaces_the_vanished_one() {
+        let mut r = Registry::new("127.0.0.1", 10000);
+        r.handle("register /r tcp 127.0.0.1 5000", "127.0.0.1", any);
+        r.handle("set /r process 1", "127.0.0.1", any);
+        assert!(r.handle("register /r", "127.0.0.1", any).contains("port 10002"));
+        assert_eq!(r.handle("get /r process", "127.0.0.1", any), "port /r property process =\r\n*** end of message\r\n");
+        assert_eq!(r.len(), 3);
+    }
+
+    #[test]
+    fn port_numbers_in_use_on_the_host_are_skipped() {
+        let mut r = Registry::new("127.0.0.1", 10000);
+        let busy = |_: &str, p: u16| p != 10002 && p != 10003;
+        assert!(r.handle("register /a", "127.0.0.1", busy).contains("port 10004"));
+        // the asker's host is what registers when it leaves the host to the server
+        assert!(r.handle("register /b", "192.168.7.2", busy).contains("ip 192.168.7.2 port 10005"));
+    }
+
+    #[test]
+    fn odd_commands_get_yarpservers_odd_answers() {
+        let mut r = Registry::new("127.0.0.1", 10000);
+        for line in ["", "NAME_SERVER", "NAME_SERVER bogus /x", "query", "set /nobody offers tcp", "get /nobody x", "register", "NAME_SERVER dé /ü"] {
+            assert_eq!(r.handle(line, "127.0.0.1", any), END, "{line:?}");
+        }
+        assert!(r.handle("list /ro", "127.0.0.1", any) == END, "a prefix matches whole name parts");
+        assert!(r.handle("list /root", "127.0.0.1", any).starts_with("registration name /root"));
+        assert_eq!(r.handle("route /a /b", "", any), "port /a route /b = tcp://b\r\n*** end of message\r\n");
+        assert_eq!(r.handle("check /root x y", "", any), "port /root property x value y present false\r\n*** end of message\r\n");
+        assert!(r.handle("help", "", any).contains("+ register $portname"));
+        // hostile sizes: values per property and names are bounded
+        let many: String = (0..1000).map(|i| format!(" v{i}")).collect();
+        assert_eq!(r.handle(&format!("set /root k{many}"), "", any).split_whitespace().count(), 5 + MAX_VALUES + 4);
+        for i in 0..MAX_NAMES {
+            r.handle(&format!("register /n{i} tcp 127.0.0.1 {}", 1 + i % 60000), "", any);
+        }
+        assert_eq!(r.len(), MAX_NAMES);
+        assert_eq!(r.handle("register /one-too-many", "", any), END);
+        assert!(r.handle("register /n5", "", any).contains("registration name /n5"), "a name held may register again");
+    }
+}

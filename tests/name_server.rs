@@ -1,0 +1,125 @@
+//! `mimic yarp server` in place of yarpserver, with only real YARP programs and
+//! mimic's own ports around it: every name registered, found, listed, connected,
+//! unregistered, and reused after a SIGKILL.
+
+mod support;
+
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+use mimic_protocol::bottle::{vocab, Limits, Value};
+use mimic_protocol::port::{Answer, Port, PortOptions};
+use support::{lines, take_lines, Yarp};
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime")
+}
+
+fn opts() -> PortOptions {
+    PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() }
+}
+
+/// Waits up to 20 s for `name` to leave the registry.
+fn wait_gone(y: &Yarp, name: &str) -> bool {
+    let rt = runtime();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline {
+        if rt.block_on(y.ns.query(name)).is_err() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    false
+}
+
+#[test]
+fn real_yarp_programs_work_with_mimics_name_server_alone() {
+    let mut y = Yarp::start_mimic();
+    // yarp write -> yarp read
+    let reader = y.spawn("yarp", &["read", "/yr"]);
+    let got = lines(reader.stdout.take().expect("stdout"));
+    y.wait_for("/yr");
+    let out = y.run("yarp", &["write", "/yw", "/yr"], "hello 1 2.5\n\"two words\" (a b)\n");
+    let _ = out;
+    assert_eq!(take_lines(&got, 2), ["hello 1 2.5", "\"two words\" (a b)"]);
+    // yarp name list / query
+    let list = y.run("yarp", &["name", "list"], "");
+    assert!(list.contains("registration name /root ip 127.0.0.1") && list.contains("registration name /yr ip 127.0.0.1"), "{list}");
+    let query = y.run("yarp", &["name", "query", "/yr"], "");
+    assert!(query.contains("registration name /yr ip 127.0.0.1 port "), "{query}");
+    // yarp connect / disconnect between a writer and the reader
+    let writer = y.spawn("yarp", &["write", "/yw2"]);
+    let mut stdin = writer.stdin.take().expect("stdin");
+    y.wait_for("/yw2");
+    let c = y.run("yarp", &["connect", "/yw2", "/yr"], "");
+    assert!(c.contains("Added connection from /yw2 to tcp://yr"), "{c}");
+    stdin.write_all(b"after connect\n").expect("write");
+    stdin.flush().expect("flush");
+    assert_eq!(take_lines(&got, 1), ["after connect"]);
+    let d = y.run("yarp", &["disconnect", "/yw2", "/yr"], "");
+    assert!(d.contains("Removed connection from /yw2 to /yr"), "{d}");
+    drop(stdin);
+    // yarp rpc to a mimic port registered with the same server
+    let rt = runtime();
+    let (port, mut inbox) = rt.block_on(Port::open("/mimic/rpc", y.ns.clone(), opts())).expect("open a mimic port");
+    rt.spawn(async move {
+        while let Some(m) = inbox.recv().await {
+            let mut reply = m.bottle(&Limits::default()).unwrap_or_default();
+            reply.0.insert(0, Value::Vocab(vocab("ok")));
+            if let Some(r) = m.reply {
+                let _ = r.send(Answer::from(&reply));
+            }
+        }
+    });
+    let rpc = y.run("yarp", &["rpc", "/mimic/rpc"], "status 3\n");
+    assert!(rpc.contains("Response: [ok] status 3"), "{rpc}");
+    rt.block_on(port.close()).expect("close");
+    assert!(wait_gone(&y, "/mimic/rpc"), "a closed mimic port unregisters");
+    // yarp ping of a real port
+    let ping = y.run("yarp", &["ping", "/yr"], "");
+    assert!(ping.contains("This is \"/yr\" at \"tcp://127.0.0.1:"), "{ping}");
+}
+
+#[test]
+fn yarpdev_images_reach_mimic_yarp_read_through_mimics_name_server() {
+    let mut y = Yarp::start_mimic();
+    y.spawn("yarpdev", &["--device", "grabberDual", "--subdevice", "fakeFrameGrabber", "--width", "64", "--height", "48", "--name", "/grabber"]);
+    y.wait_for("/grabber");
+    let ns = y.ns.addr.to_string();
+    let reader = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .args(["yarp", "--name-server", &ns, "read", "/m/read", "/grabber"])
+        .env("MIMIC_LOG", "warn")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("mimic yarp read");
+    struct Kill(std::process::Child);
+    impl Drop for Kill {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut reader = Kill(reader);
+    let got = lines(reader.0.stdout.take().expect("stdout"));
+    let [said, image] = <[String; 2]>::try_from(take_lines(&got, 2)).expect("two lines");
+    assert_eq!(said, "Success: Added connection from /grabber to /m/read");
+    assert!(image.starts_with("[mat] [rgb] (3 9216 8 64 48) {"), "{}", &image[..image.len().min(80)]);
+}
+
+#[test]
+fn a_name_left_by_a_killed_program_is_reused() {
+    let mut y = Yarp::start_mimic();
+    let reader = y.spawn("yarp", &["read", "/phoenix"]);
+    drop(reader.stdout.take());
+    y.wait_for("/phoenix");
+    // SIGKILL: no unregister, the entry stays behind
+    y.stop_last();
+    let rt = runtime();
+    assert!(rt.block_on(y.ns.query("/phoenix")).is_ok(), "the dead program's entry is still there");
+    let again = y.spawn("yarp", &["read", "/phoenix"]);
+    let got = lines(again.stdout.take().expect("stdout"));
+    y.wait_for("/phoenix");
+    y.run("yarp", &["write", "/w", "/phoenix"], "risen\n");
+    assert_eq!(take_lines(&got, 1), ["risen"]);
+}
