@@ -103,23 +103,36 @@ async fn accept_loop(listener: TcpListener, registry: Arc<Mutex<Registry>>, stat
 }
 
 async fn serve(stream: TcpStream, peer: SocketAddr, registry: &Mutex<Registry>, stats: &ServerStats) -> Result<(), String> {
-    let (read, mut write) = stream.into_split();
+    let (mut read, mut write) = stream.into_split();
+    // The first 8 bytes are the carrier header, as on any YARP connection: the
+    // name server's own is "NAME_SER", the start of "NAME_SERVER <command>".
+    let mut head = [0u8; 8];
+    match tokio::time::timeout(IDLE, tokio::io::AsyncReadExt::read_exact(&mut read, &mut head)).await {
+        Ok(Ok(_)) if &head == b"NAME_SER" => {}
+        Ok(Ok(_)) => {
+            return Err(format!("connection header {head:02x?} is not NAME_SER: only YARP's name server protocol is served here, not a port's"));
+        }
+        Ok(Err(_)) | Err(_) => return Ok(()),
+    }
     let mut lines = FramedRead::new(read, LinesCodec::new_with_max_length(MAX_LINE));
     let remote = peer.ip().to_string();
+    let mut first = true;
     loop {
         let line = match tokio::time::timeout(IDLE, lines.next()).await {
             Err(_) => return Ok(()),
             Ok(None) => return Ok(()),
             Ok(Some(Err(e))) => return Err(format!("bad line: {e}")),
+            Ok(Some(Ok(line))) if first => format!("NAME_SER{line}"),
             Ok(Some(Ok(line))) => line,
         };
+        first = false;
         let line = line.trim_end_matches('\r');
         if line.trim().is_empty() {
             continue;
         }
         if !line.starts_with("NAME_SERVER") {
             let shown: String = line.chars().take(40).collect();
-            return Err(format!("{shown:?} is not a name server command (NAME_SERVER ...); YARP's port protocol to /root is not served"));
+            return Err(format!("{shown:?} is not a name server command (NAME_SERVER ...)"));
         }
         stats.commands.fetch_add(1, Ordering::Relaxed);
         let reply = match registry.lock() {

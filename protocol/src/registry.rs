@@ -232,7 +232,10 @@ mod tests {
         // a freed number is handed out again
         assert!(r.handle("register /again", "127.0.0.1", any).contains("port 10102"));
         // mimic's own ports register an address of their own
-        assert_eq!(r.handle("register /m tcp 10.0.0.2 40000", "10.0.0.9", any), "registration name /m ip 10.0.0.2 port 40000 type tcp\r\n*** end of message\r\n");
+        assert_eq!(
+            r.handle("register /m tcp 10.0.0.2 40000", "10.0.0.9", any),
+            "registration name /m ip 10.0.0.2 port 40000 type tcp\r\n*** end of message\r\n"
+        );
     }
 
     #[test]

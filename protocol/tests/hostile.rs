@@ -310,3 +310,26 @@ fn a_lying_rpc_server_is_an_error_never_a_panic() {
         assert!(got.is_err(), "{what}: {got:?}");
     }
 }
+
+#[test]
+fn the_name_server_drops_hostile_peers_and_serves_on() {
+    let rt = runtime();
+    let server = rt.block_on(mimic_protocol::name_server::NameServerTask::start(SocketAddr::from(([127, 0, 0, 1], 0)))).expect("start");
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("a line that is not UTF-8", b"NAME_SERVER query /\xff\xfe\n".to_vec()),
+        ("a line over 64 KiB", [b"NAME_SERVER query /".to_vec(), vec![b'x'; 70_000], b"\n".to_vec()].concat()),
+        ("a YARP tcp connection header", [&Carrier::Tcp.header()[..], &3i32.to_le_bytes(), b"/x\0"].concat()),
+        ("an HTTP request", b"GET / HTTP/1.1\r\n\r\n".to_vec()),
+    ];
+    for (what, bytes) in &cases {
+        assert!(dropped_after(server.addr, bytes, Duration::from_secs(10)), "the name server kept a peer that sent {what}");
+    }
+    wait_until(|| server.stats.bad_peers.load(Ordering::Relaxed) == cases.len() as u64);
+    assert_eq!(server.stats.bad_peers.load(Ordering::Relaxed), cases.len() as u64);
+    // non-ASCII names are names: registered and found again
+    let ns = mimic_protocol::name::NameServer::at(server.addr);
+    let c = rt.block_on(ns.register("/ünï", "tcp", "127.0.0.1", 4321)).expect("register");
+    assert_eq!((c.name.as_str(), c.port), ("/ünï", 4321));
+    assert_eq!(rt.block_on(ns.query("/ünï")).expect("query").port, 4321);
+    assert_eq!(server.stats.panics.load(Ordering::Relaxed), 0);
+}
