@@ -3,6 +3,7 @@
 
 pub mod admin;
 pub mod bottle;
+pub mod cartesian;
 pub mod codec;
 pub mod error;
 pub mod image;

@@ -1,4 +1,5 @@
-//! Companions of the mimic daemon: the fake camera and the latency tool, each a
-//! binary of this package.
+//! Companions of the mimic daemon: the fake robot, the fake camera and the
+//! latency tool, each a binary of this package; their logic, pure, here.
 
+pub mod hand;
 pub mod pattern;
