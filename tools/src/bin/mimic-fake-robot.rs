@@ -117,7 +117,7 @@ fn stamp(seq: i32, time: f64) -> String {
 async fn run(args: &Args) -> Result<(), String> {
     let start = numbers::<7>("--start", &args.start)?;
     let shoulder = numbers::<3>("--shoulder", &args.shoulder)?;
-    if !(args.reach > 0.0 && args.reach.is_finite()) || !(args.period >= 0.001 && args.period <= 1.0) {
+    if !(args.reach > 0.0 && args.reach.is_finite() && (0.001..=1.0).contains(&args.period)) {
         return Err("--reach must be positive and --period between 0.001 and 1 s".into());
     }
     let limits = hand::Limits { shoulder, reach: args.reach, min_time: 10.0 * args.period };
