@@ -180,18 +180,7 @@ impl Stereo {
         let left = Intrinsics::from_ini(text, "CAMERA_CALIBRATION_LEFT")?;
         let right = Intrinsics::from_ini(text, "CAMERA_CALIBRATION_RIGHT")?;
         let g = "STEREO_DISPARITY";
-        let lines = group(text, g)?;
-        let hn = lines.iter().find(|(k, _)| *k == "HN").ok_or(CalibError::Missing { group: g.to_string(), key: "HN" })?.1;
-        let inner = hn.trim().strip_prefix('(').and_then(|s| s.strip_suffix(')')).ok_or_else(|| CalibError::Bad {
-            group: g.to_string(),
-            key: "HN",
-            detail: "expected a list of 16 numbers in parentheses".into(),
-        })?;
-        let values: Vec<f64> = inner.split_whitespace().map(|v| number(g, "HN", v)).collect::<Result<_, _>>()?;
-        if values.len() != 16 {
-            return Err(CalibError::Bad { group: g.to_string(), key: "HN", detail: format!("{} numbers, a 4x4 matrix has 16", values.len()) });
-        }
-        let h = Matrix4::from_row_slice(&values);
+        let h = Matrix4::from_row_slice(&hn(text, g)?);
         let r: Matrix3<f64> = h.fixed_view::<3, 3>(0, 0).into();
         let t: Vector3<f64> = h.fixed_view::<3, 1>(0, 3).into();
         let off_rigid = (r.transpose() * r - Matrix3::identity()).abs().max();
@@ -233,6 +222,22 @@ impl Stereo {
     }
 }
 
+/// The `HN (16 numbers)` of group `g`: a 4x4 matrix, row-major.
+fn hn(text: &str, g: &str) -> Result<Vec<f64>, CalibError> {
+    let lines = group(text, g)?;
+    let hn = lines.iter().find(|(k, _)| *k == "HN").ok_or(CalibError::Missing { group: g.to_string(), key: "HN" })?.1;
+    let inner = hn.trim().strip_prefix('(').and_then(|s| s.strip_suffix(')')).ok_or_else(|| CalibError::Bad {
+        group: g.to_string(),
+        key: "HN",
+        detail: "expected a list of 16 numbers in parentheses".into(),
+    })?;
+    let values: Vec<f64> = inner.split_whitespace().map(|v| number(g, "HN", v)).collect::<Result<_, _>>()?;
+    if values.len() != 16 {
+        return Err(CalibError::Bad { group: g.to_string(), key: "HN", detail: format!("{} numbers, a 4x4 matrix has 16", values.len()) });
+    }
+    Ok(values)
+}
+
 /// A rigid transform from a camera's frame to the robot's root frame, as configured.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RootFromCamera {
@@ -253,6 +258,11 @@ impl RootFromCamera {
             return Err(bad("the rotation part is not a rotation".into()));
         }
         Ok(RootFromCamera { r, t: h.fixed_view::<3, 1>(0, 3).into() })
+    }
+
+    /// `[CAMERA_TO_ROOT] HN (16 numbers)`, as `mimic-fake-camera --write-calibration` writes it.
+    pub fn from_ini(text: &str) -> Result<Self, CalibError> {
+        Self::from_row_major(&hn(text, "CAMERA_TO_ROOT")?)
     }
 
     pub fn apply(&self, p: &Point3<f64>) -> Point3<f64> {

@@ -3,3 +3,4 @@
 
 pub mod hand;
 pub mod pattern;
+pub mod scene;

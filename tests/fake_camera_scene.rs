@@ -1,0 +1,67 @@
+//! The fake camera's scene rendering against mimic's own vision: a marker at a
+//! known point, rendered through the rig's distorted lenses, tracked, undistorted
+//! and triangulated with the calibration the camera writes, lands where it is; a
+//! scripted demonstration tracked frame by frame is the scripted path.
+
+use mimic::vision::calib::{RootFromCamera, Stereo};
+use mimic::vision::{ColorClass, ImageView, Layout, Tracker};
+use mimic_tools::scene::{circle_demo, render, Ball, Board, Rig, View, HAND};
+use nalgebra::{Point2, Point3, Vector3};
+
+fn hand_class() -> Vec<ColorClass> {
+    vec![ColorClass { name: "hand".into(), min: [180, 0, 180], max: [255, 90, 255], min_area: 4 }]
+}
+
+fn rig() -> Rig {
+    Rig::looking_at(640, 480, Point3::new(-0.07, -0.034, 0.32), Point3::new(-0.4, -0.05, 0.0), 0.068)
+}
+
+fn centroid(tracker: &mut Tracker, px: &[u8], w: u32, h: u32) -> Option<Point2<f64>> {
+    let img = ImageView::new(px, w as usize, h as usize, w as usize * 3, Layout::Rgb8).expect("image");
+    tracker.find(&img).expect("track")[0].map(|m| Point2::new(m.x, m.y))
+}
+
+#[test]
+fn a_rendered_marker_triangulates_within_a_millimetre_at_half_a_metre() {
+    let rig = rig();
+    let stereo = Stereo::from_ini(&rig.icub_eyes_ini()).expect("the written icubEyes.ini reads back");
+    let root = RootFromCamera::from_ini(&rig.camera_to_root_ini()).expect("the written transform reads back");
+    let (w, h) = (rig.width, rig.height);
+    let mut tracker = Tracker::new(&hand_class(), Layout::Rgb8).expect("tracker");
+    let (mut left, mut right) = (vec![0u8; (w * h * 3) as usize], vec![0u8; (w * h * 3) as usize]);
+    let mut worst: f64 = 0.0;
+    // points 0.5 m in front of the left eye, across the view
+    for (dx, dy) in [(0.0, 0.0), (0.08, 0.05), (-0.1, -0.06), (0.12, -0.08), (-0.05, 0.1)] {
+        let in_left = Vector3::new(dx, dy, 0.5);
+        let truth = Point3::from(rig.left.r * in_left + rig.left.t);
+        let view = View { balls: vec![Ball { center: truth, radius: 0.008, color: HAND }], ink: vec![] };
+        render(&rig.left, w, h, &view, [90, 90, 90], &mut left);
+        render(&rig.right, w, h, &view, [90, 90, 90], &mut right);
+        let (l, r) = (centroid(&mut tracker, &left, w, h).expect("seen left"), centroid(&mut tracker, &right, w, h).expect("seen right"));
+        let t = stereo.triangulate(l, r).expect("triangulated");
+        let err = (root.apply(&t.point) - truth).norm();
+        worst = worst.max(err);
+        assert!(err < 0.001, "{truth:?} triangulated {:.2} mm off (reprojection {:.3} px)", err * 1000.0, t.reprojection_px);
+    }
+    eprintln!("worst triangulation error of a rendered marker at 0.5 m: {:.3} mm", worst * 1000.0);
+}
+
+#[test]
+fn a_scripted_demonstration_tracked_frame_by_frame_is_the_scripted_path() {
+    let rig = rig();
+    let board = Board { center: [-0.32, -0.08, 0.0], rotation_deg: [0.0, 0.0, 20.0], size: 0.15 };
+    let demo = circle_demo(&board, 4, 20.0, 0.001);
+    let (w, h) = (rig.width, rig.height);
+    let mut tracker = Tracker::new(&hand_class(), Layout::Rgb8).expect("tracker");
+    let mut px = vec![0u8; (w * h * 3) as usize];
+    let mut worst: f64 = 0.0;
+    for (p, _) in &demo {
+        let view = View { balls: vec![Ball { center: *p, radius: 0.008, color: HAND }], ink: vec![] };
+        render(&rig.left, w, h, &view, [90, 90, 90], &mut px);
+        let seen = centroid(&mut tracker, &px, w, h).expect("the hand is seen");
+        let (u, v) = rig.left.lens.project(&rig.left.to_camera(p)).expect("in front");
+        worst = worst.max((seen - Point2::new(u, v)).norm());
+    }
+    assert!(worst < 1.0, "a tracked frame is {worst:.3} px from the scripted path");
+    eprintln!("{} frames of a scripted circle: tracked within {worst:.3} px", demo.len());
+}
