@@ -206,7 +206,7 @@ impl SceneFile {
             return Err(format!("{}x{}: width and height must be 1 to {}", s.width, s.height, mimic_ipc::header::MAX_SIDE));
         }
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !finite(&s.eye) || !finite(&s.look_at) || !(s.baseline > 0.0 && s.baseline < 1.0) {
+        if !(finite(&s.eye) && finite(&s.look_at) && s.baseline > 0.0 && s.baseline < 1.0) {
             return Err("eye and look_at must be finite, baseline between 0 and 1 m".into());
         }
         for b in &s.boards {
