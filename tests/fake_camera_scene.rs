@@ -65,3 +65,56 @@ fn a_scripted_demonstration_tracked_frame_by_frame_is_the_scripted_path() {
     assert!(worst < 1.0, "a tracked frame is {worst:.3} px from the scripted path");
     eprintln!("{} frames of a scripted circle: tracked within {worst:.3} px", demo.len());
 }
+
+#[test]
+fn the_fake_camera_publishes_a_scene_as_a_stereo_pair_with_one_stamp() {
+    use mimic_ipc::frames::FrameSubscriber;
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_mimic")).with_file_name("mimic-fake-camera");
+    assert!(exe.exists(), "{} is missing: build the workspace (cargo test --workspace)", exe.display());
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scene = dir.path().join("scene.json");
+    std::fs::write(
+        &scene,
+        r#"{"version": 1, "width": 320, "height": 240,
+        "boards": [{"name": "A", "center": [-0.32, -0.08, 0.0], "rotation_deg": [0, 0, 20], "size": 0.15}],
+        "demo": {"mark": "circle", "cell": 4}}"#,
+    )
+    .expect("scene");
+    let (l, r) = (format!("scene-l-{}", std::process::id()), format!("scene-r-{}", std::process::id()));
+    let (mut left, mut right) = (FrameSubscriber::open(&l).expect("subscribe"), FrameSubscriber::open(&r).expect("subscribe"));
+    let mut camera = std::process::Command::new(&exe)
+        .arg("--scene")
+        .arg(&scene)
+        .args(["--pair", &format!("{l},{r}"), "--rate", "40", "--demo-at", "0", "--count", "400"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start mimic-fake-camera");
+    let mut classes = hand_class();
+    classes.push(ColorClass { name: "red".into(), min: [180, 0, 0], max: [255, 90, 90], min_area: 4 });
+    let mut tracker = Tracker::new(&classes, Layout::Rgb8).expect("tracker");
+    let (mut pairs, mut hands, mut corners) = (0, 0, 0);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while pairs < 60 && std::time::Instant::now() < deadline {
+        let (Some(a), Some(b)) =
+            (left.latest(std::time::Duration::from_secs(2)).expect("left"), right.latest(std::time::Duration::from_secs(2)).expect("right"))
+        else {
+            continue;
+        };
+        if a.header().sequence != b.header().sequence {
+            continue;
+        }
+        assert_eq!(a.header().capture_ns, b.header().capture_ns, "one capture stamp a pair");
+        assert_eq!((a.header().width, a.header().height), (320, 240));
+        pairs += 1;
+        let img = ImageView::new(a.pixels(), 320, 240, 320 * 3, Layout::Rgb8).expect("image");
+        let seen = tracker.find(&img).expect("track");
+        // the hand passes in front of the corner on its way
+        corners += usize::from(seen[1].is_some());
+        hands += usize::from(seen[0].is_some());
+    }
+    let _ = camera.kill();
+    let _ = camera.wait();
+    assert!(pairs >= 60, "{pairs} pairs");
+    assert!(hands > 30, "the demonstrating hand is in view in {hands} of {pairs} pairs");
+    assert!(corners > pairs * 3 / 4, "the board's red corner is in view in {corners} of {pairs} pairs");
+}

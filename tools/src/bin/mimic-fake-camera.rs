@@ -1,5 +1,7 @@
 //! A camera that is not there: publishes frames of a checkable test pattern on
-//! `mimic/frames/<camera>` at a fixed rate, for trying out and testing subscribers.
+//! `mimic/frames/<camera>` at a fixed rate, for trying out and testing subscribers;
+//! or, with `--scene`, a stereo pair of a rendered scene (`mimic_tools::scene`)
+//! on `mimic/frames/left` and `mimic/frames/right`, one capture stamp a pair.
 
 use std::time::{Duration, Instant};
 
@@ -8,7 +10,11 @@ use mimic_ipc::frames::FramePublisher;
 use mimic_ipc::header::{FrameHeader, PixelFormat};
 
 #[derive(Parser, Debug)]
-#[command(name = "mimic-fake-camera", version, about = "Publishes test-pattern frames over iceoryx2 as a camera would (mimic/frames/<camera>).")]
+#[command(
+    name = "mimic-fake-camera",
+    version,
+    about = "Publishes test-pattern frames over iceoryx2 as a camera would (mimic/frames/<camera>), or a rendered stereo scene with --scene."
+)]
 struct Args {
     /// Camera name: the service is mimic/frames/<camera>.
     #[arg(long, default_value = "left")]
@@ -28,9 +34,9 @@ struct Args {
     /// rgb8, bgr8, rgba8 or mono8.
     #[arg(long, default_value = "rgb8")]
     format: String,
-    /// Frames a second.
-    #[arg(long, default_value_t = 30.0)]
-    rate: f64,
+    /// Frames (or stereo pairs) a second: 30 for the test pattern, 20 for a scene.
+    #[arg(long)]
+    rate: Option<f64>,
     /// Frames to send, then exit (default: until killed).
     #[arg(long)]
     count: Option<u64>,
@@ -38,6 +44,25 @@ struct Args {
     /// unknown format, wrong version, in turn).
     #[arg(long)]
     corrupt_every: Option<u64>,
+    /// Render this scene (JSON, version 1, docs/files.md) through a stereo rig with the
+    /// iCub's lenses and publish both cameras, left and right, with one capture stamp a
+    /// pair (at 20 Hz unless --rate says otherwise). Its demonstration, if it has one,
+    /// starts --demo-at seconds after start.
+    #[arg(long, value_name = "FILE")]
+    scene: Option<std::path::PathBuf>,
+    /// The two cameras' names in scene mode (services mimic/frames/<name>).
+    #[arg(long, value_name = "LEFT,RIGHT", default_value = "left,right")]
+    pair: String,
+    /// Seconds from start to the scene's scripted demonstration.
+    #[arg(long, default_value_t = 1.0)]
+    demo_at: f64,
+    /// Play the demonstration again and again, a second apart.
+    #[arg(long = "loop")]
+    repeat: bool,
+    /// Write the calibration the scene renders with into DIR (icubEyes.ini, and
+    /// cameraToRoot.ini with the left camera's pose in the root frame) and exit.
+    #[arg(long, value_name = "DIR")]
+    write_calibration: Option<std::path::PathBuf>,
 }
 
 fn main() {
@@ -49,25 +74,20 @@ fn main() {
 }
 
 fn run(args: &Args) -> Result<(), String> {
+    if args.scene.is_some() || args.write_calibration.is_some() {
+        return scene(args);
+    }
     let format = PixelFormat::parse(&args.format).ok_or_else(|| format!("--format {}: use rgb8, bgr8, rgba8 or mono8", args.format))?;
-    if !(args.rate > 0.0 && args.rate.is_finite()) {
-        return Err(format!("--rate {}: must be a positive number of frames a second", args.rate));
+    let rate = args.rate.unwrap_or(30.0);
+    if !(rate > 0.0 && rate.is_finite()) {
+        return Err(format!("--rate {rate}: must be a positive number of frames a second"));
     }
     let header = FrameHeader::new(args.width, args.height, args.stride, format, args.id);
     header.check(header.payload_len() as usize).map_err(|e| format!("bad geometry: {e}"))?;
     let len = header.payload_len() as usize;
     let mut camera = FramePublisher::open(&args.camera, len).map_err(|e| e.to_string())?;
-    eprintln!(
-        "mimic-fake-camera: {} {}x{} {} at {} Hz on {}{}",
-        args.camera,
-        args.width,
-        args.height,
-        format.name(),
-        args.rate,
-        mimic_ipc::PREFIX,
-        args.camera
-    );
-    let period = Duration::from_secs_f64(1.0 / args.rate);
+    eprintln!("mimic-fake-camera: {} {}x{} {} at {} Hz on {}{}", args.camera, args.width, args.height, format.name(), rate, mimic_ipc::PREFIX, args.camera);
+    let period = Duration::from_secs_f64(1.0 / rate);
     let start = Instant::now();
     let mut sequence = 0;
     for n in 0.. {
@@ -83,6 +103,75 @@ fn run(args: &Args) -> Result<(), String> {
             Some(_) => camera.publish_raw(FrameHeader { version: 7, ..h }, len, |_| {}),
         };
         sent.map_err(|e| e.to_string())?;
+        let next = start + period.mul_f64((n + 1) as f64);
+        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+    }
+    Ok(())
+}
+
+/// The scene mode: a stereo pair of the scene every period.
+fn scene(args: &Args) -> Result<(), String> {
+    use mimic_tools::scene::{circle_demo, render, Ball, SceneFile, View, HAND};
+    let scene = match &args.scene {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| format!("--scene {}: {e}", path.display()))?;
+            SceneFile::parse(&text).map_err(|e| format!("--scene {}: {e}", path.display()))?
+        }
+        None => SceneFile::parse(r#"{"version": 1}"#)?,
+    };
+    let rig = scene.rig();
+    if let Some(dir) = &args.write_calibration {
+        std::fs::create_dir_all(dir).map_err(|e| format!("--write-calibration {}: {e}", dir.display()))?;
+        for (name, text) in [("icubEyes.ini", rig.icub_eyes_ini()), ("cameraToRoot.ini", rig.camera_to_root_ini())] {
+            std::fs::write(dir.join(name), text).map_err(|e| format!("{}: {e}", dir.join(name).display()))?;
+        }
+        eprintln!("mimic-fake-camera: wrote icubEyes.ini and cameraToRoot.ini in {}", dir.display());
+        return Ok(());
+    }
+    let rate = args.rate.unwrap_or(20.0);
+    if !(rate > 0.0 && rate.is_finite()) {
+        return Err(format!("--rate {rate}: must be a positive number of frames a second"));
+    }
+    let demo = scene.demo.as_ref().and_then(|d| scene.board_named(d.board.as_deref()).map(|b| circle_demo(&b, d.cell, rate, 0.001)));
+    let header = FrameHeader::new(rig.width, rig.height, None, PixelFormat::Rgb8, args.id);
+    header.check(header.payload_len() as usize).map_err(|e| format!("bad geometry: {e}"))?;
+    let len = header.payload_len() as usize;
+    let (l, r) = args.pair.split_once(',').ok_or_else(|| format!("--pair {:?}: expected LEFT,RIGHT", args.pair))?;
+    let mut left = FramePublisher::open(l, len).map_err(|e| e.to_string())?;
+    let mut right = FramePublisher::open(r, len).map_err(|e| e.to_string())?;
+    eprintln!("mimic-fake-camera: scene {}x{} at {rate} Hz on {p}{l} and {p}{r}", rig.width, rig.height, p = mimic_ipc::PREFIX);
+    let still = scene.still();
+    let period = Duration::from_secs_f64(1.0 / rate);
+    let first_demo_frame = (args.demo_at.max(0.0) * rate).round() as u64;
+    let mut view = View::default();
+    let start = Instant::now();
+    for n in 0.. {
+        if args.count.is_some_and(|c| n >= c) {
+            break;
+        }
+        view.balls.clone_from(&still);
+        if let Some(frames) = &demo {
+            // a demonstration, then a second's pause before the next when looping
+            let cycle = frames.len() as u64 + rate as u64;
+            let k = n.checked_sub(first_demo_frame).map(|k| if args.repeat { k % cycle } else { k });
+            if let Some((p, down)) = k.and_then(|k| frames.get(k as usize)) {
+                if *down {
+                    view.ink.push(*p);
+                }
+                // the hand is hidden for a few frames of the approach, as by an arm
+                let hidden = k.is_some_and(|k| (12..15).contains(&k));
+                if !hidden {
+                    view.balls.push(Ball { center: *p, radius: 0.008, color: HAND });
+                }
+            }
+            if k.is_some_and(|k| args.repeat && k == 0) {
+                view.ink.clear();
+            }
+        }
+        let mut h = header;
+        h.capture_ns = mimic_ipc::header::monotonic_ns();
+        left.publish(h, |px| render(&rig.left, rig.width, rig.height, &view, scene.background, px)).map_err(|e| e.to_string())?;
+        right.publish(h, |px| render(&rig.right, rig.width, rig.height, &view, scene.background, px)).map_err(|e| e.to_string())?;
         let next = start + period.mul_f64((n + 1) as f64);
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
     }
