@@ -3,6 +3,8 @@
 //! and triangulated with the calibration the camera writes, lands where it is; a
 //! scripted demonstration tracked frame by frame is the scripted path.
 
+mod support;
+
 use mimic::vision::calib::{RootFromCamera, Stereo};
 use mimic::vision::{ColorClass, ImageView, Layout, Tracker};
 use mimic_tools::scene::{circle_demo, render, Ball, Board, Rig, View, HAND};
@@ -117,4 +119,77 @@ fn the_fake_camera_publishes_a_scene_as_a_stereo_pair_with_one_stamp() {
     assert!(pairs >= 60, "{pairs} pairs");
     assert!(hands > 30, "the demonstrating hand is in view in {hands} of {pairs} pairs");
     assert!(corners > pairs * 3 / 4, "the board's red corner is in view in {corners} of {pairs} pairs");
+}
+
+/// A child process killed when the test ends, also by a panic.
+struct Kill(std::process::Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn beside_mimic(name: &str) -> std::process::Command {
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_mimic")).with_file_name(name);
+    assert!(exe.exists(), "{} is missing: build the workspace (cargo test --workspace)", exe.display());
+    let mut c = std::process::Command::new(exe);
+    c.env("MIMIC_LOG", "warn").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null());
+    c
+}
+
+#[test]
+fn the_loop_closes_through_the_cameras_with_the_fake_robot() {
+    use mimic_ipc::frames::FrameSubscriber;
+    use std::time::{Duration, Instant};
+    let y = support::Yarp::start_mimic();
+    let ns = y.ns.addr.to_string();
+    let _robot = Kill(beside_mimic("mimic-fake-robot").args(["--name-server", &ns]).spawn().expect("fake robot"));
+    let state = "/icub/cartesianController/left_arm/state:o";
+    y.wait_for(state);
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scene_file = dir.path().join("scene.json");
+    let scene_text = r#"{"version": 1, "boards": [{"name": "A", "center": [-0.32, -0.08, 0.0], "rotation_deg": [0, 0, 20], "size": 0.15}]}"#;
+    std::fs::write(&scene_file, scene_text).expect("scene");
+    let (l, r) = (format!("loop-l-{}", std::process::id()), format!("loop-r-{}", std::process::id()));
+    let mut left = FrameSubscriber::open(&l).expect("subscribe");
+    let _camera = Kill(
+        beside_mimic("mimic-fake-camera")
+            .arg("--scene")
+            .arg(&scene_file)
+            .args(["--pair", &format!("{l},{r}"), "--follow", state, "--transport", "both", "--yarp-pair", "/test/cam/left,/test/cam/right"])
+            .args(["--name", "/test/fakecam", "--name-server", &ns])
+            .spawn()
+            .expect("fake camera"),
+    );
+    y.wait_for("/test/fakecam/rpc");
+    y.wait_for("/test/cam/left");
+    // the robot moves its hand above the board; the camera renders it there
+    let target = Point3::new(-0.30, -0.07, 0.06);
+    y.run(
+        "yarp",
+        &["write", "/test/go", "/icub/cartesianController/left_arm/command:i"],
+        &format!("[go] [xyz] 0.3 ({} {} {})\n", target.x, target.y, target.z),
+    );
+    let rig = mimic_tools::scene::SceneFile::parse(scene_text).expect("scene").rig();
+    let (u, v) = rig.left.lens.project(&rig.left.to_camera(&target)).expect("in view");
+    let mut tracker = Tracker::new(&hand_class(), Layout::Rgb8).expect("tracker");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut off = f64::INFINITY;
+    while off > 0.5 && Instant::now() < deadline {
+        if let Some(f) = left.latest(Duration::from_secs(1)).expect("frames") {
+            let img = ImageView::new(f.pixels(), 640, 480, 640 * 3, Layout::Rgb8).expect("image");
+            if let Some(m) = tracker.find(&img).expect("track")[0] {
+                off = (Point2::new(m.x, m.y) - Point2::new(u, v)).norm();
+            }
+        }
+    }
+    assert!(off <= 0.5, "the rendered hand is {off:.2} px from where the robot's hand is");
+    // the scene changes while everything runs, through the camera's RPC port
+    let rpc = y.run("yarp", &["rpc", "/test/fakecam/rpc"], "board A -0.32 -0.08 0.1 0 0 30 0.12\nfly away\n");
+    assert!(rpc.contains("Response: [ok]") && rpc.contains("Response: [fail]"), "{rpc}");
+    // and the same pairs go out as YARP images, to a real yarp read
+    let out = y.run_for("yarp", &["read", "/test/r", "/test/cam/left"], Duration::from_secs(5));
+    assert!(out.lines().any(|l| l.starts_with("[mat] [rgb] (3 921600 8 640 480) {")), "{}", &out[..out.len().min(200)]);
 }

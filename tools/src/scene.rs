@@ -242,6 +242,11 @@ impl SceneFile {
         Some(Board { center: b.center, rotation_deg: b.rotation_deg, size: b.size })
     }
 
+    /// Every board, as a board.
+    pub fn all_boards(&self) -> Vec<Board> {
+        self.boards.iter().map(|b| Board { center: b.center, rotation_deg: b.rotation_deg, size: b.size }).collect()
+    }
+
     /// What is always in view: every board's corner markers and the loose markers.
     pub fn still(&self) -> Vec<Ball> {
         let mut balls = Vec::new();
@@ -300,6 +305,12 @@ impl Board {
     /// The plane's normal.
     pub fn normal(&self) -> Vector3<f64> {
         self.rotation() * Vector3::z()
+    }
+
+    /// Whether a pen at `p` writes on the board: within `tol` of its plane and over it.
+    pub fn touches(&self, p: &Point3<f64>, tol: f64) -> bool {
+        let local = self.rotation().inverse() * (p.coords - Vector3::from(self.center));
+        local.z.abs() <= tol && local.x.abs() <= self.size / 2.0 && local.y.abs() <= self.size / 2.0
     }
 }
 

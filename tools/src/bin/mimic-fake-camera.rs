@@ -59,6 +59,28 @@ struct Args {
     /// Play the demonstration again and again, a second apart.
     #[arg(long = "loop")]
     repeat: bool,
+    /// Render the hand of a robot: the position its Cartesian controller's state:o gives
+    /// (e.g. /icub/cartesianController/left_arm/state:o); what it draws on a board (within
+    /// 3 mm of its plane) stays drawn.
+    #[arg(long, value_name = "PORT")]
+    follow: Option<String>,
+    /// Where the scene's pairs go: iceoryx2 (mimic/frames/...), yarp (the image ports of
+    /// --yarp-pair) or both.
+    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "yarp", "both"])]
+    transport: String,
+    /// The YARP image ports of the pair, as the iCub names its cameras.
+    #[arg(long, value_name = "LEFT,RIGHT", default_value = "/icub/cam/left,/icub/cam/right")]
+    yarp_pair: String,
+    /// Open the RPC port <NAME>/rpc (also opened with --follow or a YARP transport), which
+    /// takes: board NAME x y z roll pitch yaw size | demo CELL [BOARD] | clear.
+    #[arg(long)]
+    rpc: bool,
+    /// The prefix of the camera's own ports.
+    #[arg(long, default_value = "/mimic-fake-camera")]
+    name: String,
+    /// The name server (HOST:PORT) for the YARP ports; default: YARP's configuration.
+    #[arg(long, value_name = "HOST:PORT")]
+    name_server: Option<String>,
     /// Write the calibration the scene renders with into DIR (icubEyes.ini, and
     /// cameraToRoot.ini with the left camera's pose in the root frame) and exit.
     #[arg(long, value_name = "DIR")]
@@ -132,24 +154,54 @@ fn scene(args: &Args) -> Result<(), String> {
     if !(rate > 0.0 && rate.is_finite()) {
         return Err(format!("--rate {rate}: must be a positive number of frames a second"));
     }
-    let demo = scene.demo.as_ref().and_then(|d| scene.board_named(d.board.as_deref()).map(|b| circle_demo(&b, d.cell, rate, 0.001)));
+    let mut scene = scene;
+    let mut demo = scene.demo.as_ref().and_then(|d| scene.board_named(d.board.as_deref()).map(|b| circle_demo(&b, d.cell, rate, 0.001)));
+    let yarp = args.transport != "iceoryx2";
+    let shm = args.transport != "yarp";
+    let mut link = if yarp || args.rpc || args.follow.is_some() {
+        let pair = args.yarp_pair.split_once(',').ok_or_else(|| format!("--yarp-pair {:?}: expected LEFT,RIGHT", args.yarp_pair))?;
+        Some(mimic_tools::camera_link::Link::start(args.name_server.as_deref(), &args.name, args.follow.as_deref(), yarp.then_some(pair))?)
+    } else {
+        None
+    };
     let header = FrameHeader::new(rig.width, rig.height, None, PixelFormat::Rgb8, args.id);
     header.check(header.payload_len() as usize).map_err(|e| format!("bad geometry: {e}"))?;
     let len = header.payload_len() as usize;
     let (l, r) = args.pair.split_once(',').ok_or_else(|| format!("--pair {:?}: expected LEFT,RIGHT", args.pair))?;
-    let mut left = FramePublisher::open(l, len).map_err(|e| e.to_string())?;
-    let mut right = FramePublisher::open(r, len).map_err(|e| e.to_string())?;
+    let mut publishers =
+        if shm { Some((FramePublisher::open(l, len).map_err(|e| e.to_string())?, FramePublisher::open(r, len).map_err(|e| e.to_string())?)) } else { None };
+    let (mut lpx, mut rpx) = (vec![0u8; len], vec![0u8; len]);
     eprintln!("mimic-fake-camera: scene {}x{} at {rate} Hz on {p}{l} and {p}{r}", rig.width, rig.height, p = mimic_ipc::PREFIX);
-    let still = scene.still();
     let period = Duration::from_secs_f64(1.0 / rate);
-    let first_demo_frame = (args.demo_at.max(0.0) * rate).round() as u64;
+    let mut first_demo_frame = (args.demo_at.max(0.0) * rate).round() as u64;
     let mut view = View::default();
     let start = Instant::now();
     for n in 0.. {
         if args.count.is_some_and(|c| n >= c) {
             break;
         }
-        view.balls.clone_from(&still);
+        let (robot_hand, requests) = link.as_ref().map(|l| l.take()).unwrap_or_default();
+        for r in requests {
+            use mimic_tools::camera_link::SceneRequest;
+            match r {
+                SceneRequest::Board { name, center, rotation_deg, size } => {
+                    let b = mimic_tools::scene::NamedBoard { name: name.clone(), center, rotation_deg, size };
+                    match scene.boards.iter_mut().find(|x| x.name == name) {
+                        Some(x) => *x = b,
+                        None => scene.boards.push(b),
+                    }
+                }
+                SceneRequest::Demo { cell, board } => {
+                    if let Some(b) = scene.board_named(board.as_deref()) {
+                        demo = Some(circle_demo(&b, cell, rate, 0.001));
+                        first_demo_frame = n;
+                    }
+                }
+                SceneRequest::Clear => view.ink.clear(),
+            }
+        }
+        view.balls = scene.still();
+        let mut scripted = false;
         if let Some(frames) = &demo {
             // a demonstration, then a second's pause before the next when looping
             let cycle = frames.len() as u64 + rate as u64;
@@ -163,17 +215,39 @@ fn scene(args: &Args) -> Result<(), String> {
                 if !hidden {
                     view.balls.push(Ball { center: *p, radius: 0.008, color: HAND });
                 }
+                scripted = true;
             }
             if k.is_some_and(|k| args.repeat && k == 0) {
                 view.ink.clear();
             }
         }
+        // the robot's hand, when no scripted person is in view; what its pen touches is drawn
+        if let (Some(p), false) = (robot_hand, scripted) {
+            let p = nalgebra::Point3::from(p);
+            if scene.all_boards().iter().any(|b| b.touches(&p, 0.003)) {
+                view.ink.push(p);
+            }
+            view.balls.push(Ball { center: p, radius: 0.008, color: HAND });
+        }
         let mut h = header;
         h.capture_ns = mimic_ipc::header::monotonic_ns();
-        left.publish(h, |px| render(&rig.left, rig.width, rig.height, &view, scene.background, px)).map_err(|e| e.to_string())?;
-        right.publish(h, |px| render(&rig.right, rig.width, rig.height, &view, scene.background, px)).map_err(|e| e.to_string())?;
+        if let Some((left, right)) = &mut publishers {
+            // rendered straight into the shared memory each frame is published from
+            left.publish(h, |px| render(&rig.left, rig.width, rig.height, &view, scene.background, px)).map_err(|e| e.to_string())?;
+            right.publish(h, |px| render(&rig.right, rig.width, rig.height, &view, scene.background, px)).map_err(|e| e.to_string())?;
+        }
+        if let Some(link) = &mut link {
+            if yarp {
+                render(&rig.left, rig.width, rig.height, &view, scene.background, &mut lpx);
+                render(&rig.right, rig.width, rig.height, &view, scene.background, &mut rpx);
+                link.publish(rig.width, rig.height, &lpx, &rpx, mimic_protocol::latency::now());
+            }
+        }
         let next = start + period.mul_f64((n + 1) as f64);
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
+    }
+    if let Some(link) = link {
+        link.close();
     }
     Ok(())
 }

@@ -1,0 +1,200 @@
+//! The fake camera's YARP side, beside its render loop: the hand it renders
+//! read from a robot's `state:o` (so that the loop closes through the cameras),
+//! an RPC port that changes the scene while everything runs, and the images as
+//! YARP ports (`/icub/cam/left`, `/icub/cam/right`) for readers without iceoryx2.
+//!
+//! The ports run on a tokio runtime of their own; the render loop takes what
+//! they received from a shared [`LinkState`] once a frame, and never waits.
+
+use std::sync::{Arc, Mutex};
+
+use bytes::{BufMut, BytesMut};
+use mimic_protocol::admin::add_request;
+use mimic_protocol::bottle::{vocab, Bottle, Limits, Value};
+use mimic_protocol::cartesian::parse_state;
+use mimic_protocol::image::{ImageHeader, PixelCode};
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Answer, Port, PortOptions, RpcClient};
+
+/// What the RPC port asks of the scene.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SceneRequest {
+    /// Move (or add) a board: its centre, rotation (deg) and side.
+    Board { name: String, center: [f64; 3], rotation_deg: [f64; 3], size: f64 },
+    /// Start the scripted demonstration in `cell` of `board` (the first when absent).
+    Demo { cell: usize, board: Option<String> },
+    /// Wipe what has been drawn.
+    Clear,
+}
+
+/// What the ports have received, for the render loop to take.
+#[derive(Debug, Default)]
+pub struct LinkState {
+    /// The robot's hand, from its `state:o`, when following one.
+    pub hand: Option<[f64; 3]>,
+    pub requests: Vec<SceneRequest>,
+}
+
+pub struct Link {
+    pub state: Arc<Mutex<LinkState>>,
+    images: Option<(Port, Port)>,
+    runtime: tokio::runtime::Runtime,
+    _ports: Vec<Port>,
+    sequence: i32,
+}
+
+const HELP: &str = "board NAME x y z roll pitch yaw size | demo CELL [BOARD] | clear | help";
+
+/// Parses one RPC request.
+pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
+    let word = |i: usize| {
+        b.0.get(i).and_then(|v| {
+            v.as_str()
+                .map(str::to_string)
+                .or_else(|| matches!(v, Value::Vocab(_)).then(|| mimic_protocol::text::to_text(&Bottle(vec![v.clone()])).trim_matches(['[', ']']).to_string()))
+        })
+    };
+    let number = |i: usize| b.0.get(i).and_then(Value::as_f64).filter(|x| x.is_finite());
+    match word(0).as_deref() {
+        Some("board") => {
+            let name = word(1).ok_or("board: a name first")?;
+            let v: Vec<f64> = (2..9).map(number).collect::<Option<_>>().ok_or("board NAME x y z roll pitch yaw size: seven numbers")?;
+            if !(v[6] > 0.0 && v[6] < 5.0) {
+                return Err(format!("board {name}: size {} m is not between 0 and 5", v[6]));
+            }
+            Ok(SceneRequest::Board { name, center: [v[0], v[1], v[2]], rotation_deg: [v[3], v[4], v[5]], size: v[6] })
+        }
+        Some("demo") => {
+            let cell = b.0.get(1).and_then(Value::as_i64).filter(|c| (0..9).contains(c)).ok_or("demo CELL: a cell from 0 to 8")?;
+            Ok(SceneRequest::Demo { cell: cell as usize, board: word(2) })
+        }
+        Some("clear") => Ok(SceneRequest::Clear),
+        _ => Err(format!("not understood; say {HELP}")),
+    }
+}
+
+fn reply(ok: Result<(), String>) -> Bottle {
+    match ok {
+        Ok(()) => Bottle(vec![Value::Vocab(vocab("ok"))]),
+        Err(e) => Bottle(vec![Value::Vocab(vocab("fail")), Value::String(e)]),
+    }
+}
+
+impl Link {
+    /// Opens `<name>/rpc`, and `<name>/hand:i` connected from `follow` when given,
+    /// and the image ports when `images` names them.
+    pub fn start(name_server: Option<&str>, name: &str, follow: Option<&str>, images: Option<(&str, &str)>) -> Result<Link, String> {
+        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().map_err(|e| e.to_string())?;
+        let ns = NameServer::locate(name_server, None).map_err(|e| e.to_string())?;
+        let state = Arc::new(Mutex::new(LinkState::default()));
+        let (ports, images) = runtime.block_on(async {
+            let opts = PortOptions::default();
+            let mut ports = Vec::new();
+            let (rpc, mut inbox) = Port::open(&format!("{name}/rpc"), ns.clone(), opts.clone()).await.map_err(|e| e.to_string())?;
+            ports.push(rpc);
+            let s = state.clone();
+            tokio::spawn(async move {
+                while let Some(m) = inbox.recv().await {
+                    let asked = m.bottle(&Limits::default()).map_err(|e| e.to_string()).and_then(|b| request(&b));
+                    let answer = match asked {
+                        Ok(r) => {
+                            tracing::info!("rpc: {r:?}");
+                            if let Ok(mut s) = s.lock() {
+                                s.requests.push(r);
+                            }
+                            reply(Ok(()))
+                        }
+                        Err(e) => reply(Err(e)),
+                    };
+                    if let Some(r) = m.reply {
+                        let _ = r.send(Answer::from(&answer));
+                    }
+                }
+            });
+            if let Some(src) = follow {
+                let hand = format!("{name}/hand:i");
+                let (port, mut poses) = Port::open(&hand, ns.clone(), opts.clone()).await.map_err(|e| e.to_string())?;
+                let mut admin = RpcClient::connect(&ns, "admin", src).await.map_err(|e| format!("--follow {src}: {e}"))?;
+                let said = admin.admin(&add_request(&hand)).await.map_err(|e| format!("--follow {src}: {e}"))?;
+                if said.0.first().and_then(Value::as_i64) != Some(0) {
+                    return Err(format!("--follow {src}: {} would not connect to {hand}: {}", src, mimic_protocol::text::to_text(&said)));
+                }
+                ports.push(port);
+                let s = state.clone();
+                tokio::spawn(async move {
+                    while let Some(m) = poses.recv().await {
+                        if let Some(p) = m.bottle(&Limits::default()).ok().as_ref().and_then(parse_state) {
+                            if let Ok(mut s) = s.lock() {
+                                s.hand = Some([p[0], p[1], p[2]]);
+                            }
+                        }
+                    }
+                });
+            }
+            let images = match images {
+                Some((l, r)) => {
+                    let (left, _) = Port::open(l, ns.clone(), opts.clone()).await.map_err(|e| e.to_string())?;
+                    let (right, _) = Port::open(r, ns.clone(), opts.clone()).await.map_err(|e| e.to_string())?;
+                    Some((left, right))
+                }
+                None => None,
+            };
+            Ok::<_, String>((ports, images))
+        })?;
+        Ok(Link { state, images, runtime, _ports: ports, sequence: 0 })
+    }
+
+    /// Writes a stereo pair as YARP images, one stamp for both; a reader that
+    /// cannot keep up misses frames (the port counts them).
+    pub fn publish(&mut self, width: u32, height: u32, left: &[u8], right: &[u8], time: f64) {
+        let Some((lp, rp)) = &self.images else { return };
+        let stamp = format!("{} {time:.6}", self.sequence);
+        self.sequence = self.sequence.wrapping_add(1);
+        let quantum = if (width * 3) % 8 == 0 { 8 } else { 1 };
+        let header = ImageHeader { code: PixelCode::Rgb, width: width as usize, height: height as usize, quantum };
+        for (port, px) in [(lp, left), (rp, right)] {
+            let mut out = BytesMut::with_capacity(mimic_protocol::image::HEADER_LEN + px.len());
+            header.encode(&mut out);
+            out.put_slice(px);
+            port.write_bytes(out.freeze(), Some(stamp.clone()));
+        }
+    }
+
+    /// Takes what arrived since the last call.
+    pub fn take(&self) -> (Option<[f64; 3]>, Vec<SceneRequest>) {
+        match self.state.lock() {
+            Ok(mut s) => (s.hand, std::mem::take(&mut s.requests)),
+            Err(_) => (None, Vec::new()),
+        }
+    }
+
+    /// Closes every port, unregistering its name.
+    pub fn close(mut self) {
+        let ports: Vec<Port> = self._ports.drain(..).chain(self.images.take().into_iter().flat_map(|(l, r)| [l, r])).collect();
+        self.runtime.block_on(async {
+            for p in ports {
+                let _ = p.close().await;
+            }
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mimic_protocol::text::from_text;
+
+    #[test]
+    fn requests_parse_and_bad_ones_say_what_is_wanted() {
+        assert_eq!(
+            request(&from_text("board B -0.3 -0.1 0.2 0 0 30 0.12").unwrap()),
+            Ok(SceneRequest::Board { name: "B".into(), center: [-0.3, -0.1, 0.2], rotation_deg: [0.0, 0.0, 30.0], size: 0.12 })
+        );
+        assert_eq!(request(&from_text("demo 4").unwrap()), Ok(SceneRequest::Demo { cell: 4, board: None }));
+        assert_eq!(request(&from_text("demo 2 A").unwrap()), Ok(SceneRequest::Demo { cell: 2, board: Some("A".into()) }));
+        assert_eq!(request(&from_text("[clear]").unwrap()), Ok(SceneRequest::Clear));
+        for bad in ["board", "board B 1 2 3", "board B 1 2 3 0 0 0 -1", "board B 1 2 nan 0 0 0 1", "demo 9", "demo x", "fly", ""] {
+            assert!(request(&from_text(bad).unwrap()).is_err(), "{bad:?}");
+        }
+    }
+}
