@@ -47,12 +47,10 @@ const HELP: &str = "board NAME x y z roll pitch yaw size | demo CELL [BOARD] | c
 
 /// Parses one RPC request.
 pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
-    let word = |i: usize| {
-        b.0.get(i).and_then(|v| {
-            v.as_str()
-                .map(str::to_string)
-                .or_else(|| matches!(v, Value::Vocab(_)).then(|| mimic_protocol::text::to_text(&Bottle(vec![v.clone()])).trim_matches(['[', ']']).to_string()))
-        })
+    let word = |i: usize| match b.0.get(i) {
+        Some(Value::String(s)) => Some(s.clone()),
+        Some(Value::Vocab(v)) => Some(mimic_protocol::bottle::vocab_str(*v)),
+        _ => None,
     };
     let number = |i: usize| b.0.get(i).and_then(Value::as_f64).filter(|x| x.is_finite());
     match word(0).as_deref() {
@@ -192,7 +190,8 @@ mod tests {
         );
         assert_eq!(request(&from_text("demo 4").unwrap()), Ok(SceneRequest::Demo { cell: 4, board: None }));
         assert_eq!(request(&from_text("demo 2 A").unwrap()), Ok(SceneRequest::Demo { cell: 2, board: Some("A".into()) }));
-        assert_eq!(request(&from_text("[clear]").unwrap()), Ok(SceneRequest::Clear));
+        assert_eq!(request(&from_text("clear").unwrap()), Ok(SceneRequest::Clear));
+        assert_eq!(request(&from_text("[demo] 3").unwrap()), Ok(SceneRequest::Demo { cell: 3, board: None }));
         for bad in ["board", "board B 1 2 3", "board B 1 2 3 0 0 0 -1", "board B 1 2 nan 0 0 0 1", "demo 9", "demo x", "fly", ""] {
             assert!(request(&from_text(bad).unwrap()).is_err(), "{bad:?}");
         }
