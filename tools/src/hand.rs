@@ -63,7 +63,7 @@ impl Quintic {
 #[derive(Clone, Debug)]
 enum Motion {
     Still,
-    Moving { start: f64, duration: f64, path: [Quintic; 3], from: UnitQuaternion<f64>, to: UnitQuaternion<f64> },
+    Moving { start: f64, duration: f64, path: [Quintic; 3], target: [f64; 3], from: UnitQuaternion<f64>, to: UnitQuaternion<f64> },
     Velocity { twist: Pose },
 }
 
@@ -134,7 +134,7 @@ impl Hand {
         let t = self.trajectory_time;
         let path = std::array::from_fn(|k| Quintic::new(self.position[k], self.velocity[k], self.acceleration[k], to[k], t));
         let goal = orientation.map_or(self.orientation, quaternion);
-        self.motion = Motion::Moving { start: now, duration: t, path, from: self.orientation, to: goal };
+        self.motion = Motion::Moving { start: now, duration: t, path, target: to, from: self.orientation, to: goal };
         (to, HandEvent::Onset)
     }
 
@@ -165,7 +165,7 @@ impl Hand {
         self.last = now;
         match &self.motion {
             Motion::Still => None,
-            Motion::Moving { start, duration, path, from, to } => {
+            Motion::Moving { start, duration, path, target, from, to } => {
                 let s = (now - start).clamp(0.0, *duration);
                 for (k, q) in path.iter().enumerate() {
                     (self.position[k], self.velocity[k], self.acceleration[k]) = q.at(s);
@@ -175,6 +175,9 @@ impl Hand {
                 let profile = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
                 self.orientation = from.slerp(to, profile);
                 if s >= *duration {
+                    // exactly at the target, not a rounding away from it
+                    self.position = *target;
+                    self.orientation = *to;
                     self.motion = Motion::Still;
                     self.velocity = [0.0; 3];
                     self.acceleration = [0.0; 3];
