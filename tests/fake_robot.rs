@@ -68,7 +68,11 @@ fn yarp_drives_the_fake_robot_as_it_would_the_icub() {
     // go and stop over RPC: not done while moving, stopped where it was
     let rpc = y.run("yarp", &["rpc", &format!("{PREFIX}/rpc:i")], "set time 5\ngo xyz 0 (-0.2 -0.1 0.1)\nget done\nstop\nget done\ngo xyz 0 (-0.3 -0.1 0.1)\n");
     let responses: Vec<&str> = rpc.lines().filter(|l| l.starts_with("Response:")).collect();
-    assert_eq!(responses, ["Response: [ack]", "Response: [ack]", "Response: [ack] [fals]", "Response: [ack]", "Response: [ack] [true]", "Response: [ack]"], "{rpc}");
+    assert_eq!(
+        responses,
+        ["Response: [ack]", "Response: [ack]", "Response: [ack] [fals]", "Response: [ack]", "Response: [ack] [true]", "Response: [ack]"],
+        "{rpc}"
+    );
     std::thread::sleep(Duration::from_millis(5500));
     let _ = y.run("yarp", &["rpc", &format!("{PREFIX}/rpc:i")], "set time 0.3\n");
 
