@@ -7,8 +7,7 @@ mod support;
 use std::io::Write;
 use std::time::{Duration, Instant};
 
-use mimic_protocol::bottle::{vocab, Limits, Value};
-use mimic_protocol::port::{Answer, Port, PortOptions};
+use mimic_protocol::port::{Port, PortOptions};
 use support::{lines, take_lines, Yarp};
 
 fn runtime() -> tokio::runtime::Runtime {
@@ -61,16 +60,8 @@ fn real_yarp_programs_work_with_mimics_name_server_alone() {
     drop(stdin);
     // yarp rpc to a mimic port registered with the same server
     let rt = runtime();
-    let (port, mut inbox) = rt.block_on(Port::open("/mimic/rpc", y.ns.clone(), opts())).expect("open a mimic port");
-    rt.spawn(async move {
-        while let Some(m) = inbox.recv().await {
-            let mut reply = m.bottle(&Limits::default()).unwrap_or_default();
-            reply.0.insert(0, Value::Vocab(vocab("ok")));
-            if let Some(r) = m.reply {
-                let _ = r.send(Answer::from(&reply));
-            }
-        }
-    });
+    let (port, inbox) = rt.block_on(Port::open("/mimic/rpc", y.ns.clone(), opts())).expect("open a mimic port");
+    rt.spawn(support::answer_ok(inbox));
     let rpc = y.run("yarp", &["rpc", "/mimic/rpc"], "status 3\n");
     assert!(rpc.contains("Response: [ok] status 3"), "{rpc}");
     rt.block_on(port.close()).expect("close");

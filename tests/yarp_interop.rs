@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use mimic_protocol::bottle::{vocab, Bottle, Limits, Value};
 use mimic_protocol::image::{ImageHeader, PixelCode, HEADER_LEN};
-use mimic_protocol::port::{Answer, Port, PortOptions, RpcClient};
+use mimic_protocol::port::{Port, PortOptions, RpcClient};
 use support::{lines, take_lines, wait_output, Yarp};
 
 fn runtime() -> tokio::runtime::Runtime {
@@ -113,16 +113,8 @@ fn yarp_ping_describes_a_mimic_port() {
 fn yarp_rpc_talks_to_a_mimic_rpc_server() {
     let y = Yarp::start();
     let rt = runtime();
-    let (port, mut inbox) = rt.block_on(Port::open("/mimic/rpc", y.ns.clone(), opts())).expect("open");
-    rt.spawn(async move {
-        while let Some(m) = inbox.recv().await {
-            let mut reply = m.bottle(&Limits::default()).unwrap_or_default();
-            reply.0.insert(0, Value::Vocab(vocab("ok")));
-            if let Some(r) = m.reply {
-                let _ = r.send(Answer::from(&reply));
-            }
-        }
-    });
+    let (port, inbox) = rt.block_on(Port::open("/mimic/rpc", y.ns.clone(), opts())).expect("open");
+    rt.spawn(support::answer_ok(inbox));
     let out = y.run("yarp", &["rpc", "/mimic/rpc"], "status\n1 \"two words\" (3 4)\n");
     assert!(out.contains("Response: [ok] status"), "{out}");
     assert!(out.contains("Response: [ok] 1 \"two words\" (3 4)"), "{out}");

@@ -232,3 +232,15 @@ pub fn take_lines(rx: &std::sync::mpsc::Receiver<String>, n: usize) -> Vec<Strin
     }
     got
 }
+
+/// Answers every RPC message on `inbox` with `[ok]` and the message itself.
+pub async fn answer_ok(mut inbox: tokio::sync::mpsc::Receiver<mimic_protocol::port::Incoming>) {
+    use mimic_protocol::bottle::{vocab, Limits, Value};
+    while let Some(m) = inbox.recv().await {
+        let mut reply = m.bottle(&Limits::default()).unwrap_or_default();
+        reply.0.insert(0, Value::Vocab(vocab("ok")));
+        if let Some(r) = m.reply {
+            let _ = r.send(mimic_protocol::port::Answer::from(&reply));
+        }
+    }
+}
