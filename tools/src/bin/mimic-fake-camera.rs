@@ -34,7 +34,9 @@ struct Args {
     /// rgb8, bgr8, rgba8 or mono8.
     #[arg(long, default_value = "rgb8")]
     format: String,
-    /// Frames (or stereo pairs) a second: 30 for the test pattern, 20 for a scene.
+    /// Frames (or stereo pairs) a second: 30 for the test pattern, 20 for a scene; with a
+    /// scene, 0 renders and publishes as fast as it can (the demonstration is then timed
+    /// as at 20 Hz).
     #[arg(long)]
     rate: Option<f64>,
     /// Frames to send, then exit (default: until killed).
@@ -150,10 +152,12 @@ fn scene(args: &Args) -> Result<(), String> {
         eprintln!("mimic-fake-camera: wrote icubEyes.ini and cameraToRoot.ini in {}", dir.display());
         return Ok(());
     }
-    let rate = args.rate.unwrap_or(20.0);
-    if !(rate > 0.0 && rate.is_finite()) {
-        return Err(format!("--rate {rate}: must be a positive number of frames a second"));
+    let asked = args.rate.unwrap_or(20.0);
+    if !(asked >= 0.0 && asked.is_finite()) {
+        return Err(format!("--rate {asked}: must be a number of pairs a second, or 0 for as fast as it can"));
     }
+    let unthrottled = asked == 0.0;
+    let rate = if unthrottled { 20.0 } else { asked };
     let mut scene = scene;
     let mut demo = scene.demo.as_ref().and_then(|d| scene.board_named(d.board.as_deref()).map(|b| circle_demo(&b, d.cell, rate, 0.001)));
     let yarp = args.transport != "iceoryx2";
@@ -171,7 +175,8 @@ fn scene(args: &Args) -> Result<(), String> {
     let mut publishers =
         if shm { Some((FramePublisher::open(l, len).map_err(|e| e.to_string())?, FramePublisher::open(r, len).map_err(|e| e.to_string())?)) } else { None };
     let (mut lpx, mut rpx) = (vec![0u8; len], vec![0u8; len]);
-    eprintln!("mimic-fake-camera: scene {}x{} at {rate} Hz on {p}{l} and {p}{r}", rig.width, rig.height, p = mimic_ipc::PREFIX);
+    let pace = if unthrottled { "as fast as it can".to_string() } else { format!("at {rate} Hz") };
+    eprintln!("mimic-fake-camera: scene {}x{} {pace} on {p}{l} and {p}{r}", rig.width, rig.height, p = mimic_ipc::PREFIX);
     let period = Duration::from_secs_f64(1.0 / rate);
     let mut first_demo_frame = (args.demo_at.max(0.0) * rate).round() as u64;
     let mut view = View::default();
@@ -243,8 +248,10 @@ fn scene(args: &Args) -> Result<(), String> {
                 link.publish(rig.width, rig.height, &lpx, &rpx, mimic_protocol::latency::now());
             }
         }
-        let next = start + period.mul_f64((n + 1) as f64);
-        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+        if !unthrottled {
+            let next = start + period.mul_f64((n + 1) as f64);
+            std::thread::sleep(next.saturating_duration_since(Instant::now()));
+        }
     }
     if let Some(link) = link {
         link.close();
