@@ -3,6 +3,8 @@
 //! state and safety; each stage is a plain struct fed by data, testable without
 //! threads or ports.
 //!
-//! So far: `safety`, what stands between a plan and the arm.
+//! So far: `arm`, the Cartesian controller's client, and `safety`, what stands
+//! between a plan and the arm.
 
+pub mod arm;
 pub mod safety;

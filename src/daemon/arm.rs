@@ -1,0 +1,199 @@
+//! The arm client: the client side of the iCub Cartesian controller, as
+//! icub-main's ClientCartesianController opens it. It opens
+//! `<local>/{command:o,state:i,events:i,rpc:o}`, asks `get info` (a
+//! `server_version` other than "2.0" is refused), connects the three streams
+//! (`command:o` over fast_tcp, so that a slow reader never holds the writer),
+//! and asks `get ison`, which must be `[ack] [true]`. Streaming is
+//! fire-and-forget, as on the robot; `stop` goes over RPC and waits for its ack.
+//!
+//! The first `state:i` message after opening is not trusted (the controller may
+//! send a stale pose first); poses come with the time they arrived, so that a
+//! watchdog can tell a silent controller.
+
+use std::time::{Duration, Instant};
+
+use mimic_protocol::admin::add_request;
+use mimic_protocol::bottle::{Bottle, Limits, Value};
+use mimic_protocol::cartesian::{self, Pose, Stream};
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Incoming, Port, PortError, PortOptions, RpcClient};
+use tokio::sync::mpsc::Receiver;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ArmError {
+    #[error("{port}: {source}")]
+    Port { port: String, source: PortError },
+    #[error("{remote}: {detail}")]
+    Refused { remote: String, detail: String },
+    #[error("{remote}: no answer within {0:?}", TIMEOUT)]
+    Timeout { remote: String },
+}
+
+/// How long an RPC to the controller may take.
+pub const TIMEOUT: Duration = Duration::from_secs(5);
+
+/// The hand's pose as `state:i` last said, and when it arrived.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmState {
+    pub pose: Pose,
+    pub at: Instant,
+}
+
+pub struct Arm {
+    pub remote: String,
+    command: Port,
+    state_port: Port,
+    events_port: Port,
+    state: Receiver<Incoming>,
+    events: Receiver<Incoming>,
+    rpc: RpcClient,
+    /// Whether the first state message, not trusted, has been dropped.
+    primed: bool,
+    latest: Option<ArmState>,
+    /// State messages that were not 7 finite numbers.
+    pub malformed: u64,
+}
+
+impl Arm {
+    /// Opens the client ports under `local` (e.g. /mimic/arm) and connects them
+    /// to the controller at `remote` (e.g. /icub/cartesianController/left_arm).
+    pub async fn open(ns: &NameServer, local: &str, remote: &str, opts: PortOptions) -> Result<Arm, ArmError> {
+        let refused = |detail: String| ArmError::Refused { remote: remote.to_string(), detail };
+        let port = |name: String| {
+            let (ns, opts) = (ns.clone(), opts.clone());
+            async move { Port::open(&name, ns, opts).await.map_err(|source| ArmError::Port { port: name, source }) }
+        };
+        let mut rpc = RpcClient::connect(ns, &format!("{local}/rpc:o"), &format!("{remote}/rpc:i"))
+            .await
+            .map_err(|source| ArmError::Port { port: format!("{remote}/rpc:i"), source })?;
+        let info = call(&mut rpc, remote, &Bottle(vec![vocab("get"), vocab("info")])).await?;
+        check_info(&info).map_err(refused)?;
+        let (command, _) = port(format!("{local}/command:o")).await?;
+        let (state_port, state) = port(format!("{local}/state:i")).await?;
+        let (events_port, events) = port(format!("{local}/events:i")).await?;
+        command.connect(&format!("fast_tcp:/{remote}/command:i")).await.map_err(|source| ArmError::Port { port: format!("{remote}/command:i"), source })?;
+        for (from, to) in [("state:o", "state:i"), ("events:o", "events:i")] {
+            let src = format!("{remote}/{from}");
+            let mut admin = RpcClient::connect(ns, &format!("{local}/admin"), &src).await.map_err(|source| ArmError::Port { port: src.clone(), source })?;
+            let said = tokio::time::timeout(TIMEOUT, admin.admin(&add_request(&format!("{local}/{to}"))))
+                .await
+                .map_err(|_| ArmError::Timeout { remote: src.clone() })?
+                .map_err(|source| ArmError::Port { port: src.clone(), source })?;
+            let _ = admin.close().await;
+            if said.0.first().and_then(Value::as_i64) != Some(0) {
+                return Err(refused(format!("{src} would not connect to {local}/{to}: {}", mimic_protocol::text::to_text(&said))));
+            }
+        }
+        let ison = call(&mut rpc, remote, &Bottle(vec![vocab("get"), vocab("ison")])).await?;
+        if ison.0 != [vocab("ack"), vocab("true")] {
+            return Err(refused(format!("get ison answered {}: the controller is not connected to its solver", mimic_protocol::text::to_text(&ison))));
+        }
+        tracing::info!("arm: connected to {remote}");
+        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, state, events, rpc, primed: false, latest: None, malformed: 0 })
+    }
+
+    /// Streams a position target: `[go] [xyz] t (x y z)`, not waiting for anything.
+    /// Only finite targets are sent.
+    pub fn go(&self, xyz: [f64; 3], time: f64) -> bool {
+        if !xyz.iter().all(|v| v.is_finite()) || !time.is_finite() {
+            return false;
+        }
+        self.command.write(&Stream::Position { time, xyz }.to_bottle(), None);
+        true
+    }
+
+    /// Stops the arm where it is, and waits for the controller's ack.
+    pub async fn stop(&mut self) -> Result<(), ArmError> {
+        let reply = call(&mut self.rpc, &self.remote, &Bottle(vec![vocab("stop")])).await?;
+        if reply.0.first() != Some(&vocab("ack")) {
+            return Err(ArmError::Refused { remote: self.remote.clone(), detail: format!("stop answered {}", mimic_protocol::text::to_text(&reply)) });
+        }
+        Ok(())
+    }
+
+    /// Any other request, for what the daemon asks rarely (`get done`, `set time`).
+    pub async fn call(&mut self, request: &Bottle) -> Result<Bottle, ArmError> {
+        call(&mut self.rpc, &self.remote, request).await
+    }
+
+    /// The newest trusted pose, taking what arrived since the last call.
+    pub fn state(&mut self) -> Option<ArmState> {
+        while let Ok(m) = self.state.try_recv() {
+            let pose = m.bottle(&Limits::default()).ok().as_ref().and_then(cartesian::parse_state);
+            match pose {
+                Some(_) if !self.primed => self.primed = true,
+                Some(pose) => self.latest = Some(ArmState { pose, at: Instant::now() }),
+                None => self.malformed += 1,
+            }
+        }
+        self.latest
+    }
+
+    /// The events that arrived since the last call: (`motion-onset`, time), ...
+    pub fn events(&mut self) -> Vec<(String, f64)> {
+        let mut out = Vec::new();
+        while let Ok(m) = self.events.try_recv() {
+            if let Ok(b) = m.bottle(&Limits::default()) {
+                if let (Some(kind), Some(t)) = (b.0.first().and_then(Value::as_str), b.0.get(1).and_then(Value::as_f64)) {
+                    out.push((kind.to_string(), t));
+                }
+            }
+        }
+        out
+    }
+
+    /// Closes the ports, unregistering them (the controller's connections end with them).
+    pub async fn close(self) {
+        let _ = self.rpc.close().await;
+        for p in [self.command, self.state_port, self.events_port] {
+            let _ = p.close().await;
+        }
+    }
+}
+
+fn vocab(s: &str) -> Value {
+    Value::Vocab(mimic_protocol::bottle::vocab(s))
+}
+
+async fn call(rpc: &mut RpcClient, remote: &str, request: &Bottle) -> Result<Bottle, ArmError> {
+    tokio::time::timeout(TIMEOUT, rpc.call(request))
+        .await
+        .map_err(|_| ArmError::Timeout { remote: remote.to_string() })?
+        .map_err(|source| ArmError::Port { port: format!("{remote}/rpc:i"), source })
+}
+
+/// `get info`'s reply as the real client reads it: a `server_version` other than
+/// "2.0" is refused; no version, a `[nack]` or no list only warn.
+pub fn check_info(info: &Bottle) -> Result<(), String> {
+    let pairs = match (info.0.first(), info.0.get(1).and_then(Value::as_list)) {
+        (Some(v), Some(pairs)) if *v == vocab("ack") => pairs,
+        _ => {
+            tracing::warn!("arm: get info gave {}: going on without a version check", mimic_protocol::text::to_text(info));
+            return Ok(());
+        }
+    };
+    let version = pairs.iter().filter_map(Value::as_list).find(|p| p.first().and_then(Value::as_str) == Some("server_version")).and_then(|p| p.get(1));
+    match version {
+        Some(Value::String(v)) if v == "2.0" => Ok(()),
+        Some(v) => Err(format!("server_version {v:?}: this client speaks the controller of icub-main 2.x (\"2.0\")")),
+        None => {
+            tracing::warn!("arm: get info has no server_version: going on");
+            Ok(())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mimic_protocol::text::from_text;
+
+    #[test]
+    fn info_is_checked_as_the_real_client_checks_it() {
+        assert_eq!(check_info(&cartesian::info("arm", "left_v2.5")), Ok(()));
+        assert!(check_info(&from_text("[ack] ((server_version 1.1))").unwrap()).is_err(), "a pre-2.0 server");
+        assert!(check_info(&from_text("[ack] ((server_version \"3.0\"))").unwrap()).is_err());
+        assert_eq!(check_info(&from_text("[nack]").unwrap()), Ok(()));
+        assert_eq!(check_info(&from_text("[ack] ((arm_type left))").unwrap()), Ok(()));
+    }
+}

@@ -1,0 +1,104 @@
+//! The daemon's arm client against `mimic-fake-robot`, both as processes of their
+//! own kind (the robot a process, the client in this one), with `mimic yarp
+//! server` between them: it opens as the real client does, streams targets the
+//! hand follows, hears the events, stops the arm, and refuses a controller that
+//! is not there.
+
+mod support;
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use mimic::daemon::arm::{Arm, ArmError};
+use mimic_protocol::port::PortOptions;
+use support::Yarp;
+
+const REMOTE: &str = "/icub/cartesianController/left_arm";
+
+struct Kill(Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn robot(y: &Yarp) -> Kill {
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_mimic")).with_file_name("mimic-fake-robot");
+    assert!(exe.exists(), "{} is missing: build the workspace (cargo test --workspace)", exe.display());
+    let child = Command::new(exe)
+        .args(["--name-server", &y.ns.addr.to_string()])
+        .env("MIMIC_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("robot");
+    let k = Kill(child);
+    y.wait_for(&format!("{REMOTE}/rpc:i"));
+    y.wait_for(&format!("{REMOTE}/events:o"));
+    k
+}
+
+fn opts() -> PortOptions {
+    PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() }
+}
+
+#[test]
+fn the_arm_client_drives_the_fake_robot_as_the_real_client_would() {
+    let y = Yarp::start_mimic();
+    let _robot = robot(&y);
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
+    let mut arm = rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts())).expect("open the arm");
+    // the first state message is not trusted; the ones after it are
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut state = None;
+    while state.is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+        state = arm.state();
+    }
+    let start = state.expect("state:i").pose;
+    assert_eq!(&start[..3], &[-0.3, -0.1, 0.1]);
+    // stream a short line of targets at 100 Hz, as the daemon will
+    for i in 1..=50 {
+        assert!(arm.go([-0.3 + 0.001 * i as f64, -0.1, 0.1], 0.2));
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut now = start;
+    while (now[0] + 0.25).abs() > 1e-6 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+        now = arm.state().expect("state").pose;
+    }
+    assert!((now[0] + 0.25).abs() < 1e-6, "the hand reached the last target: {now:?}");
+    assert!(arm.state().expect("state").at.elapsed() < Duration::from_millis(200), "state:i is fresh");
+    let kinds: Vec<String> = arm.events().into_iter().map(|e| e.0).collect();
+    assert!(kinds.contains(&"motion-onset".to_string()) && kinds.last().map(String::as_str) == Some("motion-done"), "{kinds:?}");
+    // a non-finite target is never sent
+    assert!(!arm.go([f64::NAN, 0.0, 0.0], 0.2));
+    // stop: acknowledged, the hand holds
+    arm.go([-0.3, -0.1, 0.1], 2.0);
+    // 0.8 s into a 2 s move: about 16 mm along, and far from its end
+    std::thread::sleep(Duration::from_millis(800));
+    rt.block_on(arm.stop()).expect("stop");
+    std::thread::sleep(Duration::from_millis(100));
+    let held = arm.state().expect("state").pose;
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(arm.state().expect("state").pose, held, "the hand holds after stop");
+    assert!(held[0] > -0.3 + 1e-3 && held[0] < -0.25 - 1e-3, "stopped on the way: {held:?}");
+    rt.block_on(arm.close());
+}
+
+#[test]
+fn a_controller_that_is_not_there_is_a_clear_error() {
+    let y = Yarp::start_mimic();
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
+    match rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts())) {
+        Err(ArmError::Port { port, source }) => {
+            assert_eq!(port, format!("{REMOTE}/rpc:i"));
+            assert!(source.to_string().contains("not registered"), "{source}");
+        }
+        Err(e) => panic!("unexpected error: {e}"),
+        Ok(_) => panic!("opened an arm that is not there"),
+    }
+}
