@@ -8,8 +8,11 @@
 //!
 //! The first `state:i` message after opening is not trusted (the controller may
 //! send a stale pose first); poses come with the time they arrived, so that a
-//! watchdog can tell a silent controller.
+//! watchdog can tell a silent controller. A task takes every state message as
+//! it comes, so the pose read is the newest whenever the caller looks.
 
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use mimic_protocol::admin::add_request;
@@ -17,7 +20,6 @@ use mimic_protocol::bottle::{Bottle, Limits, Value};
 use mimic_protocol::cartesian::{self, Pose, Stream};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Incoming, Port, PortError, PortOptions, RpcClient};
-use tokio::sync::mpsc::Receiver;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ArmError {
@@ -39,19 +41,28 @@ pub struct ArmState {
     pub at: Instant,
 }
 
+/// What the listening tasks keep for the caller.
+#[derive(Debug, Default)]
+struct Heard {
+    /// Whether the first state message, not trusted, has been dropped.
+    primed: bool,
+    latest: Option<ArmState>,
+    /// State messages that were not 7 finite numbers.
+    malformed: u64,
+    /// Events not yet taken, the oldest dropped past [`MAX_EVENTS`].
+    events: VecDeque<(String, f64)>,
+}
+
+/// Events kept for a caller that does not take them.
+const MAX_EVENTS: usize = 256;
+
 pub struct Arm {
     pub remote: String,
     command: Port,
     state_port: Port,
     events_port: Port,
-    state: Receiver<Incoming>,
-    events: Receiver<Incoming>,
     rpc: RpcClient,
-    /// Whether the first state message, not trusted, has been dropped.
-    primed: bool,
-    latest: Option<ArmState>,
-    /// State messages that were not 7 finite numbers.
-    pub malformed: u64,
+    heard: Arc<Mutex<Heard>>,
 }
 
 impl Arm {
@@ -89,7 +100,10 @@ impl Arm {
             return Err(refused(format!("get ison answered {}: the controller is not connected to its solver", mimic_protocol::text::to_text(&ison))));
         }
         tracing::info!("arm: connected to {remote}");
-        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, state, events, rpc, primed: false, latest: None, malformed: 0 })
+        let heard = Arc::new(Mutex::new(Heard::default()));
+        tokio::spawn(listen_state(state, heard.clone()));
+        tokio::spawn(listen_events(events, heard.clone()));
+        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc, heard })
     }
 
     /// Streams a position target: `[go] [xyz] t (x y z)`, not waiting for anything.
@@ -116,30 +130,19 @@ impl Arm {
         call(&mut self.rpc, &self.remote, request).await
     }
 
-    /// The newest trusted pose, taking what arrived since the last call.
-    pub fn state(&mut self) -> Option<ArmState> {
-        while let Ok(m) = self.state.try_recv() {
-            let pose = m.bottle(&Limits::default()).ok().as_ref().and_then(cartesian::parse_state);
-            match pose {
-                Some(_) if !self.primed => self.primed = true,
-                Some(pose) => self.latest = Some(ArmState { pose, at: Instant::now() }),
-                None => self.malformed += 1,
-            }
-        }
-        self.latest
+    /// The newest trusted pose, and when it arrived.
+    pub fn state(&self) -> Option<ArmState> {
+        self.heard.lock().ok().and_then(|h| h.latest)
+    }
+
+    /// State messages that were not a pose.
+    pub fn malformed(&self) -> u64 {
+        self.heard.lock().map(|h| h.malformed).unwrap_or(0)
     }
 
     /// The events that arrived since the last call: (`motion-onset`, time), ...
-    pub fn events(&mut self) -> Vec<(String, f64)> {
-        let mut out = Vec::new();
-        while let Ok(m) = self.events.try_recv() {
-            if let Ok(b) = m.bottle(&Limits::default()) {
-                if let (Some(kind), Some(t)) = (b.0.first().and_then(Value::as_str), b.0.get(1).and_then(Value::as_f64)) {
-                    out.push((kind.to_string(), t));
-                }
-            }
-        }
-        out
+    pub fn events(&self) -> Vec<(String, f64)> {
+        self.heard.lock().map(|mut h| h.events.drain(..).collect()).unwrap_or_default()
     }
 
     /// Closes the ports, unregistering them (the controller's connections end with them).
@@ -147,6 +150,31 @@ impl Arm {
         let _ = self.rpc.close().await;
         for p in [self.command, self.state_port, self.events_port] {
             let _ = p.close().await;
+        }
+    }
+}
+
+async fn listen_state(mut state: tokio::sync::mpsc::Receiver<Incoming>, heard: Arc<Mutex<Heard>>) {
+    while let Some(m) = state.recv().await {
+        let pose = m.bottle(&Limits::default()).ok().as_ref().and_then(cartesian::parse_state);
+        let Ok(mut h) = heard.lock() else { return };
+        match pose {
+            Some(_) if !h.primed => h.primed = true,
+            Some(pose) => h.latest = Some(ArmState { pose, at: Instant::now() }),
+            None => h.malformed += 1,
+        }
+    }
+}
+
+async fn listen_events(mut events: tokio::sync::mpsc::Receiver<Incoming>, heard: Arc<Mutex<Heard>>) {
+    while let Some(m) = events.recv().await {
+        let Ok(b) = m.bottle(&Limits::default()) else { continue };
+        if let (Some(kind), Some(t)) = (b.0.first().and_then(Value::as_str), b.0.get(1).and_then(Value::as_f64)) {
+            let Ok(mut h) = heard.lock() else { return };
+            if h.events.len() == MAX_EVENTS {
+                h.events.pop_front();
+            }
+            h.events.push_back((kind.to_string(), t));
         }
     }
 }
