@@ -193,3 +193,48 @@ fn the_loop_closes_through_the_cameras_with_the_fake_robot() {
     let out = y.run_for("yarp", &["read", "/test/r", "/test/cam/left"], Duration::from_secs(5));
     assert!(out.lines().any(|l| l.starts_with("[mat] [rgb] (3 921600 8 640 480) {")), "{}", &out[..out.len().min(200)]);
 }
+
+#[test]
+fn a_board_seen_by_its_corners_gives_its_cells_corners_within_a_fraction_of_a_pixel() {
+    use mimic::vision::board::BoardView;
+    use mimic_tools::scene::{SceneFile, CORNERS};
+    let text = r#"{"version": 1, "boards": [{"name": "B", "center": [-0.30, -0.06, 0.05], "rotation_deg": [12, -8, 35], "size": 0.12}]}"#;
+    let scene = SceneFile::parse(text).expect("scene");
+    let rig = scene.rig();
+    let lens = Stereo::from_ini(&rig.icub_eyes_ini()).expect("calibration").left;
+    let (w, h) = (rig.width, rig.height);
+    let mut px = vec![0u8; (w * h * 3) as usize];
+    render(&rig.left, w, h, &View { balls: scene.still(), ink: vec![] }, scene.background, &mut px);
+    let classes: Vec<ColorClass> = CORNERS
+        .iter()
+        .map(|(name, c)| {
+            let lo = c.map(|v| v.saturating_sub(35));
+            let hi = c.map(|v| v.saturating_add(35));
+            ColorClass { name: name.to_string(), min: lo, max: hi, min_area: 4 }
+        })
+        .collect();
+    let mut tracker = Tracker::new(&classes, Layout::Rgb8).expect("tracker");
+    let img = ImageView::new(&px, w as usize, h as usize, w as usize * 3, Layout::Rgb8).expect("image");
+    let seen = tracker.find(&img).expect("track");
+    let corners: Vec<Point2<f64>> = seen.iter().map(|m| m.map(|m| Point2::new(m.x, m.y)).expect("every corner seen")).collect();
+    let view = BoardView::from_corners(&[corners[0], corners[1], corners[2], corners[3]], &lens).expect("a homography");
+    let board = scene.board_named(Some("B")).expect("board");
+    let mut worst: f64 = 0.0;
+    for k in 0..9 {
+        let cell = view.cell(k, &lens).expect("cell corners");
+        let (i, j) = ((k % 3) as f64, (k / 3) as f64);
+        let (u0, v0) = (i / 3.0 - 0.5, j / 3.0 - 0.5);
+        for (f, (u, v)) in cell.iter().zip([(u0, v0), (u0 + 1.0 / 3.0, v0), (u0 + 1.0 / 3.0, v0 + 1.0 / 3.0), (u0, v0 + 1.0 / 3.0)]) {
+            let truth = rig.left.lens.project(&rig.left.to_camera(&board.at(u, v))).expect("in view");
+            worst = worst.max((Point2::new(f.pos.x, f.pos.y) - Point2::new(truth.0, truth.1)).norm());
+        }
+    }
+    assert!(worst < 0.5, "a cell corner is {worst:.3} px from where it is");
+    eprintln!("cell corners through the board's homography: within {worst:.3} px");
+    assert_eq!(view.grid("B", &lens).len(), 16);
+    // three corners on a line (a straight line before the lens bends it), or two in one place, make no board
+    let (a, c) = (lens.undistort(corners[0]).expect("a"), lens.undistort(corners[2]).expect("c"));
+    let mid = lens.project(&nalgebra::Point3::new((a.x + c.x) / 2.0, (a.y + c.y) / 2.0, 1.0));
+    assert!(BoardView::from_corners(&[corners[0], mid, corners[2], corners[3]], &lens).is_none());
+    assert!(BoardView::from_corners(&[corners[0], corners[0], corners[2], corners[3]], &lens).is_none());
+}

@@ -4,6 +4,7 @@
 //! `markers` finds coloured markers in the spirit of CMVision: threshold boxes
 //! compiled to per-channel lookup tables, run-length encoding, union-find.
 
+pub mod board;
 pub mod calib;
 pub mod classes;
 pub mod demo;
