@@ -149,3 +149,27 @@ fn an_onset_after_a_drop_out_lies_on_a_frame_where_the_hand_was_seen() {
     assert!(pts[found[0].onset].is_some(), "onset {} is a frame where the hand was not seen", found[0].onset);
     assert_eq!(found[0].onset, 10);
 }
+
+#[test]
+fn a_live_segmenter_ends_each_demonstration_on_the_frame_that_decides_it() {
+    use mimic::vision::segment::Segmenter;
+    let p = SegmentParams::default();
+    let pts = script(&[(20, 0.0), (30, 300.0), (15, 0.0), (25, 200.0), (10, 0.0)]);
+    let track = stamped(&pts);
+    let mut live = Segmenter::new(p);
+    let mut ended = Vec::new();
+    for (i, s) in track.iter().enumerate() {
+        if let Some(seg) = live.push(s) {
+            ended.push((i, seg));
+        }
+        if i == 30 {
+            assert_eq!(live.moving_since(), Some(20), "mid-movement the onset is known");
+        }
+    }
+    assert_eq!(ended.iter().map(|e| e.1).collect::<Vec<_>>(), segments(&track, &p));
+    // each is decided once the hand has been still for stop_frames frames
+    for (i, seg) in &ended {
+        assert_eq!(*i, seg.offset + p.stop_frames - 1, "{seg:?} decided at frame {i}");
+    }
+    assert_eq!(live.finish(), None);
+}

@@ -38,34 +38,52 @@ enum State {
     Moving { below: usize, first: usize, unseen: usize, last_seen: usize },
 }
 
-/// Every demonstration in `track`. An onset is the first frame of the run of fast
-/// frames; an offset the first frame of the run of slow ones (or the frame after
-/// the last one seen, when the hand vanished for longer than `max_dropout`, or
-/// the end of the track).
-pub fn segments(track: &[Stamped], p: &SegmentParams) -> Vec<Segment> {
-    let mut out = Vec::new();
-    let mut state = State::Still { above: 0, first: 0 };
-    let mut onset = 0;
-    // the last frame the hand was seen: its index, time and place
-    let mut prev: Option<(usize, f64, nalgebra::Point2<f64>)> = None;
-    for (i, s) in track.iter().enumerate() {
+/// Cuts demonstrations out of a track one frame at a time, as a recorder that
+/// watches a live camera must: [`Segmenter::push`] says when a demonstration
+/// has ended, the frame it is decided on. Frames are counted from the first pushed.
+#[derive(Clone, Debug)]
+pub struct Segmenter {
+    params: SegmentParams,
+    state: State,
+    onset: usize,
+    /// The last frame the hand was seen: its index, time and place.
+    prev: Option<(usize, f64, nalgebra::Point2<f64>)>,
+    /// The index of the next frame.
+    i: usize,
+}
+
+impl Segmenter {
+    pub fn new(params: SegmentParams) -> Self {
+        Segmenter { params, state: State::Still { above: 0, first: 0 }, onset: 0, prev: None, i: 0 }
+    }
+
+    /// Whether a demonstration has begun and not yet ended; its onset frame.
+    pub fn moving_since(&self) -> Option<usize> {
+        matches!(self.state, State::Moving { .. }).then_some(self.onset)
+    }
+
+    /// Takes the next frame; a demonstration that ends with it.
+    pub fn push(&mut self, s: &Stamped) -> Option<Segment> {
+        let (i, p) = (self.i, self.params);
+        self.i += 1;
         let t = s.stamp_ns as f64 * 1e-9;
         // the speed since the last frame the hand was seen (across a drop-out)
-        let speed = match (s.point, prev) {
+        let speed = match (s.point, self.prev) {
             (Some(q), Some((_, tp, pp))) if t > tp => Some((q - pp).norm() / (t - tp)),
             _ => None,
         };
-        let seen_before = prev.map_or(i.saturating_sub(1), |(k, _, _)| k);
+        let seen_before = self.prev.map_or(i.saturating_sub(1), |(k, _, _)| k);
         if let Some(q) = s.point {
-            prev = Some((i, t, q));
+            self.prev = Some((i, t, q));
         }
-        state = match (state, speed, s.point.is_some()) {
+        let mut ended = None;
+        self.state = match (self.state, speed, s.point.is_some()) {
             (State::Still { above, first }, Some(v), _) if v > p.start_speed => {
                 // the hand was moving from the last frame it was seen before the
                 // first fast sample: an onset is always on a frame where it was seen
                 let first = if above == 0 { seen_before } else { first };
                 if above + 1 >= p.start_frames {
-                    onset = first;
+                    self.onset = first;
                     State::Moving { below: 0, first: 0, unseen: 0, last_seen: i }
                 } else {
                     State::Still { above: above + 1, first }
@@ -77,7 +95,7 @@ pub fn segments(track: &[Stamped], p: &SegmentParams) -> Vec<Segment> {
                 if v < p.stop_speed {
                     let first = if below == 0 { i } else { first };
                     if below + 1 >= p.stop_frames {
-                        out.push(Segment { onset, offset: first });
+                        ended = Some(Segment { onset: self.onset, offset: first });
                         State::Still { above: 0, first: 0 }
                     } else {
                         State::Moving { below: below + 1, first, unseen: 0, last_seen: i }
@@ -89,17 +107,32 @@ pub fn segments(track: &[Stamped], p: &SegmentParams) -> Vec<Segment> {
             (State::Moving { below, first, unseen, last_seen }, _, seen) => {
                 let unseen = if seen { 0 } else { unseen + 1 };
                 if unseen > p.max_dropout {
-                    out.push(Segment { onset, offset: last_seen + 1 });
-                    prev = None;
+                    ended = Some(Segment { onset: self.onset, offset: last_seen + 1 });
+                    self.prev = None;
                     State::Still { above: 0, first: 0 }
                 } else {
                     State::Moving { below, first, unseen, last_seen: if seen { i } else { last_seen } }
                 }
             }
         };
+        ended
     }
-    if let State::Moving { last_seen, .. } = state {
-        out.push(Segment { onset, offset: last_seen + 1 });
+
+    /// The end of the track: a demonstration still going ends after its last seen frame.
+    pub fn finish(&mut self) -> Option<Segment> {
+        let State::Moving { last_seen, .. } = self.state else { return None };
+        self.state = State::Still { above: 0, first: 0 };
+        Some(Segment { onset: self.onset, offset: last_seen + 1 })
     }
+}
+
+/// Every demonstration in `track`. An onset is the first frame of the run of fast
+/// frames; an offset the first frame of the run of slow ones (or the frame after
+/// the last one seen, when the hand vanished for longer than `max_dropout`, or
+/// the end of the track).
+pub fn segments(track: &[Stamped], p: &SegmentParams) -> Vec<Segment> {
+    let mut seg = Segmenter::new(*p);
+    let mut out: Vec<Segment> = track.iter().filter_map(|s| seg.push(s)).collect();
+    out.extend(seg.finish());
     out
 }
