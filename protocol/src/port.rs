@@ -65,6 +65,8 @@ pub enum PortError {
     Wire(#[from] WireError),
     #[error("{0}")]
     Refused(String),
+    #[error("over the port's buffer budget: {held} bytes held, the limit is {limit}")]
+    OverBudget { held: usize, limit: usize },
 }
 
 impl From<LinesCodecError> for PortError {
@@ -327,7 +329,7 @@ async fn supervise(shared: &Shared, peer: &str, task: impl std::future::Future<O
         Ok(Ok(())) => {}
         Ok(Err(e)) => {
             shared.stats.bad_peers.fetch_add(1, Ordering::Relaxed);
-            if matches!(e, PortError::Refused(ref m) if m.starts_with(OVER_BUDGET)) {
+            if matches!(e, PortError::OverBudget { .. }) {
                 shared.stats.over_budget.fetch_add(1, Ordering::Relaxed);
             }
             tracing::warn!("{}: dropped connection from {peer}: {e}", shared.name);
@@ -340,8 +342,6 @@ async fn supervise(shared: &Shared, peer: &str, task: impl std::future::Future<O
         }
     }
 }
-
-const OVER_BUDGET: &str = "over the port's buffer budget";
 
 /// A decoder that charges the bytes its connection holds (read, not yet handed
 /// on) to the port's budget, and refuses the connection that would pass it.
@@ -372,7 +372,7 @@ where
             let total = self.buffered.fetch_add(now - self.held, Ordering::Relaxed) + (now - self.held);
             self.held = now;
             if total > self.limit {
-                return Err(PortError::Refused(format!("{OVER_BUDGET}: {total} bytes held, the limit is {}", self.limit)));
+                return Err(PortError::OverBudget { held: total, limit: self.limit });
             }
         } else {
             self.buffered.fetch_sub(self.held - now, Ordering::Relaxed);
