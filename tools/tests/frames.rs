@@ -14,13 +14,39 @@ fn camera(test: &str) -> String {
     format!("test-{}-{test}", std::process::id())
 }
 
-fn fake_camera(camera: &str, args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_mimic-fake-camera"))
-        .args(["--camera", camera, "--width", "320", "--height", "240", "--id", "3"])
-        .args(args)
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start mimic-fake-camera")
+/// The fake camera, killed when the test ends, also by a panic (a child left
+/// running would hold the test's output open and hang `cargo test`).
+struct Camera(Child);
+
+impl std::ops::Deref for Camera {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Camera {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.0
+    }
+}
+
+impl Drop for Camera {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn fake_camera(camera: &str, args: &[&str]) -> Camera {
+    Camera(
+        Command::new(env!("CARGO_BIN_EXE_mimic-fake-camera"))
+            .args(["--camera", camera, "--width", "320", "--height", "240", "--id", "3"])
+            .args(args)
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start mimic-fake-camera"),
+    )
 }
 
 /// Takes `n` frames and checks each: header, geometry, pattern, increasing sequence.
