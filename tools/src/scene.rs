@@ -332,8 +332,13 @@ pub struct View {
 /// (4x4 samples a pixel), so that their centroids are sub-pixel.
 pub fn render(camera: &Camera, width: u32, height: u32, view: &View, background: [u8; 3], px: &mut [u8]) {
     let (w, h) = (width as usize, height as usize);
-    for p in px.chunks_exact_mut(3) {
+    // the background: one row pixel by pixel, then whole rows copied (memcpy speed)
+    let (row, len) = (w * 3, px.len());
+    for p in px[..row.min(len)].chunks_exact_mut(3) {
         p.copy_from_slice(&background);
+    }
+    for y in 1..h.min(len / row.max(1)) {
+        px.copy_within(0..row, y * row);
     }
     for q in &view.ink {
         if let Some((u, v)) = camera.lens.project(&camera.to_camera(q)) {
