@@ -238,3 +238,30 @@ fn a_board_seen_by_its_corners_gives_its_cells_corners_within_a_fraction_of_a_pi
     assert!(BoardView::from_corners(&[corners[0], mid, corners[2], corners[3]], &lens).is_none());
     assert!(BoardView::from_corners(&[corners[0], corners[0], corners[2], corners[3]], &lens).is_none());
 }
+
+#[test]
+fn two_image_paths_triangulate_into_the_root_frame_and_disagreeing_ones_are_refused() {
+    use mimic::vision::calib::PathError;
+    let rig = rig();
+    let stereo = Stereo::from_ini(&rig.icub_eyes_ini()).expect("calibration");
+    let root = RootFromCamera::from_ini(&rig.camera_to_root_ini()).expect("transform");
+    // a 20 cm arc above a table, in the root frame
+    let truth: Vec<Point3<f64>> = (0..50)
+        .map(|i| {
+            let s = i as f64 / 49.0;
+            Point3::new(-0.35 + 0.1 * s, -0.15 + 0.2 * s, 0.05 + 0.08 * (std::f64::consts::PI * s).sin())
+        })
+        .collect();
+    let project = |cam: &mimic_tools::scene::Camera| -> Vec<Point2<f64>> {
+        truth.iter().map(|p| cam.lens.project(&cam.to_camera(p)).map(|(u, v)| Point2::new(u, v)).expect("in view")).collect()
+    };
+    let (left, right) = (project(&rig.left), project(&rig.right));
+    let path = stereo.triangulate_path(&root, &left, &right, 0.5).expect("triangulated");
+    let worst = path.iter().zip(&truth).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    assert!(worst < 1e-6, "{worst} m");
+    // one point of the right path moved 3 px up: the rays no longer meet there
+    let mut off = right.clone();
+    off[20].y -= 3.0;
+    assert!(matches!(stereo.triangulate_path(&root, &left, &off, 0.5), Err(PathError::Disagree { index: 20, .. })));
+    assert!(matches!(stereo.triangulate_path(&root, &left, &right[1..], 0.5), Err(PathError::Lengths { .. })));
+}

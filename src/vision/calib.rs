@@ -222,6 +222,40 @@ impl Stereo {
     }
 }
 
+/// Why a stereo path did not triangulate.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PathError {
+    #[error("the left path has {left} points, the right {right}: they pair index by index")]
+    Lengths { left: usize, right: usize },
+    #[error("point {index} does not triangulate (behind the cameras, or rays that do not meet)")]
+    NoPoint { index: usize },
+    #[error("point {index} reprojects {error_px:.2} px off, over the limit of {limit_px} px: the two image paths disagree there")]
+    Disagree { index: usize, error_px: f64, limit_px: f64 },
+}
+
+impl Stereo {
+    /// The paper's stereo step: two image-space paths of the same length (pixels as
+    /// the cameras give them) triangulated index by index into the root frame. A
+    /// pair whose rays miss each other by more than `limit_px` of reprojection is
+    /// refused with its index, never passed on.
+    pub fn triangulate_path(&self, root: &RootFromCamera, left: &[Point2<f64>], right: &[Point2<f64>], limit_px: f64) -> Result<Vec<Point3<f64>>, PathError> {
+        if left.len() != right.len() {
+            return Err(PathError::Lengths { left: left.len(), right: right.len() });
+        }
+        left.iter()
+            .zip(right)
+            .enumerate()
+            .map(|(index, (l, r))| {
+                let t = self.triangulate(*l, *r).ok_or(PathError::NoPoint { index })?;
+                if t.reprojection_px.is_nan() || t.reprojection_px > limit_px {
+                    return Err(PathError::Disagree { index, error_px: t.reprojection_px, limit_px });
+                }
+                Ok(root.apply(&t.point))
+            })
+            .collect()
+    }
+}
+
 /// The `HN (16 numbers)` of group `g`: a 4x4 matrix, row-major.
 fn hn(text: &str, g: &str) -> Result<Vec<f64>, CalibError> {
     let lines = group(text, g)?;
