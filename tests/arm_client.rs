@@ -6,35 +6,16 @@
 
 mod support;
 
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mimic::daemon::arm::{Arm, ArmError};
 use mimic_protocol::port::PortOptions;
-use support::Yarp;
+use support::{beside_mimic, Kill, Yarp};
 
 const REMOTE: &str = "/icub/cartesianController/left_arm";
 
-struct Kill(Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 fn robot(y: &Yarp) -> Kill {
-    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_mimic")).with_file_name("mimic-fake-robot");
-    assert!(exe.exists(), "{} is missing: build the workspace (cargo test --workspace)", exe.display());
-    let child = Command::new(exe)
-        .args(["--name-server", &y.ns.addr.to_string()])
-        .env("MIMIC_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("robot");
-    let k = Kill(child);
+    let k = Kill(beside_mimic("mimic-fake-robot").args(["--name-server", &y.ns.addr.to_string()]).spawn().expect("robot"));
     y.wait_for(&format!("{REMOTE}/rpc:i"));
     y.wait_for(&format!("{REMOTE}/events:o"));
     k

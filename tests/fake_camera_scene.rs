@@ -9,6 +9,7 @@ use mimic::vision::calib::{RootFromCamera, Stereo};
 use mimic::vision::{ColorClass, ImageView, Layout, Tracker};
 use mimic_tools::scene::{circle_demo, render, Ball, Board, Rig, View, HAND};
 use nalgebra::{Point2, Point3, Vector3};
+use support::{beside_mimic, Kill};
 
 fn hand_class() -> Vec<ColorClass> {
     vec![ColorClass { name: "hand".into(), min: [180, 0, 180], max: [255, 90, 255], min_area: 4 }]
@@ -119,24 +120,6 @@ fn the_fake_camera_publishes_a_scene_as_a_stereo_pair_with_one_stamp() {
     assert!(pairs >= 60, "{pairs} pairs");
     assert!(hands > 30, "the demonstrating hand is in view in {hands} of {pairs} pairs");
     assert!(corners > pairs * 3 / 4, "the board's red corner is in view in {corners} of {pairs} pairs");
-}
-
-/// A child process killed when the test ends, also by a panic.
-struct Kill(std::process::Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn beside_mimic(name: &str) -> std::process::Command {
-    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_mimic")).with_file_name(name);
-    assert!(exe.exists(), "{} is missing: build the workspace (cargo test --workspace)", exe.display());
-    let mut c = std::process::Command::new(exe);
-    c.env("MIMIC_LOG", "warn").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null());
-    c
 }
 
 #[test]

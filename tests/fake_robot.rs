@@ -5,26 +5,21 @@
 
 mod support;
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mimic_protocol::bottle::Limits;
 use mimic_protocol::cartesian::parse_state;
 use mimic_protocol::port::{Port, PortOptions};
-use support::{lines, Yarp};
+use support::{beside_mimic, lines, Kill, Yarp};
 
 const PREFIX: &str = "/icub/cartesianController/left_arm";
 
-/// The fake robot, built beside the mimic binary by `cargo test --workspace`;
-/// killed when the test ends, also by a panic.
+/// The fake robot, killed when the test ends, also by a panic; its stderr is kept.
 fn robot(y: &Yarp, trace: &std::path::Path) -> Kill {
-    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_mimic")).with_file_name("mimic-fake-robot");
-    assert!(exe.exists(), "{} is missing: build the workspace (cargo test --workspace)", exe.display());
-    let child = Command::new(exe)
+    let child = beside_mimic("mimic-fake-robot")
         .args(["--name-server", &y.ns.addr.to_string(), "--trace"])
         .arg(trace)
-        .env("MIMIC_LOG", "warn")
-        .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .expect("start mimic-fake-robot");
@@ -159,13 +154,4 @@ fn the_fake_robot_reports_what_it_dropped_and_closes_politely() {
     assert!(err.contains("2 malformed command(s) dropped"), "{err}");
     let rt = runtime();
     assert!(rt.block_on(y.ns.query(&format!("{PREFIX}/rpc:i"))).is_err(), "rpc:i unregistered");
-}
-
-struct Kill(Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }

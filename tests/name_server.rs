@@ -8,7 +8,7 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 use mimic_protocol::port::{Port, PortOptions};
-use support::{lines, take_lines, Yarp};
+use support::{lines, take_lines, Kill, Yarp};
 
 fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime")
@@ -84,13 +84,6 @@ fn yarpdev_images_reach_mimic_yarp_read_through_mimics_name_server() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("mimic yarp read");
-    struct Kill(std::process::Child);
-    impl Drop for Kill {
-        fn drop(&mut self) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
     let mut reader = Kill(reader);
     let got = lines(reader.0.stdout.take().expect("stdout"));
     let [said, image] = <[String; 2]>::try_from(take_lines(&got, 2)).expect("two lines");

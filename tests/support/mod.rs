@@ -244,3 +244,24 @@ pub async fn answer_ok(mut inbox: tokio::sync::mpsc::Receiver<mimic_protocol::po
         }
     }
 }
+
+/// A child process killed when the test ends, also by a panic (a child left
+/// running would hold the test's output open and hang `cargo test`).
+pub struct Kill(pub Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A binary of the workspace's tools, built beside the mimic binary by
+/// `cargo test --workspace`, quiet unless it fails.
+pub fn beside_mimic(name: &str) -> Command {
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_mimic")).with_file_name(name);
+    assert!(exe.exists(), "{} is missing: build the workspace (cargo test --workspace)", exe.display());
+    let mut c = Command::new(exe);
+    c.env("MIMIC_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::null());
+    c
+}
