@@ -84,6 +84,8 @@ pub struct Incoming {
     pub payload: Bytes,
     /// Present when the writer waits for an answer; dropping it answers an empty Bottle.
     pub reply: Option<oneshot::Sender<Answer>>,
+    /// The host that sent it, as the connection's socket says.
+    pub peer: Option<IpAddr>,
     /// The payload's share of the port's buffer budget, given back when this is dropped.
     _held: Held,
 }
@@ -141,6 +143,8 @@ impl Stats {
 /// What one incoming connection has delivered.
 #[derive(Debug, Default)]
 struct InputStats {
+    /// The host the connection comes from.
+    peer: Option<IpAddr>,
     messages: AtomicU64,
     bytes: AtomicU64,
     dropped: AtomicU64,
@@ -226,6 +230,12 @@ impl Port {
 
     pub fn stats(&self) -> &Stats {
         &self.shared.stats
+    }
+
+    /// How many readers this port sends to (without allocating, for a writer that
+    /// builds its message only when someone will read it).
+    pub fn output_count(&self) -> usize {
+        self.shared.outputs.lock().map(|o| o.len()).unwrap_or(0)
     }
 
     /// Names of the ports this one sends to.
@@ -416,9 +426,9 @@ impl Drop for Listed<'_> {
 }
 
 /// Lists the connection once its handshake is answered; it leaves the list when dropped.
-fn list_input<'a>(shared: &'a Shared, hello: &Hello) -> (Listed<'a>, Arc<InputStats>) {
+fn list_input<'a>(shared: &'a Shared, hello: &Hello, peer: Option<IpAddr>) -> (Listed<'a>, Arc<InputStats>) {
     let id = shared.next_id.fetch_add(1, Ordering::Relaxed);
-    let stats = Arc::new(InputStats::default());
+    let stats = Arc::new(InputStats { peer, ..InputStats::default() });
     if let Ok(mut inputs) = shared.inputs.lock() {
         inputs.push(Input { id, from: hello.sender.clone(), carrier: hello.carrier, stats: stats.clone() });
     }
@@ -428,6 +438,7 @@ fn list_input<'a>(shared: &'a Shared, hello: &Hello) -> (Listed<'a>, Arc<InputSt
 /// One incoming connection, from its first byte to its end.
 async fn serve(stream: TcpStream, shared: &Arc<Shared>) -> Result<(), PortError> {
     let _ = stream.set_nodelay(true);
+    let peer = stream.peer_addr().ok().map(|a| a.ip());
     let (read, mut write) = stream.into_split();
     let mut hello_reader = FramedRead::new(read, HelloCodec);
     let hello = match tokio::time::timeout(HANDSHAKE_TIMEOUT, hello_reader.next()).await {
@@ -441,12 +452,12 @@ async fn serve(stream: TcpStream, shared: &Arc<Shared>) -> Result<(), PortError>
     };
     if hello.carrier.is_text() {
         write.write_all(format!("Welcome {}\r\n", hello.sender).as_bytes()).await?;
-        let (_listed, stats) = list_input(shared, &hello);
+        let (_listed, stats) = list_input(shared, &hello, peer);
         let reader = hello_reader.map_decoder(|_| Metered::new(LinesCodec::new_with_max_length(shared.opts.max_message.min(1 << 20)), shared));
         serve_text(reader, write, &hello, shared, &stats).await
     } else {
         write.write_all(&hello_reply(shared.addr.port())).await?;
-        let (_listed, stats) = list_input(shared, &hello);
+        let (_listed, stats) = list_input(shared, &hello, peer);
         let reader = hello_reader.map_decoder(|_| Metered::new(MessageCodec { max_len: shared.opts.max_message }, shared));
         serve_binary(reader, write, &hello, shared, &stats).await
     }
@@ -560,7 +571,7 @@ async fn deliver(shared: &Arc<Shared>, stats: &InputStats, from: &str, envelope:
     let held = Held { buffered: shared.buffered.clone(), bytes: payload.len() };
     let total = shared.buffered.fetch_add(held.bytes, Ordering::Relaxed) + held.bytes;
     if !reply {
-        let m = Incoming { from: from.to_string(), envelope, payload, reply: None, _held: held };
+        let m = Incoming { from: from.to_string(), envelope, payload, reply: None, peer: stats.peer, _held: held };
         if total > shared.opts.max_buffered || shared.inbox.try_send(m).is_err() {
             shared.stats.dropped_in.fetch_add(1, Ordering::Relaxed);
             stats.dropped.fetch_add(1, Ordering::Relaxed);
@@ -568,7 +579,7 @@ async fn deliver(shared: &Arc<Shared>, stats: &InputStats, from: &str, envelope:
         return None;
     }
     let (tx, rx) = oneshot::channel();
-    let m = Incoming { from: from.to_string(), envelope, payload, reply: Some(tx), _held: held };
+    let m = Incoming { from: from.to_string(), envelope, payload, reply: Some(tx), peer: stats.peer, _held: held };
     let empty = || Answer::from(&Bottle::default());
     if shared.inbox.send(m).await.is_err() {
         return Some(empty());

@@ -1,6 +1,7 @@
 //! The `mimic` command line: argument parsing and the glue between files and
 //! the pure planner. `main` only calls [`run`].
 
+mod daemon;
 mod frames;
 mod plan;
 mod score;
@@ -32,6 +33,7 @@ pub enum Command {
     Score(score::ScoreArgs),
     Yarp(yarp::YarpArgs),
     Frames(frames::FramesArgs),
+    Daemon(daemon::DaemonArgs),
     /// Print the file formats (templates, tasks, plans, CSV paths) and exit.
     Formats,
 }
@@ -43,6 +45,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Score(args) => score::run(args),
         Command::Yarp(args) => yarp::run(args),
         Command::Frames(args) => frames::run(args),
+        Command::Daemon(args) => daemon::run(args),
         Command::Formats => {
             print!("{}", include_str!("../../docs/files.md"));
             Ok(())

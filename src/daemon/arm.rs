@@ -61,7 +61,7 @@ pub struct Arm {
     command: Port,
     state_port: Port,
     events_port: Port,
-    rpc: RpcClient,
+    rpc: tokio::sync::Mutex<RpcClient>,
     heard: Arc<Mutex<Heard>>,
 }
 
@@ -103,7 +103,7 @@ impl Arm {
         let heard = Arc::new(Mutex::new(Heard::default()));
         tokio::spawn(listen_state(state, heard.clone()));
         tokio::spawn(listen_events(events, heard.clone()));
-        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc, heard })
+        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc: tokio::sync::Mutex::new(rpc), heard })
     }
 
     /// Streams a position target: `[go] [xyz] t (x y z)`, not waiting for anything.
@@ -116,9 +116,19 @@ impl Arm {
         true
     }
 
+    /// Streams a full pose target: `[go] [full] t (x y z ax ay az theta)`. Only finite targets are sent.
+    pub fn go_full(&self, xyz: [f64; 3], orientation: [f64; 4], time: f64) -> bool {
+        let pose = [xyz[0], xyz[1], xyz[2], orientation[0], orientation[1], orientation[2], orientation[3]];
+        if !pose.iter().all(|v| v.is_finite()) || !time.is_finite() {
+            return false;
+        }
+        self.command.write(&Stream::Full { time, pose }.to_bottle(), None);
+        true
+    }
+
     /// Stops the arm where it is, and waits for the controller's ack.
-    pub async fn stop(&mut self) -> Result<(), ArmError> {
-        let reply = call(&mut self.rpc, &self.remote, &Bottle(vec![vocab("stop")])).await?;
+    pub async fn stop(&self) -> Result<(), ArmError> {
+        let reply = call(&mut *self.rpc.lock().await, &self.remote, &Bottle(vec![vocab("stop")])).await?;
         if reply.0.first() != Some(&vocab("ack")) {
             return Err(ArmError::Refused { remote: self.remote.clone(), detail: format!("stop answered {}", mimic_protocol::text::to_text(&reply)) });
         }
@@ -126,8 +136,8 @@ impl Arm {
     }
 
     /// Any other request, for what the daemon asks rarely (`get done`, `set time`).
-    pub async fn call(&mut self, request: &Bottle) -> Result<Bottle, ArmError> {
-        call(&mut self.rpc, &self.remote, request).await
+    pub async fn call(&self, request: &Bottle) -> Result<Bottle, ArmError> {
+        call(&mut *self.rpc.lock().await, &self.remote, request).await
     }
 
     /// The newest trusted pose, and when it arrived.
@@ -147,7 +157,7 @@ impl Arm {
 
     /// Closes the ports, unregistering them (the controller's connections end with them).
     pub async fn close(self) {
-        let _ = self.rpc.close().await;
+        let _ = self.rpc.into_inner().close().await;
         for p in [self.command, self.state_port, self.events_port] {
             let _ = p.close().await;
         }

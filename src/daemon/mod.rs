@@ -1,10 +1,23 @@
 //! The daemon: from camera frames to Cartesian waypoints on the arm. It wires
 //! `ipc/`, `protocol/`, vision and the planner together and adds only wiring,
 //! state and safety; each stage is a plain struct fed by data, testable without
-//! threads or ports.
-//!
-//! So far: `arm`, the Cartesian controller's client, and `safety`, what stands
-//! between a plan and the arm.
+//! threads or ports. In the order data flows: `config` and `settings`, `camera`
+//! (a thread per camera) and `tracking`, `scene` (features and the hand from a
+//! stereo pair), `recorder`, `planning`, `safety`, `arm`, `store`; `rpc` is the
+//! RPC port's language, `state` the heart (events in, effects out, no I/O),
+//! `run` the threads and ports around it.
 
 pub mod arm;
+pub mod camera;
+pub mod config;
+pub mod event;
+pub mod planning;
+pub mod recorder;
+pub mod rpc;
+pub mod run;
 pub mod safety;
+pub mod scene;
+pub mod settings;
+pub mod state;
+pub mod store;
+pub mod tracking;

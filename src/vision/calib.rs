@@ -256,6 +256,19 @@ impl Stereo {
     }
 }
 
+impl Stereo {
+    /// Where a point of the root frame is seen in the left and the right image;
+    /// `None` when it is behind either camera.
+    pub fn project_root(&self, root: &RootFromCamera, p: &Point3<f64>) -> Option<(Point2<f64>, Point2<f64>)> {
+        let in_left = root.to_camera(p);
+        let in_right = Point3::from(self.r * in_left.coords + self.t);
+        if in_left.z <= 1e-6 || in_right.z <= 1e-6 {
+            return None;
+        }
+        Some((self.left.project(&in_left), self.right.project(&in_right)))
+    }
+}
+
 /// The `HN (16 numbers)` of group `g`: a 4x4 matrix, row-major.
 fn hn(text: &str, g: &str) -> Result<Vec<f64>, CalibError> {
     let lines = group(text, g)?;
@@ -301,5 +314,10 @@ impl RootFromCamera {
 
     pub fn apply(&self, p: &Point3<f64>) -> Point3<f64> {
         Point3::from(self.r * p.coords + self.t)
+    }
+
+    /// The inverse: a root-frame point in the camera's frame.
+    pub fn to_camera(&self, p: &Point3<f64>) -> Point3<f64> {
+        Point3::from(self.r.transpose() * (p.coords - self.t))
     }
 }

@@ -43,21 +43,31 @@ pub fn template_from_track(name: &str, hand: &[Stamped], scene: &[Vec<Feature<2>
         return Err(DemoError::Mismatch { scene: scene.len(), hand: hand.len() });
     }
     let seg = *segments(hand, &p.segment).first().ok_or(DemoError::None { frames: hand.len() })?;
-    let (filled, gaps) = fill_gaps(&hand[seg.onset..seg.offset], p.max_gap);
+    Ok((template_from_segment(name, hand, scene[seg.onset].clone(), seg, p)?, seg))
+}
+
+/// The template of the demonstration `seg` of `hand`, with `features`: its gaps
+/// filled, smoothed, timed by the capture stamps. Two cameras' templates of one
+/// segment have as many points, index by index the same frames.
+pub fn template_from_segment(name: &str, hand: &[Stamped], features: Vec<Feature<2>>, seg: Segment, p: &DemoParams) -> Result<Template<2>, DemoError> {
+    let frames = hand.get(seg.onset..seg.offset).ok_or(DemoError::TooShort { frames: 0 })?;
+    let (filled, gaps) = fill_gaps(frames, p.max_gap);
     if let Some(g) = gaps.first() {
         return Err(DemoError::Gap { from: seg.onset + g.from, to: seg.onset + g.to });
     }
     let path: Vec<nalgebra::Point2<f64>> = filled.into_iter().flatten().collect();
+    if path.len() != frames.len() {
+        return Err(DemoError::Gap { from: seg.onset, to: seg.offset });
+    }
     let smoothed = if p.smoothing == 0.0 { path } else { smooth(&path, p.smoothing, p.width_frames).ok_or(DemoError::TooShort { frames: path.len() })? };
-    let template = Template {
+    Ok(Template {
         name: name.to_string(),
         units: Units::Px,
         frame: None,
-        timing: timing(&hand[seg.onset..seg.offset]),
+        timing: timing(frames),
         path: smoothed.iter().map(|q| Point::<2>::new(q.x, q.y)).collect(),
-        features: scene[seg.onset].clone(),
-    };
-    Ok((template, seg))
+        features,
+    })
 }
 
 /// Each frame's time from the demonstration's first, in seconds, from the capture

@@ -1,0 +1,51 @@
+//! `mimic daemon`: the module a lab runs beside its YARP modules.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::daemon::config::{documented_file, Config};
+use crate::daemon::settings::Settings;
+
+/// Watch a demonstration once, keep it as a template, perform it in a new scene on the arm.
+#[derive(Debug, Args)]
+#[command(long_about = "Watch a demonstration once, keep it as a template, and perform it in the scene in front \
+    of the robot through the iCub Cartesian controller.\n\n\
+    Reads stereo frames (iceoryx2 mimic/frames/left,right, or YARP ports <name>/cam/left:i,right:i), tracks \
+    coloured markers on a thread per camera, and answers on <name>/rpc:i (try `yarp rpc /mimic/rpc:i` and \
+    say help): learn NAME [cell K], do NAME [cell K] [via (x y z) ...], stop, status, templates, show, forget, \
+    set, wait, quit. Streams [go] [xyz] to /<robot>/cartesianController/<part>/command:i at the demonstrated \
+    pace, within the workspace box and speed limit; a plan that would leave them is refused, and a watchdog \
+    sends [stop] when the cameras or the arm go silent. Events on <name>/events:o, tracks on <name>/tracks:o.\n\n\
+    Configuration: ResourceFinder-style `key value` lines and [GROUP]s (--from FILE); every key is also an \
+    override after the flags, --key value at the top, --group.key value in a group: \
+    mimic daemon --from conf/mimic.ini --name /mimic2 --safety.max_speed 0.1. \
+    Ports listen on 127.0.0.1 unless `ip` names a lab interface. Logs: MIMIC_LOG=debug.")]
+pub struct DaemonArgs {
+    /// The configuration file (conf/mimic.ini documents every key); relative paths in it
+    /// are relative to its folder.
+    #[arg(long, value_name = "FILE")]
+    from: Option<PathBuf>,
+    /// Print the effective configuration, each value with where it came from, and exit.
+    #[arg(long)]
+    print_config: bool,
+    /// Write a configuration file with every key, its default and its meaning, and exit.
+    #[arg(long, value_name = "FILE")]
+    write_conf: Option<PathBuf>,
+    /// Overrides: --key value (e.g. --name /mimic --robot icub --part left_arm --cameras.transport yarp).
+    #[arg(value_name = "--KEY VALUE", trailing_var_arg = true, allow_hyphen_values = true)]
+    overrides: Vec<String>,
+}
+
+pub fn run(args: DaemonArgs) -> Result<(), String> {
+    if let Some(path) = &args.write_conf {
+        return super::write_atomic(path, &documented_file());
+    }
+    let config = Config::load(args.from.as_deref(), &args.overrides)?;
+    if args.print_config {
+        print!("{}", config.print());
+        return Ok(());
+    }
+    let settings = Settings::from_config(&config)?;
+    crate::daemon::run::run(settings)
+}

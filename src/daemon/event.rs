@@ -1,0 +1,96 @@
+//! What goes into the daemon's heart and what comes out of it.
+
+use std::net::IpAddr;
+use std::sync::Arc;
+
+use mimic_protocol::bottle::{Bottle, Value};
+
+use super::planning::{Move, PlanSettings, TaskScene};
+use super::rpc::{pair, Request};
+use super::state::Calibration;
+use super::store::Learnt;
+use super::tracking::Observation;
+
+/// Which RPC message a reply answers.
+pub type ReplyId = u64;
+
+pub enum Event {
+    Rpc {
+        id: ReplyId,
+        request: Request,
+        peer: Option<IpAddr>,
+    },
+    /// A stereo pair of observations.
+    Pair(Observation, Observation),
+    /// A fresh hand position from the arm's `state:o`.
+    ArmState([f64; 3]),
+    ArmUp,
+    ArmDown(String),
+    Planned {
+        job: u64,
+        result: Result<Move, String>,
+    },
+    /// A template written or removed by the worker.
+    Worked {
+        id: ReplyId,
+        result: Result<String, String>,
+    },
+    Tick,
+}
+
+pub enum Effect {
+    Reply(ReplyId, Bottle),
+    /// Stream the next waypoint.
+    Go {
+        xyz: [f64; 3],
+    },
+    /// Halt the arm.
+    Stop(String),
+    /// Write on `<name>/events:o`.
+    Emit(Bottle),
+    Plan(Box<PlanJob>),
+    /// Write a template, then answer the learn.
+    Save(ReplyId, Learnt),
+    Forget(ReplyId, String),
+    Quit,
+}
+
+/// What the planner thread needs for one `do`.
+pub struct PlanJob {
+    pub job: u64,
+    pub template: Learnt,
+    pub task: TaskScene,
+    pub settings: PlanSettings,
+    pub calib: Arc<Calibration>,
+}
+
+/// What the threads around the heart count, for `status`.
+#[derive(Clone, Debug, Default)]
+pub struct IoStats {
+    /// Per camera: frames a second over the last second, frames dropped, tracking p50 (us).
+    pub cameras: Vec<(String, f64, u64, f64)>,
+    pub pairs: u64,
+    pub unpaired: u64,
+    pub dropped_events: u64,
+}
+
+impl IoStats {
+    pub fn figures(&self) -> Vec<Value> {
+        let mut v: Vec<Value> = self
+            .cameras
+            .iter()
+            .map(|(name, fps, dropped, p50)| {
+                Value::List(vec![
+                    Value::String(format!("camera_{name}")),
+                    pair("fps", Value::Float64((fps * 10.0).round() / 10.0)),
+                    pair("dropped", Value::Int64(*dropped as i64)),
+                    pair("track_p50_us", Value::Float64(p50.round())),
+                ])
+            })
+            .collect();
+        v.push(pair("pairs", Value::Int64(self.pairs as i64)));
+        v.push(pair("unpaired", Value::Int64(self.unpaired as i64)));
+        v.push(pair("dropped_events", Value::Int64(self.dropped_events as i64)));
+        v
+    }
+}

@@ -1,0 +1,96 @@
+//! The planning stage: a learnt template and the scene in front of the robot
+//! to a path in the root frame, checked against the safety limits and paced.
+//! Image space (the paper): each camera's template warped into that camera's
+//! view of the task, the two plans triangulated index by index; 3-D: the
+//! triangulated template warped among the triangulated task features. Pure.
+
+use nalgebra::Point3;
+
+use super::safety::Limits;
+use super::scene::SceneReader;
+use super::settings::Space;
+use super::store::Learnt;
+use crate::files::{Template, Timing};
+use crate::plan::{correspond, Feature, Params, Planner, Point, Problem};
+
+/// What `do` knows of the new scene.
+#[derive(Clone, Debug)]
+pub struct TaskScene {
+    pub left: Vec<Feature<2>>,
+    pub right: Vec<Feature<2>>,
+    /// Where the hand is, in the root frame (m).
+    pub start: [f64; 3],
+    /// Forced waypoints in the root frame (m).
+    pub via: Vec<[f64; 3]>,
+}
+
+/// A move ready to stream.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Move {
+    pub template: String,
+    pub path: Vec<[f64; 3]>,
+    /// When each waypoint is due, seconds from the first.
+    pub times: Vec<f64>,
+    /// Template points pinned to forced waypoints, over both cameras.
+    pub adjustments: usize,
+    pub plan_us: u64,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct PlanSettings {
+    pub space: Space,
+    pub image: Params,
+    pub metric: Params,
+    pub limit_px: f64,
+    pub limits: Limits,
+}
+
+/// Plans `t` into `task`; every failure is a sentence for the user.
+pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSettings) -> Result<Move, String> {
+    let started = std::time::Instant::now();
+    let start = Point3::from(task.start);
+    let (path, adjustments) = match s.space {
+        Space::Image => {
+            let (sl, sr) = reader.stereo.project_root(reader.root, &start).ok_or("the hand is behind a camera")?;
+            let mut via_l = Vec::with_capacity(task.via.len());
+            let mut via_r = Vec::with_capacity(task.via.len());
+            for (i, v) in task.via.iter().enumerate() {
+                let (l, r) = reader.stereo.project_root(reader.root, &Point3::from(*v)).ok_or_else(|| format!("waypoint {i} is behind a camera"))?;
+                via_l.push(Point::<2>::new(l.x, l.y));
+                via_r.push(Point::<2>::new(r.x, r.y));
+            }
+            let left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image).map_err(|e| format!("left camera: {e}"))?;
+            let right = plan_one(&t.right, &task.right, Point::<2>::new(sr.x, sr.y), &via_r, s.image).map_err(|e| format!("right camera: {e}"))?;
+            let px = |p: &Point<2>| nalgebra::Point2::new(p.x, p.y);
+            let l: Vec<_> = left.0.iter().map(px).collect();
+            let r: Vec<_> = right.0.iter().map(px).collect();
+            let path = reader.stereo.triangulate_path(reader.root, &l, &r, s.limit_px).map_err(|e| format!("triangulating the two plans: {e}"))?;
+            (path.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(), left.1 + right.1)
+        }
+        Space::ThreeD => {
+            let features = reader.triangulate(&task.left, &task.right, s.limit_px)?;
+            let via: Vec<Point<3>> = task.via.iter().map(|v| Point::<3>::new(v[0], v[1], v[2])).collect();
+            let (path, adjustments) = plan_one(&t.root, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric)?;
+            (path.iter().map(|p| [p.x, p.y, p.z]).collect(), adjustments)
+        }
+    };
+    s.limits.check(&task.start, &path).map_err(|e| format!("refused for safety: {e}"))?;
+    let shown = match &t.root.timing {
+        Timing::T(t) => Some(t.clone()),
+        Timing::Dt(dt) => Some((0..path.len()).map(|i| i as f64 * dt).collect()),
+        Timing::None => None,
+    };
+    let times = s.limits.pace(&task.start, &path, shown.as_deref());
+    Ok(Move { template: t.name.clone(), path, times, adjustments, plan_us: started.elapsed().as_micros() as u64 })
+}
+
+fn plan_one<const D: usize>(t: &Template<D>, task: &[Feature<D>], start: Point<D>, via: &[Point<D>], params: Params) -> Result<(Vec<Point<D>>, usize), String> {
+    let (controls, _) = correspond(&t.features, task);
+    let missing: Vec<&str> = t.features.iter().filter(|f| !task.iter().any(|g| g.name == f.name)).map(|f| f.name.as_str()).collect();
+    if !missing.is_empty() {
+        return Err(format!("the template's features {} are not in view", missing.join(", ")));
+    }
+    let problem = Problem { template: &t.path, start, features: &controls, waypoints: via, params };
+    let plan = Planner::default().plan(&problem).map_err(|e| e.to_string())?;
+    Ok((plan.path, plan.adjustments))
+}

@@ -1,0 +1,200 @@
+//! The RPC port's language: Bottles in, [`Request`]s out, and the replies, each
+//! `[ok] ...` or `[fail] "reason"`. Words may come as strings or vocabs
+//! (`yarp rpc` sends `learn` as a string, `[learn]` as a vocab).
+
+use mimic_protocol::bottle::{vocab, vocab_str, Bottle, Value};
+
+use super::store::check_name;
+
+pub const HELP: &[&str] = &[
+    "help: this list",
+    "status: state, cameras, arm, templates",
+    "learn NAME [cell K]: record a demonstration (it ends by itself, or with stop); with a cell, the board cell's corners are its features",
+    "templates: the learnt templates",
+    "show NAME: a template's length, features and extent",
+    "forget NAME: remove a template",
+    "do NAME [cell K] [via (x y z) ...]: perform a template in the scene in view, through forced waypoints (root frame, m)",
+    "wait: answer when the running learn or do ends",
+    "stop: halt the arm at once (and end a recording)",
+    "set KEY VALUE: change plan.space, plan.relax_radius, plan.lattice, plan.lambda, plan.stereo_limit_px, safety.max_speed, arm.time",
+    "quit: close the daemon",
+];
+
+/// The keys `set` may change while running; the rest need a restart.
+pub const SETTABLE: &[&str] = &["plan.space", "plan.relax_radius", "plan.lattice", "plan.lambda", "plan.stereo_limit_px", "safety.max_speed", "arm.time"];
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Request {
+    Help,
+    Status,
+    Learn { name: String, cell: Option<usize> },
+    Templates,
+    Show { name: String },
+    Forget { name: String },
+    Do { name: String, cell: Option<usize>, via: Vec<[f64; 3]> },
+    Wait,
+    Stop,
+    Set { key: String, value: String },
+    Quit,
+}
+
+impl Request {
+    /// Whether the request can move the arm, and so is subject to the allow-list.
+    pub fn moves(&self) -> bool {
+        matches!(self, Request::Do { .. } | Request::Set { .. })
+    }
+}
+
+fn word(v: Option<&Value>) -> Option<String> {
+    match v? {
+        Value::String(s) => Some(s.clone()),
+        Value::Vocab(v) => Some(vocab_str(*v)),
+        _ => None,
+    }
+}
+
+pub fn parse(b: &Bottle) -> Result<Request, String> {
+    let items = &b.0;
+    let command = word(items.first()).ok_or("an empty or non-word command; say help")?;
+    let name = |i: usize| -> Result<String, String> {
+        let n = word(items.get(i)).ok_or_else(|| format!("{command}: a template name must follow"))?;
+        check_name(&n)?;
+        Ok(n)
+    };
+    let done = |used: usize| -> Result<(), String> {
+        match items.len() > used {
+            true => Err(format!("{command}: unexpected {}", mimic_protocol::text::to_text(&Bottle(items[used..].to_vec())))),
+            false => Ok(()),
+        }
+    };
+    let r = match command.as_str() {
+        "help" => (Request::Help, 1),
+        "status" => (Request::Status, 1),
+        "templates" => (Request::Templates, 1),
+        "wait" => (Request::Wait, 1),
+        "stop" => (Request::Stop, 1),
+        "quit" => (Request::Quit, 1),
+        "show" => (Request::Show { name: name(1)? }, 2),
+        "forget" => (Request::Forget { name: name(1)? }, 2),
+        "learn" => {
+            let (cell, used) = cell(items, 2, &command)?;
+            (Request::Learn { name: name(1)?, cell }, used)
+        }
+        "do" => {
+            let n = name(1)?;
+            let (cell, mut used) = cell(items, 2, &command)?;
+            let mut via = Vec::new();
+            if word(items.get(used)).as_deref() == Some("via") {
+                used += 1;
+                while let Some(Value::List(p)) = items.get(used) {
+                    let xyz: Vec<f64> = p.iter().filter_map(Value::as_f64).filter(|v| v.is_finite()).collect();
+                    if xyz.len() != 3 || p.len() != 3 {
+                        return Err(format!("do: via point {}: expected (x y z), three finite numbers in metres", via.len()));
+                    }
+                    via.push([xyz[0], xyz[1], xyz[2]]);
+                    used += 1;
+                }
+                if via.is_empty() {
+                    return Err("do: via must be followed by points (x y z)".into());
+                }
+            }
+            (Request::Do { name: n, cell, via }, used)
+        }
+        "set" => {
+            let key = word(items.get(1)).ok_or("set: a key must follow")?;
+            if !SETTABLE.contains(&key.as_str()) {
+                return Err(format!("set: {key:?} cannot be changed while running; these can: {}", SETTABLE.join(", ")));
+            }
+            let value = match items.get(2) {
+                Some(Value::String(s)) => s.clone(),
+                Some(Value::Vocab(v)) => vocab_str(*v),
+                Some(v) if v.as_i64().is_some() => v.as_i64().unwrap_or_default().to_string(),
+                Some(v) if v.as_f64().is_some() => v.as_f64().unwrap_or_default().to_string(),
+                _ => return Err(format!("set {key}: a value must follow")),
+            };
+            (Request::Set { key, value }, 3)
+        }
+        other => return Err(format!("unknown command {other:?}; say help")),
+    };
+    done(r.1)?;
+    Ok(r.0)
+}
+
+/// An optional `cell K` at `at`: the cell and the next index.
+fn cell(items: &[Value], at: usize, command: &str) -> Result<(Option<usize>, usize), String> {
+    if word(items.get(at)).as_deref() != Some("cell") {
+        return Ok((None, at));
+    }
+    match items.get(at + 1).and_then(Value::as_i64) {
+        Some(k) if (0..9).contains(&k) => Ok((Some(k as usize), at + 2)),
+        _ => Err(format!("{command}: cell must be followed by a cell number, 0 to 8")),
+    }
+}
+
+pub fn ok(rest: Vec<Value>) -> Bottle {
+    let mut v = vec![Value::Vocab(vocab("ok"))];
+    v.extend(rest);
+    Bottle(v)
+}
+
+pub fn fail(reason: impl Into<String>) -> Bottle {
+    Bottle(vec![Value::Vocab(vocab("fail")), Value::String(reason.into())])
+}
+
+pub fn text(s: impl Into<String>) -> Value {
+    Value::String(s.into())
+}
+
+/// `(key value)`, the shape of every figure in a reply or an event.
+pub fn pair(key: &str, v: Value) -> Value {
+    Value::List(vec![text(key), v])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mimic_protocol::text::from_text;
+
+    fn p(s: &str) -> Result<Request, String> {
+        parse(&from_text(s).unwrap())
+    }
+
+    #[test]
+    fn commands_parse_as_yarp_rpc_sends_them() {
+        assert_eq!(p("learn circle cell 4"), Ok(Request::Learn { name: "circle".into(), cell: Some(4) }));
+        assert_eq!(p("[do] circle"), Ok(Request::Do { name: "circle".into(), cell: None, via: vec![] }));
+        assert_eq!(
+            p("do circle cell 2 via (-0.3 -0.1 0.1) (-0.3 0 0.1)"),
+            Ok(Request::Do { name: "circle".into(), cell: Some(2), via: vec![[-0.3, -0.1, 0.1], [-0.3, 0.0, 0.1]] })
+        );
+        assert_eq!(p("do circle via (-0.3 -0.1 1)"), Ok(Request::Do { name: "circle".into(), cell: None, via: vec![[-0.3, -0.1, 1.0]] }));
+        assert_eq!(p("set safety.max_speed 0.1"), Ok(Request::Set { key: "safety.max_speed".into(), value: "0.1".into() }));
+        assert_eq!(p("set plan.space 3d"), Ok(Request::Set { key: "plan.space".into(), value: "3d".into() }));
+        assert_eq!(p("stop"), Ok(Request::Stop));
+    }
+
+    #[test]
+    fn bad_commands_say_what_is_wanted() {
+        for (s, says) in [
+            ("", "empty"),
+            ("42", "non-word"),
+            ("fly", "unknown command"),
+            ("learn", "name must follow"),
+            ("learn ../etc", "not a template name"),
+            ("learn cïrcle", "not a template name"),
+            ("learn circle cell 9", "0 to 8"),
+            ("learn circle cell", "0 to 8"),
+            ("do circle via", "followed by points"),
+            ("do circle via (1 2)", "three finite numbers"),
+            ("do circle via (1 2 x)", "three finite numbers"),
+            ("do circle via (1 2 3 4)", "three finite numbers"),
+            ("do circle now", "unexpected"),
+            ("set name /x", "cannot be changed"),
+            ("set arm.time", "a value must follow"),
+            ("stop now", "unexpected"),
+        ] {
+            let e = p(s).unwrap_err();
+            assert!(e.contains(says), "{s:?}: {e}");
+        }
+    }
+}

@@ -1,0 +1,407 @@
+//! The running daemon: the ports, the threads and the control loop around
+//! [`Daemon`]. One thread a camera; one control thread that owns the heart and
+//! waits on RPC and the arm first (so that `stop` always wins), then the
+//! cameras' observations, then a 10 ms tick that paces the arm and feeds the
+//! watchdog; one worker thread that plans and writes templates, so that
+//! neither disk nor planning ever holds the loop. A small tokio runtime serves
+//! the ports; its bridges into the loop never wait.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{bounded, select_biased, unbounded, Receiver, Sender};
+use mimic_ipc::stereo::{Side, StereoPairer};
+use mimic_protocol::bottle::{Bottle, Limits as WireLimits, Value};
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Answer, Port, PortOptions};
+use tokio::sync::oneshot;
+
+use super::arm::Arm;
+use super::camera::{self, Camera, CameraStats, FrameSource};
+use super::event::{Effect, Event, PlanJob, ReplyId};
+use super::planning::plan_move;
+use super::rpc::{self, fail};
+use super::scene::SceneReader;
+use super::settings::{Settings, Transport};
+use super::state::{Calibration, Daemon};
+use super::store::{Learnt, Store};
+use super::tracking::{Observation, TrackStage};
+use crate::vision::calib::{RootFromCamera, Stereo};
+use crate::vision::{Layout, Tracker};
+
+/// What reaches the control loop from the ports and the worker.
+enum Input {
+    Event(Event),
+    Arm(Arc<Arm>),
+    Quit(&'static str),
+}
+
+enum Job {
+    Plan(Box<PlanJob>),
+    Save(ReplyId, Learnt),
+    Forget(ReplyId, String),
+}
+
+type Replies = Arc<Mutex<HashMap<ReplyId, oneshot::Sender<Answer>>>>;
+
+/// How long without a state message before the arm counts as gone.
+const ARM_SILENT_S: f64 = 1.0;
+
+pub fn run(settings: Settings) -> Result<(), String> {
+    let calib = Arc::new(load_calibration(&settings)?);
+    let store = Store::open(&settings.templates)?;
+    let (templates, broken) = store.load();
+    for b in &broken {
+        tracing::warn!("templates: skipped {b}");
+    }
+    tracing::info!("templates: {} loaded from {}", templates.len(), settings.templates.display());
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| format!("cannot start the runtime: {e}"))?;
+    let ns = NameServer::locate(settings.name_server.as_deref(), None).map_err(|e| e.to_string())?;
+    let opts = PortOptions { ip: Some(settings.ip), ..PortOptions::default() };
+    let name = settings.name.clone();
+    let open = |port: String| rt.block_on(Port::open(&port, ns.clone(), opts.clone())).map_err(|e| format!("{port}: {e}"));
+    let (rpc_port, rpc_inbox) = open(format!("{name}/rpc:i"))?;
+    let (events, _) = open(format!("{name}/events:o"))?;
+    let (tracks, _) = open(format!("{name}/tracks:o"))?;
+    let tracks = Arc::new(tracks);
+
+    let (ctl_tx, ctl_rx) = unbounded::<Input>();
+    let replies: Replies = Arc::default();
+    rt.spawn(serve_rpc(rpc_inbox, ctl_tx.clone(), replies.clone()));
+    rt.spawn(signals(ctl_tx.clone()));
+
+    // the cameras
+    let quit = Arc::new(AtomicBool::new(false));
+    let (obs_tx, obs_rx) = bounded::<Observation>(64);
+    let mut camera_ports = Vec::new();
+    let mut threads = Vec::new();
+    let stats: Vec<Arc<CameraStats>> = (0..2).map(|_| Arc::default()).collect();
+    let names: Vec<String> = settings.classes.iter().map(|c| c.name.clone()).collect();
+    for (index, side) in ["left", "right"].into_iter().enumerate() {
+        let source = match &settings.transport {
+            Transport::Iceoryx2 { left, right } => FrameSource::Iceoryx2(if index == 0 { left.clone() } else { right.clone() }),
+            Transport::Yarp { left, right } => {
+                let port_name = format!("{name}/cam/{side}:i");
+                let (port, inbox) = open(port_name.clone())?;
+                let (tx, rx) = bounded(2);
+                rt.spawn(camera::bridge(inbox, tx, stats[index].clone()));
+                if let Some(from) = if index == 0 { left.clone() } else { right.clone() } {
+                    rt.spawn(connect_source(ns.clone(), from, port_name, quit.clone()));
+                }
+                camera_ports.push(port);
+                FrameSource::Yarp(rx)
+            }
+        };
+        let tracker = Tracker::new(&settings.classes, Layout::Rgb8).map_err(|e| e.to_string())?;
+        let stage = TrackStage::new(index, tracker, settings.classes.len())?;
+        let cam = Camera { name: side.to_string(), stage, names: names.clone() };
+        let (out, tracks, st, quit) = (obs_tx.clone(), tracks.clone(), stats[index].clone(), quit.clone());
+        threads.push(
+            std::thread::Builder::new()
+                .name(format!("camera-{side}"))
+                .spawn(move || camera::run(cam, source, out, tracks, st, quit))
+                .map_err(|e| e.to_string())?,
+        );
+    }
+    drop(obs_tx);
+
+    // the worker: plans and template files
+    let (job_tx, job_rx) = bounded::<Job>(4);
+    let worker = {
+        let (ctl, dir) = (ctl_tx.clone(), store.dir.clone());
+        std::thread::Builder::new().name("planner".into()).spawn(move || work(job_rx, ctl, Store { dir })).map_err(|e| e.to_string())?
+    };
+
+    let local = format!("{name}/arm");
+    let connect_arm =
+        |rt: &tokio::runtime::Runtime| rt.spawn(open_arm(ns.clone(), local.clone(), settings.controller.clone(), opts.clone(), ctl_tx.clone(), quit.clone()));
+    let mut connecting = Some(connect_arm(&rt));
+    tracing::info!("{name}: ready (rpc {name}/rpc:i, events {name}/events:o, tracks {name}/tracks:o; arm {})", settings.controller);
+
+    let mut daemon = Daemon::new(settings.clone(), calib.clone(), templates);
+    let reader = SceneReader { classes: &settings.classes, board: settings.board, stereo: &calib.stereo, root: &calib.root };
+    let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns);
+    let started = Instant::now();
+    let now = || started.elapsed().as_secs_f64();
+    let ticker = crossbeam_channel::tick(Duration::from_millis(10));
+    let mut arm: Option<Arc<Arm>> = None;
+    let mut arm_since = 0.0;
+    let mut last_state: Option<Instant> = None;
+    let mut fx = Vec::new();
+    let mut counted = (Instant::now(), [0u64; 2]);
+    let mut why_quit = "quit";
+    'run: loop {
+        select_biased! {
+            recv(ctl_rx) -> input => match input {
+                Ok(Input::Event(e)) => daemon.step(e, now(), &mut fx),
+                Ok(Input::Arm(a)) => {
+                    tracing::info!("arm: {} connected", a.remote);
+                    arm = Some(a);
+                    arm_since = now();
+                    last_state = None;
+                    connecting = None;
+                    daemon.step(Event::ArmUp, now(), &mut fx);
+                }
+                Ok(Input::Quit(why)) => {
+                    why_quit = why;
+                    daemon.step(Event::Rpc { id: 0, request: rpc::Request::Stop, peer: None }, now(), &mut fx);
+                    fx.retain(|e| !matches!(e, Effect::Reply(0, _)));
+                    apply(&mut fx, &arm, &settings, &events, &replies, &job_tx, &rt);
+                    break 'run;
+                }
+                Err(_) => break 'run,
+            },
+            recv(obs_rx) -> o => {
+                let Ok(o) = o else { break 'run };
+                let side = if o.camera == 0 { Side::Left } else { Side::Right };
+                if let Some((l, r)) = pairer.push(side, o) {
+                    daemon.io.pairs += 1;
+                    if tracks.output_count() > 0 {
+                        if let Some(h) = reader.hand(&(l, r), settings.stereo_limit_px) {
+                            let xyz = Value::List(h.iter().map(|v| Value::Float64(*v)).collect());
+                            tracks.write(&Bottle(vec![Value::String("hand".into()), Value::Float64(l.stamp_ns as f64 * 1e-9), xyz]), None);
+                        }
+                    }
+                    daemon.step(Event::Pair(l, r), now(), &mut fx);
+                }
+            },
+            recv(ticker) -> _ => {
+                if let Some(a) = &arm {
+                    if let Some(s) = a.state() {
+                        if last_state != Some(s.at) {
+                            last_state = Some(s.at);
+                            daemon.step(Event::ArmState([s.pose[0], s.pose[1], s.pose[2]]), now(), &mut fx);
+                        }
+                    }
+                    let silent = match last_state {
+                        Some(at) => at.elapsed().as_secs_f64() > ARM_SILENT_S,
+                        None => now() - arm_since > 3.0 * ARM_SILENT_S,
+                    };
+                    if silent {
+                        tracing::warn!("arm: {} silent for over {ARM_SILENT_S} s: connecting again", a.remote);
+                        if let Some(a) = arm.take() {
+                            rt.spawn(async move { if let Ok(a) = Arc::try_unwrap(a) { a.close().await } });
+                        }
+                        daemon.step(Event::ArmDown("its state:o went silent".into()), now(), &mut fx);
+                    }
+                }
+                if arm.is_none() && connecting.as_ref().is_none_or(|c| c.is_finished()) {
+                    connecting = Some(connect_arm(&rt));
+                }
+                if counted.0.elapsed() >= Duration::from_secs(1) {
+                    let dt = counted.0.elapsed().as_secs_f64();
+                    daemon.io.cameras = ["left", "right"].iter().zip(&stats).enumerate().map(|(i, (n, s))| {
+                        let frames = s.frames.load(Ordering::Relaxed);
+                        let fps = (frames - counted.1[i]) as f64 / dt;
+                        counted.1[i] = frames;
+                        (n.to_string(), fps, s.dropped.load(Ordering::Relaxed) + s.malformed.load(Ordering::Relaxed), s.track_p50_ns.load(Ordering::Relaxed) as f64 / 1000.0)
+                    }).collect();
+                    counted.0 = Instant::now();
+                    daemon.io.unpaired = pairer.unmatched;
+                    daemon.io.dropped_events = events.stats().dropped_out.load(Ordering::Relaxed);
+                }
+                daemon.step(Event::Tick, now(), &mut fx);
+            },
+        }
+        if apply(&mut fx, &arm, &settings, &events, &replies, &job_tx, &rt) {
+            break;
+        }
+    }
+    tracing::info!("{name}: closing ({why_quit})");
+    quit.store(true, Ordering::Relaxed);
+    drop(job_tx);
+    let _ = worker.join();
+    for t in threads {
+        let _ = t.join();
+    }
+    rt.block_on(async {
+        if let Some(a) = arm.and_then(|a| Arc::try_unwrap(a).ok()) {
+            a.close().await;
+        }
+        let tracks = Arc::try_unwrap(tracks).ok();
+        for p in [Some(rpc_port), Some(events)].into_iter().chain([tracks]).flatten().chain(camera_ports) {
+            let _ = tokio::time::timeout(Duration::from_secs(2), p.close()).await;
+        }
+    });
+    tracing::info!("{name}: closed");
+    Ok(())
+}
+
+/// Carries out the heart's effects; true when it asked to quit.
+fn apply(
+    fx: &mut Vec<Effect>,
+    arm: &Option<Arc<Arm>>,
+    s: &Settings,
+    events: &Port,
+    replies: &Replies,
+    jobs: &Sender<Job>,
+    rt: &tokio::runtime::Runtime,
+) -> bool {
+    let mut quit = false;
+    for e in fx.drain(..) {
+        match e {
+            Effect::Reply(id, b) => {
+                if let Some(tx) = replies.lock().ok().and_then(|mut r| r.remove(&id)) {
+                    let _ = tx.send(Answer::from(&b));
+                }
+            }
+            Effect::Go { xyz } => {
+                if let Some(a) = arm {
+                    match s.orientation {
+                        Some(o) => a.go_full(xyz, o, s.arm_time),
+                        None => a.go(xyz, s.arm_time),
+                    };
+                }
+            }
+            Effect::Stop(why) => {
+                tracing::warn!("stopping the arm: {why}");
+                if let Some(a) = arm.clone() {
+                    rt.spawn(async move {
+                        if let Err(e) = a.stop().await {
+                            tracing::error!("arm: stop failed: {e}");
+                        }
+                    });
+                }
+            }
+            Effect::Emit(b) => events.write(&b, None),
+            Effect::Plan(job) => {
+                if let Err(crossbeam_channel::TrySendError::Full(Job::Plan(job)) | crossbeam_channel::TrySendError::Disconnected(Job::Plan(job))) =
+                    jobs.try_send(Job::Plan(job))
+                {
+                    tracing::error!("the planner is busy: plan {} dropped", job.job);
+                }
+            }
+            Effect::Save(id, t) => {
+                let _ = jobs.send(Job::Save(id, t));
+            }
+            Effect::Forget(id, name) => {
+                let _ = jobs.send(Job::Forget(id, name));
+            }
+            Effect::Quit => quit = true,
+        }
+    }
+    quit
+}
+
+fn work(jobs: Receiver<Job>, ctl: Sender<Input>, store: Store) {
+    for job in jobs {
+        let event = match job {
+            Job::Plan(j) => {
+                let reader = SceneReader { classes: &[], board: None, stereo: &j.calib.stereo, root: &j.calib.root };
+                let result = plan_move(&j.template, &j.task, &reader, &j.settings);
+                match &result {
+                    Ok(m) => tracing::info!("planned {}: {} waypoints in {} us", m.template, m.path.len(), m.plan_us),
+                    Err(e) => tracing::warn!("plan {} refused: {e}", j.template.name),
+                }
+                Event::Planned { job: j.job, result }
+            }
+            Job::Save(id, t) => {
+                let result = store
+                    .save(&t)
+                    .map(|p| format!("learnt {} ({} points, {} features), saved in {}", t.name, t.root.path.len(), t.root.features.len(), p.display()));
+                if let Err(e) = &result {
+                    tracing::error!("{e}");
+                }
+                Event::Worked { id, result }
+            }
+            Job::Forget(id, name) => Event::Worked { id, result: store.forget(&name).map(|_| format!("forgot {name}")) },
+        };
+        if ctl.send(Input::Event(event)).is_err() {
+            return;
+        }
+    }
+}
+
+fn load_calibration(s: &Settings) -> Result<Calibration, String> {
+    let read = |p: &std::path::Path| {
+        std::fs::read_to_string(p)
+            .map_err(|e| format!("{}: cannot read the calibration: {e} (mimic-fake-camera --write-calibration DIR writes one)", p.display()))
+    };
+    let stereo = Stereo::from_ini(&read(&s.eyes)?).map_err(|e| format!("{}: {e}", s.eyes.display()))?;
+    let root = RootFromCamera::from_ini(&read(&s.camera_to_root)?).map_err(|e| format!("{}: {e}", s.camera_to_root.display()))?;
+    Ok(Calibration { stereo, root })
+}
+
+/// RPC messages to requests; what does not parse is answered here at once.
+async fn serve_rpc(mut inbox: tokio::sync::mpsc::Receiver<mimic_protocol::port::Incoming>, ctl: Sender<Input>, replies: Replies) {
+    let mut next: ReplyId = 1;
+    while let Some(m) = inbox.recv().await {
+        let request = m.bottle(&WireLimits::default()).map_err(|e| format!("not a Bottle: {e}")).and_then(|b| rpc::parse(&b));
+        let Some(reply) = m.reply else {
+            // a plain write (yarp write): carried out, nobody to answer
+            if let Ok(request) = request {
+                next += 1;
+                let _ = ctl.send(Input::Event(Event::Rpc { id: next, request, peer: m.peer }));
+            }
+            continue;
+        };
+        match request {
+            Ok(request) => {
+                next += 1;
+                if let Ok(mut r) = replies.lock() {
+                    r.insert(next, reply);
+                }
+                let _ = ctl.send(Input::Event(Event::Rpc { id: next, request, peer: m.peer }));
+            }
+            Err(e) => {
+                let _ = reply.send(Answer::from(&fail(e)));
+            }
+        }
+    }
+}
+
+async fn signals(ctl: Sender<Input>) {
+    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+        Ok(t) => t,
+        Err(_) => return,
+    };
+    let why = tokio::select! {
+        _ = tokio::signal::ctrl_c() => "Ctrl-C",
+        _ = term.recv() => "SIGTERM",
+    };
+    let _ = ctl.send(Input::Quit(why));
+}
+
+/// Tries to open the arm every 2 s until it opens or the daemon quits.
+async fn open_arm(ns: NameServer, local: String, remote: String, opts: PortOptions, ctl: Sender<Input>, quit: Arc<AtomicBool>) {
+    let mut said = false;
+    while !quit.load(Ordering::Relaxed) {
+        match Arm::open(&ns, &local, &remote, opts.clone()).await {
+            Ok(arm) => {
+                let _ = ctl.send(Input::Arm(Arc::new(arm)));
+                return;
+            }
+            Err(e) if !said => {
+                tracing::warn!("arm: {e}; trying again every 2 s");
+                said = true;
+            }
+            Err(e) => tracing::debug!("arm: {e}"),
+        }
+        tokio::time::sleep(Duration::from_secs(2)).await;
+    }
+}
+
+/// Asks a YARP image source to send to our input port, every 2 s until it does.
+async fn connect_source(ns: NameServer, from: String, to: String, quit: Arc<AtomicBool>) {
+    let mut said = false;
+    while !quit.load(Ordering::Relaxed) {
+        match mimic_protocol::port::RpcClient::connect(&ns, &format!("{to}/admin"), &from).await {
+            Ok(mut admin) => {
+                let said_ok = admin.admin(&mimic_protocol::admin::add_request(&to)).await.ok().and_then(|b| b.0.first().and_then(Value::as_i64)) == Some(0);
+                let _ = admin.close().await;
+                if said_ok {
+                    tracing::info!("camera: {from} -> {to} connected");
+                    return;
+                }
+            }
+            Err(e) if !said => {
+                tracing::warn!("camera: cannot reach {from} ({e}); trying again every 2 s");
+                said = true;
+            }
+            Err(_) => {}
+        }
+        tokio::time::sleep(Duration::from_secs(2)).await;
+    }
+}

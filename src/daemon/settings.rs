@@ -1,0 +1,223 @@
+//! The configuration turned into typed settings, checked once at start: a bad
+//! value stops the daemon before it opens a port, with the key's name.
+
+use std::net::IpAddr;
+use std::path::PathBuf;
+
+use super::config::Config;
+use super::safety::Limits;
+use crate::plan::{Params, Units};
+use crate::vision::demo::DemoParams;
+use crate::vision::segment::SegmentParams;
+use crate::vision::ColorClass;
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Transport {
+    Iceoryx2 { left: String, right: String },
+    Yarp { left: Option<String>, right: Option<String> },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Space {
+    /// Two image-space plans, triangulated index by index (the paper).
+    Image,
+    /// The triangulated template warped in the root frame.
+    ThreeD,
+}
+
+#[derive(Clone, Debug)]
+pub struct Settings {
+    pub name: String,
+    pub name_server: Option<String>,
+    pub ip: IpAddr,
+    pub allow: Vec<IpAddr>,
+    pub templates: PathBuf,
+    pub eyes: PathBuf,
+    pub camera_to_root: PathBuf,
+    pub transport: Transport,
+    pub pair_tolerance_ns: u64,
+    /// The colour classes, the hand's first.
+    pub classes: Vec<ColorClass>,
+    /// The board's corner classes (indices into `classes`), when there is a board.
+    pub board: Option<[usize; 4]>,
+    pub demo: DemoParams,
+    pub max_record_s: f64,
+    pub space: Space,
+    pub relax_radius: Option<f64>,
+    pub lattice: Option<f64>,
+    pub lambda: f64,
+    pub stereo_limit_px: f64,
+    pub limits: Limits,
+    pub watchdog_s: f64,
+    pub controller: String,
+    pub arm_time: f64,
+    pub orientation: Option<[f64; 4]>,
+    pub done_tolerance: f64,
+    pub done_timeout_s: f64,
+}
+
+impl Settings {
+    pub fn from_config(c: &Config) -> Result<Settings, String> {
+        let name = c.get("name").to_string();
+        if !name.starts_with('/') || name.len() < 2 || name.contains(char::is_whitespace) {
+            return Err(format!("name {name:?}: a port prefix starts with / and has no spaces"));
+        }
+        let ip: IpAddr = c.get("ip").parse().map_err(|_| format!("ip {:?}: not an IP address", c.get("ip")))?;
+        let allow = c.get("allow").split_whitespace().map(|h| h.parse().map_err(|_| format!("allow: {h:?} is not an IP address"))).collect::<Result<_, _>>()?;
+        let transport = match c.get("cameras.transport") {
+            "iceoryx2" => Transport::Iceoryx2 { left: c.get("cameras.left").into(), right: c.get("cameras.right").into() },
+            "yarp" => {
+                let source = |k: &str| Some(c.get(k).to_string()).filter(|s| !s.is_empty());
+                Transport::Yarp { left: source("cameras.yarp_left"), right: source("cameras.yarp_right") }
+            }
+            other => return Err(format!("cameras.transport {other:?}: iceoryx2 or yarp")),
+        };
+        let (classes, board) = classes(c)?;
+        let segment = SegmentParams {
+            start_speed: c.number("learn.start_speed")?,
+            stop_speed: c.number("learn.stop_speed")?,
+            start_frames: c.count("learn.start_frames")?.max(1),
+            stop_frames: c.count("learn.stop_frames")?.max(1),
+            max_dropout: c.count("learn.max_gap")?,
+        };
+        let demo = DemoParams { segment, max_gap: c.count("learn.max_gap")?, smoothing: c.number("learn.smoothing")?, ..DemoParams::default() };
+        let space = match c.get("plan.space") {
+            "image" => Space::Image,
+            "3d" => Space::ThreeD,
+            other => return Err(format!("plan.space {other:?}: image or 3d")),
+        };
+        let b = c.numbers("safety.box")?;
+        if b.len() != 6 {
+            return Err(format!("safety.box: {} numbers, expected 6 (x y z low, x y z high)", b.len()));
+        }
+        let limits =
+            Limits { lo: [b[0], b[1], b[2]], hi: [b[3], b[4], b[5]], max_step: c.number("safety.max_step")?, max_speed: c.number("safety.max_speed")? };
+        limits.validate().map_err(|e| format!("[SAFETY]: {e}"))?;
+        let orientation = match c.numbers("arm.orientation")?.as_slice() {
+            [] => None,
+            [a, b, c, t] => Some([*a, *b, *c, *t]),
+            other => return Err(format!("arm.orientation: {} numbers, expected ax ay az theta", other.len())),
+        };
+        let controller = match c.get("arm.controller") {
+            "" => format!("/{}/cartesianController/{}", c.get("robot"), c.get("part")),
+            named => named.to_string(),
+        };
+        let s = Settings {
+            name,
+            name_server: Some(c.get("name_server").to_string()).filter(|s| !s.is_empty()),
+            ip,
+            allow,
+            templates: c.path("templates"),
+            eyes: c.path("eyes"),
+            camera_to_root: c.path("camera_to_root"),
+            transport,
+            pair_tolerance_ns: (c.number("cameras.pair_tolerance_ms")?.max(0.0) * 1e6) as u64,
+            classes,
+            board,
+            demo,
+            max_record_s: c.number("learn.max_seconds")?,
+            space,
+            relax_radius: c.optional_number("plan.relax_radius")?,
+            lattice: c.optional_number("plan.lattice")?,
+            lambda: c.number("plan.lambda")?,
+            stereo_limit_px: c.number("plan.stereo_limit_px")?,
+            limits,
+            watchdog_s: c.number("safety.watchdog_ms")? / 1000.0,
+            controller,
+            arm_time: c.number("arm.time")?,
+            orientation,
+            done_tolerance: c.number("arm.done_tolerance")?,
+            done_timeout_s: c.number("arm.done_timeout")?,
+        };
+        let positive =
+            [("safety.watchdog_ms", s.watchdog_s), ("arm.time", s.arm_time), ("arm.done_tolerance", s.done_tolerance), ("learn.max_seconds", s.max_record_s)];
+        if let Some((k, v)) = positive.iter().find(|(_, v)| !(*v > 0.0)) {
+            return Err(format!("{k} {v}: must be positive"));
+        }
+        s.params(Units::Px).validate().map_err(|e| format!("[PLAN]: {e}"))?;
+        Ok(s)
+    }
+
+    /// The planner's settings in `units`: the units' defaults under the configured ones.
+    pub fn params(&self, units: Units) -> Params {
+        let d = Params::defaults(units);
+        Params {
+            relax_radius: self.relax_radius.unwrap_or(d.relax_radius),
+            lattice: self.lattice.unwrap_or(d.lattice),
+            lambda: self.lambda,
+            waypoint_tolerance: None,
+        }
+    }
+}
+
+/// The colour classes, the hand's first, and the board's corners among them.
+fn classes(c: &Config) -> Result<(Vec<ColorClass>, Option<[usize; 4]>), String> {
+    let tol = c.number("tracking.tolerance")?.clamp(0.0, 255.0) as u8;
+    let min_area = c.count("tracking.min_area")? as u32;
+    let hand = c.get("tracking.hand");
+    let mut classes = Vec::new();
+    for (name, value) in c.markers() {
+        let rgb = c.numbers(&format!("markers.{name}"))?;
+        if rgb.len() != 3 || rgb.iter().any(|v| !(0.0..=255.0).contains(v)) {
+            return Err(format!("markers.{name} {value:?}: expected R G B, each 0 to 255"));
+        }
+        let rgb = [rgb[0] as u8, rgb[1] as u8, rgb[2] as u8];
+        let class = ColorClass { name: name.clone(), min: rgb.map(|v| v.saturating_sub(tol)), max: rgb.map(|v| v.saturating_add(tol)), min_area };
+        if name == hand {
+            classes.insert(0, class);
+        } else {
+            classes.push(class);
+        }
+    }
+    if classes.first().map(|k| k.name.as_str()) != Some(hand) {
+        return Err(format!("tracking.hand {hand:?}: no such marker in [MARKERS]"));
+    }
+    let corners: Vec<&str> = c.get("board.corners").split_whitespace().collect();
+    let board = match corners.len() {
+        0 => None,
+        4 => {
+            let mut idx = [0; 4];
+            for (i, n) in corners.iter().enumerate() {
+                idx[i] = classes.iter().position(|k| k.name == *n).ok_or_else(|| format!("board.corners: {n:?} is not a marker in [MARKERS]"))?;
+                if idx[i] == 0 {
+                    return Err(format!("board.corners: {n:?} is the hand"));
+                }
+            }
+            Some(idx)
+        }
+        n => return Err(format!("board.corners: {n} names, a board has 4 corners")),
+    };
+    Ok((classes, board))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_make_settings_and_bad_ones_name_their_key() {
+        let s = Settings::from_config(&Config::defaults()).unwrap();
+        assert_eq!(s.classes[0].name, "hand");
+        assert_eq!(s.classes.len(), 5);
+        assert!(s.board.is_some());
+        assert_eq!(s.controller, "/icub/cartesianController/left_arm");
+        assert_eq!(s.ip, IpAddr::from([127, 0, 0, 1]));
+        for (k, v, says) in [
+            ("--safety.box", "0 0 0 1 1", "safety.box"),
+            ("--safety.box", "0 0 0 -1 1 1", "empty"),
+            ("--tracking.hand", "pen", "tracking.hand"),
+            ("--board.corners", "red green blue", "4 corners"),
+            ("--board.corners", "red green blue cup", "cup"),
+            ("--plan.space", "4d", "plan.space"),
+            ("--ip", "localhost", "ip"),
+            ("--name", "mimic", "port prefix"),
+            ("--markers.red", "300 0 0", "markers.red"),
+            ("--arm.time", "0", "arm.time"),
+        ] {
+            let mut c = Config::defaults();
+            c.apply_args(&[k.to_string(), v.to_string()]).unwrap();
+            let e = Settings::from_config(&c).unwrap_err();
+            assert!(e.contains(says), "{k} {v}: {e}");
+        }
+    }
+}

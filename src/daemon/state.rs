@@ -1,0 +1,445 @@
+//! The daemon's heart: one struct fed events, giving effects, with no I/O and
+//! no threads, so that every rule (what `do` needs, when the watchdog stops
+//! the arm, how a move is paced) is tested with a manual clock. Time is the
+//! event's `now`, seconds on a monotonic clock.
+
+use std::collections::BTreeMap;
+use std::net::IpAddr;
+use std::sync::Arc;
+
+use mimic_protocol::bottle::{Bottle, Value};
+
+use super::event::{Effect, Event, IoStats, PlanJob, ReplyId};
+use super::planning::{Move, PlanSettings, TaskScene};
+use super::recorder::Recorder;
+use super::rpc::{fail, ok, pair, text, Request, HELP};
+use super::safety::{Source, Watchdog};
+use super::scene::SceneReader;
+use super::settings::{Settings, Space};
+use super::store::Learnt;
+use super::tracking::Observation;
+use crate::plan::Units;
+use crate::vision::calib::{RootFromCamera, Stereo};
+
+/// Frames older than this are not "the scene in view".
+const FRESH_S: f64 = 0.5;
+/// A plan that takes longer is given up (the planner is silent).
+const PLAN_TIMEOUT_S: f64 = 5.0;
+
+pub struct Calibration {
+    pub stereo: Stereo,
+    pub root: RootFromCamera,
+}
+
+enum Mode {
+    Idle,
+    Learning { rec: Box<Recorder>, reply: ReplyId },
+    Planning { job: u64, reply: ReplyId, since: f64 },
+    Moving { mv: Move, next: usize, t0: f64, error: f64 },
+    Settling { mv: Move, since: f64, error: f64 },
+}
+
+impl Mode {
+    fn name(&self) -> &'static str {
+        match self {
+            Mode::Idle => "idle",
+            Mode::Learning { .. } => "learning",
+            Mode::Planning { .. } => "planning",
+            Mode::Moving { .. } => "moving",
+            Mode::Settling { .. } => "settling",
+        }
+    }
+}
+
+pub struct Daemon {
+    pub settings: Settings,
+    calib: Arc<Calibration>,
+    pub templates: BTreeMap<String, Learnt>,
+    mode: Mode,
+    watchdog: Watchdog,
+    latest: Option<(Observation, Observation, f64)>,
+    arm: Option<([f64; 3], f64)>,
+    arm_up: bool,
+    waiting: Vec<ReplyId>,
+    next_job: u64,
+    /// Why the last learn or move ended, for `status`.
+    last: String,
+    pub io: IoStats,
+}
+
+impl Daemon {
+    pub fn new(settings: Settings, calib: Arc<Calibration>, templates: Vec<Learnt>) -> Self {
+        let watchdog = Watchdog::new(settings.watchdog_s);
+        Daemon {
+            settings,
+            calib,
+            templates: templates.into_iter().map(|t| (t.name.clone(), t)).collect(),
+            mode: Mode::Idle,
+            watchdog,
+            latest: None,
+            arm: None,
+            arm_up: false,
+            waiting: Vec::new(),
+            next_job: 0,
+            last: String::new(),
+            io: IoStats::default(),
+        }
+    }
+
+    pub fn mode(&self) -> &'static str {
+        self.mode.name()
+    }
+
+    fn reader(&self) -> SceneReader<'_> {
+        SceneReader { classes: &self.settings.classes, board: self.settings.board, stereo: &self.calib.stereo, root: &self.calib.root }
+    }
+
+    /// Every change of mode goes through here, and is logged once.
+    fn enter(&mut self, mode: Mode, why: &str) {
+        tracing::info!("{} -> {}: {why}", self.mode.name(), mode.name());
+        self.mode = mode;
+    }
+
+    /// Back to idle with `outcome`: the `wait`ers hear it, and `events:o` too.
+    fn end(&mut self, outcome: Result<String, String>, kind: &str, fx: &mut Vec<Effect>) {
+        let (line, reply) = match &outcome {
+            Ok(s) => (s.clone(), ok(vec![text(kind), text(s.clone())])),
+            Err(e) => (e.clone(), fail(format!("{kind}: {e}"))),
+        };
+        for id in self.waiting.drain(..) {
+            fx.push(Effect::Reply(id, reply.clone()));
+        }
+        fx.push(Effect::Emit(Bottle(vec![text(kind), text(line.clone())])));
+        self.last = format!("{kind}: {line}");
+        self.enter(Mode::Idle, &self.last.clone());
+    }
+
+    pub fn step(&mut self, event: Event, now: f64, fx: &mut Vec<Effect>) {
+        match event {
+            Event::Rpc { id, request, peer } => self.rpc(id, request, peer, now, fx),
+            Event::Pair(l, r) => self.pair(l, r, now, fx),
+            Event::ArmState(xyz) => {
+                self.arm = Some((xyz, now));
+                self.watchdog.fed(Source::ArmState, now);
+                if let Mode::Moving { mv, next, error, .. } = &mut self.mode {
+                    if *next > 0 {
+                        *error = error.max(distance(&xyz, &mv.path[*next - 1]));
+                    }
+                }
+            }
+            Event::ArmUp => {
+                self.arm_up = true;
+                fx.push(Effect::Emit(Bottle(vec![text("arm"), text("connected")])));
+            }
+            Event::ArmDown(why) => {
+                self.arm_up = false;
+                self.arm = None;
+                self.watchdog.disarm(Source::ArmState);
+                if matches!(self.mode, Mode::Moving { .. } | Mode::Settling { .. }) {
+                    self.end(Err(format!("the arm went away: {why}")), "stopped", fx);
+                }
+            }
+            Event::Planned { job, result } => self.planned(job, result, now, fx),
+            Event::Worked { id, result } => fx.push(Effect::Reply(id, result.map_or_else(fail, |s| ok(vec![text(s)])))),
+            Event::Tick => self.tick(now, fx),
+        }
+    }
+
+    fn rpc(&mut self, id: ReplyId, request: Request, peer: Option<IpAddr>, now: f64, fx: &mut Vec<Effect>) {
+        let allowed = self.settings.allow.is_empty() || peer.is_some_and(|p| self.settings.allow.contains(&p));
+        if request.moves() && !allowed {
+            let who = peer.map_or("an unknown host".to_string(), |p| p.to_string());
+            fx.push(Effect::Reply(id, fail(format!("{who} is not in the allow-list for commands that move the arm"))));
+            return;
+        }
+        let reply = match request {
+            Request::Help => ok(HELP.iter().map(|h| text(*h)).collect()),
+            Request::Status => self.status(now),
+            Request::Templates => ok(self.templates.keys().map(|k| text(k.clone())).collect()),
+            Request::Show { name } => match self.templates.get(&name) {
+                Some(t) => ok(show(t)),
+                None => fail(format!("no template {name:?}; say templates")),
+            },
+            Request::Forget { name } => match self.templates.remove(&name) {
+                Some(_) => return fx.push(Effect::Forget(id, name)),
+                None => fail(format!("no template {name:?}; say templates")),
+            },
+            Request::Learn { name, cell } => match self.learn(&name, cell, now) {
+                Ok(rec) => {
+                    self.enter(Mode::Learning { rec: Box::new(rec), reply: id }, &format!("learn {name}"));
+                    return;
+                }
+                Err(e) => fail(e),
+            },
+            Request::Do { name, cell, via } => match self.start_do(&name, cell, via, now) {
+                Ok(job) => {
+                    self.next_job += 1;
+                    let token = self.next_job;
+                    fx.push(Effect::Plan(Box::new(PlanJob { job: token, ..job })));
+                    self.watchdog.fed(Source::Planner, now);
+                    self.enter(Mode::Planning { job: token, reply: id, since: now }, &format!("do {name}"));
+                    return;
+                }
+                Err(e) => fail(e),
+            },
+            Request::Wait => {
+                if matches!(self.mode, Mode::Idle) {
+                    ok(vec![text("idle"), text(self.last.clone())])
+                } else {
+                    return self.waiting.push(id);
+                }
+            }
+            Request::Stop => {
+                let was = self.mode.name();
+                self.stop("stop asked", fx);
+                ok(vec![text(format!("stopped ({was})"))])
+            }
+            Request::Set { key, value } => match self.set(&key, &value) {
+                Ok(()) => ok(vec![text(key), text(value)]),
+                Err(e) => fail(e),
+            },
+            Request::Quit => {
+                self.stop("quitting", fx);
+                fx.push(Effect::Reply(id, ok(vec![text("bye")])));
+                return fx.push(Effect::Quit);
+            }
+        };
+        fx.push(Effect::Reply(id, reply));
+    }
+
+    fn fresh_pair(&self, now: f64) -> Result<(Observation, Observation), String> {
+        match self.latest {
+            Some((l, r, at)) if now - at <= FRESH_S => Ok((l, r)),
+            Some((_, _, at)) => Err(format!("no stereo pair from the cameras for {:.1} s", now - at)),
+            None => Err("no stereo pair from the cameras yet".into()),
+        }
+    }
+
+    fn learn(&self, name: &str, cell: Option<usize>, now: f64) -> Result<Recorder, String> {
+        if !matches!(self.mode, Mode::Idle) {
+            return Err(format!("busy {}: stop first", self.mode.name()));
+        }
+        let pair = self.fresh_pair(now)?;
+        let (left, _) = self.reader().features(&pair, cell)?;
+        if left.is_empty() {
+            return Err("no scene markers in view of both cameras: a template needs features".into());
+        }
+        Ok(Recorder::new(name, cell, self.settings.demo))
+    }
+
+    fn start_do(&self, name: &str, cell: Option<usize>, via: Vec<[f64; 3]>, now: f64) -> Result<PlanJob, String> {
+        if !matches!(self.mode, Mode::Idle) {
+            return Err(format!("busy {}: stop first", self.mode.name()));
+        }
+        let template = self.templates.get(name).ok_or_else(|| format!("no template {name:?}; say templates"))?;
+        if !self.arm_up {
+            return Err(format!("the arm {} is not connected", self.settings.controller));
+        }
+        let start = match self.arm {
+            Some((xyz, at)) if now - at <= self.settings.watchdog_s => xyz,
+            _ => return Err(format!("the arm's state:o has been silent for over {} ms", self.settings.watchdog_s * 1000.0)),
+        };
+        let pair = self.fresh_pair(now)?;
+        let (left, right) = self.reader().features(&pair, cell)?;
+        let s = &self.settings;
+        let settings = PlanSettings { space: s.space, image: s.params(Units::Px), metric: s.params(Units::M), limit_px: s.stereo_limit_px, limits: s.limits };
+        Ok(PlanJob { job: 0, template: template.clone(), task: TaskScene { left, right, start, via }, settings, calib: self.calib.clone() })
+    }
+
+    fn planned(&mut self, job: u64, result: Result<Move, String>, now: f64, fx: &mut Vec<Effect>) {
+        let Mode::Planning { job: want, reply, .. } = self.mode else { return };
+        if job != want {
+            return;
+        }
+        self.watchdog.disarm(Source::Planner);
+        match result {
+            Ok(mv) => {
+                let figures = vec![
+                    pair("waypoints", Value::Int32(mv.path.len() as i32)),
+                    pair("seconds", Value::Float64(mv.times.last().copied().unwrap_or(0.0))),
+                    pair("plan_ms", Value::Float64(mv.plan_us as f64 / 1000.0)),
+                    pair("adjustments", Value::Int32(mv.adjustments as i32)),
+                ];
+                fx.push(Effect::Reply(reply, ok([vec![text("planned")], figures.clone()].concat())));
+                fx.push(Effect::Emit(Bottle([vec![text("planned"), text(mv.template.clone())], figures].concat())));
+                fx.push(Effect::Emit(Bottle(vec![text("moving"), text(mv.template.clone())])));
+                let why = format!("{} waypoints over {:.2} s", mv.path.len(), mv.times.last().copied().unwrap_or(0.0));
+                self.enter(Mode::Moving { mv, next: 0, t0: now, error: 0.0 }, &why);
+                self.tick(now, fx);
+            }
+            Err(e) => {
+                fx.push(Effect::Reply(reply, fail(format!("refused: {e}"))));
+                self.end(Err(e), "refused", fx);
+            }
+        }
+    }
+
+    fn pair(&mut self, l: Observation, r: Observation, now: f64, fx: &mut Vec<Effect>) {
+        self.latest = Some((l, r, now));
+        self.watchdog.fed(Source::Frames, now);
+        if let Mode::Learning { rec, reply } = &mut self.mode {
+            let reader = SceneReader { classes: &self.settings.classes, board: self.settings.board, stereo: &self.calib.stereo, root: &self.calib.root };
+            let too_long = rec.started_ns.is_some_and(|s| l.stamp_ns.saturating_sub(s) as f64 * 1e-9 > self.settings.max_record_s);
+            let outcome = match rec.push(&(l, r), &reader, self.settings.stereo_limit_px) {
+                Some(o) => o,
+                None if too_long => Err(format!("no demonstration ended within {} s", self.settings.max_record_s)),
+                None => return,
+            };
+            let reply = *reply;
+            self.learnt(outcome, reply, fx);
+        }
+    }
+
+    fn learnt(&mut self, outcome: Result<Learnt, String>, reply: ReplyId, fx: &mut Vec<Effect>) {
+        match outcome {
+            Ok(t) => {
+                let line = format!("{} ({} points, {} features)", t.name, t.root.path.len(), t.root.features.len());
+                self.templates.insert(t.name.clone(), t.clone());
+                fx.push(Effect::Save(reply, t));
+                self.end(Ok(line), "learnt", fx);
+            }
+            Err(e) => {
+                fx.push(Effect::Reply(reply, fail(format!("learn: {e}"))));
+                self.end(Err(e), "learn failed", fx);
+            }
+        }
+    }
+
+    fn tick(&mut self, now: f64, fx: &mut Vec<Effect>) {
+        if matches!(self.mode, Mode::Moving { .. } | Mode::Settling { .. }) {
+            if let Some(source) = self.watchdog.silent(now) {
+                let what = match source {
+                    Source::Frames => "the cameras",
+                    Source::ArmState => "the arm's state:o",
+                    Source::Planner => "the planner",
+                };
+                return self.stop(&format!("{what} went silent for over {} ms", self.settings.watchdog_s * 1000.0), fx);
+            }
+        }
+        if let Mode::Planning { since, .. } = self.mode {
+            if now - since > PLAN_TIMEOUT_S {
+                self.watchdog.disarm(Source::Planner);
+                if let Mode::Planning { reply, .. } = self.mode {
+                    fx.push(Effect::Reply(reply, fail(format!("the planner gave no answer within {PLAN_TIMEOUT_S} s"))));
+                }
+                return self.end(Err("the planner went silent".into()), "refused", fx);
+            }
+        }
+        let hand = self.arm.map(|a| a.0);
+        match &mut self.mode {
+            Mode::Moving { mv, next, t0, error } => {
+                while *next < mv.path.len() && *t0 + mv.times[*next] <= now {
+                    fx.push(Effect::Go { xyz: mv.path[*next] });
+                    *next += 1;
+                }
+                if *next == mv.path.len() {
+                    let (mv, error) = (std::mem::replace(mv, empty_move()), *error);
+                    self.enter(Mode::Settling { mv, since: now, error }, "every waypoint sent");
+                }
+            }
+            Mode::Settling { mv, since, error } => {
+                let last = mv.path[mv.path.len() - 1];
+                let off = hand.map_or(f64::INFINITY, |h| distance(&h, &last));
+                if off <= self.settings.done_tolerance {
+                    let line = format!("{} in {:.2} s, largest tracking error {:.1} mm", mv.template, mv.times.last().copied().unwrap_or(0.0), *error * 1000.0);
+                    return self.end(Ok(line), "done", fx);
+                }
+                if now - *since > self.settings.done_timeout_s {
+                    let line = format!("the hand is {:.1} mm from the last waypoint {:.1} s after it was sent", off * 1000.0, self.settings.done_timeout_s);
+                    fx.push(Effect::Stop(line.clone()));
+                    return self.end(Err(line), "stopped", fx);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Stops whatever runs: a recording ends without a template, a move halts the arm.
+    fn stop(&mut self, why: &str, fx: &mut Vec<Effect>) {
+        match std::mem::replace(&mut self.mode, Mode::Idle) {
+            Mode::Idle => self.mode = Mode::Idle,
+            Mode::Learning { mut rec, reply } => {
+                self.mode = Mode::Learning { rec: Box::new(Recorder::new("", None, self.settings.demo)), reply };
+                let outcome = rec.finish(&self.reader(), self.settings.stereo_limit_px);
+                self.learnt(outcome, reply, fx);
+            }
+            Mode::Planning { reply, .. } => {
+                self.mode = Mode::Planning { job: u64::MAX, reply, since: 0.0 };
+                fx.push(Effect::Reply(reply, fail(format!("stopped: {why}"))));
+                self.end(Err(why.to_string()), "stopped", fx);
+            }
+            m @ (Mode::Moving { .. } | Mode::Settling { .. }) => {
+                self.mode = m;
+                fx.push(Effect::Stop(why.to_string()));
+                self.end(Err(why.to_string()), "stopped", fx);
+            }
+        }
+    }
+
+    fn set(&mut self, key: &str, value: &str) -> Result<(), String> {
+        let number = || value.parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0).ok_or_else(|| format!("set {key}: {value:?} is not a positive number"));
+        let s = &mut self.settings;
+        match key {
+            "plan.space" => {
+                s.space = match value {
+                    "image" => Space::Image,
+                    "3d" => Space::ThreeD,
+                    _ => return Err(format!("set plan.space: {value:?}; image or 3d")),
+                }
+            }
+            "plan.relax_radius" => s.relax_radius = Some(number()?),
+            "plan.lattice" => s.lattice = Some(number()?),
+            "plan.lambda" => s.lambda = value.parse::<f64>().ok().filter(|v| v.is_finite() && *v >= 0.0).ok_or("set plan.lambda: a number >= 0")?,
+            "plan.stereo_limit_px" => s.stereo_limit_px = number()?,
+            "safety.max_speed" => s.limits.max_speed = number()?,
+            "arm.time" => s.arm_time = number()?,
+            _ => return Err(format!("set: {key:?} cannot be changed while running")),
+        }
+        tracing::info!("set {key} {value}");
+        Ok(())
+    }
+
+    fn status(&self, now: f64) -> Bottle {
+        let age = |at: Option<f64>| at.map_or(Value::String("never".into()), |t| Value::Float64(((now - t) * 1000.0).round()));
+        let mut v = vec![
+            pair("state", text(self.mode.name())),
+            pair("templates", Value::Int32(self.templates.len() as i32)),
+            pair("arm", text(if self.arm_up { self.settings.controller.clone() } else { "not connected".into() })),
+            pair("arm_state_age_ms", age(self.arm.map(|a| a.1))),
+            pair("pair_age_ms", age(self.latest.map(|l| l.2))),
+            pair("space", text(if self.settings.space == Space::Image { "image" } else { "3d" })),
+        ];
+        if let Mode::Learning { rec, .. } = &self.mode {
+            v.push(pair("recorded_frames", Value::Int32(rec.frames() as i32)));
+            v.push(pair("demonstrating", text(if rec.moving() { "yes" } else { "not yet" })));
+        }
+        if let Mode::Moving { mv, next, .. } = &self.mode {
+            v.push(pair("waypoint", Value::List(vec![Value::Int32(*next as i32), Value::Int32(mv.path.len() as i32)])));
+        }
+        if !self.last.is_empty() {
+            v.push(pair("last", text(self.last.clone())));
+        }
+        v.extend(self.io.figures());
+        ok(v)
+    }
+}
+
+fn show(t: &Learnt) -> Vec<Value> {
+    let lo = |k: usize| t.root.path.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+    let hi = |k: usize| t.root.path.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+    vec![
+        text(t.name.clone()),
+        pair("points", Value::Int32(t.root.path.len() as i32)),
+        pair("cell", t.cell.map_or(text("none"), |c| Value::Int32(c as i32))),
+        pair("features", Value::List(t.root.features.iter().map(|f| text(f.name.clone())).collect())),
+        pair("extent_m", Value::List((0..3).map(|k| Value::Float64(hi(k) - lo(k))).collect())),
+    ]
+}
+
+fn empty_move() -> Move {
+    Move { template: String::new(), path: vec![[0.0; 3]], times: vec![0.0], adjustments: 0, plan_us: 0 }
+}
+
+fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
