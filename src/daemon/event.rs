@@ -82,9 +82,9 @@ impl IoStats {
             .map(|(name, fps, dropped, p50)| {
                 Value::List(vec![
                     Value::String(format!("camera_{name}")),
-                    pair("fps", Value::Float64((fps * 10.0).round() / 10.0)),
+                    pair("fps", Value::Int32(fps.round() as i32)),
                     pair("dropped", Value::Int64(*dropped as i64)),
-                    pair("track_p50_us", Value::Float64(p50.round())),
+                    pair("track_p50_us", Value::Int32(p50.round() as i32)),
                 ])
             })
             .collect();

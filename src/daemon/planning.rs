@@ -70,7 +70,16 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
         Space::ThreeD => {
             let features = reader.triangulate(&task.left, &task.right, s.limit_px)?;
             let via: Vec<Point<3>> = task.via.iter().map(|v| Point::<3>::new(v[0], v[1], v[2])).collect();
-            let (path, adjustments) = plan_one(&t.root, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric)?;
+            let eye = reader.root.t;
+            let mut template = t.root.clone();
+            let features = match (lifted(&template.features, &eye), lifted(&features, &eye)) {
+                (Some(from), Some(to)) => {
+                    template.features.extend(from);
+                    features.into_iter().chain(to).collect()
+                }
+                _ => features,
+            };
+            let (path, adjustments) = plan_one(&template, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric)?;
             (path.iter().map(|p| [p.x, p.y, p.z]).collect(), adjustments)
         }
     };
@@ -82,6 +91,32 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
     };
     let times = s.limits.pace(&task.start, &path, shown.as_deref());
     Ok(Move { template: t.name.clone(), path, times, adjustments, plan_us: started.elapsed().as_micros() as u64 })
+}
+
+/// Coplanar features (a board) leave the warp free to shear what is above their
+/// plane by whatever the start point alone says: a start moved sideways would
+/// tilt the whole approach. So each feature gets a twin one extent above the
+/// plane, on the side of the cameras, named `NAME^`: height above the board is
+/// kept (scaled with the board). `None` when the features are not a plane.
+fn lifted(features: &[Feature<3>], eye: &nalgebra::Vector3<f64>) -> Option<Vec<Feature<3>>> {
+    if features.len() < 3 {
+        return None;
+    }
+    let n = features.len() as f64;
+    let centre = features.iter().fold(nalgebra::Vector3::zeros(), |a, f| a + f.pos) / n;
+    let cov = features.iter().fold(nalgebra::Matrix3::zeros(), |a, f| a + (f.pos - centre) * (f.pos - centre).transpose());
+    let eig = cov.symmetric_eigen();
+    let (k, least) = eig.eigenvalues.argmin();
+    let most = eig.eigenvalues.max();
+    if !(most > 0.0) || least > 1e-6 * most {
+        return None;
+    }
+    let mut normal: nalgebra::Vector3<f64> = eig.eigenvectors.column(k).normalize();
+    if normal.dot(&(eye - centre)) < 0.0 {
+        normal = -normal;
+    }
+    let extent = (features.iter().map(|f| (f.pos - centre).norm_squared()).sum::<f64>() / n).sqrt();
+    Some(features.iter().map(|f| Feature { name: format!("{}^", f.name), pos: f.pos + normal * extent }).collect())
 }
 
 fn plan_one<const D: usize>(t: &Template<D>, task: &[Feature<D>], start: Point<D>, via: &[Point<D>], params: Params) -> Result<(Vec<Point<D>>, usize), String> {

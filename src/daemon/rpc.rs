@@ -16,12 +16,22 @@ pub const HELP: &[&str] = &[
     "do NAME [cell K] [via (x y z) ...]: perform a template in the scene in view, through forced waypoints (root frame, m)",
     "wait: answer when the running learn or do ends",
     "stop: halt the arm at once (and end a recording)",
-    "set KEY VALUE: change plan.space, plan.relax_radius, plan.lattice, plan.lambda, plan.stereo_limit_px, safety.max_speed, arm.time",
+    "set KEY VALUE: change plan.space, plan.relax_radius_px, plan.lattice_px, plan.relax_radius_m, plan.lattice_m, plan.lambda, plan.stereo_limit_px, safety.max_speed, arm.time",
     "quit: close the daemon",
 ];
 
 /// The keys `set` may change while running; the rest need a restart.
-pub const SETTABLE: &[&str] = &["plan.space", "plan.relax_radius", "plan.lattice", "plan.lambda", "plan.stereo_limit_px", "safety.max_speed", "arm.time"];
+pub const SETTABLE: &[&str] = &[
+    "plan.space",
+    "plan.relax_radius_px",
+    "plan.lattice_px",
+    "plan.relax_radius_m",
+    "plan.lattice_m",
+    "plan.lambda",
+    "plan.stereo_limit_px",
+    "safety.max_speed",
+    "arm.time",
+];
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum Request {

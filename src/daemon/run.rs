@@ -146,8 +146,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
                 }
                 Ok(Input::Quit(why)) => {
                     why_quit = why;
-                    daemon.step(Event::Rpc { id: 0, request: rpc::Request::Stop, peer: None }, now(), &mut fx);
-                    fx.retain(|e| !matches!(e, Effect::Reply(0, _)));
+                    daemon.stop(why, &mut fx);
                     apply(&mut fx, &arm, &settings, &events, &replies, &job_tx, &rt);
                     break 'run;
                 }

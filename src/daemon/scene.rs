@@ -51,7 +51,7 @@ impl SceneReader<'_> {
             None => None,
         };
         if let Some(k) = cell {
-            return board.and_then(|b| b.cell(k, lens)).ok_or_else(|| format!("cell {k}: the board has cells 0 to 8"));
+            return board.and_then(|b| b.cell_frame(k, lens)).ok_or_else(|| format!("cell {k}: the board has cells 0 to 8"));
         }
         let mut out = Vec::new();
         for (k, class) in self.classes.iter().enumerate().skip(1) {

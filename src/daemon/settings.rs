@@ -43,8 +43,9 @@ pub struct Settings {
     pub demo: DemoParams,
     pub max_record_s: f64,
     pub space: Space,
-    pub relax_radius: Option<f64>,
-    pub lattice: Option<f64>,
+    /// The candidate clouds in images (px) and in 3-D (m): radius and lattice.
+    pub image_cloud: (f64, f64),
+    pub metric_cloud: (f64, f64),
     pub lambda: f64,
     pub stereo_limit_px: f64,
     pub limits: Limits,
@@ -79,6 +80,7 @@ impl Settings {
             start_frames: c.count("learn.start_frames")?.max(1),
             stop_frames: c.count("learn.stop_frames")?.max(1),
             max_dropout: c.count("learn.max_gap")?,
+            jump_speed: c.number("learn.jump_speed")?,
         };
         let demo = DemoParams { segment, max_gap: c.count("learn.max_gap")?, smoothing: c.number("learn.smoothing")?, ..DemoParams::default() };
         let space = match c.get("plan.space") {
@@ -117,8 +119,8 @@ impl Settings {
             demo,
             max_record_s: c.number("learn.max_seconds")?,
             space,
-            relax_radius: c.optional_number("plan.relax_radius")?,
-            lattice: c.optional_number("plan.lattice")?,
+            image_cloud: (c.number("plan.relax_radius_px")?, c.number("plan.lattice_px")?),
+            metric_cloud: (c.number("plan.relax_radius_m")?, c.number("plan.lattice_m")?),
             lambda: c.number("plan.lambda")?,
             stereo_limit_px: c.number("plan.stereo_limit_px")?,
             limits,
@@ -134,19 +136,19 @@ impl Settings {
         if let Some((k, v)) = positive.iter().find(|(_, v)| !(*v > 0.0)) {
             return Err(format!("{k} {v}: must be positive"));
         }
-        s.params(Units::Px).validate().map_err(|e| format!("[PLAN]: {e}"))?;
+        s.params(Units::Px).validate().map_err(|e| format!("[PLAN] px: {e}"))?;
+        s.params(Units::M).validate().map_err(|e| format!("[PLAN] m: {e}"))?;
         Ok(s)
     }
 
-    /// The planner's settings in `units`: the units' defaults under the configured ones.
+    /// The planner's settings for paths in `units` (pixels, or metres in 3-D).
     pub fn params(&self, units: Units) -> Params {
-        let d = Params::defaults(units);
-        Params {
-            relax_radius: self.relax_radius.unwrap_or(d.relax_radius),
-            lattice: self.lattice.unwrap_or(d.lattice),
-            lambda: self.lambda,
-            waypoint_tolerance: None,
-        }
+        let (relax_radius, lattice) = match units {
+            Units::Px => self.image_cloud,
+            Units::M => self.metric_cloud,
+            Units::Mm => (self.metric_cloud.0 * 1000.0, self.metric_cloud.1 * 1000.0),
+        };
+        Params { relax_radius, lattice, lambda: self.lambda, waypoint_tolerance: None }
     }
 }
 

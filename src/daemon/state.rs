@@ -256,8 +256,8 @@ impl Daemon {
             Ok(mv) => {
                 let figures = vec![
                     pair("waypoints", Value::Int32(mv.path.len() as i32)),
-                    pair("seconds", Value::Float64(mv.times.last().copied().unwrap_or(0.0))),
-                    pair("plan_ms", Value::Float64(mv.plan_us as f64 / 1000.0)),
+                    pair("duration_ms", Value::Int32((mv.times.last().copied().unwrap_or(0.0) * 1000.0).round() as i32)),
+                    pair("plan_us", Value::Int32(mv.plan_us.min(i32::MAX as u64) as i32)),
                     pair("adjustments", Value::Int32(mv.adjustments as i32)),
                 ];
                 fx.push(Effect::Reply(reply, ok([vec![text("planned")], figures.clone()].concat())));
@@ -328,7 +328,10 @@ impl Daemon {
         let hand = self.arm.map(|a| a.0);
         match &mut self.mode {
             Mode::Moving { mv, next, t0, error } => {
-                while *next < mv.path.len() && *t0 + mv.times[*next] <= now {
+                // each waypoint goes out one trajectory time early, so that the
+                // controller's minimum-jerk profile reaches it when it is due
+                let lead = self.settings.arm_time;
+                while *next < mv.path.len() && *t0 + mv.times[*next] - lead <= now {
                     fx.push(Effect::Go { xyz: mv.path[*next] });
                     *next += 1;
                 }
@@ -354,8 +357,9 @@ impl Daemon {
         }
     }
 
-    /// Stops whatever runs: a recording ends without a template, a move halts the arm.
-    fn stop(&mut self, why: &str, fx: &mut Vec<Effect>) {
+    /// Stops whatever runs: a recording ends (with the demonstration so far), a
+    /// plan is dropped, a move halts the arm.
+    pub fn stop(&mut self, why: &str, fx: &mut Vec<Effect>) {
         match std::mem::replace(&mut self.mode, Mode::Idle) {
             Mode::Idle => self.mode = Mode::Idle,
             Mode::Learning { mut rec, reply } => {
@@ -387,20 +391,26 @@ impl Daemon {
                     _ => return Err(format!("set plan.space: {value:?}; image or 3d")),
                 }
             }
-            "plan.relax_radius" => s.relax_radius = Some(number()?),
-            "plan.lattice" => s.lattice = Some(number()?),
+            "plan.relax_radius_px" => s.image_cloud.0 = number()?,
+            "plan.lattice_px" => s.image_cloud.1 = number()?,
+            "plan.relax_radius_m" => s.metric_cloud.0 = number()?,
+            "plan.lattice_m" => s.metric_cloud.1 = number()?,
             "plan.lambda" => s.lambda = value.parse::<f64>().ok().filter(|v| v.is_finite() && *v >= 0.0).ok_or("set plan.lambda: a number >= 0")?,
             "plan.stereo_limit_px" => s.stereo_limit_px = number()?,
             "safety.max_speed" => s.limits.max_speed = number()?,
             "arm.time" => s.arm_time = number()?,
             _ => return Err(format!("set: {key:?} cannot be changed while running")),
         }
+        let checked = s.params(Units::Px).validate().and(s.params(Units::M).validate());
+        if let Err(e) = checked {
+            return Err(format!("set {key} {value}: {e}"));
+        }
         tracing::info!("set {key} {value}");
         Ok(())
     }
 
     fn status(&self, now: f64) -> Bottle {
-        let age = |at: Option<f64>| at.map_or(Value::String("never".into()), |t| Value::Float64(((now - t) * 1000.0).round()));
+        let age = |at: Option<f64>| at.map_or(Value::String("never".into()), |t| Value::Int32(((now - t) * 1000.0).round() as i32));
         let mut v = vec![
             pair("state", text(self.mode.name())),
             pair("templates", Value::Int32(self.templates.len() as i32)),
@@ -432,7 +442,7 @@ fn show(t: &Learnt) -> Vec<Value> {
         pair("points", Value::Int32(t.root.path.len() as i32)),
         pair("cell", t.cell.map_or(text("none"), |c| Value::Int32(c as i32))),
         pair("features", Value::List(t.root.features.iter().map(|f| text(f.name.clone())).collect())),
-        pair("extent_m", Value::List((0..3).map(|k| Value::Float64(hi(k) - lo(k))).collect())),
+        pair("extent_mm", Value::List((0..3).map(|k| Value::Int32(((hi(k) - lo(k)) * 1000.0).round() as i32)).collect())),
     ]
 }
 

@@ -98,4 +98,25 @@ impl BoardView {
             .map(|(n, (u, v))| self.pixel(*u, *v, lens).map(|p| Feature { name: format!("c{n}"), pos: Point::<2>::new(p.x, p.y) }))
             .collect()
     }
+
+    /// The cell's own frame: a 4 x 4 lattice in cell units around cell `k`, its
+    /// corners and the lattice points one cell beyond them (on the board's plane,
+    /// also past its edge), named `k{a}{b}` (a along u, b along v, 0 to 3; cell
+    /// `k`'s corners are `k11`, `k21`, `k22`, `k12`). A mark taught in one cell
+    /// keeps its shape in another when the warp is pinned over this lattice, not
+    /// only at four corners that a far start point can bend between.
+    pub fn cell_frame(&self, k: usize, lens: &Intrinsics) -> Option<Vec<Feature<2>>> {
+        if k > 8 {
+            return None;
+        }
+        let (u0, v0) = ((k % 3) as f64 / 3.0 - 0.5, (k / 3) as f64 / 3.0 - 0.5);
+        let mut out = Vec::with_capacity(16);
+        for b in 0..4 {
+            for a in 0..4 {
+                let p = self.pixel(u0 + (a as f64 - 1.0) / 3.0, v0 + (b as f64 - 1.0) / 3.0, lens)?;
+                out.push(Feature { name: format!("k{a}{b}"), pos: Point::<2>::new(p.x, p.y) });
+            }
+        }
+        Some(out)
+    }
 }

@@ -17,11 +17,15 @@ pub struct SegmentParams {
     pub stop_frames: usize,
     /// Consecutive unseen frames a demonstration survives.
     pub max_dropout: usize,
+    /// A speed no hand reaches (pixels a second): the marker jumped (another
+    /// hand came into view, or the marker was lost and found elsewhere). A jump
+    /// ends a demonstration on the frame before it, and never starts one.
+    pub jump_speed: f64,
 }
 
 impl Default for SegmentParams {
     fn default() -> Self {
-        SegmentParams { start_speed: 40.0, stop_speed: 15.0, start_frames: 3, stop_frames: 5, max_dropout: 5 }
+        SegmentParams { start_speed: 40.0, stop_speed: 15.0, start_frames: 3, stop_frames: 5, max_dropout: 5, jump_speed: 2000.0 }
     }
 }
 
@@ -78,6 +82,11 @@ impl Segmenter {
         }
         let mut ended = None;
         self.state = match (self.state, speed, s.point.is_some()) {
+            (State::Still { .. }, Some(v), _) if v > p.jump_speed => State::Still { above: 0, first: 0 },
+            (State::Moving { .. }, Some(v), true) if v > p.jump_speed => {
+                ended = Some(Segment { onset: self.onset, offset: i });
+                State::Still { above: 0, first: 0 }
+            }
             (State::Still { above, first }, Some(v), _) if v > p.start_speed => {
                 // the hand was moving from the last frame it was seen before the
                 // first fast sample: an onset is always on a frame where it was seen
@@ -135,4 +144,28 @@ pub fn segments(track: &[Stamped], p: &SegmentParams) -> Vec<Segment> {
     let mut out: Vec<Segment> = track.iter().filter_map(|s| seg.push(s)).collect();
     out.extend(seg.finish());
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point2;
+
+    fn at(i: u64, x: f64) -> Stamped {
+        Stamped { stamp_ns: i * 50_000_000, point: Some(Point2::new(x, 100.0)) }
+    }
+
+    #[test]
+    fn a_marker_that_jumps_ends_a_demonstration_before_the_jump_and_starts_none() {
+        // still, a jump (another hand comes into view), still, a 5 px a frame movement, a jump away
+        let mut xs: Vec<f64> = vec![0.0; 10];
+        xs.extend([300.0; 10]);
+        xs.extend((1..=20).map(|k| 300.0 + 5.0 * k as f64));
+        xs.extend([900.0; 10]);
+        let track: Vec<Stamped> = xs.iter().enumerate().map(|(i, x)| at(i as u64, *x)).collect();
+        assert_eq!(segments(&track, &SegmentParams::default()), vec![Segment { onset: 19, offset: 40 }]);
+        // without the rule, the jump would be part of the demonstration
+        let blind = SegmentParams { jump_speed: f64::INFINITY, ..SegmentParams::default() };
+        assert_eq!(segments(&track, &blind)[0].offset, 41);
+    }
 }

@@ -1,0 +1,282 @@
+//! The daemon's heart with a manual clock and no ports: observations made by
+//! projecting a scripted scene through the fake camera's calibration, events
+//! in, effects out. Exact timing is tested here, where it cannot flake.
+
+use std::sync::Arc;
+
+use mimic::daemon::config::Config;
+use mimic::daemon::event::{Effect, Event};
+use mimic::daemon::planning::plan_move;
+use mimic::daemon::rpc::Request;
+use mimic::daemon::scene::SceneReader;
+use mimic::daemon::settings::Settings;
+use mimic::daemon::state::{Calibration, Daemon};
+use mimic::daemon::tracking::{Observation, MAX_MARKERS};
+use mimic::vision::calib::{RootFromCamera, Stereo};
+use mimic_protocol::text::to_text;
+use mimic_tools::scene::{circle_demo, Board, SceneFile};
+use nalgebra::Point3;
+
+const SCENE: &str = include_str!("../examples/board.scene.json");
+const HOME: [f64; 3] = [-0.3, -0.1, 0.1];
+
+struct Rig {
+    calib: Arc<Calibration>,
+    board: Board,
+}
+
+fn rig() -> Rig {
+    let scene = SceneFile::parse(SCENE).expect("scene");
+    let r = scene.rig();
+    let stereo = Stereo::from_ini(&r.icub_eyes_ini()).expect("calibration");
+    let root = RootFromCamera::from_ini(&r.camera_to_root_ini()).expect("transform");
+    Rig { calib: Arc::new(Calibration { stereo, root }), board: scene.board_named(None).expect("board") }
+}
+
+fn settings(args: &[&str]) -> Settings {
+    let mut c = Config::defaults();
+    c.apply_args(&args.iter().map(|s| s.to_string()).collect::<Vec<_>>()).expect("overrides");
+    Settings::from_config(&c).expect("settings")
+}
+
+/// Both cameras' observations of the board's corners and, if given, the hand.
+fn pair(rig: &Rig, hand: Option<Point3<f64>>, board: bool, stamp_ns: u64) -> (Observation, Observation) {
+    let mut obs = [0, 1].map(|camera| Observation { camera, stamp_ns, sequence: stamp_ns, tracked_ns: stamp_ns, points: [None; MAX_MARKERS], classes: 5 });
+    let mut put = |k: usize, p: &Point3<f64>| {
+        let (l, r) = rig.calib.stereo.project_root(&rig.calib.root, p).expect("in view");
+        obs[0].points[k] = Some([l.x, l.y]);
+        obs[1].points[k] = Some([r.x, r.y]);
+    };
+    if let Some(h) = hand {
+        put(0, &h);
+    }
+    if board {
+        // classes in the default configuration: hand, then blue, green, red, yellow (by name)
+        let [c0, c1, c2, c3] = rig.board.corners();
+        for (k, c) in [(3, c0), (2, c1), (1, c2), (4, c3)] {
+            put(k, &c);
+        }
+    }
+    (obs[0], obs[1])
+}
+
+fn replies(fx: &[Effect]) -> Vec<String> {
+    fx.iter()
+        .filter_map(|e| match e {
+            Effect::Reply(_, b) => Some(to_text(b)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn rpc(d: &mut Daemon, request: Request, now: f64) -> Vec<Effect> {
+    let mut fx = Vec::new();
+    d.step(Event::Rpc { id: 7, request, peer: Some([127, 0, 0, 1].into()) }, now, &mut fx);
+    fx
+}
+
+/// Learns the scripted circle in cell 4 at 20 Hz; returns the time after it.
+fn learn(d: &mut Daemon, rig: &Rig, mut now: f64) -> f64 {
+    let mut fx = Vec::new();
+    d.step(Event::Pair(pair(rig, Some(Point3::from(HOME)), true, 1).0, pair(rig, Some(Point3::from(HOME)), true, 1).1), now, &mut fx);
+    let fx = rpc(d, Request::Learn { name: "circle".into(), cell: Some(4) }, now);
+    assert!(replies(&fx).is_empty(), "learn answers when it has learnt: {:?}", replies(&fx));
+    let demo = circle_demo(&rig.board, 4, 20.0, 0.001);
+    let mut saved = false;
+    for (i, (p, _)) in demo.iter().chain(std::iter::repeat_n(&demo[demo.len() - 1], 20)).enumerate() {
+        now += 0.05;
+        let (l, r) = pair(rig, Some(*p), true, 1_000_000_000 + i as u64 * 50_000_000);
+        let mut fx = Vec::new();
+        d.step(Event::Pair(l, r), now, &mut fx);
+        saved |= fx.iter().any(|e| matches!(e, Effect::Save(7, t) if t.name == "circle"));
+    }
+    assert!(saved, "the demonstration ended by itself and the template is to be saved");
+    assert_eq!(d.mode(), "idle");
+    now
+}
+
+/// The arm is there and where it is.
+fn arm_at(d: &mut Daemon, xyz: [f64; 3], now: f64) {
+    let mut fx = Vec::new();
+    d.step(Event::ArmUp, now, &mut fx);
+    d.step(Event::ArmState(xyz), now, &mut fx);
+}
+
+/// `do`, planned as the worker would plan it; the effects of the plan's arrival.
+fn start_do(d: &mut Daemon, rig: &Rig, request: Request, now: f64) -> Vec<Effect> {
+    let mut fx = Vec::new();
+    let (l, r) = pair(rig, Some(Point3::from(HOME)), true, 99);
+    d.step(Event::Pair(l, r), now, &mut fx);
+    let fx = rpc(d, request, now);
+    let Some(Effect::Plan(job)) = fx.into_iter().find(|e| matches!(e, Effect::Plan(_))) else { panic!("no plan job") };
+    let reader = SceneReader { classes: &[], board: None, stereo: &job.calib.stereo, root: &job.calib.root };
+    let result = plan_move(&job.template, &job.task, &reader, &job.settings);
+    let mut fx = Vec::new();
+    d.step(Event::Planned { job: job.job, result }, now, &mut fx);
+    fx
+}
+
+#[test]
+fn learn_then_do_streams_the_plan_at_its_pace_and_ends_done() {
+    // both ways keep the mark within 3 mm when the start moves 23 cm
+    for (space, limit) in [("image", 0.0025), ("3d", 0.003)] {
+        let worst = learn_and_do(space);
+        eprintln!("plan.space {space}: the mark moved {:.2} mm when the start moved 23 cm", worst * 1000.0);
+        assert!(worst < limit, "plan.space {space}: the mark moved {:.2} mm", worst * 1000.0);
+    }
+}
+
+/// The largest distance of a pen-down waypoint from the demonstration's, in the same scene.
+fn learn_and_do(space: &str) -> f64 {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&["--plan.space", space]), rig.calib.clone(), vec![]);
+    let mut now = learn(&mut d, &rig, 10.0);
+    assert_eq!(d.templates["circle"].root.features.len(), 16, "the cell's own 4 x 4 frame");
+    arm_at(&mut d, HOME, now);
+    let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![] }, now);
+    assert!(replies(&fx)[0].starts_with("[ok] planned"), "{:?}", replies(&fx));
+    assert_eq!(d.mode(), "moving");
+    // the first waypoints go out with the plan's arrival
+    let mut sent: Vec<(f64, [f64; 3])> = fx
+        .iter()
+        .filter_map(|e| match e {
+            Effect::Go { xyz } => Some((now, *xyz)),
+            _ => None,
+        })
+        .collect();
+    let mut done = None;
+    for _ in 0..2000 {
+        now += 0.01;
+        let mut fx = Vec::new();
+        d.step(Event::Pair(pair(&rig, None, true, 5).0, pair(&rig, None, true, 5).1), now, &mut fx);
+        // the arm is where it was last sent
+        d.step(Event::ArmState(sent.last().map_or(HOME, |s| s.1)), now, &mut fx);
+        d.step(Event::Tick, now, &mut fx);
+        for e in &fx {
+            match e {
+                Effect::Go { xyz } => sent.push((now, *xyz)),
+                Effect::Emit(b) if to_text(b).starts_with("done") => done = Some(to_text(b)),
+                Effect::Stop(why) => panic!("stopped: {why}"),
+                _ => {}
+            }
+        }
+        if done.is_some() {
+            break;
+        }
+    }
+    let done = done.expect("the move ends");
+    assert!(done.contains("circle in"), "{done}");
+    let t = &d.templates["circle"];
+    assert_eq!(sent.len(), t.root.path.len(), "every waypoint once");
+    // never faster than the speed limit (0.2 m/s), measured between sends, with a tick's
+    // slack (the waypoints due within the first trajectory time go out at once)
+    for w in sent.windows(2).filter(|w| w[0].0 > sent[0].0) {
+        let step = ((w[1].1[0] - w[0].1[0]).powi(2) + (w[1].1[1] - w[0].1[1]).powi(2) + (w[1].1[2] - w[0].1[2]).powi(2)).sqrt();
+        assert!(step <= 0.2 * (w[1].0 - w[0].0 + 0.0101), "{step} m in {} s", w[1].0 - w[0].0);
+    }
+    // the same scene: where the pen was down, the plan is the demonstration
+    let mut worst: f64 = 0.0;
+    for (p, s) in t.root.path.iter().zip(&sent) {
+        if p[2].abs() < 0.003 {
+            worst = worst.max(((s.1[0] - p[0]).powi(2) + (s.1[1] - p[1]).powi(2) + (s.1[2] - p[2]).powi(2)).sqrt());
+        }
+    }
+    worst
+}
+
+#[test]
+fn do_and_learn_say_why_they_cannot_start() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
+    let do_circle = || Request::Do { name: "circle".into(), cell: Some(4), via: vec![] };
+    assert!(replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: None }, 0.0))[0].contains("no stereo pair"));
+    let mut fx = Vec::new();
+    d.step(Event::Pair(pair(&rig, None, false, 1).0, pair(&rig, None, false, 1).1), 0.0, &mut fx);
+    let e = replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: Some(4) }, 0.0));
+    assert!(e[0].contains("corner") && e[0].contains("not in view"), "{e:?}");
+    assert!(replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: None }, 0.0))[0].contains("no scene markers"));
+    assert!(replies(&rpc(&mut d, do_circle(), 0.0))[0].contains("no template"));
+    let now = learn(&mut d, &rig, 1.0);
+    assert!(replies(&rpc(&mut d, do_circle(), now))[0].contains("not connected"));
+    let mut fx = Vec::new();
+    d.step(Event::ArmUp, now, &mut fx);
+    assert!(replies(&rpc(&mut d, do_circle(), now))[0].contains("state:o has been silent"));
+    // while a recording runs, do is refused
+    d.step(Event::Pair(pair(&rig, None, true, 9).0, pair(&rig, None, true, 9).1), now, &mut fx);
+    assert!(replies(&rpc(&mut d, Request::Learn { name: "wave".into(), cell: Some(2) }, now)).is_empty());
+    arm_at(&mut d, HOME, now);
+    assert!(replies(&rpc(&mut d, do_circle(), now))[0].contains("busy learning"));
+    // stop ends the recording: nothing was demonstrated
+    let fx = rpc(&mut d, Request::Stop, now);
+    assert!(replies(&fx).iter().any(|r| r.contains("no demonstration")), "{:?}", replies(&fx));
+    assert_eq!(d.mode(), "idle");
+    // the allow-list
+    let mut d = Daemon::new(settings(&["--allow", "10.0.0.2"]), rig.calib.clone(), vec![]);
+    assert!(replies(&rpc(&mut d, do_circle(), 0.0))[0].contains("127.0.0.1 is not in the allow-list"));
+    assert!(replies(&rpc(&mut d, Request::Templates, 0.0))[0].starts_with("[ok]"), "reading is for everyone");
+}
+
+#[test]
+fn the_watchdog_stops_the_arm_once_when_its_state_goes_silent_for_200_ms() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
+    let now = learn(&mut d, &rig, 1.0);
+    arm_at(&mut d, HOME, now);
+    start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![] }, now);
+    assert_eq!(d.mode(), "moving");
+    let mut stops = Vec::new();
+    let mut gos_after_stop = 0;
+    for k in 1..=100 {
+        let t = now + k as f64 * 0.01;
+        let mut fx = Vec::new();
+        // frames go on; the arm's state was last heard at `now`
+        d.step(Event::Pair(pair(&rig, None, true, 5).0, pair(&rig, None, true, 5).1), t, &mut fx);
+        d.step(Event::Tick, t, &mut fx);
+        for e in &fx {
+            match e {
+                Effect::Stop(why) => stops.push((t - now, why.clone())),
+                Effect::Go { .. } if !stops.is_empty() => gos_after_stop += 1,
+                _ => {}
+            }
+        }
+    }
+    assert_eq!(stops.len(), 1, "{stops:?}");
+    assert!(stops[0].0 > 0.2 && stops[0].0 <= 0.21 + 1e-9, "stopped {:.3} s after the last state", stops[0].0);
+    assert!(stops[0].1.contains("state:o went silent"), "{}", stops[0].1);
+    assert_eq!(gos_after_stop, 0, "streaming resumes only on a new do");
+    assert_eq!(d.mode(), "idle");
+
+    // the cameras go silent the same way
+    arm_at(&mut d, HOME, now + 2.0);
+    start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![] }, now + 2.0);
+    let mut stop = None;
+    for k in 1..=50 {
+        let t = now + 2.0 + k as f64 * 0.01;
+        let mut fx = Vec::new();
+        d.step(Event::ArmState(HOME), t, &mut fx);
+        d.step(Event::Tick, t, &mut fx);
+        if let Some(Effect::Stop(why)) = fx.iter().find(|e| matches!(e, Effect::Stop(_))) {
+            stop.get_or_insert((t - now - 2.0, why.clone()));
+        }
+    }
+    let (after, why) = stop.expect("a stop");
+    assert!(after <= 0.21 + 1e-9 && why.contains("cameras"), "{after} {why}");
+}
+
+#[test]
+fn a_plan_that_leaves_the_box_is_refused_and_nothing_moves() {
+    let rig = rig();
+    // a box that ends 2 cm above the table: the demonstration's approach is higher
+    let mut d = Daemon::new(settings(&["--safety.box", "-0.45 -0.35 -0.15 -0.10 0.10 0.02"]), rig.calib.clone(), vec![]);
+    let now = learn(&mut d, &rig, 1.0);
+    arm_at(&mut d, [-0.3, -0.1, 0.01], now);
+    let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![] }, now);
+    let r = replies(&fx);
+    assert!(r[0].starts_with("[fail]") && r[0].contains("workspace box"), "{r:?}");
+    assert!(!fx.iter().any(|e| matches!(e, Effect::Go { .. })));
+    for k in 0..100 {
+        let mut fx = Vec::new();
+        d.step(Event::Tick, now + k as f64 * 0.01, &mut fx);
+        assert!(!fx.iter().any(|e| matches!(e, Effect::Go { .. })), "nothing is ever sent");
+    }
+}
