@@ -30,7 +30,7 @@ fn the_arm_client_drives_the_fake_robot_as_the_real_client_would() {
     let y = Yarp::start_mimic();
     let _robot = robot(&y);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
-    let mut arm = rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts())).expect("open the arm");
+    let arm = rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts())).expect("open the arm");
     // the first state message is not trusted; the ones after it are
     let deadline = Instant::now() + Duration::from_secs(10);
     let mut state = None;

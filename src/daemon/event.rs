@@ -14,6 +14,9 @@ use super::tracking::Observation;
 /// Which RPC message a reply answers.
 pub type ReplyId = u64;
 
+// A pair of observations rides inline (two fixed arrays, no heap): the camera
+// path allocates nothing per frame; the rarer events are the small ones.
+#[allow(clippy::large_enum_variant)]
 pub enum Event {
     Rpc {
         id: ReplyId,
@@ -50,7 +53,7 @@ pub enum Effect {
     Emit(Bottle),
     Plan(Box<PlanJob>),
     /// Write a template, then answer the learn.
-    Save(ReplyId, Learnt),
+    Save(ReplyId, Box<Learnt>),
     Forget(ReplyId, String),
     Quit,
 }

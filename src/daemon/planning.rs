@@ -108,7 +108,7 @@ fn lifted(features: &[Feature<3>], eye: &nalgebra::Vector3<f64>) -> Option<Vec<F
     let eig = cov.symmetric_eigen();
     let (k, least) = eig.eigenvalues.argmin();
     let most = eig.eigenvalues.max();
-    if !(most > 0.0) || least > 1e-6 * most {
+    if most <= 0.0 || least > 1e-6 * most {
         return None;
     }
     let mut normal: nalgebra::Vector3<f64> = eig.eigenvectors.column(k).normalize();

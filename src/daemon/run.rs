@@ -32,6 +32,7 @@ use crate::vision::calib::{RootFromCamera, Stereo};
 use crate::vision::{Layout, Tracker};
 
 /// What reaches the control loop from the ports and the worker.
+#[allow(clippy::large_enum_variant)] // as `Event`
 enum Input {
     Event(Event),
     Arm(Arc<Arm>),
@@ -40,7 +41,7 @@ enum Input {
 
 enum Job {
     Plan(Box<PlanJob>),
-    Save(ReplyId, Learnt),
+    Save(ReplyId, Box<Learnt>),
     Forget(ReplyId, String),
 }
 

@@ -133,7 +133,7 @@ impl Settings {
         };
         let positive =
             [("safety.watchdog_ms", s.watchdog_s), ("arm.time", s.arm_time), ("arm.done_tolerance", s.done_tolerance), ("learn.max_seconds", s.max_record_s)];
-        if let Some((k, v)) = positive.iter().find(|(_, v)| !(*v > 0.0)) {
+        if let Some((k, v)) = positive.iter().find(|(_, v)| v.is_nan() || *v <= 0.0) {
             return Err(format!("{k} {v}: must be positive"));
         }
         s.params(Units::Px).validate().map_err(|e| format!("[PLAN] px: {e}"))?;

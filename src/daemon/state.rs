@@ -295,7 +295,7 @@ impl Daemon {
             Ok(t) => {
                 let line = format!("{} ({} points, {} features)", t.name, t.root.path.len(), t.root.features.len());
                 self.templates.insert(t.name.clone(), t.clone());
-                fx.push(Effect::Save(reply, t));
+                fx.push(Effect::Save(reply, Box::new(t)));
                 self.end(Ok(line), "learnt", fx);
             }
             Err(e) => {
@@ -350,7 +350,7 @@ impl Daemon {
                 if now - *since > self.settings.done_timeout_s {
                     let line = format!("the hand is {:.1} mm from the last waypoint {:.1} s after it was sent", off * 1000.0, self.settings.done_timeout_s);
                     fx.push(Effect::Stop(line.clone()));
-                    return self.end(Err(line), "stopped", fx);
+                    self.end(Err(line), "stopped", fx);
                 }
             }
             _ => {}

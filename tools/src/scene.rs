@@ -281,7 +281,7 @@ pub struct Board {
 }
 
 impl Board {
-    fn rotation(&self) -> Rotation3<f64> {
+    pub fn rotation(&self) -> Rotation3<f64> {
         let [r, p, y] = self.rotation_deg.map(f64::to_radians);
         Rotation3::from_euler_angles(r, p, y)
     }

@@ -1,0 +1,338 @@
+//! `mimic daemon` as a lab runs it, every part its own process: `mimic yarp
+//! server`, the fake stereo camera rendering a board, the fake robot, and the
+//! daemon, driven through its RPC port by real `yarp rpc`. Deadlines here are
+//! generous; the exact timing rules are tested in `daemon_heart.rs`.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use mimic_tools::scene::SceneFile;
+use support::{beside_mimic, lines, Kill, Yarp};
+
+const SCENE: &str = include_str!("../examples/board.scene.json");
+const STATE: &str = "/icub/cartesianController/left_arm/state:o";
+
+struct Lab {
+    y: Yarp,
+    dir: tempfile::TempDir,
+    pair: (String, String),
+    robot: Option<Kill>,
+    camera: Option<Kill>,
+    daemon: Option<Kill>,
+    trace: PathBuf,
+    /// What the daemon says on events:o, a line each, read by `mimic yarp read`.
+    events: Option<(Kill, std::sync::mpsc::Receiver<String>)>,
+}
+
+impl Lab {
+    fn start(tag: &str) -> Lab {
+        let y = Yarp::start_mimic();
+        let dir = tempfile::tempdir().expect("temp dir");
+        let id = std::process::id();
+        let pair = (format!("{tag}-l-{id}"), format!("{tag}-r-{id}"));
+        std::fs::write(dir.path().join("scene.json"), SCENE).expect("scene");
+        let status = beside_mimic("mimic-fake-camera").arg("--scene").arg(dir.path().join("scene.json")).arg("--write-calibration").arg(dir.path()).status();
+        assert!(status.expect("run the fake camera").success(), "the calibration is written");
+        let trace = dir.path().join("trace.csv");
+        let mut lab = Lab { y, dir, pair, robot: None, camera: None, daemon: None, trace, events: None };
+        lab.start_robot();
+        lab.start_camera();
+        lab
+    }
+
+    fn ns(&self) -> String {
+        self.y.ns.addr.to_string()
+    }
+
+    fn start_robot(&mut self) {
+        let robot = beside_mimic("mimic-fake-robot").args(["--name-server", &self.ns()]).arg("--trace").arg(&self.trace).spawn().expect("fake robot");
+        self.robot = Some(Kill(robot));
+        self.y.wait_for(STATE);
+    }
+
+    fn start_camera(&mut self) {
+        let camera = beside_mimic("mimic-fake-camera")
+            .arg("--scene")
+            .arg(self.dir.path().join("scene.json"))
+            .args(["--pair", &format!("{},{}", self.pair.0, self.pair.1), "--follow", STATE, "--demo-at", "100000", "--name-server", &self.ns()])
+            .spawn()
+            .expect("fake camera");
+        self.camera = Some(Kill(camera));
+        self.y.wait_for("/mimic-fake-camera/rpc");
+    }
+
+    fn start_daemon(&mut self, extra: &[&str]) {
+        let d = self.dir.path();
+        let log = std::fs::File::options().create(true).append(true).open(d.join("daemon.log")).expect("log");
+        let daemon = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+            .args(["daemon", "--name_server", &self.ns(), "--cameras.left", &self.pair.0, "--cameras.right", &self.pair.1])
+            .arg("--eyes")
+            .arg(d.join("icubEyes.ini"))
+            .arg("--camera_to_root")
+            .arg(d.join("cameraToRoot.ini"))
+            .arg("--templates")
+            .arg(d.join("templates"))
+            .args(extra)
+            .env("MIMIC_LOG", "info")
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .expect("mimic daemon");
+        self.daemon = Some(Kill(daemon));
+        self.y.wait_for("/mimic/rpc:i");
+        self.y.wait_for("/mimic/events:o");
+        let mut reader = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+            .args(["yarp", "--name-server", &self.ns(), "read", "/test/events", "/mimic/events:o"])
+            .env("MIMIC_LOG", "warn")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("mimic yarp read");
+        let rx = lines(reader.stdout.take().expect("stdout"));
+        self.events = Some((Kill(reader), rx));
+        // the arm connects, and the cameras pair
+        self.until("the daemon sees the arm and the cameras", Duration::from_secs(30), |lab| {
+            let s = lab.rpc("status");
+            s.contains("(arm \"/icub/cartesianController/left_arm\")") && !s.contains("(pair_age_ms never)")
+        });
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(self.dir.path().join("daemon.log")).unwrap_or_default()
+    }
+
+    fn rpc(&self, line: &str) -> String {
+        rpc(&self.y, line)
+    }
+
+    fn camera_rpc(&self, line: &str) -> String {
+        self.y.run("yarp", &["rpc", "/mimic-fake-camera/rpc"], &format!("{line}\n"))
+    }
+
+    fn until(&self, what: &str, limit: Duration, mut ok: impl FnMut(&Lab) -> bool) {
+        let deadline = Instant::now() + limit;
+        while !ok(self) {
+            assert!(Instant::now() < deadline, "{what}: not within {limit:?}\n{}", self.log());
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    }
+
+    /// The next event that starts with `word`, and when it came.
+    fn event(&self, word: &str, limit: Duration) -> (String, Instant) {
+        let rx = &self.events.as_ref().expect("events").1;
+        let deadline = Instant::now() + limit;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(left) {
+                Ok(l) if l.trim_start_matches('"').starts_with(word) => return (l, Instant::now()),
+                Ok(_) => {}
+                Err(_) => panic!("no {word} event within {limit:?}\n{}", self.log()),
+            }
+        }
+    }
+
+    /// `learn NAME cell K` while the scripted person draws in cell `demo_cell`.
+    fn learn(&self, name: &str, cell: usize) -> String {
+        std::thread::scope(|s| {
+            let y = &self.y;
+            let learning = s.spawn(move || rpc(y, &format!("learn {name} cell {cell}")));
+            self.until("the daemon is learning", Duration::from_secs(10), |lab| lab.rpc("status").contains("(state learning)"));
+            assert!(self.camera_rpc(&format!("demo {cell} A")).contains("[ok]"));
+            learning.join().expect("learn")
+        })
+    }
+}
+
+/// One request through real `yarp rpc`; the reply line.
+fn rpc(y: &Yarp, line: &str) -> String {
+    let out = y.run("yarp", &["rpc", "/mimic/rpc:i"], &format!("{line}\n"));
+    out.lines().find(|l| l.starts_with("Response:")).map(|l| l.trim_start_matches("Response: ").to_string()).unwrap_or(out)
+}
+
+/// Trace rows: t, x, y, z.
+fn trace(path: &Path) -> Vec<[f64; 4]> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.lines().skip(1).filter_map(|l| l.split(',').take(4).map(|v| v.parse().ok()).collect::<Option<Vec<f64>>>()).map(|v| [v[0], v[1], v[2], v[3]]).collect()
+}
+
+/// The pen-down part of a trace (within 3 mm of the board's plane) against the
+/// scripted circle in `cell`: the largest radial error, and the share inside the cell.
+fn mark(rows: &[[f64; 4]], since: f64, cell: usize) -> (f64, f64, usize) {
+    let scene = SceneFile::parse(SCENE).expect("scene");
+    let board = scene.board_named(Some("A")).expect("board");
+    let centre = board.cell(cell);
+    let n = board.normal();
+    let radius = board.size / 3.0 * 0.3;
+    let down: Vec<nalgebra::Vector3<f64>> =
+        rows.iter().filter(|r| r[0] >= since).map(|r| nalgebra::Point3::new(r[1], r[2], r[3]) - centre).filter(|d| n.dot(d).abs() < 0.003).collect();
+    let worst = down.iter().map(|d| ((d - n * n.dot(d)).norm() - radius).abs()).fold(0.0, f64::max);
+    // inside the cell: within half a cell side of its centre, along both of its axes
+    let half = board.size / 6.0;
+    let rot = board.rotation();
+    let inside = down.iter().filter(|d| (rot.transpose() * **d).x.abs() < half && (rot.transpose() * **d).y.abs() < half).count();
+    (worst, inside as f64 / down.len().max(1) as f64, down.len())
+}
+
+#[test]
+fn learn_and_do_through_real_yarp_rpc_draw_the_mark_in_the_asked_cell() {
+    let mut lab = Lab::start("learn");
+    lab.start_daemon(&[]);
+    assert!(lab.rpc("help").contains("learn NAME [cell K]"));
+    let learnt = lab.learn("circle", 4);
+    assert!(learnt.starts_with("[ok]") && learnt.contains("learnt circle"), "{learnt}");
+    lab.event("learnt", Duration::from_secs(5));
+    assert_eq!(lab.rpc("templates"), "[ok] circle");
+    assert!(lab.rpc("show circle").contains("(cell 4)"));
+    let files: Vec<String> = std::fs::read_dir(lab.dir.path().join("templates/circle"))
+        .expect("template folder")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(files.len(), 4, "{files:?}");
+
+    // the mark in another cell
+    let since = trace(&lab.trace).last().map_or(0.0, |r| r[0]);
+    let planned = lab.rpc("do circle cell 2");
+    assert!(planned.starts_with("[ok] planned"), "{planned}");
+    let done = lab.rpc("wait");
+    assert!(done.starts_with("[ok] done"), "{done}\n{}", lab.log());
+    let (worst, inside, points) = mark(&trace(&lab.trace), since, 2);
+    eprintln!("cell 2: {points} pen-down samples, {:.0}% inside the cell, largest radial error {:.2} mm", inside * 100.0, worst * 1000.0);
+    assert!(points > 50, "{points} pen-down samples");
+    assert!(inside >= 0.95, "{:.0}% of the mark inside its cell", inside * 100.0);
+    assert!(worst < 0.006, "the mark is {:.2} mm off the ideal circle", worst * 1000.0);
+
+    // errors, each with its reason
+    for (line, says) in [
+        ("do square", "no template \\\"square\\\""),
+        ("do circle via (1 2)", "three finite numbers"),
+        ("do circle cell 12", "0 to 8"),
+        ("learn ../x", "not a template name"),
+        ("forget square", "no template"),
+        ("set name /x", "cannot be changed"),
+        ("jump", "unknown command"),
+    ] {
+        let r = lab.rpc(line);
+        assert!(r.starts_with("[fail]") && r.contains(says), "{line}: {r}");
+    }
+    // do while learning
+    std::thread::scope(|s| {
+        let y = &lab.y;
+        let learning = s.spawn(move || rpc(y, "learn wave cell 1"));
+        lab.until("learning", Duration::from_secs(10), |lab| lab.rpc("status").contains("(state learning)"));
+        assert!(lab.rpc("do circle cell 4").contains("busy learning"));
+        assert!(lab.rpc("stop").starts_with("[ok]"));
+        let r = learning.join().expect("learn");
+        assert!(r.starts_with("[fail]") && r.contains("no demonstration"), "{r}");
+    });
+    // no board in view
+    assert!(lab.camera_rpc("board A 0.5 0.5 0.5 0 0 0 0.15").contains("[ok]"));
+    // (a learn that started would wait for its demonstration: give the cameras a moment)
+    std::thread::sleep(Duration::from_secs(1));
+    let r = lab.rpc("learn gone cell 4");
+    assert!(r.starts_with("[fail]") && r.contains("not in view"), "{r}");
+}
+
+#[test]
+fn refusals_restarts_and_broken_templates() {
+    let mut lab = Lab::start("refuse");
+    // a broken template folder and a stray file beside the good ones
+    let templates = lab.dir.path().join("templates");
+    std::fs::create_dir_all(templates.join("broken")).expect("folder");
+    std::fs::write(templates.join("broken/meta.json"), "{\"version\": 1, \"kind\": ").expect("write");
+    lab.start_daemon(&[]);
+    assert!(lab.log().contains("skipped") && lab.log().contains("broken"), "{}", lab.log());
+    assert!(lab.learn("circle", 4).starts_with("[ok]"));
+    // the daemon killed and started again: the template is there
+    lab.daemon = None;
+    lab.events = None;
+    lab.start_daemon(&["--safety.box", "-0.45 -0.35 -0.15 -0.10 0.10 0.05"]);
+    assert_eq!(lab.rpc("templates"), "[ok] circle");
+    let before = trace(&lab.trace).last().copied().expect("trace");
+    let r = lab.rpc("do circle cell 4");
+    assert!(r.starts_with("[fail]") && r.contains("workspace box"), "{r}");
+    lab.event("refused", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(500));
+    let after: Vec<[f64; 4]> = trace(&lab.trace).into_iter().filter(|r| r[0] > before[0]).collect();
+    assert!(!after.is_empty());
+    assert!(after.iter().all(|r| r[1..] == before[1..]), "the arm never moved");
+}
+
+#[test]
+fn the_robot_or_the_cameras_going_silent_mid_move_stop_the_stream() {
+    let mut lab = Lab::start("silent");
+    lab.start_daemon(&[]);
+    assert!(lab.learn("circle", 4).starts_with("[ok]"));
+    // the robot killed mid-move
+    assert!(lab.rpc("do circle cell 4").starts_with("[ok] planned"));
+    lab.event("moving", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(800));
+    let killed = Instant::now();
+    lab.robot = None;
+    let (stopped, at) = lab.event("stopped", Duration::from_secs(5));
+    eprintln!("robot killed: {stopped} after {} ms", (at - killed).as_millis());
+    assert!(stopped.contains("state:o") || stopped.contains("arm"), "{stopped}");
+    // a new robot: the daemon connects again and the next move works
+    lab.start_robot();
+    lab.until("the arm is back", Duration::from_secs(30), |lab| {
+        !lab.rpc("status").contains("not connected") && lab.rpc("do circle cell 4").starts_with("[ok] planned")
+    });
+    assert!(lab.rpc("wait").starts_with("[ok] done"));
+    // the camera killed mid-move
+    assert!(lab.rpc("do circle cell 5").starts_with("[ok] planned"));
+    lab.event("moving", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(500));
+    let killed = Instant::now();
+    lab.camera = None;
+    let (stopped, at) = lab.event("stopped", Duration::from_secs(5));
+    eprintln!("camera killed: {stopped} after {} ms", (at - killed).as_millis());
+    assert!(stopped.contains("cameras"), "{stopped}");
+}
+
+#[test]
+fn hostile_peers_on_every_daemon_port_are_dropped_and_counted() {
+    use std::io::{Read, Write};
+    let mut lab = Lab::start("hostile");
+    lab.start_daemon(&[]);
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    let ports = ["/mimic/rpc:i", "/mimic/events:o", "/mimic/tracks:o", "/mimic/arm/command:o", "/mimic/arm/state:i", "/mimic/arm/events:i"];
+    for port in ports {
+        let contact = rt.block_on(lab.y.ns.query(port)).unwrap_or_else(|e| panic!("{port}: {e}"));
+        let addr = contact.socket_addr().expect("address");
+        let attacks: [&[u8]; 4] = [
+            b"\x00\x01\x02\x03garbage that is no protocol",
+            // a binary hello, then a message that claims 2 GiB
+            b"YA\x00\x00\x00\x00RP\x07\x00\x00\x00/hostileYA\xff\xff\xff\x7f\x00\x00\x00\x00RP",
+            b"CONNECT /hostile\r\nd\r\n(((((((((\xff\xfe not text\r\n",
+            b"CONNECT /h\xc3\xa9\r\n\xc3\xa9\xc3\xa9\r\n",
+        ];
+        for attack in attacks {
+            let mut s = std::net::TcpStream::connect(addr).expect("connect");
+            let _ = s.write_all(attack);
+            s.set_read_timeout(Some(Duration::from_secs(2))).expect("timeout");
+            let mut sink = [0u8; 4096];
+            let _ = s.read(&mut sink);
+        }
+        // the port still serves, and counted who it dropped
+        let mut s = std::net::TcpStream::connect(addr).expect("connect");
+        s.write_all(b"CONNECT /test/look\r\n*\r\n").expect("write");
+        s.set_read_timeout(Some(Duration::from_secs(5))).expect("timeout");
+        let mut said = String::new();
+        let mut buf = [0u8; 4096];
+        while !said.contains("Counters:") {
+            match s.read(&mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(n) => said.push_str(&String::from_utf8_lossy(&buf[..n])),
+            }
+        }
+        let bad: u64 = said.split("Counters: ").nth(1).and_then(|c| c.split(" dropped in, ").next()).map_or(0, |_| {
+            said.split(", ").find(|p| p.ends_with("bad peers")).and_then(|p| p.split_whitespace().next()).and_then(|n| n.parse().ok()).unwrap_or(0)
+        });
+        assert!(bad >= 2, "{port}: {said}");
+    }
+    let status = lab.rpc("status");
+    assert!(status.starts_with("[ok] (state idle)"), "{status}");
+    assert!(lab.daemon.as_mut().expect("daemon").0.try_wait().expect("wait").is_none(), "the daemon is alive");
+}
