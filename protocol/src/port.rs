@@ -857,7 +857,7 @@ mod tests {
             buffered: Arc::default(),
         };
         let listed = async {
-            let (_listed, _) = list_input(&shared, &Hello { carrier: Carrier::Tcp, sender: "/doomed".into() });
+            let (_listed, _) = list_input(&shared, &Hello { carrier: Carrier::Tcp, sender: "/doomed".into() }, None);
             assert_eq!(shared.inputs.lock().map(|i| i.len()).unwrap_or(0), 1);
             if shared.opts.queue > 0 {
                 panic!("a bug reached by a peer");
