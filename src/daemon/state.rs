@@ -247,7 +247,7 @@ impl Daemon {
     }
 
     fn planned(&mut self, job: u64, result: Result<Move, String>, now: f64, fx: &mut Vec<Effect>) {
-        let Mode::Planning { job: want, reply, .. } = self.mode else { return };
+        let Mode::Planning { job: want, reply, since } = self.mode else { return };
         if job != want {
             return;
         }
@@ -258,6 +258,8 @@ impl Daemon {
                     pair("waypoints", Value::Int32(mv.path.len() as i32)),
                     pair("duration_ms", Value::Int32((mv.times.last().copied().unwrap_or(0.0) * 1000.0).round() as i32)),
                     pair("plan_us", Value::Int32(mv.plan_us.min(i32::MAX as u64) as i32)),
+                    // from the request to the first waypoint sent, which goes out in this step
+                    pair("do_to_first_waypoint_us", Value::Int32(((now - since) * 1e6).round() as i32)),
                     pair("adjustments", Value::Int32(mv.adjustments as i32)),
                 ];
                 fx.push(Effect::Reply(reply, ok([vec![text("planned")], figures.clone()].concat())));

@@ -30,6 +30,9 @@ enum Cmd {
     /// microseconds and the frames lost, per transport. The YARP transport needs a
     /// yarpserver (found through yarp.conf, or --name-server).
     Transport(TransportArgs),
+    /// Stereo frames into a running `mimic daemon`, timed to the tracks it writes on
+    /// <daemon>/tracks:o: p50/p90/p99/p99.9/max per camera, frames lost, the daemon's CPU and RSS.
+    Chain(mimic_tools::chain::ChainArgs),
     /// The publishing half (started by `transport`).
     #[command(hide = true)]
     Publish {
@@ -92,6 +95,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Cmd::Transport(args) => transport(&args),
+        Cmd::Chain(args) => mimic_tools::chain::run(&args),
         Cmd::Publish { transport, target, load, name_server } => match transport {
             Transport::Iceoryx2 => publish_iceoryx2(&target, &load),
             Transport::Yarp => runtime().and_then(|rt| rt.block_on(publish_yarp(&target, &load, name_server.as_deref()))),

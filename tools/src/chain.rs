@@ -1,0 +1,214 @@
+//! `mimic-latency chain`: a camera that publishes stamped stereo frames with
+//! markers at known places into a running daemon, timed to the tracks the
+//! daemon writes on `<daemon>/tracks:o`. Over iceoryx2 the stamp is the
+//! frame's capture time (CLOCK_MONOTONIC, set as it is published); over YARP
+//! the envelope's time (the wall clock, as YARP stamps).
+
+use std::time::{Duration, Instant};
+
+use bytes::{BufMut, BytesMut};
+use hdrhistogram::Histogram;
+use mimic_ipc::frames::FramePublisher;
+use mimic_ipc::header::{monotonic_ns, FrameHeader, PixelFormat};
+use mimic_protocol::admin::add_request;
+use mimic_protocol::bottle::{Limits, Value};
+use mimic_protocol::image::{ImageHeader, PixelCode, HEADER_LEN};
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Port, PortOptions, RpcClient};
+
+use crate::scene::{CORNERS, HAND};
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct ChainArgs {
+    /// iceoryx2: frames on mimic/frames/<left>,<right> (the daemon's cameras.left and
+    /// cameras.right); yarp: images on ports connected to <daemon>/cam/{left,right}:i.
+    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "yarp"])]
+    pub transport: String,
+    /// The frame size, WxH.
+    #[arg(long, default_value = "640x480")]
+    pub size: String,
+    /// Stereo pairs a second; 0: as fast as they can be sent.
+    #[arg(long, default_value_t = 20.0)]
+    pub rate: f64,
+    /// Seconds to run.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// The daemon's port prefix.
+    #[arg(long, default_value = "/mimic")]
+    pub daemon: String,
+    /// The iceoryx2 cameras, as the daemon reads them.
+    #[arg(long, value_name = "LEFT,RIGHT", default_value = "left,right")]
+    pub pair: String,
+    /// The daemon's process, for its CPU time and resident memory.
+    #[arg(long)]
+    pub pid: Option<u32>,
+    #[arg(long)]
+    pub json: bool,
+    /// The name server (HOST:PORT); default: YARP's configuration.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub name_server: Option<String>,
+}
+
+/// A grey frame with the hand and the four corner markers as discs, the right
+/// camera's shifted left as by disparity.
+fn frame(w: usize, h: usize, shift: f64) -> Vec<u8> {
+    let mut px = vec![90u8; w * h * 3];
+    let mut discs = vec![(w as f64 * 0.45 - shift, h as f64 * 0.5, HAND)];
+    for (k, (_, c)) in CORNERS.iter().enumerate() {
+        let (cx, cy) = (if k == 0 || k == 3 { 0.25 } else { 0.65 }, if k < 2 { 0.3 } else { 0.7 });
+        discs.push((w as f64 * cx - shift, h as f64 * cy, *c));
+    }
+    for (x0, y0, c) in discs {
+        for y in 0..h {
+            for x in 0..w {
+                if (x as f64 - x0).powi(2) + (y as f64 - y0).powi(2) <= 36.0 {
+                    px[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&c);
+                }
+            }
+        }
+    }
+    px
+}
+
+fn histogram() -> Result<Histogram<u64>, String> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).map_err(|e| format!("histogram: {e}"))
+}
+
+/// Utime + stime (s) and VmRSS (kB) of a process.
+fn usage(pid: u32) -> Option<(f64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss = status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some((ticks / 100.0, rss))
+}
+
+pub fn run(a: &ChainArgs) -> Result<(), String> {
+    let (w, h) = a.size.split_once('x').and_then(|(w, h)| Some((w.parse::<usize>().ok()?, h.parse::<usize>().ok()?))).ok_or("--size: WxH, e.g. 640x480")?;
+    if !(a.rate >= 0.0 && a.rate.is_finite() && a.duration > 0.0 && a.duration <= 3600.0) || w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err("--rate must be 0 or more, --duration 0 to 3600 s, the size 1 to 16384 a side".into());
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| e.to_string())?;
+    let ns = NameServer::locate(a.name_server.as_deref(), None).map_err(|e| e.to_string())?;
+    let yarp = a.transport == "yarp";
+    let (left, right) = (frame(w, h, 0.0), frame(w, h, 20.0));
+
+    // the reader of tracks:o
+    let me = format!("/mimic-latency/{}/tracks", std::process::id());
+    let (reader, mut inbox) = rt.block_on(Port::open(&me, ns.clone(), PortOptions { inbox: 4096, ..PortOptions::default() })).map_err(|e| e.to_string())?;
+    let tracks = format!("{}/tracks:o", a.daemon);
+    rt.block_on(async {
+        let mut admin = RpcClient::connect(&ns, &format!("{me}/admin"), &tracks).await.map_err(|e| format!("{tracks}: {e} (is the daemon running?)"))?;
+        let said = admin.admin(&add_request(&me)).await.map_err(|e| e.to_string())?;
+        let _ = admin.close().await;
+        match said.0.first().and_then(Value::as_i64) {
+            Some(0) => Ok(()),
+            _ => Err(format!("{tracks} would not connect to {me}")),
+        }
+    })?;
+    let timed = std::sync::Arc::new(std::sync::Mutex::new((histogram()?, histogram()?, 0u64)));
+    let collector = {
+        let timed = timed.clone();
+        rt.spawn(async move {
+            let limits = Limits::default();
+            while let Some(m) = inbox.recv().await {
+                let now_mono = monotonic_ns() as f64 * 1e-9;
+                let now_wall = mimic_protocol::latency::now();
+                let Ok(b) = m.bottle(&limits) else { continue };
+                let (Some(cam), Some(stamp)) = (b.0.first().and_then(Value::as_str), b.0.get(2).and_then(Value::as_f64)) else { continue };
+                let ns = (((if yarp { now_wall } else { now_mono }) - stamp) * 1e9).max(1.0) as u64;
+                if let Ok(mut t) = timed.lock() {
+                    let _ = if cam == "left" { t.0.record(ns) } else { t.1.record(ns) };
+                    t.2 += 1;
+                }
+            }
+        })
+    };
+
+    // the camera
+    let before = a.pid.and_then(usage);
+    let started = Instant::now();
+    let period = (a.rate > 0.0).then(|| Duration::from_secs_f64(1.0 / a.rate));
+    let mut sent = 0u64;
+    if yarp {
+        let ports = rt.block_on(async {
+            let mut out = Vec::new();
+            for side in ["left", "right"] {
+                let name = format!("/mimic-latency/{}/cam/{side}", std::process::id());
+                let (p, _) = Port::open(&name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
+                p.connect(&format!("{}/cam/{side}:i", a.daemon)).await.map_err(|e| e.to_string())?;
+                out.push(p);
+            }
+            Ok::<_, String>(out)
+        })?;
+        let header = ImageHeader { code: PixelCode::Rgb, width: w, height: h, quantum: 1 };
+        while started.elapsed().as_secs_f64() < a.duration {
+            let envelope = format!("{sent} {:.6}", mimic_protocol::latency::now());
+            for (p, px) in ports.iter().zip([&left, &right]) {
+                let mut msg = BytesMut::with_capacity(HEADER_LEN + px.len());
+                header.encode(&mut msg);
+                msg.put_slice(px);
+                p.write_bytes(msg.freeze(), Some(envelope.clone()));
+            }
+            sent += 1;
+            pace(started, period, sent);
+        }
+        rt.block_on(async {
+            for p in ports {
+                let _ = p.close().await;
+            }
+        });
+    } else {
+        let (l, r) = a.pair.split_once(',').ok_or("--pair LEFT,RIGHT")?;
+        let len = w * h * 3;
+        let mut pubs = [FramePublisher::open(l, len).map_err(|e| e.to_string())?, FramePublisher::open(r, len).map_err(|e| e.to_string())?];
+        std::thread::sleep(Duration::from_millis(300));
+        let header = FrameHeader::new(w as u32, h as u32, None, PixelFormat::Rgb8, 0);
+        while started.elapsed().as_secs_f64() < a.duration {
+            let mut hd = header;
+            hd.capture_ns = monotonic_ns();
+            for (p, px) in pubs.iter_mut().zip([&left, &right]) {
+                p.publish(hd, |out| out.copy_from_slice(px)).map_err(|e| e.to_string())?;
+            }
+            sent += 1;
+            pace(started, period, sent);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let elapsed = started.elapsed().as_secs_f64();
+    let after = a.pid.and_then(usage);
+    collector.abort();
+    let _ = rt.block_on(reader.close());
+    let (hl, hr, received) = timed.lock().map(|t| (t.0.clone(), t.1.clone(), t.2)).map_err(|_| "lock")?;
+    let q = |hist: &Histogram<u64>, p: f64| hist.value_at_quantile(p) as f64 / 1000.0;
+    let cpu = match (before, after) {
+        (Some(b), Some(a)) => format!("{:.0}", (a.0 - b.0) / elapsed * 100.0),
+        _ => "-".into(),
+    };
+    let rss = after.map_or("-".to_string(), |a| format!("{:.1}", a.1 as f64 / 1024.0));
+    let lost = (2 * sent).saturating_sub(received);
+    if a.json {
+        for (cam, hist) in [("left", &hl), ("right", &hr)] {
+            println!(
+                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\"}}",
+                a.transport, a.rate, hist.len(), q(hist, 0.5), q(hist, 0.9), q(hist, 0.99), q(hist, 0.999), hist.max() as f64 / 1000.0
+            );
+        }
+    } else {
+        let pace = if a.rate > 0.0 { format!("{} Hz", a.rate) } else { format!("as fast as possible ({:.0} Hz)", sent as f64 / elapsed) };
+        println!("{} stereo pairs {w}x{h} over {} at {pace}; microseconds from the frame's stamp to its track on {tracks}", sent, a.transport);
+        println!("{:<7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "camera", "p50", "p90", "p99", "p99.9", "max", "tracks");
+        for (cam, hist) in [("left", &hl), ("right", &hr)] {
+            println!("{cam:<7} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}", q(hist, 0.5), q(hist, 0.9), q(hist, 0.99), q(hist, 0.999), hist.max() as f64 / 1000.0, hist.len());
+        }
+        println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB");
+    }
+    Ok(())
+}
+
+fn pace(started: Instant, period: Option<Duration>, sent: u64) {
+    if let Some(p) = period {
+        std::thread::sleep((started + p.mul_f64(sent as f64)).saturating_duration_since(Instant::now()));
+    }
+}
