@@ -21,6 +21,8 @@ struct Lab {
     pair: (String, String),
     robot: Option<Kill>,
     camera: Option<Kill>,
+    /// The fake camera's transport flags.
+    camera_args: Vec<String>,
     daemon: Option<Kill>,
     trace: PathBuf,
     /// What the daemon says on events:o, a line each, read by `mimic yarp read`.
@@ -29,6 +31,10 @@ struct Lab {
 
 impl Lab {
     fn start(tag: &str) -> Lab {
+        Lab::start_with(tag, &[])
+    }
+
+    fn start_with(tag: &str, camera_args: &[&str]) -> Lab {
         let y = Yarp::start_mimic();
         let dir = tempfile::tempdir().expect("temp dir");
         let id = std::process::id();
@@ -37,7 +43,8 @@ impl Lab {
         let status = beside_mimic("mimic-fake-camera").arg("--scene").arg(dir.path().join("scene.json")).arg("--write-calibration").arg(dir.path()).status();
         assert!(status.expect("run the fake camera").success(), "the calibration is written");
         let trace = dir.path().join("trace.csv");
-        let mut lab = Lab { y, dir, pair, robot: None, camera: None, daemon: None, trace, events: None };
+        let camera_args = camera_args.iter().map(|s| s.to_string()).collect();
+        let mut lab = Lab { y, dir, pair, robot: None, camera: None, camera_args, daemon: None, trace, events: None };
         lab.start_robot();
         lab.start_camera();
         lab
@@ -58,6 +65,7 @@ impl Lab {
             .arg("--scene")
             .arg(self.dir.path().join("scene.json"))
             .args(["--pair", &format!("{},{}", self.pair.0, self.pair.1), "--follow", STATE, "--demo-at", "100000", "--name-server", &self.ns()])
+            .args(&self.camera_args)
             .spawn()
             .expect("fake camera");
         self.camera = Some(Kill(camera));
@@ -335,4 +343,24 @@ fn hostile_peers_on_every_daemon_port_are_dropped_and_counted() {
     let status = lab.rpc("status");
     assert!(status.starts_with("[ok] (state idle)"), "{status}");
     assert!(lab.daemon.as_mut().expect("daemon").0.try_wait().expect("wait").is_none(), "the daemon is alive");
+}
+
+#[test]
+fn frames_over_yarp_image_ports_give_tracks_that_real_yarp_reads_and_a_move() {
+    let mut lab = Lab::start_with("yarpcam", &["--transport", "yarp"]);
+    lab.y.wait_for("/icub/cam/left");
+    lab.start_daemon(&["--cameras.transport", "yarp"]);
+    let status = lab.rpc("status");
+    assert!(status.contains("(camera_left (fps"), "{status}");
+    let out = lab.y.run_for("yarp", &["read", "/test/tracks", "/mimic/tracks:o"], Duration::from_secs(4));
+    assert!(out.lines().any(|l| l.starts_with("left ") && l.contains("(hand ")), "{}", &out[..out.len().min(600)]);
+    assert!(out.lines().any(|l| l.starts_with("right ")));
+    let hand = out.lines().find(|l| l.starts_with("hand ")).unwrap_or_else(|| panic!("no triangulated hand: {}", &out[..out.len().min(600)]));
+    // the robot's hand, where the fake robot starts it: -0.3 -0.1 0.1
+    let xyz: Vec<f64> = hand.split(['(', ')']).nth(1).expect("a list").split_whitespace().map(|v| v.parse().expect("number")).collect();
+    let off = ((xyz[0] + 0.3).powi(2) + (xyz[1] + 0.1).powi(2) + (xyz[2] - 0.1).powi(2)).sqrt();
+    assert!(off < 0.003, "the triangulated hand is {:.1} mm from the robot's: {hand}", off * 1000.0);
+    assert!(lab.learn("circle", 4).starts_with("[ok]"));
+    assert!(lab.rpc("do circle cell 0").starts_with("[ok] planned"));
+    assert!(lab.rpc("wait").starts_with("[ok] done"));
 }

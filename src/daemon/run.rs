@@ -122,6 +122,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     tracing::info!("{name}: ready (rpc {name}/rpc:i, events {name}/events:o, tracks {name}/tracks:o; arm {})", settings.controller);
 
     let mut daemon = Daemon::new(settings.clone(), calib.clone(), templates);
+    daemon.io.cameras = ["left", "right"].iter().map(|n| (n.to_string(), 0.0, 0, 0.0)).collect();
     let reader = SceneReader { classes: &settings.classes, board: settings.board, stereo: &calib.stereo, root: &calib.root };
     let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns);
     let started = Instant::now();
