@@ -121,9 +121,11 @@ impl Daemon {
             Event::ArmState(xyz) => {
                 self.arm = Some((xyz, now));
                 self.watchdog.fed(Source::ArmState, now);
-                if let Mode::Moving { mv, next, error, .. } = &mut self.mode {
-                    if *next > 0 {
-                        *error = error.max(distance(&xyz, &mv.path[*next - 1]));
+                // how far the hand is from where the plan says it is due now
+                if let Mode::Moving { mv, t0, error, .. } = &mut self.mode {
+                    let due = mv.times.partition_point(|t| *t0 + t <= now);
+                    if due > 0 {
+                        *error = error.max(distance(&xyz, &mv.path[due - 1]));
                     }
                 }
             }

@@ -32,6 +32,8 @@ pub enum SceneRequest {
 pub struct LinkState {
     /// The robot's hand, from its `state:o`, when following one.
     pub hand: Option<[f64; 3]>,
+    /// When the last pose arrived.
+    pub hand_at: Option<std::time::Instant>,
     pub requests: Vec<SceneRequest>,
 }
 
@@ -68,6 +70,39 @@ pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
         }
         Some("clear") => Ok(SceneRequest::Clear),
         _ => Err(format!("not understood; say {HELP}")),
+    }
+}
+
+/// Keeps `src` (a robot's state:o) sending to `hand`: asks it to connect when no
+/// pose has come for 2 s, every second, so that a robot that starts later or
+/// restarts is followed again.
+async fn follow_robot(ns: NameServer, src: String, hand: String, state: Arc<Mutex<LinkState>>) {
+    let mut said = false;
+    loop {
+        let fresh = state.lock().ok().and_then(|s| s.hand_at).is_some_and(|t| t.elapsed() < std::time::Duration::from_secs(2));
+        if !fresh {
+            let asked = async {
+                let mut admin = RpcClient::connect(&ns, &format!("{hand}/admin"), &src).await.map_err(|e| e.to_string())?;
+                let said = admin.admin(&add_request(&hand)).await.map_err(|e| e.to_string())?;
+                let _ = admin.close().await;
+                match said.0.first().and_then(Value::as_i64) {
+                    Some(0) => Ok(()),
+                    _ => Err(format!("it would not connect to {hand}: {}", mimic_protocol::text::to_text(&said))),
+                }
+            };
+            match asked.await {
+                Ok(()) => {
+                    tracing::info!("following {src}");
+                    said = false;
+                }
+                Err(e) if !said => {
+                    tracing::warn!("--follow {src}: {e}; trying again every second");
+                    said = true;
+                }
+                Err(_) => {}
+            }
+        }
+        tokio::time::sleep(std::time::Duration::from_secs(1)).await;
     }
 }
 
@@ -112,11 +147,7 @@ impl Link {
             if let Some(src) = follow {
                 let hand = format!("{name}/hand:i");
                 let (port, mut poses) = Port::open(&hand, ns.clone(), opts.clone()).await.map_err(|e| e.to_string())?;
-                let mut admin = RpcClient::connect(&ns, "admin", src).await.map_err(|e| format!("--follow {src}: {e}"))?;
-                let said = admin.admin(&add_request(&hand)).await.map_err(|e| format!("--follow {src}: {e}"))?;
-                if said.0.first().and_then(Value::as_i64) != Some(0) {
-                    return Err(format!("--follow {src}: {} would not connect to {hand}: {}", src, mimic_protocol::text::to_text(&said)));
-                }
+                tokio::spawn(follow_robot(ns.clone(), src.to_string(), hand, state.clone()));
                 ports.push(port);
                 let s = state.clone();
                 tokio::spawn(async move {
@@ -124,6 +155,7 @@ impl Link {
                         if let Some(p) = m.bottle(&Limits::default()).ok().as_ref().and_then(parse_state) {
                             if let Ok(mut s) = s.lock() {
                                 s.hand = Some([p[0], p[1], p[2]]);
+                                s.hand_at = Some(std::time::Instant::now());
                             }
                         }
                     }

@@ -200,7 +200,15 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         println!("{} stereo pairs {w}x{h} over {} at {pace}; microseconds from the frame's stamp to its track on {tracks}", sent, a.transport);
         println!("{:<7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "camera", "p50", "p90", "p99", "p99.9", "max", "tracks");
         for (cam, hist) in [("left", &hl), ("right", &hr)] {
-            println!("{cam:<7} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}", q(hist, 0.5), q(hist, 0.9), q(hist, 0.99), q(hist, 0.999), hist.max() as f64 / 1000.0, hist.len());
+            println!(
+                "{cam:<7} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}",
+                q(hist, 0.5),
+                q(hist, 0.9),
+                q(hist, 0.99),
+                q(hist, 0.999),
+                hist.max() as f64 / 1000.0,
+                hist.len()
+            );
         }
         println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB");
     }
