@@ -30,6 +30,7 @@ pub const KEYS: &[Key] = &[
     key("", "ip", "127.0.0.1", "the address the daemon's ports listen on; loopback unless a lab interface is named"),
     key("", "allow", "", "hosts (IP addresses, space-separated) whose RPC may move the arm (do, set); empty: any host that reaches the port"),
     key("", "templates", "templates", "the folder of learnt templates, relative to the configuration file"),
+    key("", "plans", "", "a folder where every planned move is written (a template file: root frame, m, each waypoint's time); empty: none"),
     key("", "eyes", "icubEyes.ini", "the stereo calibration (icubEyes.ini format), relative to the configuration file"),
     key("", "camera_to_root", "cameraToRoot.ini", "the left camera's pose in the root frame ([CAMERA_TO_ROOT] HN)"),
     key("CAMERAS", "transport", "iceoryx2", "where frames come from: iceoryx2 (shared memory) or yarp (image ports)"),

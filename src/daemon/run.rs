@@ -112,7 +112,8 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let (job_tx, job_rx) = bounded::<Job>(4);
     let worker = {
         let (ctl, dir) = (ctl_tx.clone(), store.dir.clone());
-        std::thread::Builder::new().name("planner".into()).spawn(move || work(job_rx, ctl, Store { dir })).map_err(|e| e.to_string())?
+        let plans = settings.plans.clone();
+        std::thread::Builder::new().name("planner".into()).spawn(move || work(job_rx, ctl, Store { dir }, plans)).map_err(|e| e.to_string())?
     };
 
     let local = format!("{name}/arm");
@@ -286,14 +287,23 @@ fn apply(
     quit
 }
 
-fn work(jobs: Receiver<Job>, ctl: Sender<Input>, store: Store) {
+fn work(jobs: Receiver<Job>, ctl: Sender<Input>, store: Store, plans: Option<std::path::PathBuf>) {
+    let mut planned = 0;
     for job in jobs {
         let event = match job {
             Job::Plan(j) => {
                 let reader = SceneReader { classes: &[], board: None, stereo: &j.calib.stereo, root: &j.calib.root };
                 let result = plan_move(&j.template, &j.task, &reader, &j.settings);
                 match &result {
-                    Ok(m) => tracing::info!("planned {}: {} waypoints in {} us", m.template, m.path.len(), m.plan_us),
+                    Ok(m) => {
+                        tracing::info!("planned {}: {} waypoints in {} us", m.template, m.path.len(), m.plan_us);
+                        planned += 1;
+                        if let Some(dir) = &plans {
+                            if let Err(e) = write_move(dir, planned, m) {
+                                tracing::warn!("plans: {e}");
+                            }
+                        }
+                    }
                     Err(e) => tracing::warn!("plan {} refused: {e}", j.template.name),
                 }
                 Event::Planned { job: j.job, result }
@@ -313,6 +323,23 @@ fn work(jobs: Receiver<Job>, ctl: Sender<Input>, store: Store) {
             return;
         }
     }
+}
+
+/// A planned move as a template file of the root frame: `NNN-NAME.json`.
+fn write_move(dir: &std::path::Path, n: u32, m: &super::planning::Move) -> Result<(), String> {
+    use crate::files::{Template, Timing};
+    use crate::plan::{Point, Units};
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let t = Template {
+        name: format!("{}-move-{n}", m.template),
+        units: Units::M,
+        frame: Some("root".into()),
+        timing: Timing::T(m.times.iter().map(|t| t - m.times[0]).collect()),
+        path: m.path.iter().map(|p| Point::<3>::new(p[0], p[1], p[2])).collect(),
+        features: Vec::new(),
+    };
+    let path = dir.join(format!("{n:03}-{}.json", m.template));
+    std::fs::write(&path, t.to_json()).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn load_calibration(s: &Settings) -> Result<Calibration, String> {

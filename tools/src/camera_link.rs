@@ -25,6 +25,10 @@ pub enum SceneRequest {
     Demo { cell: usize, board: Option<String> },
     /// Wipe what has been drawn.
     Clear,
+    /// Show only this board (the others leave the view).
+    Show { board: String },
+    /// An opponent's cross in `cell` of `board` (the shown one when absent).
+    Mark { cell: usize, board: Option<String> },
 }
 
 /// What the ports have received, for the render loop to take.
@@ -45,7 +49,7 @@ pub struct Link {
     sequence: i32,
 }
 
-const HELP: &str = "board NAME x y z roll pitch yaw size | demo CELL [BOARD] | clear | help";
+const HELP: &str = "board NAME x y z roll pitch yaw size | demo CELL [BOARD] | show BOARD | mark CELL [BOARD] | clear | help";
 
 /// Parses one RPC request.
 pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
@@ -69,6 +73,11 @@ pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
             Ok(SceneRequest::Demo { cell: cell as usize, board: word(2) })
         }
         Some("clear") => Ok(SceneRequest::Clear),
+        Some("show") => Ok(SceneRequest::Show { board: word(1).ok_or("show BOARD: a board's name")? }),
+        Some("mark") => {
+            let cell = b.0.get(1).and_then(Value::as_i64).filter(|c| (0..9).contains(c)).ok_or("mark CELL: a cell from 0 to 8")?;
+            Ok(SceneRequest::Mark { cell: cell as usize, board: word(2) })
+        }
         _ => Err(format!("not understood; say {HELP}")),
     }
 }
@@ -223,8 +232,10 @@ mod tests {
         assert_eq!(request(&from_text("demo 4").unwrap()), Ok(SceneRequest::Demo { cell: 4, board: None }));
         assert_eq!(request(&from_text("demo 2 A").unwrap()), Ok(SceneRequest::Demo { cell: 2, board: Some("A".into()) }));
         assert_eq!(request(&from_text("clear").unwrap()), Ok(SceneRequest::Clear));
+        assert_eq!(request(&from_text("show B").unwrap()), Ok(SceneRequest::Show { board: "B".into() }));
+        assert_eq!(request(&from_text("mark 3").unwrap()), Ok(SceneRequest::Mark { cell: 3, board: None }));
         assert_eq!(request(&from_text("[demo] 3").unwrap()), Ok(SceneRequest::Demo { cell: 3, board: None }));
-        for bad in ["board", "board B 1 2 3", "board B 1 2 3 0 0 0 -1", "board B 1 2 nan 0 0 0 1", "demo 9", "demo x", "fly", ""] {
+        for bad in ["board", "board B 1 2 3", "board B 1 2 3 0 0 0 -1", "board B 1 2 nan 0 0 0 1", "demo 9", "demo x", "fly", "", "show", "mark 9", "mark"] {
             assert!(request(&from_text(bad).unwrap()).is_err(), "{bad:?}");
         }
     }

@@ -141,6 +141,16 @@ pub struct SceneFile {
     pub markers: Vec<Marker>,
     #[serde(default)]
     pub demo: Option<Demo>,
+    /// The board the game of `mimic demo` is played on (the demonstration's is
+    /// taught on): only one board is in view at a time.
+    #[serde(default)]
+    pub play: Option<String>,
+    /// Forced waypoints of every robot move (root frame, m), for `mimic demo`.
+    #[serde(default)]
+    pub via: Vec<[f64; 3]>,
+    /// The opponent's marks on the play board before the game starts.
+    #[serde(default)]
+    pub marks: Vec<usize>,
 }
 
 fn default_width() -> u32 {
@@ -227,6 +237,17 @@ impl SceneFile {
                 return Err(format!("demo: no board {:?}", d.board.as_deref().unwrap_or("(the first)")));
             }
         }
+        if let Some(p) = &s.play {
+            if s.board_named(Some(p)).is_none() {
+                return Err(format!("play: no board {p:?}"));
+            }
+        }
+        if let Some(k) = s.marks.iter().find(|k| **k > 8) {
+            return Err(format!("marks: cell {k}: the cells are 0 to 8"));
+        }
+        if s.via.iter().any(|v| !finite(v)) {
+            return Err("via: waypoints must be finite".into());
+        }
         Ok(s)
     }
 
@@ -249,8 +270,13 @@ impl SceneFile {
 
     /// What is always in view: every board's corner markers and the loose markers.
     pub fn still(&self) -> Vec<Ball> {
+        self.still_of(None)
+    }
+
+    /// As [`SceneFile::still`], with only the board named `shown` when one is.
+    pub fn still_of(&self, shown: Option<&str>) -> Vec<Ball> {
         let mut balls = Vec::new();
-        for b in &self.boards {
+        for b in self.boards.iter().filter(|b| shown.is_none_or(|s| s == b.name)) {
             let board = Board { center: b.center, rotation_deg: b.rotation_deg, size: b.size };
             for (corner, (_, color)) in board.corners().into_iter().zip(CORNERS) {
                 balls.push(Ball { center: corner, radius: (b.size * 0.05).max(0.004), color });
@@ -289,6 +315,27 @@ impl Board {
     /// A point of the board's plane at `(u, v)`, from -0.5 to 0.5 of its side.
     pub fn at(&self, u: f64, v: f64) -> Point3<f64> {
         Point3::from(Vector3::from(self.center) + self.rotation() * Vector3::new(u * self.size, v * self.size, 0.0))
+    }
+
+    /// Where `p` is on the board: (u, v) in sides from its centre, and its height
+    /// above the plane (m, along the normal).
+    pub fn local(&self, p: &Point3<f64>) -> (f64, f64, f64) {
+        let d = self.rotation().transpose() * (p - Point3::from(self.center));
+        (d.x / self.size, d.y / self.size, d.z)
+    }
+
+    /// An opponent's cross in cell `k`: its two diagonals, a point every half millimetre.
+    pub fn cross(&self, k: usize) -> Vec<Point3<f64>> {
+        let (i, j) = ((k % 3) as f64, (k / 3) as f64);
+        let (cu, cv) = ((i - 1.0) / 3.0, (j - 1.0) / 3.0);
+        let half = 0.3 / 3.0;
+        let n = ((2.0 * half * self.size * 2f64.sqrt()) / 0.0005).ceil() as usize;
+        (0..=n)
+            .flat_map(|s| {
+                let t = -half + 2.0 * half * s as f64 / n as f64;
+                [self.at(cu + t, cv + t), self.at(cu + t, cv - t)]
+            })
+            .collect()
     }
 
     /// The outer corners, in the order of `CORNERS`.

@@ -77,6 +77,9 @@ struct Args {
     /// takes: board NAME x y z roll pitch yaw size | demo CELL [BOARD] | clear.
     #[arg(long)]
     rpc: bool,
+    /// Show only this board at start (`show BOARD` on the RPC port changes it).
+    #[arg(long, value_name = "BOARD")]
+    show: Option<String>,
     /// The prefix of the camera's own ports.
     #[arg(long, default_value = "/mimic-fake-camera")]
     name: String,
@@ -185,6 +188,7 @@ fn scene(args: &Args) -> Result<(), String> {
     let period = Duration::from_secs_f64(1.0 / rate);
     let mut first_demo_frame = (args.demo_at.max(0.0) * rate).round() as u64;
     let mut view = View::default();
+    let mut shown = args.show.clone();
     let start = Instant::now();
     for n in 0.. {
         if args.count.is_some_and(|c| n >= c) {
@@ -208,9 +212,15 @@ fn scene(args: &Args) -> Result<(), String> {
                     }
                 }
                 SceneRequest::Clear => view.ink.clear(),
+                SceneRequest::Show { board } => shown = Some(board),
+                SceneRequest::Mark { cell, board } => {
+                    if let Some(b) = scene.board_named(board.as_deref().or(shown.as_deref())) {
+                        view.ink.extend(b.cross(cell));
+                    }
+                }
             }
         }
-        view.balls = scene.still();
+        view.balls = scene.still_of(shown.as_deref());
         let mut scripted = false;
         if let Some(frames) = &demo {
             // a demonstration, then a second's pause before the next when looping
@@ -234,7 +244,8 @@ fn scene(args: &Args) -> Result<(), String> {
         // the robot's hand, when no scripted person is in view; what its pen touches is drawn
         if let (Some(p), false) = (robot_hand, scripted) {
             let p = nalgebra::Point3::from(p);
-            if scene.all_boards().iter().any(|b| b.touches(&p, 0.003)) {
+            let in_view = scene.boards.iter().filter(|b| shown.as_deref().is_none_or(|s| s == b.name));
+            if in_view.filter_map(|b| scene.board_named(Some(&b.name))).any(|b| b.touches(&p, 0.003)) {
                 view.ink.push(p);
             }
             view.balls.push(Ball { center: p, radius: 0.008, color: HAND });
