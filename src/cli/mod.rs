@@ -2,6 +2,7 @@
 //! the pure planner. `main` only calls [`run`].
 
 mod daemon;
+mod demo;
 mod frames;
 mod plan;
 mod score;
@@ -34,6 +35,7 @@ pub enum Command {
     Yarp(yarp::YarpArgs),
     Frames(frames::FramesArgs),
     Daemon(daemon::DaemonArgs),
+    Demo(demo::DemoArgs),
     /// Print the file formats (templates, tasks, plans, CSV paths) and exit.
     Formats,
 }
@@ -46,6 +48,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Yarp(args) => yarp::run(args),
         Command::Frames(args) => frames::run(args),
         Command::Daemon(args) => daemon::run(args),
+        Command::Demo(args) => demo::run(args),
         Command::Formats => {
             print!("{}", include_str!("../../docs/files.md"));
             Ok(())

@@ -48,14 +48,18 @@ fn value(b: &mut Board, to_move: Player, depth: i32) -> i32 {
     }
 }
 
-/// The robot's best cell (the lowest of equals), `None` when the game is over.
+/// Among equals, the centre, then the corners, then the edges, as a person plays.
+const PREFERENCE: [usize; 9] = [4, 0, 2, 6, 8, 1, 3, 5, 7];
+
+/// The robot's best cell, `None` when the game is over.
 pub fn best_move(b: &Board) -> Option<usize> {
     if over(b) {
         return None;
     }
     let mut b = *b;
     let mut best: Option<(i32, usize)> = None;
-    for k in free(&b) {
+    let options: Vec<usize> = PREFERENCE.into_iter().filter(|&k| b[k].is_none()).collect();
+    for k in options {
         b[k] = Some(Player::Robot);
         let v = value(&mut b, Player::Opponent, 1);
         b[k] = None;
@@ -97,5 +101,6 @@ mod tests {
             b[k] = None;
         }
         play(&mut [None; 9]);
+        assert_eq!(best_move(&[None; 9]), Some(4), "the centre first");
     }
 }

@@ -69,7 +69,8 @@ pub fn score(down: &[Point3<f64>], ideal: &[Point3<f64>], board: &Board, cell: u
         .count();
     let ours: Vec<Point<2>> = down.iter().map(|p| plane(board, p)).map(|q| Point::<2>::new(q.x, q.y)).collect();
     let theirs: Vec<Point<2>> = ideal.iter().map(|p| plane(board, p)).map(|q| Point::<2>::new(q.x, q.y)).collect();
-    let (r, msd) = match metrics::score(&theirs, &ours) {
+    // a mark has a shape, not a timing: both compared point for point along their length
+    let (r, msd) = match metrics::score(&by_length(&theirs, 200), &by_length(&ours, 200)) {
         Ok(s) => (s.r, s.msd),
         Err(_) => (None, f64::INFINITY),
     };
@@ -94,6 +95,27 @@ pub fn score(down: &[Point3<f64>], ideal: &[Point3<f64>], board: &Board, cell: u
         msd_mm2: msd * 1e6,
         max_deviation_mm: if down.is_empty() { f64::INFINITY } else { max_dev * 1000.0 },
     }
+}
+
+/// `n` points evenly spaced along a polyline (its points where it dwells count once).
+fn by_length(path: &[Point<2>], n: usize) -> Vec<Point<2>> {
+    let total: f64 = path.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+    if path.len() < 2 || total <= 0.0 {
+        return path.to_vec();
+    }
+    let mut out = Vec::with_capacity(n);
+    let (mut k, mut walked) = (0, 0.0);
+    for i in 0..n {
+        let at = total * i as f64 / (n - 1) as f64;
+        while k + 2 < path.len() && walked + (path[k + 1] - path[k]).norm() < at {
+            walked += (path[k + 1] - path[k]).norm();
+            k += 1;
+        }
+        let seg = (path[k + 1] - path[k]).norm();
+        let t = if seg > 0.0 { ((at - walked) / seg).clamp(0.0, 1.0) } else { 0.0 };
+        out.push(path[k] + (path[k + 1] - path[k]) * t);
+    }
+    out
 }
 
 #[cfg(test)]

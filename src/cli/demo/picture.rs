@@ -34,11 +34,13 @@ pub fn svg(panels: &[Panel], legend: &[(&str, &str, bool)]) -> String {
         let at = |u: f64, v: f64| (x0 + SIDE / 2.0 + u * b.size * scale, 40.0 + (SIDE - 20.0) / 2.0 + v * b.size * scale);
         let _ = writeln!(out, "<text x=\"{:.1}\" y=\"24\" font-weight=\"bold\">{}</text>", x0, escape(&p.title));
         let (a, c) = (at(-0.5, -0.5), at(0.5, 0.5));
-        let _ = writeln!(out, "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"#f4f1e8\" stroke=\"#555\"/>", a.0, a.1, c.0 - a.0, c.1 - a.1);
+        let _ =
+            writeln!(out, "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"#f4f1e8\" stroke=\"#555\"/>", a.0, a.1, c.0 - a.0, c.1 - a.1);
         for k in 1..3 {
             let t = k as f64 / 3.0 - 0.5;
             let (p0, p1, q0, q1) = (at(t, -0.5), at(t, 0.5), at(-0.5, t), at(0.5, t));
-            let _ = writeln!(out, "<path d=\"M{:.1} {:.1}L{:.1} {:.1}M{:.1} {:.1}L{:.1} {:.1}\" stroke=\"#999\"/>", p0.0, p0.1, p1.0, p1.1, q0.0, q0.1, q1.0, q1.1);
+            let _ =
+                writeln!(out, "<path d=\"M{:.1} {:.1}L{:.1} {:.1}M{:.1} {:.1}L{:.1} {:.1}\" stroke=\"#999\"/>", p0.0, p0.1, p1.0, p1.1, q0.0, q0.1, q1.0, q1.1);
         }
         for k in 0..9 {
             let (cu, cv) = ((k % 3) as f64 / 3.0 - 1.0 / 3.0, (k / 3) as f64 / 3.0 - 1.0 / 3.0);
@@ -49,7 +51,11 @@ pub fn svg(panels: &[Panel], legend: &[(&str, &str, bool)]) -> String {
             let (cu, cv) = ((k % 3) as f64 / 3.0 - 1.0 / 3.0, (k / 3) as f64 / 3.0 - 1.0 / 3.0);
             let h = 0.1;
             let (p0, p1, q0, q1) = (at(cu - h, cv - h), at(cu + h, cv + h), at(cu - h, cv + h), at(cu + h, cv - h));
-            let _ = writeln!(out, "<path d=\"M{:.1} {:.1}L{:.1} {:.1}M{:.1} {:.1}L{:.1} {:.1}\" stroke=\"#222\" stroke-width=\"3\"/>", p0.0, p0.1, p1.0, p1.1, q0.0, q0.1, q1.0, q1.1);
+            let _ = writeln!(
+                out,
+                "<path d=\"M{:.1} {:.1}L{:.1} {:.1}M{:.1} {:.1}L{:.1} {:.1}\" stroke=\"#222\" stroke-width=\"3\"/>",
+                p0.0, p0.1, p1.0, p1.1, q0.0, q0.1, q1.0, q1.1
+            );
         }
         for (path, colour, dashed, w) in &p.paths {
             let mut d = String::new();
@@ -65,7 +71,13 @@ pub fn svg(panels: &[Panel], legend: &[(&str, &str, bool)]) -> String {
     for (i, (label, colour, dashed)) in legend.iter().enumerate() {
         let (x, y) = (20.0 + 200.0 * (i % 4) as f64, SIDE + 45.0 + 20.0 * (i / 4) as f64);
         let dash = if *dashed { " stroke-dasharray=\"4 3\"" } else { "" };
-        let _ = writeln!(out, "<path d=\"M{x:.0} {y:.0}h30\" stroke=\"{colour}\" stroke-width=\"2\"{dash}/><text x=\"{:.0}\" y=\"{:.0}\">{}</text>", x + 36.0, y + 4.0, escape(label));
+        let _ = writeln!(
+            out,
+            "<path d=\"M{x:.0} {y:.0}h30\" stroke=\"{colour}\" stroke-width=\"2\"{dash}/><text x=\"{:.0}\" y=\"{:.0}\">{}</text>",
+            x + 36.0,
+            y + 4.0,
+            escape(label)
+        );
     }
     out.push_str("</svg>\n");
     out
