@@ -59,8 +59,22 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
                 via_l.push(Point::<2>::new(l.x, l.y));
                 via_r.push(Point::<2>::new(r.x, r.y));
             }
-            let left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image).map_err(|e| format!("left camera: {e}"))?;
-            let right = plan_one(&t.right, &task.right, Point::<2>::new(sr.x, sr.y), &via_r, s.image).map_err(|e| format!("right camera: {e}"))?;
+            let left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image, &[]).map_err(|e| format!("left camera: {e}"))?;
+            // the right camera pins each waypoint where the left did, so that the two still pair index by index
+            let mut at = vec![None; via_r.len()];
+            for &(j, l) in &left.2 {
+                at[j] = Some(l);
+            }
+            let right = plan_one(&t.right, &task.right, Point::<2>::new(sr.x, sr.y), &via_r, s.image, &at).map_err(|e| format!("right camera: {e}"))?;
+            // a waypoint the left plan met unpinned but the right had to pin: the left pins it there too
+            let mut left = left;
+            if right.2.iter().any(|(j, _)| !left.2.iter().any(|(k, _)| k == j)) {
+                let mut at = at;
+                for &(j, l) in &right.2 {
+                    at[j] = Some(l);
+                }
+                left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image, &at).map_err(|e| format!("left camera: {e}"))?;
+            }
             let px = |p: &Point<2>| nalgebra::Point2::new(p.x, p.y);
             let l: Vec<_> = left.0.iter().map(px).collect();
             let r: Vec<_> = right.0.iter().map(px).collect();
@@ -79,7 +93,7 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
                 }
                 _ => features,
             };
-            let (path, adjustments) = plan_one(&template, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric)?;
+            let (path, adjustments, _) = plan_one(&template, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric, &[])?;
             (path.iter().map(|p| [p.x, p.y, p.z]).collect(), adjustments)
         }
     };
@@ -119,13 +133,22 @@ fn lifted(features: &[Feature<3>], eye: &nalgebra::Vector3<f64>) -> Option<Vec<F
     Some(features.iter().map(|f| Feature { name: format!("{}^", f.name), pos: f.pos + normal * extent }).collect())
 }
 
-fn plan_one<const D: usize>(t: &Template<D>, task: &[Feature<D>], start: Point<D>, via: &[Point<D>], params: Params) -> Result<(Vec<Point<D>>, usize), String> {
+type Planned<const D: usize> = (Vec<Point<D>>, usize, Vec<(usize, usize)>);
+
+fn plan_one<const D: usize>(
+    t: &Template<D>,
+    task: &[Feature<D>],
+    start: Point<D>,
+    via: &[Point<D>],
+    params: Params,
+    at: &[Option<usize>],
+) -> Result<Planned<D>, String> {
     let (controls, _) = correspond(&t.features, task);
     let missing: Vec<&str> = t.features.iter().filter(|f| !task.iter().any(|g| g.name == f.name)).map(|f| f.name.as_str()).collect();
     if !missing.is_empty() {
         return Err(format!("the template's features {} are not in view", missing.join(", ")));
     }
     let problem = Problem { template: &t.path, start, features: &controls, waypoints: via, params };
-    let plan = Planner::default().plan(&problem).map_err(|e| e.to_string())?;
-    Ok((plan.path, plan.adjustments))
+    let plan = Planner::default().plan_pinned(&problem, at).map_err(|e| e.to_string())?;
+    Ok((plan.path, plan.adjustments, plan.pinned))
 }

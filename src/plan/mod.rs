@@ -128,6 +128,9 @@ pub struct Plan<const D: usize> {
     pub warp: WarpSummary,
     /// Template points pinned to forced waypoints.
     pub adjustments: usize,
+    /// Which template point each forced waypoint was pinned to, as (waypoint, point);
+    /// waypoints the path met without a pin are not listed.
+    pub pinned: Vec<(usize, usize)>,
     /// The route's energy, `sum |m'_l - m'_{l-1}|^2`.
     pub cost: f64,
 }
@@ -159,6 +162,13 @@ pub fn plan<const D: usize>(problem: &Problem<'_, D>) -> Result<Plan<D>, PlanErr
 
 impl<const D: usize> Planner<D> {
     pub fn plan(&mut self, problem: &Problem<'_, D>) -> Result<Plan<D>, PlanError> {
+        self.plan_pinned(problem, &[])
+    }
+
+    /// As [`Planner::plan`], with waypoint `j` pinned to template point `at[j]` when
+    /// it must be pinned (where `at` gives one): two views of one movement planned
+    /// apart pin each waypoint to the same point, so that they still pair index by index.
+    pub fn plan_pinned(&mut self, problem: &Problem<'_, D>, at: &[Option<usize>]) -> Result<Plan<D>, PlanError> {
         let Problem { template, start, features, waypoints, params } = *problem;
         params.validate()?;
         cloud::check_size::<D>(params.relax_radius, params.lattice, template.len())?;
@@ -200,12 +210,14 @@ impl<const D: usize> Planner<D> {
                         affine_distortion: warp.affine_distortion(),
                     },
                     adjustments: self.pins.len(),
+                    pinned: self.pins.iter().filter_map(|(l, p)| waypoints.iter().position(|w| w == p).map(|j| (j, *l))).collect(),
                     cost,
                 });
             }
             let pinned_before = self.pins.len();
             for &j in &missed {
-                if let Some(l) = self.free_stage_nearest(template, &path, &waypoints[j]) {
+                let asked = at.get(j).copied().flatten().filter(|&l| l > 0 && l < template.len() && self.pins.iter().all(|p| p.0 != l));
+                if let Some(l) = asked.or_else(|| self.free_stage_nearest(template, &path, &waypoints[j])) {
                     let at = self.pins.partition_point(|p| p.0 < l);
                     self.pins.insert(at, (l, waypoints[j]));
                     self.controls.push(Control { from: template[l], to: waypoints[j], label: Label::Waypoint(j) });
