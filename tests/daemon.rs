@@ -364,3 +364,44 @@ fn frames_over_yarp_image_ports_give_tracks_that_real_yarp_reads_and_a_move() {
     assert!(lab.rpc("do circle cell 0").starts_with("[ok] planned"));
     assert!(lab.rpc("wait").starts_with("[ok] done"));
 }
+
+#[test]
+fn the_daemon_killed_mid_move_comes_back_with_its_templates_and_moves_again() {
+    let mut lab = Lab::start("killed");
+    lab.start_daemon(&[]);
+    assert!(lab.learn("circle", 4).starts_with("[ok]"));
+    assert!(lab.rpc("do circle cell 4").starts_with("[ok] planned"));
+    lab.event("moving", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(700));
+    lab.daemon = None; // SIGKILL
+    lab.events = None;
+    lab.start_daemon(&[]);
+    assert_eq!(lab.rpc("templates"), "[ok] circle");
+    assert!(lab.rpc("do circle cell 2").starts_with("[ok] planned"));
+    let done = lab.rpc("wait");
+    assert!(done.starts_with("[ok] done"), "{done}");
+}
+
+#[test]
+fn a_restarted_name_server_gets_every_port_back_and_the_work_goes_on() {
+    let mut lab = Lab::start("nsrestart");
+    lab.start_daemon(&[]);
+    assert!(lab.learn("circle", 4).starts_with("[ok]"));
+    lab.y.restart_mimic_server();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    let names = [
+        "/mimic/rpc:i",
+        "/mimic/events:o",
+        "/mimic/tracks:o",
+        "/mimic/arm/state:i",
+        STATE,
+        "/icub/cartesianController/left_arm/rpc:i",
+        "/mimic-fake-camera/rpc",
+    ];
+    let back = Instant::now();
+    lab.until("every port registered again", Duration::from_secs(20), |lab| names.iter().all(|n| rt.block_on(lab.y.ns.query(n)).is_ok()));
+    eprintln!("every port registered again {} ms after the name server came back", back.elapsed().as_millis());
+    assert!(lab.rpc("do circle cell 8").starts_with("[ok] planned"));
+    let done = lab.rpc("wait");
+    assert!(done.starts_with("[ok] done"), "{done}");
+}

@@ -185,6 +185,7 @@ struct Shared {
 pub struct Port {
     shared: Arc<Shared>,
     accept: tokio::task::JoinHandle<()>,
+    keep: tokio::task::JoinHandle<()>,
 }
 
 impl Port {
@@ -216,8 +217,9 @@ impl Port {
             buffered: Arc::new(AtomicUsize::new(0)),
         });
         let accept = tokio::spawn(accept_loop(listener, shared.clone()));
+        let keep = tokio::spawn(keep_registered(Arc::downgrade(&shared)));
         tracing::info!("port {name} active at tcp://{addr}/");
-        Ok((Port { shared, accept }, rx))
+        Ok((Port { shared, accept, keep }, rx))
     }
 
     pub fn name(&self) -> &str {
@@ -289,6 +291,7 @@ impl Port {
     /// have queued, are told to quit, and are waited for (a second at most each).
     pub async fn close(self) -> Result<(), PortError> {
         self.accept.abort();
+        self.keep.abort();
         let outputs: Vec<Output> = self.shared.outputs.lock().map(|mut o| o.drain(..).collect()).unwrap_or_default();
         for o in outputs {
             drop(o.queue);
@@ -305,6 +308,41 @@ impl Port {
 impl Drop for Port {
     fn drop(&mut self) {
         self.accept.abort();
+        self.keep.abort();
+    }
+}
+
+/// How often a port checks that the name server still knows it.
+const REGISTRATION_CHECK: Duration = Duration::from_secs(2);
+
+/// Registers the port again when the name server has forgotten it (a name
+/// server restarted, or its entry removed), so that a lab's network heals
+/// without restarting every program. An entry that now names another address
+/// is left alone: another program owns the name.
+async fn keep_registered(shared: std::sync::Weak<Shared>) {
+    let mut lost = false;
+    loop {
+        tokio::time::sleep(REGISTRATION_CHECK).await;
+        let Some(s) = shared.upgrade() else { return };
+        match s.ns.query(&s.name).await {
+            Ok(_) => lost = false,
+            Err(NameError::Unknown(_)) => match s.ns.register(&s.name, "tcp", &s.addr.ip().to_string(), s.addr.port()).await {
+                Ok(_) => {
+                    tracing::info!("port {}: registered again with the name server at {}", s.name, s.ns.addr);
+                    lost = false;
+                }
+                Err(e) if !lost => {
+                    tracing::warn!("port {}: cannot register again: {e}", s.name);
+                    lost = true;
+                }
+                Err(_) => {}
+            },
+            Err(e) if !lost => {
+                tracing::warn!("port {}: the name server does not answer ({e}); its entry is checked every {REGISTRATION_CHECK:?}", s.name);
+                lost = true;
+            }
+            Err(_) => {}
+        }
     }
 }
 

@@ -82,18 +82,34 @@ impl Yarp {
         // beside the yarpservers' ports, clear of them
         let port = 20250 + 500 * NEXT.fetch_add(1, Ordering::SeqCst);
         let mut y = Yarp { prefix, config, ns: NameServer::at(SocketAddr::from(([127, 0, 0, 1], port))), children: Vec::new() };
-        let log = std::fs::File::create(y.config.path().join("yarpserver.log")).expect("log file");
-        let server = Command::new(env!("CARGO_BIN_EXE_mimic"))
+        let server = y.mimic_server();
+        y.children.push(server);
+        assert!(y.wait(&["/root"]), "mimic yarp server on port {port} did not come up");
+        y
+    }
+
+    /// Kills the name server `start_mimic` started and starts a new one on its port:
+    /// everything registered is forgotten.
+    pub fn restart_mimic_server(&mut self) {
+        let mut old = self.children.remove(0);
+        let _ = old.kill();
+        let _ = old.wait();
+        let server = self.mimic_server();
+        self.children.insert(0, server);
+        assert!(self.wait(&["/root"]), "mimic yarp server did not come back");
+    }
+
+    fn mimic_server(&self) -> Child {
+        let port = self.ns.addr.port();
+        let log = std::fs::File::options().create(true).append(true).open(self.config.path().join("yarpserver.log")).expect("log file");
+        Command::new(env!("CARGO_BIN_EXE_mimic"))
             .args(["yarp", "server", "--write", "--socket", &port.to_string()])
-            .env("YARP_CONFIG_HOME", y.config.path())
+            .env("YARP_CONFIG_HOME", self.config.path())
             .env_remove("YARP_NAMESPACE")
             .stdout(log.try_clone().expect("log file"))
             .stderr(log)
             .spawn()
-            .expect("start mimic yarp server");
-        y.children.push(server);
-        assert!(y.wait(&["/root"]), "mimic yarp server on port {port} did not come up");
-        y
+            .expect("start mimic yarp server")
     }
 
     /// A YARP program with this network's environment.
