@@ -259,6 +259,9 @@ fn write_report(args: &DemoArgs, moves: &[MoveReport], outcome: &str, passed: bo
     super::write_atomic(&args.out.join("report.json"), &text)
 }
 
+/// A move's pen-down trace and its ideal mark.
+type Drawn = (Vec<Point3<f64>>, Vec<Point3<f64>>);
+
 #[allow(clippy::too_many_arguments)]
 fn write_picture(
     out: &Path,
@@ -266,7 +269,7 @@ fn write_picture(
     taught: &str,
     played: &str,
     template: &Path,
-    traces: &[(Vec<Point3<f64>>, Vec<Point3<f64>>)],
+    traces: &[Drawn],
     plans: &[Vec<Point3<f64>>],
     crosses: &[usize],
 ) -> Result<(), String> {

@@ -1,0 +1,62 @@
+//! `mimic demo` as a newcomer runs it: every part its own process, the game
+//! played to its end, and the report's figures held to the thresholds.
+
+use std::path::Path;
+use std::process::Command;
+
+/// One demo at a time: each is four processes rendering, tracking and planning at
+/// camera rate, and two at once on a 2-core machine would starve their own cameras.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn run_demo(out: &Path, args: &[&str]) -> serde_json::Value {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let status = Command::new(env!("CARGO_BIN_EXE_mimic")).arg("demo").arg("--out").arg(out).args(args).env("MIMIC_LOG", "warn").status().expect("mimic demo");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json")).expect("the report is JSON");
+    assert!(status.success(), "mimic demo {args:?} failed: {report:#}");
+    report
+}
+
+fn check(out: &Path, report: &serde_json::Value, via: bool) {
+    assert_eq!(report["passed"], true);
+    let moves = report["moves"].as_array().expect("moves");
+    assert!(moves.len() >= 3, "a game has at least three robot moves: {report:#}");
+    for m in moves {
+        assert!(m["inside"].as_f64().expect("inside") >= 0.95, "{m:#}");
+        assert!(m["r"].as_f64().expect("r") >= 0.95, "{m:#}");
+        assert!(m["max_deviation_mm"].as_f64().expect("deviation") <= 8.0, "{m:#}");
+        assert_eq!(m["plan_safe"], true);
+        let passes = m["via_mm"].as_array().expect("via");
+        assert_eq!(passes.is_empty(), !via);
+        assert!(passes.iter().all(|d| d.as_f64().expect("mm") <= 5.0), "{m:#}");
+    }
+    eprintln!("{}: {}", out.display(), report["totals"]);
+    // the picture is an SVG document with the boards and every path
+    let svg = std::fs::read_to_string(out.join("picture.svg")).expect("picture.svg");
+    assert!(svg.starts_with("<svg ") && svg.trim_end().ends_with("</svg>"));
+    let parsed = Command::new("python3")
+        .args(["-c", "import sys, xml.dom.minidom as m; d = m.parse(sys.argv[1]); print(len(d.getElementsByTagName('path')))"])
+        .arg(out.join("picture.svg"))
+        .output()
+        .expect("python3");
+    assert!(parsed.status.success(), "the SVG does not parse: {}", String::from_utf8_lossy(&parsed.stderr));
+    let paths: usize = String::from_utf8_lossy(&parsed.stdout).trim().parse().expect("a count");
+    assert!(paths >= 3 * moves.len(), "{paths} paths for {} moves", moves.len());
+    for f in ["scene.json", "trace.csv", "templates/circle/meta.json", "plans/001-circle.json"] {
+        assert!(out.join(f).exists(), "{f} is written");
+    }
+}
+
+#[test]
+fn the_default_game_meets_every_threshold() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let report = run_demo(dir.path(), &[]);
+    check(dir.path(), &report, false);
+}
+
+#[test]
+fn the_tilted_board_with_a_forced_waypoint_in_3d_over_yarp_meets_every_threshold() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/tictactoe-tilted.scene.json");
+    let report = run_demo(dir.path(), &["--scene", scene, "--space", "3d", "--transport", "yarp", "--seed", "3"]);
+    check(dir.path(), &report, true);
+}
