@@ -160,6 +160,11 @@ fn rpc(y: &Yarp, line: &str) -> String {
     out.lines().find(|l| l.starts_with("Response:")).map(|l| l.trim_start_matches("Response: ").to_string()).unwrap_or(out)
 }
 
+/// `(key N)` of a reply.
+fn support_figure(reply: &str, key: &str) -> u64 {
+    reply.split(&format!("({key} ")).nth(1).and_then(|r| r.split(')').next()).and_then(|v| v.trim().parse().ok()).unwrap_or(0)
+}
+
 /// Trace rows: t, x, y, z.
 fn trace(path: &Path) -> Vec<[f64; 4]> {
     let text = std::fs::read_to_string(path).unwrap_or_default();
@@ -342,6 +347,8 @@ fn hostile_peers_on_every_daemon_port_are_dropped_and_counted() {
     }
     let status = lab.rpc("status");
     assert!(status.starts_with("[ok] (state idle)"), "{status}");
+    // (the figures are a second old at most)
+    lab.until("status counts the dropped peers", Duration::from_secs(5), |lab| support_figure(&lab.rpc("status"), "port_faults") >= 2 * ports.len() as u64);
     assert!(lab.daemon.as_mut().expect("daemon").0.try_wait().expect("wait").is_none(), "the daemon is alive");
 }
 

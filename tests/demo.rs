@@ -60,3 +60,40 @@ fn the_tilted_board_with_a_forced_waypoint_in_3d_over_yarp_meets_every_threshold
     let report = run_demo(dir.path(), &["--scene", scene, "--space", "3d", "--transport", "yarp", "--seed", "3"]);
     check(dir.path(), &report, true);
 }
+
+/// The processes whose command line names `dir` (the demo passes it to each part).
+fn parts_running(dir: &Path) -> Vec<String> {
+    let needle = dir.to_string_lossy().into_owned();
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        // the name server names the folder in its environment (its YARP_CONFIG_HOME)
+        let environ = std::fs::read(entry.path().join("environ")).unwrap_or_default();
+        let line = String::from_utf8_lossy(&cmdline).replace('\0', " ") + &String::from_utf8_lossy(&environ).replace('\0', " ");
+        let zombie =
+            std::fs::read_to_string(entry.path().join("stat")).is_ok_and(|s| s.rsplit_once(')').is_some_and(|(_, rest)| rest.trim_start().starts_with('Z')));
+        if line.contains(&needle) && !zombie {
+            found.push(line);
+        }
+    }
+    found
+}
+
+#[test]
+fn sigterm_stops_the_demo_and_every_part_it_started() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut demo = Command::new(env!("CARGO_BIN_EXE_mimic")).arg("demo").arg("--out").arg(dir.path()).env("MIMIC_LOG", "warn").spawn().expect("mimic demo");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    // wait until the daemon is recording the demonstration: every part is up
+    while !std::fs::read_to_string(dir.path().join("daemon.log")).unwrap_or_default().contains("learning") {
+        assert!(std::time::Instant::now() < deadline, "the demo did not start");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    assert!(parts_running(dir.path()).len() >= 4, "{:?}", parts_running(dir.path()));
+    let _ = Command::new("kill").args(["-TERM", &demo.id().to_string()]).status();
+    let status = demo.wait().expect("wait");
+    assert!(!status.success(), "an interrupted demo does not pass");
+    let left = parts_running(dir.path());
+    assert!(left.is_empty(), "still running: {left:?}");
+}

@@ -145,6 +145,11 @@ impl Arm {
         self.heard.lock().ok().and_then(|h| h.latest)
     }
 
+    /// Peers the arm's ports dropped (malformed, over budget, refused) and panics caught.
+    pub fn port_faults(&self) -> u64 {
+        [&self.command, &self.state_port, &self.events_port].iter().map(|p| faults(p.stats())).sum()
+    }
+
     /// State messages that were not a pose.
     pub fn malformed(&self) -> u64 {
         self.heard.lock().map(|h| h.malformed).unwrap_or(0)
@@ -187,6 +192,12 @@ async fn listen_events(mut events: tokio::sync::mpsc::Receiver<Incoming>, heard:
             h.events.push_back((kind.to_string(), t));
         }
     }
+}
+
+/// What a port dropped because a peer misbehaved.
+pub fn faults(s: &mimic_protocol::port::Stats) -> u64 {
+    use std::sync::atomic::Ordering::Relaxed;
+    s.bad_peers.load(Relaxed) + s.refused_connections.load(Relaxed) + s.over_budget.load(Relaxed) + s.panics.load(Relaxed)
 }
 
 fn vocab(s: &str) -> Value {

@@ -203,6 +203,8 @@ pub fn run(settings: Settings) -> Result<(), String> {
                     counted.0 = Instant::now();
                     daemon.io.unpaired = pairer.unmatched;
                     daemon.io.dropped_events = events.stats().dropped_out.load(Ordering::Relaxed);
+                    let own: u64 = [&rpc_port, &events, &*tracks].into_iter().chain(&camera_ports).map(|p| super::arm::faults(p.stats())).sum();
+                    daemon.io.port_faults = own + arm.as_ref().map_or(0, |a| a.port_faults());
                 }
                 daemon.step(Event::Tick, now(), &mut fx);
             },

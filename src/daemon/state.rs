@@ -33,10 +33,28 @@ pub struct Calibration {
 
 enum Mode {
     Idle,
-    Learning { rec: Box<Recorder>, reply: ReplyId },
-    Planning { job: u64, reply: ReplyId, since: f64 },
-    Moving { mv: Move, next: usize, t0: f64, error: f64 },
-    Settling { mv: Move, since: f64, error: f64 },
+    Learning {
+        rec: Box<Recorder>,
+        reply: ReplyId,
+    },
+    /// `scene_at`: when the stereo pair the task was read from arrived.
+    Planning {
+        job: u64,
+        reply: ReplyId,
+        since: f64,
+        scene_at: f64,
+    },
+    Moving {
+        mv: Move,
+        next: usize,
+        t0: f64,
+        error: f64,
+    },
+    Settling {
+        mv: Move,
+        since: f64,
+        error: f64,
+    },
 }
 
 impl Mode {
@@ -179,7 +197,8 @@ impl Daemon {
                     let token = self.next_job;
                     fx.push(Effect::Plan(Box::new(PlanJob { job: token, ..job })));
                     self.watchdog.fed(Source::Planner, now);
-                    self.enter(Mode::Planning { job: token, reply: id, since: now }, &format!("do {name}"));
+                    let scene_at = self.latest.map_or(now, |l| l.2);
+                    self.enter(Mode::Planning { job: token, reply: id, since: now, scene_at }, &format!("do {name}"));
                     return;
                 }
                 Err(e) => fail(e),
@@ -249,7 +268,7 @@ impl Daemon {
     }
 
     fn planned(&mut self, job: u64, result: Result<Move, String>, now: f64, fx: &mut Vec<Effect>) {
-        let Mode::Planning { job: want, reply, since } = self.mode else { return };
+        let Mode::Planning { job: want, reply, since, scene_at } = self.mode else { return };
         if job != want {
             return;
         }
@@ -262,6 +281,8 @@ impl Daemon {
                     pair("plan_us", Value::Int32(mv.plan_us.min(i32::MAX as u64) as i32)),
                     // from the request to the first waypoint sent, which goes out in this step
                     pair("do_to_first_waypoint_us", Value::Int32(((now - since) * 1e6).round() as i32)),
+                    // from the stereo pair the scene was read from (as it reached the loop)
+                    pair("pair_to_first_waypoint_us", Value::Int32(((now - scene_at) * 1e6).round() as i32)),
                     pair("adjustments", Value::Int32(mv.adjustments as i32)),
                 ];
                 fx.push(Effect::Reply(reply, ok([vec![text("planned")], figures.clone()].concat())));
@@ -372,7 +393,7 @@ impl Daemon {
                 self.learnt(outcome, reply, fx);
             }
             Mode::Planning { reply, .. } => {
-                self.mode = Mode::Planning { job: u64::MAX, reply, since: 0.0 };
+                self.mode = Mode::Planning { job: u64::MAX, reply, since: 0.0, scene_at: 0.0 };
                 fx.push(Effect::Reply(reply, fail(format!("stopped: {why}"))));
                 self.end(Err(why.to_string()), "stopped", fx);
             }

@@ -69,6 +69,8 @@ struct MoveReport {
     park: [f64; 3],
     plan_us: Option<f64>,
     do_to_first_waypoint_us: Option<f64>,
+    /// From the stereo pair the task scene was read from to the first waypoint sent.
+    pair_to_first_waypoint_us: Option<f64>,
     /// The plan's waypoints: all inside the box, none over the speed limit.
     plan_safe: bool,
     via_mm: Vec<f64>,
@@ -183,6 +185,7 @@ pub fn run(args: DemoArgs) -> Result<(), String> {
             park,
             plan_us: figure("plan_us"),
             do_to_first_waypoint_us: figure("do_to_first_waypoint_us"),
+            pair_to_first_waypoint_us: figure("pair_to_first_waypoint_us"),
             plan_safe,
             via_mm,
             refusals,
