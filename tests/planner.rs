@@ -101,6 +101,47 @@ fn a_waypoint_already_on_the_path_needs_no_adjustment() {
     assert_eq!(plan(&problem).unwrap().adjustments, 0);
 }
 
+/// The first path point after `from` within `tol` of `b`.
+fn first_pass(path: &[P2], from: usize, b: &P2, tol: f64) -> Option<usize> {
+    (from..path.len()).find(|&i| (path[i] - b).norm() <= tol + 1e-9)
+}
+
+#[test]
+fn waypoints_are_visited_in_the_order_given() {
+    // a straight demonstration; the second waypoint lies nearer its start than the first
+    let template: Vec<P2> = (0..100).map(|i| P2::new(i as f64 * 2.0, 0.0)).collect();
+    let waypoints = [P2::new(140.0, 12.0), P2::new(60.0, 12.0)];
+    let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &waypoints, params: Params::default() };
+    let plan = plan(&problem).expect("a plan");
+    let first = first_pass(&plan.path, 0, &waypoints[0], 2.0).expect("waypoint 0 passed");
+    assert!(first_pass(&plan.path, first + 1, &waypoints[1], 2.0).is_some(), "waypoint 1 is passed after waypoint 0");
+    assert!(plan.pinned.iter().all(|(j, l)| plan.pinned.iter().all(|(k, m)| (j < k) == (l < m) || j == k)), "pins in waypoint order: {:?}", plan.pinned);
+}
+
+#[test]
+fn many_far_waypoints_in_order_never_fold_the_path() {
+    let template: Vec<P2> = (0..200).map(|i| P2::new(i as f64, (i as f64 * 0.05).sin() * 10.0)).collect();
+    // twelve waypoints 60 px off the demonstration, along it
+    let waypoints: Vec<P2> = (0..12).map(|k| P2::new(10.0 + 15.0 * k as f64, 60.0)).collect();
+    let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &waypoints, params: Params::default() };
+    let plan = plan(&problem).expect("a plan");
+    // the final warp: the start and each pinned point to its waypoint
+    let mut controls = vec![Control { from: template[0], to: template[0], label: Label::Start }];
+    controls.extend(plan.pinned.iter().map(|&(j, l)| Control { from: template[l], to: waypoints[j], label: Label::Waypoint(j) }));
+    let warp = Warp::fit(&controls, 0.0).expect("the plan's warp");
+    let warped: Vec<P2> = template.iter().map(|m| warp.apply(m)).collect();
+    let (lo, hi) = warped.iter().chain(&waypoints).fold((P2::repeat(f64::INFINITY), P2::repeat(f64::NEG_INFINITY)), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+    assert!(lo.x > -20.0 && hi.x < 230.0 && lo.y > -20.0 && hi.y < 80.0, "the warp itself stays near the scene: {lo:?} to {hi:?}");
+    // every planned point within the relaxation of that box
+    for (i, p) in plan.path.iter().enumerate() {
+        assert!(p.x >= lo.x - 2.0 && p.x <= hi.x + 2.0 && p.y >= lo.y - 2.0 && p.y <= hi.y + 2.0, "point {i} at {p:?} leaves the box {lo:?} to {hi:?}");
+    }
+    let mut from = 0;
+    for (j, b) in waypoints.iter().enumerate() {
+        from = first_pass(&plan.path, from, b, 2.0).unwrap_or_else(|| panic!("waypoint {j} not passed in its order")) + 1;
+    }
+}
+
 #[test]
 fn an_impossible_set_of_waypoints_is_an_error_that_names_them() {
     // Two path points, the first fixed to the start: room for one forced waypoint only.
@@ -108,13 +149,8 @@ fn an_impossible_set_of_waypoints_is_an_error_that_names_them() {
     let waypoints = [P2::new(50.0, 50.0), P2::new(-40.0, 80.0)];
     let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &waypoints, params: Params::default() };
     match plan(&problem) {
-        Err(PlanError::UnmetWaypoints(unmet)) => {
-            assert_eq!(unmet.len(), 1);
-            assert!(unmet[0].distance > 2.0);
-            let msg = PlanError::UnmetWaypoints(unmet).to_string();
-            assert!(msg.contains("waypoint "), "{msg}");
-        }
-        other => panic!("expected unmet waypoints, got {other:?}"),
+        Err(e @ PlanError::OutOfOrder { index: 1, .. }) => assert!(e.to_string().contains("waypoint 1"), "{e}"),
+        other => panic!("expected waypoint 1 out of order, got {other:?}"),
     }
     // A path that never leaves its start has no template point to pin at all.
     let still = [P2::new(5.0, 5.0); 10];
@@ -217,6 +253,7 @@ fn random_problems_never_panic_and_keep_their_promises() {
                     PlanError::Singular => "singular",
                     PlanError::OffLattice { .. } => "off lattice",
                     PlanError::UnmetWaypoints(_) => "unmet waypoints",
+                    PlanError::OutOfOrder { .. } => "waypoints out of order",
                     PlanError::Coarse { .. } => "coarse settings",
                     other => return Err(TestCaseError::fail(format!("refused a well-formed problem: {other}"))),
                 };
@@ -227,9 +264,12 @@ fn random_problems_never_panic_and_keep_their_promises() {
         prop_assert_eq!(plan.path.len(), template.len());
         prop_assert_eq!(plan.path[0], start);
         prop_assert!(plan.cost.is_finite() && plan.cost >= 0.0);
-        for b in &waypoints {
-            let d = plan.path.iter().map(|p| (p - b).norm()).fold(f64::INFINITY, f64::min);
-            prop_assert!(d <= r, "waypoint missed by {}", d);
+        // every waypoint passed, each after the one before it
+        let mut from = 0;
+        for (j, b) in waypoints.iter().enumerate() {
+            let at = (from..plan.path.len()).find(|&i| (plan.path[i] - b).norm() <= r + 1e-9);
+            prop_assert!(at.is_some(), "waypoint {} not passed after waypoint {}", j, j.saturating_sub(1));
+            from = at.unwrap_or(from) + 1;
         }
         if waypoints.is_empty() {
             let mut all = vec![Control { from: template[0], to: start, label: Label::Start }];

@@ -62,6 +62,8 @@ pub enum PlanError {
     OutsideWarp { index: usize, at: Vec<f64>, margin: f64 },
     #[error("forced waypoints not met: {}", unmet_list(.0))]
     UnmetWaypoints(Vec<Unmet>),
+    #[error("forced waypoint {index} cannot be visited in its order: no free path point is left between points {from} and {to} (those of the waypoints before and after it)")]
+    OutOfOrder { index: usize, from: usize, to: usize },
 }
 
 fn unmet_list(unmet: &[Unmet]) -> String {

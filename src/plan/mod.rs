@@ -148,7 +148,11 @@ pub struct WarpSummary {
 #[derive(Clone, Debug, Default)]
 pub struct Planner<const D: usize> {
     controls: Vec<Control<D>>,
+    /// Pinned stages with their waypoints, sorted by stage (what the clouds take).
     pins: Vec<(usize, Point<D>)>,
+    /// Each waypoint's pinned stage, by waypoint.
+    pin_of: Vec<Option<usize>>,
+    missed: Vec<usize>,
     kernels: KernelCache<D>,
     warped: Vec<Point<D>>,
     clouds: Clouds<D>,
@@ -185,6 +189,8 @@ impl<const D: usize> Planner<D> {
         self.controls.push(Control { from: template[0], to: start, label: Label::Start });
         self.controls.extend_from_slice(features);
         self.pins.clear();
+        self.pin_of.clear();
+        self.pin_of.resize(waypoints.len(), None);
         self.kernels.clear();
         let tol = params.tolerance();
         let mut path = Vec::with_capacity(template.len());
@@ -199,8 +205,8 @@ impl<const D: usize> Planner<D> {
             let cost = self.router.route(&self.clouds, &self.warped, &mut path);
             self.check_near_warp(&path, &start, waypoints, &params)?;
 
-            let missed: Vec<usize> = (0..waypoints.len()).filter(|&j| distance_to_path(&path, &waypoints[j]) > tol).collect();
-            if missed.is_empty() {
+            self.find_missed(&path, waypoints, tol);
+            if self.missed.is_empty() {
                 return Ok(Plan {
                     path,
                     warp: WarpSummary {
@@ -210,21 +216,32 @@ impl<const D: usize> Planner<D> {
                         affine_distortion: warp.affine_distortion(),
                     },
                     adjustments: self.pins.len(),
-                    pinned: self.pins.iter().filter_map(|(l, p)| waypoints.iter().position(|w| w == p).map(|j| (j, *l))).collect(),
+                    pinned: self.pin_of.iter().enumerate().filter_map(|(j, l)| l.map(|l| (j, l))).collect(),
                     cost,
                 });
             }
             let pinned_before = self.pins.len();
-            for &j in &missed {
-                let asked = at.get(j).copied().flatten().filter(|&l| l > 0 && l < template.len() && self.pins.iter().all(|p| p.0 != l));
-                if let Some(l) = asked.or_else(|| self.free_stage_nearest(template, &path, &waypoints[j])) {
-                    let at = self.pins.partition_point(|p| p.0 < l);
-                    self.pins.insert(at, (l, waypoints[j]));
-                    self.controls.push(Control { from: template[l], to: waypoints[j], label: Label::Waypoint(j) });
+            for m in 0..self.missed.len() {
+                let j = self.missed[m];
+                // between the pins of the waypoints before and after it: the order is kept
+                let lo = self.pin_of[..j].iter().flatten().max().map_or(1, |l| l + 1);
+                let hi = self.pin_of[j + 1..].iter().flatten().min().copied().unwrap_or(template.len());
+                let asked = at.get(j).copied().flatten().filter(|&l| l >= lo && l < hi && self.pins.iter().all(|p| p.0 != l));
+                match asked.or_else(|| self.free_stage_nearest(template, &path, &waypoints[j], lo..hi)) {
+                    Some(l) => {
+                        let at = self.pins.partition_point(|p| p.0 < l);
+                        self.pins.insert(at, (l, waypoints[j]));
+                        self.pin_of[j] = Some(l);
+                        self.controls.push(Control { from: template[l], to: waypoints[j], label: Label::Waypoint(j) });
+                    }
+                    // no room left between the neighbours' pins
+                    None if lo > 1 || hi < template.len() => return Err(PlanError::OutOfOrder { index: j, from: lo, to: hi }),
+                    None => {}
                 }
             }
             if self.pins.len() == pinned_before {
-                let unmet = missed
+                let unmet = self
+                    .missed
                     .iter()
                     .map(|&j| Unmet { index: j, point: waypoints[j].iter().copied().collect(), distance: distance_to_path(&path, &waypoints[j]) })
                     .collect();
@@ -233,13 +250,30 @@ impl<const D: usize> Planner<D> {
         }
     }
 
+    /// The waypoints the path does not visit in their order: each must be passed
+    /// (within `tol`, or at its pin) after the one before it.
+    fn find_missed(&mut self, path: &[Point<D>], waypoints: &[Point<D>], tol: f64) {
+        self.missed.clear();
+        let mut from = 0;
+        for (j, w) in waypoints.iter().enumerate() {
+            let at = match self.pin_of[j] {
+                Some(l) => Some(l),
+                None => (from..path.len()).find(|&i| (path[i] - w).norm() <= tol),
+            };
+            match at {
+                Some(i) => from = i + 1,
+                None => self.missed.push(j),
+            }
+        }
+    }
+
     /// The path point nearest `b` that may still be pinned: not the start, not
     /// pinned already, and not on a template point that is already a control source.
-    fn free_stage_nearest(&self, template: &[Point<D>], path: &[Point<D>], b: &Point<D>) -> Option<usize> {
+    fn free_stage_nearest(&self, template: &[Point<D>], path: &[Point<D>], b: &Point<D>, within: std::ops::Range<usize>) -> Option<usize> {
         // At least the tolerance the warp will apply once this pair joins the controls.
         let scene = self.controls.iter().flat_map(|c| [&c.from, &c.to]).chain(template).chain([b]);
         let tol = warp::coincidence_tolerance(scene);
-        (1..path.len())
+        (within.start.max(1)..within.end.min(path.len()))
             .filter(|&l| self.pins.iter().all(|p| p.0 != l))
             .filter(|&l| self.controls.iter().all(|c| (c.from - template[l]).norm() > tol))
             .min_by(|&a, &b2| (path[a] - b).norm_squared().total_cmp(&(path[b2] - b).norm_squared()))
