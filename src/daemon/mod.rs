@@ -5,12 +5,13 @@
 //! (a thread per camera) and `tracking`, `scene` (features and the hand from a
 //! stereo pair), `recorder`, `planning`, `safety`, `arm`, `store`; `rpc` is the
 //! RPC port's language, `state` the heart (events in, effects out, no I/O),
-//! `run` the threads and ports around it.
+//! `run` the threads and ports around it, `net` its bridges to the network.
 
 pub mod arm;
 pub mod camera;
 pub mod config;
 pub mod event;
+mod net;
 pub mod planning;
 pub mod recorder;
 pub mod rpc;

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, select_biased, unbounded, Receiver, Sender};
 use mimic_ipc::stereo::{Side, StereoPairer};
-use mimic_protocol::bottle::{Bottle, Limits as WireLimits, Value};
+use mimic_protocol::bottle::{Bottle, Value};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Answer, Port, PortOptions};
 use tokio::sync::oneshot;
@@ -21,8 +21,8 @@ use tokio::sync::oneshot;
 use super::arm::Arm;
 use super::camera::{self, Camera, CameraStats, FrameSource};
 use super::event::{Effect, Event, PlanJob, ReplyId};
+use super::net;
 use super::planning::plan_move;
-use super::rpc::{self, fail};
 use super::scene::SceneReader;
 use super::settings::{Settings, Transport};
 use super::state::{Calibration, Daemon};
@@ -33,7 +33,7 @@ use crate::vision::{Layout, Tracker};
 
 /// What reaches the control loop from the ports and the worker.
 #[allow(clippy::large_enum_variant)] // as `Event`
-enum Input {
+pub(super) enum Input {
     Event(Event),
     Arm(Arc<Arm>),
     Quit(&'static str),
@@ -45,7 +45,7 @@ enum Job {
     Forget(ReplyId, String),
 }
 
-type Replies = Arc<Mutex<HashMap<ReplyId, oneshot::Sender<Answer>>>>;
+pub(super) type Replies = Arc<Mutex<HashMap<ReplyId, oneshot::Sender<Answer>>>>;
 
 /// How long without a state message before the arm counts as gone.
 const ARM_SILENT_S: f64 = 1.0;
@@ -70,8 +70,8 @@ pub fn run(settings: Settings) -> Result<(), String> {
 
     let (ctl_tx, ctl_rx) = unbounded::<Input>();
     let replies: Replies = Arc::default();
-    rt.spawn(serve_rpc(rpc_inbox, ctl_tx.clone(), replies.clone()));
-    rt.spawn(signals(ctl_tx.clone()));
+    rt.spawn(net::serve_rpc(rpc_inbox, ctl_tx.clone(), replies.clone()));
+    rt.spawn(net::signals(ctl_tx.clone()));
 
     // the cameras
     let quit = Arc::new(AtomicBool::new(false));
@@ -89,7 +89,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
                 let (tx, rx) = bounded(2);
                 rt.spawn(camera::bridge(inbox, tx, stats[index].clone()));
                 if let Some(from) = if index == 0 { left.clone() } else { right.clone() } {
-                    rt.spawn(connect_source(ns.clone(), from, port_name, quit.clone()));
+                    rt.spawn(net::connect_source(ns.clone(), from, port_name, quit.clone()));
                 }
                 camera_ports.push(port);
                 FrameSource::Yarp(rx)
@@ -117,8 +117,9 @@ pub fn run(settings: Settings) -> Result<(), String> {
     };
 
     let local = format!("{name}/arm");
-    let connect_arm =
-        |rt: &tokio::runtime::Runtime| rt.spawn(open_arm(ns.clone(), local.clone(), settings.controller.clone(), opts.clone(), ctl_tx.clone(), quit.clone()));
+    let connect_arm = |rt: &tokio::runtime::Runtime| {
+        rt.spawn(net::open_arm(ns.clone(), local.clone(), settings.controller.clone(), opts.clone(), ctl_tx.clone(), quit.clone()))
+    };
     let mut connecting = Some(connect_arm(&rt));
     tracing::info!("{name}: ready (rpc {name}/rpc:i, events {name}/events:o, tracks {name}/tracks:o; arm {})", settings.controller);
 
@@ -352,86 +353,4 @@ fn load_calibration(s: &Settings) -> Result<Calibration, String> {
     let stereo = Stereo::from_ini(&read(&s.eyes)?).map_err(|e| format!("{}: {e}", s.eyes.display()))?;
     let root = RootFromCamera::from_ini(&read(&s.camera_to_root)?).map_err(|e| format!("{}: {e}", s.camera_to_root.display()))?;
     Ok(Calibration { stereo, root })
-}
-
-/// RPC messages to requests; what does not parse is answered here at once.
-async fn serve_rpc(mut inbox: tokio::sync::mpsc::Receiver<mimic_protocol::port::Incoming>, ctl: Sender<Input>, replies: Replies) {
-    let mut next: ReplyId = 1;
-    while let Some(m) = inbox.recv().await {
-        let request = m.bottle(&WireLimits::default()).map_err(|e| format!("not a Bottle: {e}")).and_then(|b| rpc::parse(&b));
-        let Some(reply) = m.reply else {
-            // a plain write (yarp write): carried out, nobody to answer
-            if let Ok(request) = request {
-                next += 1;
-                let _ = ctl.send(Input::Event(Event::Rpc { id: next, request, peer: m.peer }));
-            }
-            continue;
-        };
-        match request {
-            Ok(request) => {
-                next += 1;
-                if let Ok(mut r) = replies.lock() {
-                    r.insert(next, reply);
-                }
-                let _ = ctl.send(Input::Event(Event::Rpc { id: next, request, peer: m.peer }));
-            }
-            Err(e) => {
-                let _ = reply.send(Answer::from(&fail(e)));
-            }
-        }
-    }
-}
-
-async fn signals(ctl: Sender<Input>) {
-    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-        Ok(t) => t,
-        Err(_) => return,
-    };
-    let why = tokio::select! {
-        _ = tokio::signal::ctrl_c() => "Ctrl-C",
-        _ = term.recv() => "SIGTERM",
-    };
-    let _ = ctl.send(Input::Quit(why));
-}
-
-/// Tries to open the arm every 2 s until it opens or the daemon quits.
-async fn open_arm(ns: NameServer, local: String, remote: String, opts: PortOptions, ctl: Sender<Input>, quit: Arc<AtomicBool>) {
-    let mut said = false;
-    while !quit.load(Ordering::Relaxed) {
-        match Arm::open(&ns, &local, &remote, opts.clone()).await {
-            Ok(arm) => {
-                let _ = ctl.send(Input::Arm(Arc::new(arm)));
-                return;
-            }
-            Err(e) if !said => {
-                tracing::warn!("arm: {e}; trying again every 2 s");
-                said = true;
-            }
-            Err(e) => tracing::debug!("arm: {e}"),
-        }
-        tokio::time::sleep(Duration::from_secs(2)).await;
-    }
-}
-
-/// Asks a YARP image source to send to our input port, every 2 s until it does.
-async fn connect_source(ns: NameServer, from: String, to: String, quit: Arc<AtomicBool>) {
-    let mut said = false;
-    while !quit.load(Ordering::Relaxed) {
-        match mimic_protocol::port::RpcClient::connect(&ns, &format!("{to}/admin"), &from).await {
-            Ok(mut admin) => {
-                let said_ok = admin.admin(&mimic_protocol::admin::add_request(&to)).await.ok().and_then(|b| b.0.first().and_then(Value::as_i64)) == Some(0);
-                let _ = admin.close().await;
-                if said_ok {
-                    tracing::info!("camera: {from} -> {to} connected");
-                    return;
-                }
-            }
-            Err(e) if !said => {
-                tracing::warn!("camera: cannot reach {from} ({e}); trying again every 2 s");
-                said = true;
-            }
-            Err(_) => {}
-        }
-        tokio::time::sleep(Duration::from_secs(2)).await;
-    }
 }

@@ -1,0 +1,99 @@
+//! The daemon's side of the network: RPC messages into the control loop,
+//! signals, and the connections it keeps trying until they are made (the arm,
+//! a YARP camera source). Bridges into the loop never wait on it.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use crossbeam_channel::Sender;
+use mimic_protocol::bottle::{Limits as WireLimits, Value};
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Answer, PortOptions};
+
+use super::arm::Arm;
+use super::event::{Event, ReplyId};
+use super::rpc::{self, fail};
+use super::run::{Input, Replies};
+
+/// RPC messages to requests; what does not parse is answered here at once.
+pub async fn serve_rpc(mut inbox: tokio::sync::mpsc::Receiver<mimic_protocol::port::Incoming>, ctl: Sender<Input>, replies: Replies) {
+    let mut next: ReplyId = 1;
+    while let Some(m) = inbox.recv().await {
+        let request = m.bottle(&WireLimits::default()).map_err(|e| format!("not a Bottle: {e}")).and_then(|b| rpc::parse(&b));
+        let Some(reply) = m.reply else {
+            // a plain write (yarp write): carried out, nobody to answer
+            if let Ok(request) = request {
+                next += 1;
+                let _ = ctl.send(Input::Event(Event::Rpc { id: next, request, peer: m.peer }));
+            }
+            continue;
+        };
+        match request {
+            Ok(request) => {
+                next += 1;
+                if let Ok(mut r) = replies.lock() {
+                    r.insert(next, reply);
+                }
+                let _ = ctl.send(Input::Event(Event::Rpc { id: next, request, peer: m.peer }));
+            }
+            Err(e) => {
+                let _ = reply.send(Answer::from(&fail(e)));
+            }
+        }
+    }
+}
+
+pub async fn signals(ctl: Sender<Input>) {
+    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+        Ok(t) => t,
+        Err(_) => return,
+    };
+    let why = tokio::select! {
+        _ = tokio::signal::ctrl_c() => "Ctrl-C",
+        _ = term.recv() => "SIGTERM",
+    };
+    let _ = ctl.send(Input::Quit(why));
+}
+
+/// Tries to open the arm every 2 s until it opens or the daemon quits.
+pub async fn open_arm(ns: NameServer, local: String, remote: String, opts: PortOptions, ctl: Sender<Input>, quit: Arc<AtomicBool>) {
+    let mut said = false;
+    while !quit.load(Ordering::Relaxed) {
+        match Arm::open(&ns, &local, &remote, opts.clone()).await {
+            Ok(arm) => {
+                let _ = ctl.send(Input::Arm(Arc::new(arm)));
+                return;
+            }
+            Err(e) if !said => {
+                tracing::warn!("arm: {e}; trying again every 2 s");
+                said = true;
+            }
+            Err(e) => tracing::debug!("arm: {e}"),
+        }
+        tokio::time::sleep(Duration::from_secs(2)).await;
+    }
+}
+
+/// Asks a YARP image source to send to our input port, every 2 s until it does.
+pub async fn connect_source(ns: NameServer, from: String, to: String, quit: Arc<AtomicBool>) {
+    let mut said = false;
+    while !quit.load(Ordering::Relaxed) {
+        match mimic_protocol::port::RpcClient::connect(&ns, &format!("{to}/admin"), &from).await {
+            Ok(mut admin) => {
+                let said_ok = admin.admin(&mimic_protocol::admin::add_request(&to)).await.ok().and_then(|b| b.0.first().and_then(Value::as_i64)) == Some(0);
+                let _ = admin.close().await;
+                if said_ok {
+                    tracing::info!("camera: {from} -> {to} connected");
+                    return;
+                }
+            }
+            Err(e) if !said => {
+                tracing::warn!("camera: cannot reach {from} ({e}); trying again every 2 s");
+                said = true;
+            }
+            Err(_) => {}
+        }
+        tokio::time::sleep(Duration::from_secs(2)).await;
+    }
+}
