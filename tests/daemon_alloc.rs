@@ -40,7 +40,8 @@ static GLOBAL: Counting = Counting;
 fn a_frame_through_the_daemon_allocates_nothing_once_warmed_up() {
     let scene = SceneFile::parse(include_str!("../examples/board.scene.json")).expect("scene");
     let rig = scene.rig();
-    let calib = Calibration { stereo: Stereo::from_ini(&rig.icub_eyes_ini()).expect("eyes"), root: RootFromCamera::from_ini(&rig.camera_to_root_ini()).expect("root") };
+    let calib =
+        Calibration { stereo: Stereo::from_ini(&rig.icub_eyes_ini()).expect("eyes"), root: RootFromCamera::from_ini(&rig.camera_to_root_ini()).expect("root") };
     let settings = Settings::from_config(&Config::defaults()).expect("settings");
     let (w, h) = (rig.width as usize, rig.height as usize);
     // the board and a hand moving over it, both cameras, rendered before counting

@@ -132,6 +132,9 @@ pub struct SubscriberStats {
     pub dropped: u64,
     /// Frames whose header disagreed with itself or with the payload.
     pub malformed: u64,
+    /// Times the sequence number went back: a publisher restarted, or two
+    /// publishers share the camera (then their gaps are not counted as drops).
+    pub sequence_restarts: u64,
 }
 
 /// One frame, pixels still in shared memory: valid while it is held.
@@ -156,10 +159,14 @@ impl Frame {
 
 /// Subscribes to one camera with "latest frame" semantics.
 pub struct FrameSubscriber {
+    camera: String,
     subscriber: Subscriber<ipc::Service, [u8], FrameHeader>,
     listener: Listener<ipc::Service>,
     stats: SubscriberStats,
     last: Option<u64>,
+    /// Sequence restarts since the last 100 frames in order, and those frames.
+    recent_restarts: u32,
+    forward: u32,
     _frames: FrameService,
     _events: EventService,
     _node: Node<ipc::Service>,
@@ -172,7 +179,18 @@ impl FrameSubscriber {
         let subscriber =
             frames.subscriber_builder().buffer_size(QUEUE).create().map_err(|e| IpcError::new(format!("{camera}: cannot create a subscriber: {e:?}")))?;
         let listener = events.listener_builder().create().map_err(|e| IpcError::new(format!("{camera}: cannot create a listener: {e:?}")))?;
-        Ok(FrameSubscriber { subscriber, listener, stats: SubscriberStats::default(), last: None, _frames: frames, _events: events, _node: node })
+        Ok(FrameSubscriber {
+            camera: camera.to_string(),
+            subscriber,
+            listener,
+            stats: SubscriberStats::default(),
+            last: None,
+            recent_restarts: 0,
+            forward: 0,
+            _frames: frames,
+            _events: events,
+            _node: node,
+        })
     }
 
     pub fn stats(&self) -> SubscriberStats {
@@ -221,14 +239,32 @@ impl FrameSubscriber {
     }
 
     /// Counts the frames a sequence gap says were lost. A sequence that goes back
-    /// (a restarted publisher) starts the count afresh.
+    /// (a restarted publisher) starts the count afresh; one that keeps going back
+    /// is two publishers on one camera, whose gaps are no drops: said once, loudly.
     fn count(&mut self, header: &FrameHeader) {
         if let Some(seq) = self.last {
-            self.stats.dropped = self.stats.dropped.saturating_add(lost_between(seq, header.sequence));
+            if header.sequence <= seq {
+                self.stats.sequence_restarts += 1;
+                self.recent_restarts += 1;
+                if self.recent_restarts == INTERLEAVED {
+                    tracing::warn!("{}: frame sequence numbers keep going back: two publishers on one camera?", self.camera);
+                }
+            } else {
+                self.forward += 1;
+                if self.forward >= 100 {
+                    (self.forward, self.recent_restarts) = (0, 0);
+                }
+                if self.recent_restarts < INTERLEAVED {
+                    self.stats.dropped = self.stats.dropped.saturating_add(lost_between(seq, header.sequence));
+                }
+            }
         }
         self.last = Some(header.sequence);
     }
 }
+
+/// Sequence restarts within 100 frames that mean two publishers, not one restarted.
+const INTERLEAVED: u32 = 3;
 
 /// Frames lost between sequence numbers `last` and `next`: none when `next` goes
 /// back (a restart) or when `last` is the largest there is (a lying header).
@@ -242,7 +278,26 @@ fn log_bad(e: &BadFrame) {
 
 #[cfg(test)]
 mod tests {
-    use super::lost_between;
+    use super::*;
+
+    #[test]
+    fn two_publishers_on_one_camera_are_told_apart_from_lost_frames() {
+        let camera = format!("two-publishers-{}", std::process::id());
+        let (mut a, mut b) = (FramePublisher::open(&camera, 16).unwrap(), FramePublisher::open(&camera, 16).unwrap());
+        let mut sub = FrameSubscriber::open(&camera).unwrap();
+        b.sequence = 5000;
+        let header = FrameHeader::new(4, 4, None, PixelFormat::Mono8, 0);
+        for _ in 0..20 {
+            a.publish(header, |px| px.fill(1)).unwrap();
+            assert!(sub.latest(Duration::from_secs(1)).unwrap().is_some());
+            b.publish(header, |px| px.fill(2)).unwrap();
+            assert!(sub.latest(Duration::from_secs(1)).unwrap().is_some());
+        }
+        let s = sub.stats();
+        assert!(s.sequence_restarts >= 19, "{s:?}");
+        // the first gaps count before the pattern is plain; the rest do not
+        assert!(s.dropped < 3 * 5000, "{s:?}");
+    }
 
     #[test]
     fn sequence_gaps_count_lost_frames_without_overflow() {
