@@ -5,6 +5,9 @@
 #
 #   tools/yarp-latency-pairs.sh [FRAMES] [SIZES]      # defaults: 1000 "1000 230400 921600"
 #
+# Each client run (one size, one pairing) is bounded to LIMIT seconds (default 60), so that a
+# client that hangs costs that size of that pairing ("missing" in the table), not the run.
+#
 # Needs root (or user namespaces), YARP built by .ci/yarp.sh and `cargo build --release`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,7 +20,7 @@ out=$(mktemp -d)
 
 isolate=(unshare --net)
 [ "$(id -u)" -eq 0 ] || isolate=(unshare --net --map-root-user)
-"${isolate[@]}" env TRACE="${TRACE:-}" PREFIX="$prefix" MIMIC="$mimic" OUT="$out" FRAMES="$frames" SIZES="$sizes" bash -c '
+"${isolate[@]}" env TRACE="${TRACE:-}" LIMIT="${LIMIT:-60}" PREFIX="$prefix" MIMIC="$mimic" OUT="$out" FRAMES="$frames" SIZES="$sizes" bash -c '
   set -euo pipefail
   [ -n "${TRACE:-}" ] && set -x
   ip link set lo up
@@ -31,12 +34,12 @@ isolate=(unshare --net)
       if [ $server = yarp ]; then yarp latency-test --server >/dev/null 2>&1 & else "$MIMIC" yarp latency-test --server >/dev/null 2>&1 & fi
       srv=$!
       sleep 1
-      custom="($SIZES)"
-      if [ $client = yarp ]; then
-        timeout 600 yarp latency-test --client --nframes "$FRAMES" --customtest "$custom" --logfile "$OUT/${client}-${server}_" >"$OUT/${client}-${server}.log" 2>&1 || true  # yarp exits -1 after --customtest
-      else
-        timeout 600 "$MIMIC" yarp latency-test --client --nframes "$FRAMES" --customtest "$custom" --logfile "$OUT/${client}-${server}_" >"$OUT/${client}-${server}.log" 2>&1 || true  # yarp exits -1 after --customtest
-      fi
+      for size in $SIZES; do
+        if [ $client = yarp ]; then run=(yarp); else run=("$MIMIC" yarp); fi
+        # yarp exits -1 after --customtest; a run past LIMIT is killed and its size left missing
+        timeout -k 5 "$LIMIT" "${run[@]}" latency-test --client --nframes "$FRAMES" --customtest "($size)" --logfile "$OUT/${client}-${server}_" \
+          >>"$OUT/${client}-${server}.log" 2>&1 || true
+      done
       kill $srv 2>/dev/null || true; wait $srv 2>/dev/null || true  # a client that timed out leaves its sizes "missing"
       sleep 0.5
     done
