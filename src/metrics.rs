@@ -45,7 +45,8 @@ pub fn score<const D: usize>(reference: &[Point<D>], candidate: &[Point<D>]) -> 
         aa += da.norm_squared();
         bb += db.norm_squared();
     }
-    let denom = (aa * bb).sqrt();
+    // apart, so that large coordinates do not overflow the product
+    let denom = aa.sqrt() * bb.sqrt();
     let r = (denom > 0.0).then(|| (ab / denom).clamp(-1.0, 1.0));
     Ok(Score { msd, r, n })
 }
@@ -107,7 +108,12 @@ mod tests {
     fn hand_computed_msd_and_r() {
         let a = [p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)];
         let shifted = [p(0.0, 1.0), p(1.0, 1.0), p(2.0, 1.0)];
-        assert_eq!(score(&a, &shifted).unwrap(), Score { msd: 1.0, r: Some(1.0), n: 3 });
+        let s = score(&a, &shifted).unwrap();
+        assert_eq!((s.msd, s.n), (1.0, 3));
+        assert!((s.r.unwrap() - 1.0).abs() < 1e-12, "{s:?}");
+        // coordinates whose squared spreads multiply past f64::MAX: R is still 1
+        let far: Vec<Point<2>> = a.iter().map(|q| q * 1e100).collect();
+        assert!((score(&far, &far).unwrap().r.unwrap() - 1.0).abs() < 1e-12);
         let reversed = [p(2.0, 0.0), p(1.0, 0.0), p(0.0, 0.0)];
         let s = score(&a, &reversed).unwrap();
         assert!((s.msd - 8.0 / 3.0).abs() < 1e-12);

@@ -359,3 +359,46 @@ fn default_settings_fit_pixels_in_2d_and_metres_in_3d() {
     let p = plan(&metres).expect("metres plan");
     assert!(p.path.iter().all(|q| q[2] > 0.04), "no point near the origin");
 }
+
+#[test]
+fn nearly_collinear_or_coincident_controls_fall_back_to_the_similarity_and_say_so() {
+    use mimic::plan::{review, Feature, Warning, CONDITION_LIMIT};
+    // a demonstration that starts on the line the controls below nearly lie on
+    let template: Vec<P2> = (0..60).map(|i| P2::new(50.0 + i as f64 * 2.0, (i as f64 * 0.1).sin() * 20.0)).collect();
+    let control = |from: P2, to: P2, name: &str| Control { from, to, label: Label::Feature(name.into()) };
+    // well spread: a thin-plate spline, well conditioned
+    let good = [
+        control(P2::new(0.0, 0.0), P2::new(5.0, 3.0), "a"),
+        control(P2::new(200.0, 0.0), P2::new(210.0, 8.0), "b"),
+        control(P2::new(100.0, 120.0), P2::new(98.0, 130.0), "c"),
+    ];
+    let w = Warp::fit(&good, 0.0).expect("warp");
+    assert_eq!(w.kind(), WarpKind::Tps);
+    assert!(w.condition() < 100.0, "{}", w.condition());
+    // three points a hair off one line, the middle one pulled across it: a spline would swing wildly
+    let line = [
+        control(P2::new(0.0, 0.0), P2::new(0.0, 0.0), "a"),
+        control(P2::new(100.0, 0.001), P2::new(100.0, 30.0), "b"),
+        control(P2::new(200.0, 0.0), P2::new(200.0, 0.0), "c"),
+    ];
+    let w = Warp::fit(&line, 0.0).expect("warp");
+    assert_eq!(w.kind(), WarpKind::Similarity, "condition {}", w.condition());
+    assert!(w.condition() > CONDITION_LIMIT);
+    assert!((w.apply(&P2::new(100.0, 50.0)) - P2::new(100.0, 50.0)).norm() < 40.0, "no wild warp off the line");
+    // two points a ten-thousandth of the scene apart, sent different ways
+    let close = [
+        control(P2::new(0.0, 0.0), P2::new(0.0, 0.0), "a"),
+        control(P2::new(0.01, 0.0), P2::new(5.0, 5.0), "b"),
+        control(P2::new(100.0, 80.0), P2::new(100.0, 80.0), "c"),
+    ];
+    assert_eq!(Warp::fit(&close, 0.0).expect("warp").kind(), WarpKind::Similarity);
+    // the planner says so in the plan
+    let features: Vec<Feature<2>> = line.iter().map(|c| Feature { name: c.label.to_string(), pos: c.from }).collect();
+    let task: Vec<Feature<2>> = line.iter().map(|c| Feature { name: c.label.to_string(), pos: c.to }).collect();
+    let problem = Problem { template: &template, start: template[0], features: &line, waypoints: &[], params: Params::default() };
+    let p = plan(&problem).expect("a plan");
+    assert_eq!(p.warp.kind, WarpKind::Similarity);
+    let warnings = review(&template, &features, &task, &template[0], &[], &p);
+    assert!(warnings.iter().any(|w| matches!(w, Warning::IllConditioned { .. })), "{warnings:?}");
+    assert!(warnings.iter().any(|w| w.to_string().contains("does not pass through")), "{warnings:?}");
+}

@@ -20,6 +20,7 @@ pub struct PlanMeta<'a> {
 pub fn plan_json<const D: usize>(meta: &PlanMeta, plan: &Plan<D>) -> String {
     let warp = serde_json::json!({
         "kind": plan.warp.kind.as_str(),
+        "condition": plan.warp.condition,
         "control_points": plan.warp.control_points,
         "bending_energy": plan.warp.bending_energy,
     });

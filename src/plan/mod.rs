@@ -15,7 +15,7 @@ pub use cloud::MAX_CLOUD;
 pub use correspond::{correspond, Feature};
 pub use error::{Label, PlanError, Unmet};
 pub use review::{review, Warning};
-pub use warp::{Control, KernelCache, Point, Warp, WarpKind};
+pub use warp::{Control, KernelCache, Point, Warp, WarpKind, CONDITION_LIMIT};
 
 use cloud::Clouds;
 use route::Router;
@@ -138,6 +138,8 @@ pub struct Plan<const D: usize> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WarpSummary {
     pub kind: WarpKind,
+    /// The control points' condition (see [`warp::CONDITION_LIMIT`]).
+    pub condition: f64,
     pub control_points: usize,
     pub bending_energy: f64,
     pub affine_distortion: f64,
@@ -211,6 +213,7 @@ impl<const D: usize> Planner<D> {
                     path,
                     warp: WarpSummary {
                         kind: warp.kind(),
+                        condition: warp.condition(),
                         control_points: warp.control_points(),
                         bending_energy: warp.bending_energy(),
                         affine_distortion: warp.affine_distortion(),

@@ -14,6 +14,9 @@ pub enum Warning {
     WaypointOutside { index: usize, at: Vec<f64>, distance: f64, extent: f64 },
     /// A planned point farther outside the scene (and its waypoints) than the scene is large.
     PlanOutside { index: usize, at: Vec<f64>, distance: f64, extent: f64 },
+    /// Control points too nearly on a line (a plane in 3-D) or too close together for
+    /// a thin-plate spline: the warp is the least-squares similarity instead.
+    IllConditioned { condition: f64 },
 }
 
 impl fmt::Display for Warning {
@@ -26,6 +29,11 @@ impl fmt::Display for Warning {
             Warning::PlanOutside { index, at, distance, extent } => {
                 write!(f, "planned point {index} at {at:?} lies {distance:.4} outside the scene, which is {extent:.4} across")
             }
+            Warning::IllConditioned { condition } => write!(
+                f,
+                "the control points' condition is {condition:.3e}, over {:.0e} (nearly on a line, or nearly coincident): the warp is the least-squares similarity, which does not pass through them",
+                crate::plan::warp::CONDITION_LIMIT
+            ),
         }
     }
 }
@@ -49,6 +57,9 @@ pub fn review<const D: usize>(
 ) -> Vec<Warning> {
     let mut out: Vec<Warning> =
         template_features.iter().filter(|t| features.iter().all(|f| f.name != t.name)).map(|t| Warning::MissingFeature { name: t.name.clone() }).collect();
+    if plan.warp.condition > crate::plan::warp::CONDITION_LIMIT {
+        out.push(Warning::IllConditioned { condition: plan.warp.condition });
+    }
     let scene: Vec<&Point<D>> = features.iter().map(|f| &f.pos).chain([start]).collect();
     let size = extent(scene.iter().copied()).max(extent(template.iter()));
     if size <= 0.0 {

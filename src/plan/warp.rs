@@ -49,7 +49,17 @@ pub struct Warp<const D: usize> {
     weights: Vec<Point<D>>,
     bending_energy: f64,
     control_points: usize,
+    /// How ill-posed the control points make a thin-plate spline (see [`CONDITION_LIMIT`]).
+    condition: f64,
 }
+
+/// Past this condition a thin-plate spline through the control points would have
+/// huge weights (a wild warp): the least-squares similarity is used instead. The
+/// condition is the larger of the control points' spread ratio (the largest over
+/// the smallest variance of their scatter) and the square of their spread over
+/// their closest pair's distance: 1e6 is axes 1000:1, or two points a thousandth
+/// of the scene apart.
+pub const CONDITION_LIMIT: f64 = 1e6;
 
 /// `U(s r) = s^KERNEL_POWER U(r)` up to terms the side conditions cancel.
 const fn kernel_power(d: usize) -> i32 {
@@ -107,11 +117,15 @@ impl<const D: usize> Warp<D> {
         if rank < D {
             return Ok(Self::similarity(&unique, controls.len()));
         }
-        Self::thin_plate(&unique, mean, scale, lambda, controls.len())
+        let condition = condition(&eigen.eigenvalues, &unique, scale);
+        if condition > CONDITION_LIMIT {
+            return Ok(Warp { condition, ..Self::similarity(&unique, controls.len()) });
+        }
+        Ok(Warp { condition, ..Self::thin_plate(&unique, mean, scale, lambda, controls.len())? })
     }
 
     fn affine(kind: WarpKind, linear: SMatrix<f64, D, D>, offset: Point<D>, control_points: usize) -> Self {
-        Warp { kind, linear, offset, centres: Vec::new(), weights: Vec::new(), bending_energy: 0.0, control_points }
+        Warp { kind, linear, offset, centres: Vec::new(), weights: Vec::new(), bending_energy: 0.0, control_points, condition: 1.0 }
     }
 
     /// Least-squares similarity (Umeyama) for control points that span at least a plane.
@@ -212,6 +226,7 @@ impl<const D: usize> Warp<D> {
             weights,
             bending_energy: energy.max(0.0) / power,
             control_points: count,
+            condition: 1.0,
         })
     }
 
@@ -239,6 +254,12 @@ impl<const D: usize> Warp<D> {
 
     pub fn kind(&self) -> WarpKind {
         self.kind
+    }
+
+    /// The control points' condition (1 at best); over [`CONDITION_LIMIT`] the warp
+    /// is the least-squares similarity, which does not pass through them.
+    pub fn condition(&self) -> f64 {
+        self.condition
     }
 
     /// `trace(W^T K W)` in the scene's own units; zero for affine warps.
@@ -323,6 +344,19 @@ pub(crate) fn coincidence_tolerance<'a, const D: usize>(points: impl IntoIterato
 }
 
 /// Control points with duplicates removed; coincident sources with different targets are an error.
+/// The condition of distinct control points whose normalised scatter has
+/// `eigenvalues` and whose spread is `scale` (see [`CONDITION_LIMIT`]).
+fn condition<const D: usize>(eigenvalues: &nalgebra::DVector<f64>, pts: &[&Control<D>], scale: f64) -> f64 {
+    let spread = eigenvalues.max() / eigenvalues.min().max(f64::MIN_POSITIVE);
+    let mut closest = f64::INFINITY;
+    for (i, a) in pts.iter().enumerate() {
+        for b in &pts[i + 1..] {
+            closest = closest.min((a.from - b.from).norm_squared());
+        }
+    }
+    spread.max(scale * scale / closest.max(f64::MIN_POSITIVE))
+}
+
 fn distinct<const D: usize>(controls: &[Control<D>]) -> Result<Vec<&Control<D>>, PlanError> {
     let tol = coincidence_tolerance(controls.iter().flat_map(|c| [&c.from, &c.to]));
     let mut unique: Vec<&Control<D>> = Vec::with_capacity(controls.len());
