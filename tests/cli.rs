@@ -378,3 +378,31 @@ fn name_servers_are_found_by_host_name_and_namespace() {
     let err = String::from_utf8_lossy(&yarp(&["--namespace", "/nowhere", "name", "list"], &[]).stderr).to_string();
     assert!(err.contains("_nowhere.conf") && err.contains("namespace /nowhere"), "{err}");
 }
+
+#[test]
+fn daemon_and_demo_refuse_bad_setups_with_one_line_that_says_why() {
+    let dir = Dir::new();
+    let calib = dir.path("missing");
+    // the daemon: no calibration where it is looked for, a bad key, a bad value
+    let out = mimic(&[&arg("daemon"), &arg("--eyes"), &calib.join("icubEyes.ini")]);
+    assert_one_line_error(&out, &["icubEyes.ini", "cannot read the calibration", "--write-calibration"]);
+    let out = mimic(&[&arg("daemon"), &arg("--safety.max_sped"), &arg("0.1")]);
+    assert_one_line_error(&out, &["unknown key", "safety.max_speed"]);
+    let out = mimic(&[&arg("daemon"), &arg("--safety.box"), &arg("0 0 0 1 1")]);
+    assert_one_line_error(&out, &["safety.box", "expected 6"]);
+    let out = mimic(&[&arg("daemon"), &arg("--from"), &dir.path("none.ini")]);
+    assert_one_line_error(&out, &["none.ini", "cannot read"]);
+    // the demo: scenes it cannot play
+    let no_play = dir.file(
+        "no-play.json",
+        r#"{"version": 1, "boards": [{"name": "A", "center": [-0.32, -0.08, 0.0], "size": 0.15}], "demo": {"mark": "circle", "cell": 4}}"#,
+    );
+    let out = mimic(&[&arg("demo"), &arg("--scene"), &no_play, &arg("--out"), &dir.path("out")]);
+    assert_one_line_error(&out, &["play"]);
+    let broken = dir.file("broken.json", r#"{"version": 1, "boards": [{"name": "A", "center": [0, 0, "x"], "size": 0.15}]}"#);
+    let out = mimic(&[&arg("demo"), &arg("--scene"), &broken, &arg("--out"), &dir.path("out")]);
+    assert_one_line_error(&out, &["scene"]);
+    let bad_cell = dir.file("bad-cell.json", r#"{"version": 1, "boards": [{"name": "A", "center": [-0.32, -0.08, 0.0], "size": 0.15}], "demo": {"mark": "circle", "cell": 4}, "play": "A", "marks": [9]}"#);
+    let out = mimic(&[&arg("demo"), &arg("--scene"), &bad_cell, &arg("--out"), &dir.path("out")]);
+    assert_one_line_error(&out, &["marks", "0 to 8"]);
+}
