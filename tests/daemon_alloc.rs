@@ -12,7 +12,7 @@ use mimic::daemon::settings::Settings;
 use mimic::daemon::state::{Calibration, Daemon};
 use mimic::daemon::tracking::{Observation, TrackStage};
 use mimic::vision::calib::{RootFromCamera, Stereo};
-use mimic::vision::{ImageView, Layout, Tracker};
+use mimic::vision::{ImageView, Layout};
 use mimic_ipc::stereo::{Side, StereoPairer};
 use mimic_tools::scene::{render, Ball, SceneFile, View, HAND};
 
@@ -56,8 +56,7 @@ fn a_frame_through_the_daemon_allocates_nothing_once_warmed_up() {
             (l, r)
         })
         .collect();
-    let n = settings.classes.len();
-    let mut stages = [0, 1].map(|k| TrackStage::new(k, Tracker::new(&settings.classes, Layout::Rgb8).expect("tracker"), n).expect("stage"));
+    let mut stages = [0, 1].map(|k| TrackStage::new(k, &settings.classes).expect("stage"));
     let (tx, rx) = crossbeam_channel::bounded::<Observation>(64);
     let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns);
     let mut daemon = Daemon::new(settings, Arc::new(calib), vec![]);

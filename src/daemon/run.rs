@@ -29,7 +29,6 @@ use super::state::{Calibration, Daemon};
 use super::store::{Learnt, Store};
 use super::tracking::{Observation, TrackStage};
 use crate::vision::calib::{RootFromCamera, Stereo};
-use crate::vision::{Layout, Tracker};
 
 /// What reaches the control loop from the ports and the worker.
 #[allow(clippy::large_enum_variant)] // as `Event`
@@ -95,8 +94,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
                 FrameSource::Yarp(rx)
             }
         };
-        let tracker = Tracker::new(&settings.classes, Layout::Rgb8).map_err(|e| e.to_string())?;
-        let stage = TrackStage::new(index, tracker, settings.classes.len())?;
+        let stage = TrackStage::new(index, &settings.classes)?;
         let cam = Camera { name: side.to_string(), stage, names: names.clone() };
         let (out, tracks, st, quit) = (obs_tx.clone(), tracks.clone(), stats[index].clone(), quit.clone());
         threads.push(

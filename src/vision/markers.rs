@@ -152,6 +152,11 @@ impl Tracker {
         Ok(&self.markers)
     }
 
+    /// The pixel layout this tracker reads.
+    pub fn layout(&self) -> Layout {
+        self.lut.layout
+    }
+
     /// The regions of the last search (all classes, any size).
     pub fn regions(&self) -> &[Region] {
         &self.regions
