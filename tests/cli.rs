@@ -406,3 +406,39 @@ fn daemon_and_demo_refuse_bad_setups_with_one_line_that_says_why() {
     let out = mimic(&[&arg("demo"), &arg("--scene"), &bad_cell, &arg("--out"), &dir.path("out")]);
     assert_one_line_error(&out, &["marks", "0 to 8"]);
 }
+
+#[test]
+fn a_task_s_obstacles_are_kept_clear_and_bad_ones_are_named() {
+    let dir = Dir::new();
+    let t = dir.file("t.json", TEMPLATE);
+    let plain = plan(&dir, TEMPLATE, TASK);
+    assert!(plain.status.success(), "{plain:?}");
+    let path: Vec<Vec<f64>> = serde_json::from_slice::<serde_json::Value>(&plain.stdout).unwrap()["path"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| serde_json::from_value(p.clone()).unwrap())
+        .collect();
+    // a disc on a plan point well clear of the forced waypoint (6, 7)
+    let mid = path[2..9].iter().max_by(|a, b| ((a[0] - 6.0).hypot(a[1] - 7.0)).total_cmp(&(b[0] - 6.0).hypot(b[1] - 7.0))).unwrap();
+    let task = TASK.replace(
+        "\"waypoints\":[[6,7]],",
+        &format!("\"waypoints\":[[6,7]],\"obstacles\":[{{\"center\":[{},{}],\"radius\":1.0,\"margin\":0.5}}],", mid[0], mid[1]),
+    );
+    let k = dir.file("obstacle.json", &task);
+    let out = mimic(&[&arg("plan"), &arg("--template"), &t, &arg("--task"), &k]);
+    assert!(out.status.success(), "{out:?}");
+    let around: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for p in around["path"].as_array().unwrap() {
+        let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+        assert!(((x - mid[0]).powi(2) + (y - mid[1]).powi(2)).sqrt() >= 1.5 - 1e-9, "{p} inside the obstacle and its margin");
+    }
+    for (bad, field) in [("\"radius\":-1", "obstacles[0].radius"), ("\"radius\":1,\"margin\":-0.5", "obstacles[0].margin")] {
+        let task = TASK.replace("\"waypoints\":[[6,7]],", &format!("\"waypoints\":[[6,7]],\"obstacles\":[{{\"center\":[3,3],{bad}}}],"));
+        let out = plan(&dir, TEMPLATE, &task);
+        assert_one_line_error(&out, &[field]);
+    }
+    // the forced waypoint inside an obstacle
+    let task = TASK.replace("\"waypoints\":[[6,7]],", "\"waypoints\":[[6,7]],\"obstacles\":[{\"center\":[6,7],\"radius\":1}],");
+    assert_one_line_error(&plan(&dir, TEMPLATE, &task), &["waypoint 0 lies inside obstacle 0"]);
+}

@@ -402,3 +402,46 @@ fn nearly_collinear_or_coincident_controls_fall_back_to_the_similarity_and_say_s
     assert!(warnings.iter().any(|w| matches!(w, Warning::IllConditioned { .. })), "{warnings:?}");
     assert!(warnings.iter().any(|w| w.to_string().contains("does not pass through")), "{warnings:?}");
 }
+
+#[test]
+fn obstacles_are_kept_clear_by_their_margin_and_the_shape_away_from_them_is_kept() {
+    use mimic::plan::Obstacle;
+    let template: Vec<P2> = (0..100).map(|i| P2::new(i as f64 * 2.0, (i as f64 * 0.06).sin() * 8.0)).collect();
+    // a scene that stays where it was: four features around the path
+    let corners: Vec<Control<2>> = [(-10.0, -40.0), (210.0, -40.0), (210.0, 40.0), (-10.0, 40.0)]
+        .iter()
+        .enumerate()
+        .map(|(i, &(x, y))| Control { from: P2::new(x, y), to: P2::new(x, y), label: Label::Feature(format!("c{i}")) })
+        .collect();
+    let problem = Problem { template: &template, start: template[0], features: &corners, waypoints: &[], params: Params::default() };
+    let free = plan(&problem).expect("a plan without obstacles");
+    let disc = |x: f64, y: f64| Obstacle { centre: P2::new(x, y), radius: 12.0, margin: 4.0 };
+    for obstacles in [vec![disc(100.0, 0.0)], vec![disc(60.0, 2.0), disc(140.0, -2.0)]] {
+        let avoided = Planner::default().plan_avoiding(&problem, &[], &obstacles).expect("a plan around the obstacles");
+        for (k, o) in obstacles.iter().enumerate() {
+            let closest = avoided.path.iter().map(|p| (p - o.centre).norm()).fold(f64::INFINITY, f64::min);
+            assert!(closest >= o.radius + o.margin - 1e-9, "obstacle {k}: the path comes within {closest:.2} of its centre");
+        }
+        assert!(avoided.adjustments > 0);
+        // away from the obstacles (two radii and more), the path keeps its shape
+        let far = |p: &P2| obstacles.iter().all(|o| (p - o.centre).norm() > 2.0 * o.radius + 10.0);
+        let (a, b): (Vec<P2>, Vec<P2>) = free.path.iter().zip(&avoided.path).filter(|(p, _)| far(p)).map(|(p, q)| (*p, *q)).unzip();
+        assert!(a.len() > 15, "{} points away from the obstacles", a.len());
+        let r = score(&a, &b).expect("score").r.expect("r");
+        assert!(r >= 0.99, "R {r:.4} on the untouched part");
+    }
+    // in 3-D, a sphere across a straight reach
+    let line: Vec<Point<3>> = (0..60).map(|i| Point::<3>::new(i as f64 * 0.005, 0.0, 0.1)).collect();
+    let sphere = Obstacle { centre: Point::<3>::new(0.15, 0.0, 0.1), radius: 0.03, margin: 0.01 };
+    let p3 = Problem { template: &line, start: line[0], features: &[], waypoints: &[], params: Params::defaults(Units::M) };
+    let around = Planner::default().plan_avoiding(&p3, &[], &[sphere]).expect("around the sphere");
+    assert!(around.path.iter().all(|p| (p - sphere.centre).norm() >= 0.04 - 1e-9));
+    // a forced waypoint inside an obstacle, a start inside one: errors that name them
+    let on_waypoint = Problem { waypoints: &[P2::new(100.0, 5.0)], ..problem.clone() };
+    assert!(matches!(
+        Planner::default().plan_avoiding(&on_waypoint, &[], &[disc(100.0, 0.0)]),
+        Err(PlanError::WaypointInObstacle { waypoint: 0, obstacle: 0 })
+    ));
+    let err = Planner::default().plan_avoiding(&problem, &[], &[disc(0.0, 0.0)]).expect_err("the start is inside");
+    assert!(matches!(err, PlanError::Blocked { obstacle: 0, .. }), "{err}");
+}

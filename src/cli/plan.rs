@@ -149,7 +149,7 @@ fn plan_dim<const D: usize>(templates: &[Loaded], task: &TaskFile, task_name: &s
     let mut failures = Vec::new();
     for (k, (loaded, template, controls)) in candidates.iter().enumerate() {
         let problem = Problem { template: &template.path, start: task.start, features: controls, waypoints: &task.waypoints, params: task.params };
-        match planner.plan(&problem) {
+        match planner.plan_avoiding(&problem, &[], &task.obstacles) {
             Ok(plan) => {
                 let pairs = controls.len();
                 if best.as_ref().is_none_or(|b| better(pairs, &plan, b.0, &b.2)) {

@@ -1,7 +1,7 @@
 //! Task files: the new scene (start, features, forced waypoints) and the planner's settings.
 
 use super::{check_dim, features, parse_versioned, point, points, units, FileError, Kind, RawFeature};
-use crate::plan::{Feature, Params, PlanError, Point, Units};
+use crate::plan::{Feature, Obstacle, Params, PlanError, Point, Units};
 
 #[derive(Debug, Clone, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -19,7 +19,19 @@ pub struct TaskFile {
     #[serde(default)]
     waypoints: Vec<Vec<f64>>,
     #[serde(default)]
+    obstacles: Vec<RawObstacle>,
+    #[serde(default)]
     params: RawParams,
+}
+
+/// A disc (2-D) or sphere (3-D) the path keeps clear of by `margin`.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawObstacle {
+    center: Vec<f64>,
+    radius: f64,
+    #[serde(default)]
+    margin: f64,
 }
 
 /// Planner settings as a file or a command line gives them: each may be absent.
@@ -49,6 +61,7 @@ pub struct Task<const D: usize> {
     pub start: Point<D>,
     pub features: Vec<Feature<D>>,
     pub waypoints: Vec<Point<D>>,
+    pub obstacles: Vec<Obstacle<D>>,
     pub params: Params,
     pub units: Units,
 }
@@ -77,6 +90,21 @@ impl TaskFile {
             start: point(file, "start", &self.start)?,
             features: features(file, &self.features)?,
             waypoints: points(file, "waypoints", &self.waypoints)?,
+            obstacles: self
+                .obstacles
+                .iter()
+                .enumerate()
+                .map(|(i, o)| {
+                    let centre = point(file, format!("obstacles[{i}].center"), &o.center)?;
+                    if !(o.radius.is_finite() && o.radius > 0.0) {
+                        return Err(FileError::new(file, format!("obstacles[{i}].radius"), format!("must be a positive number, got {}", o.radius)));
+                    }
+                    if !(o.margin.is_finite() && o.margin >= 0.0) {
+                        return Err(FileError::new(file, format!("obstacles[{i}].margin"), format!("must be 0 or more, got {}", o.margin)));
+                    }
+                    Ok(Obstacle { centre, radius: o.radius, margin: o.margin })
+                })
+                .collect::<Result<_, _>>()?,
             params,
             units,
         })

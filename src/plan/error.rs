@@ -11,12 +11,15 @@ pub enum Label {
     Feature(String),
     /// A forced waypoint (index into the task's waypoints), pinned to a template point.
     Waypoint(usize),
+    /// A point pushed out of an obstacle (its index), pinned to the obstacle's surface.
+    Obstacle(usize),
 }
 
 impl fmt::Display for Label {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Label::Start => write!(f, "start"),
+            Label::Obstacle(k) => write!(f, "obstacle {k}"),
             Label::Feature(name) => write!(f, "feature {name:?}"),
             Label::Waypoint(i) => write!(f, "waypoint {i}"),
         }
@@ -62,6 +65,10 @@ pub enum PlanError {
     OutsideWarp { index: usize, at: Vec<f64>, margin: f64 },
     #[error("forced waypoints not met: {}", unmet_list(.0))]
     UnmetWaypoints(Vec<Unmet>),
+    #[error("forced waypoint {waypoint} lies inside obstacle {obstacle} (within its margin): the path cannot both pass it and keep clear")]
+    WaypointInObstacle { waypoint: usize, obstacle: usize },
+    #[error("the path cannot get clear of obstacle {obstacle}: point {index} stays {depth:.4} inside it (with its margin) after {tries} tries")]
+    Blocked { obstacle: usize, index: usize, depth: f64, tries: usize },
     #[error("forced waypoint {index} cannot be visited in its order: no free path point is left between points {from} and {to} (those of the waypoints before and after it)")]
     OutOfOrder { index: usize, from: usize, to: usize },
 }

@@ -145,6 +145,25 @@ pub struct WarpSummary {
     pub affine_distortion: f64,
 }
 
+/// A sphere (a disc in 2-D) the path must keep clear of by `margin`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Obstacle<const D: usize> {
+    pub centre: Point<D>,
+    pub radius: f64,
+    pub margin: f64,
+}
+
+impl<const D: usize> Obstacle<D> {
+    /// How far `p` is inside the obstacle grown by its margin (negative: clear).
+    pub fn depth(&self, p: &Point<D>) -> f64 {
+        self.radius + self.margin - (p - self.centre).norm()
+    }
+}
+
+/// Points pushed out of obstacles at most this many times an obstacle, before the
+/// path counts as blocked.
+const TRIES_AN_OBSTACLE: usize = 16;
+
 /// Reusable working memory: planning again with a `Planner` allocates nothing
 /// once its buffers have grown to the problem's size.
 #[derive(Clone, Debug, Default)]
@@ -175,7 +194,24 @@ impl<const D: usize> Planner<D> {
     /// it must be pinned (where `at` gives one): two views of one movement planned
     /// apart pin each waypoint to the same point, so that they still pair index by index.
     pub fn plan_pinned(&mut self, problem: &Problem<'_, D>, at: &[Option<usize>]) -> Result<Plan<D>, PlanError> {
+        self.plan_avoiding(problem, at, &[])
+    }
+
+    /// As [`Planner::plan_pinned`], keeping clear of `obstacles`: when the path
+    /// enters one, its deepest point is pinned to the obstacle's surface, out by
+    /// the margin and the cloud's radius, and the path is warped and routed again;
+    /// a path that cannot get clear is an error naming the obstacle.
+    pub fn plan_avoiding(&mut self, problem: &Problem<'_, D>, at: &[Option<usize>], obstacles: &[Obstacle<D>]) -> Result<Plan<D>, PlanError> {
         let Problem { template, start, features, waypoints, params } = *problem;
+        for (k, o) in obstacles.iter().enumerate() {
+            if !(o.centre.iter().all(|v| v.is_finite()) && o.radius.is_finite() && o.radius > 0.0 && o.margin.is_finite() && o.margin >= 0.0) {
+                return Err(PlanError::NonFinite { what: format!("obstacle {k}"), values: o.centre.iter().copied().chain([o.radius, o.margin]).collect() });
+            }
+            if let Some(j) = waypoints.iter().position(|w| o.depth(w) > 0.0) {
+                return Err(PlanError::WaypointInObstacle { waypoint: j, obstacle: k });
+            }
+        }
+        let mut tries = vec![0usize; obstacles.len()];
         params.validate()?;
         cloud::check_size::<D>(params.relax_radius, params.lattice, template.len())?;
         if template.is_empty() {
@@ -206,6 +242,29 @@ impl<const D: usize> Planner<D> {
             self.clouds.build(&self.warped, &start, &self.pins, params.lattice, params.relax_radius)?;
             let cost = self.router.route(&self.clouds, &self.warped, &mut path);
             self.check_near_warp(&path, &start, waypoints, &params)?;
+
+            // the deepest point inside an obstacle is pushed out, and all is planned again
+            let route = &path;
+            let deepest = (0..route.len())
+                .flat_map(|i| obstacles.iter().enumerate().map(move |(k, o)| (k, i, o.depth(&route[i]))))
+                .filter(|d| d.2 > 0.0)
+                .max_by(|a, b| a.2.total_cmp(&b.2));
+            if let Some((k, i, depth)) = deepest {
+                tries[k] += 1;
+                let free = |l: usize| l > 0 && self.pins.iter().all(|p| p.0 != l);
+                let l = (0..path.len()).filter(|&l| free(l)).min_by_key(|&l| l.abs_diff(i));
+                let (Some(l), true) = (l, tries[k] <= TRIES_AN_OBSTACLE) else {
+                    return Err(PlanError::Blocked { obstacle: k, index: i, depth, tries: tries[k] });
+                };
+                let o = &obstacles[k];
+                let away = path[l] - o.centre;
+                let dir = if away.norm() > 0.0 { away / away.norm() } else { Point::<D>::from_fn(|d, _| if d == 0 { 1.0 } else { 0.0 }) };
+                let out = o.centre + dir * (o.radius + o.margin + params.relax_radius + params.lattice);
+                let at = self.pins.partition_point(|p| p.0 < l);
+                self.pins.insert(at, (l, out));
+                self.controls.push(Control { from: template[l], to: out, label: Label::Obstacle(k) });
+                continue;
+            }
 
             self.find_missed(&path, waypoints, tol);
             if self.missed.is_empty() {
