@@ -133,7 +133,7 @@ fn learn_and_do(space: &str) -> f64 {
     let mut now = learn(&mut d, &rig, 10.0);
     assert_eq!(d.templates["circle"].root.features.len(), 16, "the cell's own 4 x 4 frame");
     arm_at(&mut d, HOME, now);
-    let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![] }, now);
+    let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
     assert!(replies(&fx)[0].starts_with("[ok] planned"), "{:?}", replies(&fx));
     assert_eq!(d.mode(), "moving");
     // the first waypoints go out with the plan's arrival
@@ -188,7 +188,7 @@ fn learn_and_do(space: &str) -> f64 {
 fn do_and_learn_say_why_they_cannot_start() {
     let rig = rig();
     let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
-    let do_circle = || Request::Do { name: "circle".into(), cell: Some(4), via: vec![] };
+    let do_circle = || Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] };
     assert!(replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: None }, 0.0))[0].contains("no stereo pair"));
     let mut fx = Vec::new();
     d.step(Event::Pair(pair(&rig, None, false, 1).0, pair(&rig, None, false, 1).1), 0.0, &mut fx);
@@ -222,7 +222,7 @@ fn the_watchdog_stops_the_arm_once_when_its_state_goes_silent_for_200_ms() {
     let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
     let now = learn(&mut d, &rig, 1.0);
     arm_at(&mut d, HOME, now);
-    start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![] }, now);
+    start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
     assert_eq!(d.mode(), "moving");
     let mut stops = Vec::new();
     let mut gos_after_stop = 0;
@@ -248,7 +248,7 @@ fn the_watchdog_stops_the_arm_once_when_its_state_goes_silent_for_200_ms() {
 
     // the cameras go silent the same way
     arm_at(&mut d, HOME, now + 2.0);
-    start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![] }, now + 2.0);
+    start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now + 2.0);
     let mut stop = None;
     for k in 1..=50 {
         let t = now + 2.0 + k as f64 * 0.01;
@@ -270,7 +270,7 @@ fn a_plan_that_leaves_the_box_is_refused_and_nothing_moves() {
     let mut d = Daemon::new(settings(&["--safety.box", "-0.45 -0.35 -0.15 -0.10 0.10 0.02"]), rig.calib.clone(), vec![]);
     let now = learn(&mut d, &rig, 1.0);
     arm_at(&mut d, [-0.3, -0.1, 0.01], now);
-    let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![] }, now);
+    let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
     let r = replies(&fx);
     assert!(r[0].starts_with("[fail]") && r[0].contains("workspace box"), "{r:?}");
     assert!(!fx.iter().any(|e| matches!(e, Effect::Go { .. })));
@@ -279,4 +279,55 @@ fn a_plan_that_leaves_the_box_is_refused_and_nothing_moves() {
         d.step(Event::Tick, now + k as f64 * 0.01, &mut fx);
         assert!(!fx.iter().any(|e| matches!(e, Effect::Go { .. })), "nothing is ever sent");
     }
+}
+
+#[test]
+fn do_avoid_keeps_a_3d_plan_clear_of_a_sphere_in_the_way() {
+    let rig = rig();
+    for space in ["3d"] {
+        let mut d = Daemon::new(settings(&["--plan.space", space, "--safety.box", "-1 -1 -1 1 1 1"]), rig.calib.clone(), vec![]);
+        let now = learn(&mut d, &rig, 1.0);
+        arm_at(&mut d, HOME, now);
+        // a sphere on the demonstrated path, a quarter of the way along
+        let t = &d.templates["circle"];
+        let along = t.root.path[t.root.path.len() / 4];
+        let sphere = [along[0], along[1], along[2], 0.02];
+        let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![sphere] }, now);
+        let r = replies(&fx);
+        assert!(r[0].starts_with("[ok] planned"), "{space}: {r:?}");
+        // the whole plan, streamed out
+        let mut sent: Vec<[f64; 3]> = fx.iter().filter_map(|e| if let Effect::Go { xyz } = e { Some(*xyz) } else { None }).collect();
+        for k in 1..2000 {
+            let mut fx = Vec::new();
+            let t = now + k as f64 * 0.01;
+            d.step(Event::Pair(pair(&rig, None, true, 5).0, pair(&rig, None, true, 5).1), t, &mut fx);
+            d.step(Event::ArmState(sent.last().copied().unwrap_or(HOME)), t, &mut fx);
+            d.step(Event::Tick, t, &mut fx);
+            sent.extend(fx.iter().filter_map(|e| if let Effect::Go { xyz } = e { Some(*xyz) } else { None }));
+            if d.mode() == "idle" {
+                break;
+            }
+        }
+        let closest =
+            sent.iter().map(|p| ((p[0] - sphere[0]).powi(2) + (p[1] - sphere[1]).powi(2) + (p[2] - sphere[2]).powi(2)).sqrt()).fold(f64::INFINITY, f64::min);
+        eprintln!("plan.space {space}: {} waypoints, the closest {:.1} mm from the sphere's centre (radius 20 mm, margin 10 mm)", sent.len(), closest * 1000.0);
+        assert!(closest >= 0.02 + 0.005, "{space}: the plan passes {:.1} mm from the centre", closest * 1000.0);
+        // a sphere around the arm's hand: refused
+        let mut fx = Vec::new();
+        d.stop("next", &mut fx);
+        arm_at(&mut d, HOME, now + 30.0);
+        let fx = start_do(
+            &mut d,
+            &rig,
+            Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![[HOME[0], HOME[1], HOME[2], 0.02]] },
+            now + 30.0,
+        );
+        assert!(replies(&fx)[0].starts_with("[fail]"), "{space}: {:?}", replies(&fx));
+    }
+    // in image space, the two cameras cannot agree on a way round: refused with the way out
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
+    let now = learn(&mut d, &rig, 1.0);
+    arm_at(&mut d, HOME, now);
+    let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![[-0.3, -0.2, 0.1, 0.02]] }, now);
+    assert!(replies(&fx)[0].contains("plan.space 3d"), "{:?}", replies(&fx));
 }

@@ -67,6 +67,7 @@ pub const KEYS: &[Key] = &[
     key("PLAN", "relax_radius_m", "0.002", "3d: the candidate cloud radius (m)"),
     key("PLAN", "lattice_m", "0.001", "3d: the candidate lattice spacing (m)"),
     key("PLAN", "lambda", "0", "thin-plate-spline regularisation"),
+    key("PLAN", "obstacle_margin", "0.01", "how far (m) a path keeps clear of the spheres `do ... avoid (x y z r)` names"),
     key("PLAN", "stereo_limit_px", "10", "largest reprojection error of a triangulated plan point: two image plans that disagree more are refused (they disagree most far from the features, on the approach)"),
     key("SAFETY", "box", "-0.45 -0.35 -0.15 -0.10 0.10 0.35", "the workspace box in the root frame: x y z low, then x y z high (m)"),
     key("SAFETY", "max_step", "0.05", "longest step between waypoints (m)"),

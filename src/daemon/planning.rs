@@ -11,7 +11,7 @@ use super::scene::SceneReader;
 use super::settings::Space;
 use super::store::Learnt;
 use crate::files::{Template, Timing};
-use crate::plan::{correspond, Feature, Params, Planner, Point, Problem};
+use crate::plan::{correspond, Feature, Obstacle, Params, Planner, Point, Problem};
 
 /// What `do` knows of the new scene.
 #[derive(Clone, Debug)]
@@ -22,6 +22,8 @@ pub struct TaskScene {
     pub start: [f64; 3],
     /// Forced waypoints in the root frame (m).
     pub via: Vec<[f64; 3]>,
+    /// Spheres to keep clear of: centre and radius in the root frame (m).
+    pub avoid: Vec<[f64; 4]>,
 }
 
 /// A move ready to stream.
@@ -43,6 +45,7 @@ pub struct PlanSettings {
     pub metric: Params,
     pub limit_px: f64,
     pub limits: Limits,
+    pub obstacle_margin: f64,
 }
 
 /// Plans `t` into `task`; every failure is a sentence for the user.
@@ -59,13 +62,18 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
                 via_l.push(Point::<2>::new(l.x, l.y));
                 via_r.push(Point::<2>::new(r.x, r.y));
             }
-            let left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image, &[]).map_err(|e| format!("left camera: {e}"))?;
+            // each camera would push the path out of a sphere its own way, and the two
+            // plans would no longer meet: spheres are kept clear in 3-D
+            if !task.avoid.is_empty() {
+                return Err("avoid is planned in 3-D: set plan.space 3d (in image space each camera would push the path out of a sphere its own way)".into());
+            }
+            let left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image, &[], &[]).map_err(|e| format!("left camera: {e}"))?;
             // the right camera pins each waypoint where the left did, so that the two still pair index by index
             let mut at = vec![None; via_r.len()];
             for &(j, l) in &left.2 {
                 at[j] = Some(l);
             }
-            let right = plan_one(&t.right, &task.right, Point::<2>::new(sr.x, sr.y), &via_r, s.image, &at).map_err(|e| format!("right camera: {e}"))?;
+            let right = plan_one(&t.right, &task.right, Point::<2>::new(sr.x, sr.y), &via_r, s.image, &at, &[]).map_err(|e| format!("right camera: {e}"))?;
             // a waypoint the left plan met unpinned but the right had to pin: the left pins it there too
             let mut left = left;
             if right.2.iter().any(|(j, _)| !left.2.iter().any(|(k, _)| k == j)) {
@@ -73,7 +81,7 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
                 for &(j, l) in &right.2 {
                     at[j] = Some(l);
                 }
-                left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image, &at).map_err(|e| format!("left camera: {e}"))?;
+                left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image, &at, &[]).map_err(|e| format!("left camera: {e}"))?;
             }
             let px = |p: &Point<2>| nalgebra::Point2::new(p.x, p.y);
             let l: Vec<_> = left.0.iter().map(px).collect();
@@ -93,10 +101,22 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
                 }
                 _ => features,
             };
-            let (path, adjustments, _) = plan_one(&template, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric, &[])?;
+            let spheres: Vec<Obstacle<3>> =
+                task.avoid.iter().map(|a| Obstacle { centre: Point::<3>::new(a[0], a[1], a[2]), radius: a[3], margin: s.obstacle_margin }).collect();
+            let (path, adjustments, _) = plan_one(&template, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric, &[], &spheres)?;
             (path.iter().map(|p| [p.x, p.y, p.z]).collect(), adjustments)
         }
     };
+    // the plan in the root frame keeps clear of every sphere, whichever space it was made in
+    for (k, a) in task.avoid.iter().enumerate() {
+        let centre = Point3::new(a[0], a[1], a[2]);
+        if let Some((i, p)) = path.iter().enumerate().find(|(_, p)| (Point3::from(**p) - centre).norm() < a[3] + s.obstacle_margin * 0.5) {
+            return Err(format!(
+                "the plan passes point {i} at {p:?} within {:.1} mm of sphere {k}'s surface: refused",
+                ((Point3::from(*p) - centre).norm() - a[3]) * 1000.0
+            ));
+        }
+    }
     s.limits.check(&task.start, &path).map_err(|e| format!("refused for safety: {e}"))?;
     let shown = match &t.root.timing {
         Timing::T(t) => Some(t.clone()),
@@ -142,6 +162,7 @@ fn plan_one<const D: usize>(
     via: &[Point<D>],
     params: Params,
     at: &[Option<usize>],
+    obstacles: &[Obstacle<D>],
 ) -> Result<Planned<D>, String> {
     let (controls, _) = correspond(&t.features, task);
     let missing: Vec<&str> = t.features.iter().filter(|f| !task.iter().any(|g| g.name == f.name)).map(|f| f.name.as_str()).collect();
@@ -149,6 +170,6 @@ fn plan_one<const D: usize>(
         return Err(format!("the template's features {} are not in view", missing.join(", ")));
     }
     let problem = Problem { template: &t.path, start, features: &controls, waypoints: via, params };
-    let plan = Planner::default().plan_pinned(&problem, at).map_err(|e| e.to_string())?;
+    let plan = Planner::default().plan_avoiding(&problem, at, obstacles).map_err(|e| e.to_string())?;
     Ok((plan.path, plan.adjustments, plan.pinned))
 }

@@ -13,7 +13,7 @@ pub const HELP: &[&str] = &[
     "templates: the learnt templates",
     "show NAME: a template's length, features and extent",
     "forget NAME: remove a template",
-    "do NAME [cell K] [via (x y z) ...]: perform a template in the scene in view, through forced waypoints (root frame, m)",
+    "do NAME [cell K] [via (x y z) ...] [avoid (x y z r) ...]: perform a template in the scene in view, through forced waypoints, clear of spheres (root frame, m)",
     "wait: answer when the running learn or do ends",
     "stop: halt the arm at once (and end a recording)",
     "set KEY VALUE: change plan.space, plan.relax_radius_px, plan.lattice_px, plan.relax_radius_m, plan.lattice_m, plan.lambda, plan.stereo_limit_px, safety.max_speed, arm.time",
@@ -37,14 +37,30 @@ pub const SETTABLE: &[&str] = &[
 pub enum Request {
     Help,
     Status,
-    Learn { name: String, cell: Option<usize> },
+    Learn {
+        name: String,
+        cell: Option<usize>,
+    },
     Templates,
-    Show { name: String },
-    Forget { name: String },
-    Do { name: String, cell: Option<usize>, via: Vec<[f64; 3]> },
+    Show {
+        name: String,
+    },
+    Forget {
+        name: String,
+    },
+    /// `avoid` spheres: centre and radius (root frame, m).
+    Do {
+        name: String,
+        cell: Option<usize>,
+        via: Vec<[f64; 3]>,
+        avoid: Vec<[f64; 4]>,
+    },
     Wait,
     Stop,
-    Set { key: String, value: String },
+    Set {
+        key: String,
+        value: String,
+    },
     Quit,
 }
 
@@ -92,23 +108,13 @@ pub fn parse(b: &Bottle) -> Result<Request, String> {
         }
         "do" => {
             let n = name(1)?;
-            let (cell, mut used) = cell(items, 2, &command)?;
-            let mut via = Vec::new();
-            if word(items.get(used)).as_deref() == Some("via") {
-                used += 1;
-                while let Some(Value::List(p)) = items.get(used) {
-                    let xyz: Vec<f64> = p.iter().filter_map(Value::as_f64).filter(|v| v.is_finite()).collect();
-                    if xyz.len() != 3 || p.len() != 3 {
-                        return Err(format!("do: via point {}: expected (x y z), three finite numbers in metres", via.len()));
-                    }
-                    via.push([xyz[0], xyz[1], xyz[2]]);
-                    used += 1;
-                }
-                if via.is_empty() {
-                    return Err("do: via must be followed by points (x y z)".into());
-                }
+            let (cell, used) = cell(items, 2, &command)?;
+            let (via, used) = lists::<3>(items, used, "via", "(x y z), three finite numbers in metres")?;
+            let (avoid, used) = lists::<4>(items, used, "avoid", "(x y z r), a sphere's centre and radius in metres")?;
+            if avoid.iter().any(|a| a[3] <= 0.0) {
+                return Err("do: avoid: a sphere's radius must be positive".into());
             }
-            (Request::Do { name: n, cell, via }, used)
+            (Request::Do { name: n, cell, via, avoid }, used)
         }
         "set" => {
             let key = word(items.get(1)).ok_or("set: a key must follow")?;
@@ -128,6 +134,27 @@ pub fn parse(b: &Bottle) -> Result<Request, String> {
     };
     done(r.1)?;
     Ok(r.0)
+}
+
+/// An optional `WORD (n numbers) ...` at `at`: the lists and the next index.
+fn lists<const N: usize>(items: &[Value], at: usize, word_: &str, what: &str) -> Result<(Vec<[f64; N]>, usize), String> {
+    let mut out = Vec::new();
+    if word(items.get(at)).as_deref() != Some(word_) {
+        return Ok((out, at));
+    }
+    let mut used = at + 1;
+    while let Some(Value::List(p)) = items.get(used) {
+        let v: Vec<f64> = p.iter().filter_map(Value::as_f64).filter(|v| v.is_finite()).collect();
+        if v.len() != N || p.len() != N {
+            return Err(format!("do: {word_} {} {}: expected {what}", if N == 3 { "point" } else { "sphere" }, out.len()));
+        }
+        out.push(std::array::from_fn(|k| v[k]));
+        used += 1;
+    }
+    if out.is_empty() {
+        return Err(format!("do: {word_} must be followed by {what}"));
+    }
+    Ok((out, used))
 }
 
 /// An optional `cell K` at `at`: the cell and the next index.
@@ -172,12 +199,16 @@ mod tests {
     #[test]
     fn commands_parse_as_yarp_rpc_sends_them() {
         assert_eq!(p("learn circle cell 4"), Ok(Request::Learn { name: "circle".into(), cell: Some(4) }));
-        assert_eq!(p("[do] circle"), Ok(Request::Do { name: "circle".into(), cell: None, via: vec![] }));
+        assert_eq!(p("[do] circle"), Ok(Request::Do { name: "circle".into(), cell: None, via: vec![], avoid: vec![] }));
         assert_eq!(
             p("do circle cell 2 via (-0.3 -0.1 0.1) (-0.3 0 0.1)"),
-            Ok(Request::Do { name: "circle".into(), cell: Some(2), via: vec![[-0.3, -0.1, 0.1], [-0.3, 0.0, 0.1]] })
+            Ok(Request::Do { name: "circle".into(), cell: Some(2), via: vec![[-0.3, -0.1, 0.1], [-0.3, 0.0, 0.1]], avoid: vec![] })
         );
-        assert_eq!(p("do circle via (-0.3 -0.1 1)"), Ok(Request::Do { name: "circle".into(), cell: None, via: vec![[-0.3, -0.1, 1.0]] }));
+        assert_eq!(p("do circle via (-0.3 -0.1 1)"), Ok(Request::Do { name: "circle".into(), cell: None, via: vec![[-0.3, -0.1, 1.0]], avoid: vec![] }));
+        assert_eq!(
+            p("do circle cell 1 via (-0.3 -0.1 1) avoid (-0.3 0 0.1 0.02)"),
+            Ok(Request::Do { name: "circle".into(), cell: Some(1), via: vec![[-0.3, -0.1, 1.0]], avoid: vec![[-0.3, 0.0, 0.1, 0.02]] })
+        );
         assert_eq!(p("set safety.max_speed 0.1"), Ok(Request::Set { key: "safety.max_speed".into(), value: "0.1".into() }));
         assert_eq!(p("set plan.space 3d"), Ok(Request::Set { key: "plan.space".into(), value: "3d".into() }));
         assert_eq!(p("stop"), Ok(Request::Stop));
@@ -194,10 +225,13 @@ mod tests {
             ("learn cïrcle", "not a template name"),
             ("learn circle cell 9", "0 to 8"),
             ("learn circle cell", "0 to 8"),
-            ("do circle via", "followed by points"),
+            ("do circle via", "must be followed by"),
             ("do circle via (1 2)", "three finite numbers"),
             ("do circle via (1 2 x)", "three finite numbers"),
             ("do circle via (1 2 3 4)", "three finite numbers"),
+            ("do circle avoid (1 2 3)", "a sphere's centre and radius"),
+            ("do circle avoid (1 2 3 -1)", "radius must be positive"),
+            ("do circle avoid", "must be followed by"),
             ("do circle now", "unexpected"),
             ("set name /x", "cannot be changed"),
             ("set arm.time", "a value must follow"),

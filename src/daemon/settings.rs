@@ -49,6 +49,8 @@ pub struct Settings {
     pub metric_cloud: (f64, f64),
     pub lambda: f64,
     pub stereo_limit_px: f64,
+    /// How far a path keeps clear of a `do ... avoid` sphere (m).
+    pub obstacle_margin: f64,
     pub limits: Limits,
     pub watchdog_s: f64,
     pub controller: String,
@@ -125,6 +127,7 @@ impl Settings {
             metric_cloud: (c.number("plan.relax_radius_m")?, c.number("plan.lattice_m")?),
             lambda: c.number("plan.lambda")?,
             stereo_limit_px: c.number("plan.stereo_limit_px")?,
+            obstacle_margin: c.number("plan.obstacle_margin")?.max(0.0),
             limits,
             watchdog_s: c.number("safety.watchdog_ms")? / 1000.0,
             controller,

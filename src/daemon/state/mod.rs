@@ -193,7 +193,7 @@ impl Daemon {
                 }
                 Err(e) => fail(e),
             },
-            Request::Do { name, cell, via } => match self.start_do(&name, cell, via, now) {
+            Request::Do { name, cell, via, avoid } => match self.start_do(&name, cell, via, avoid, now) {
                 Ok(job) => {
                     self.next_job += 1;
                     let token = self.next_job;
@@ -250,7 +250,7 @@ impl Daemon {
         Ok(Recorder::new(name, cell, self.settings.demo))
     }
 
-    fn start_do(&self, name: &str, cell: Option<usize>, via: Vec<[f64; 3]>, now: f64) -> Result<PlanJob, String> {
+    fn start_do(&self, name: &str, cell: Option<usize>, via: Vec<[f64; 3]>, avoid: Vec<[f64; 4]>, now: f64) -> Result<PlanJob, String> {
         if !matches!(self.mode, Mode::Idle) {
             return Err(format!("busy {}: stop first", self.mode.name()));
         }
@@ -265,8 +265,15 @@ impl Daemon {
         let pair = self.fresh_pair(now)?;
         let (left, right) = self.reader().features(&pair, cell)?;
         let s = &self.settings;
-        let settings = PlanSettings { space: s.space, image: s.params(Units::Px), metric: s.params(Units::M), limit_px: s.stereo_limit_px, limits: s.limits };
-        Ok(PlanJob { job: 0, template: template.clone(), task: TaskScene { left, right, start, via }, settings, calib: self.calib.clone() })
+        let settings = PlanSettings {
+            space: s.space,
+            image: s.params(Units::Px),
+            metric: s.params(Units::M),
+            limit_px: s.stereo_limit_px,
+            limits: s.limits,
+            obstacle_margin: s.obstacle_margin,
+        };
+        Ok(PlanJob { job: 0, template: template.clone(), task: TaskScene { left, right, start, via, avoid }, settings, calib: self.calib.clone() })
     }
 
     fn planned(&mut self, job: u64, result: Result<Move, String>, now: f64, fx: &mut Vec<Effect>) {
