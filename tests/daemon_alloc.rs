@@ -2,8 +2,8 @@
 //! tracking stage, the channel to the control loop, the stereo pairing and the
 //! heart's step for the pair and the tick, counted by this binary's allocator.
 
-use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
+mod support;
+
 use std::sync::Arc;
 
 use mimic::daemon::config::Config;
@@ -16,25 +16,8 @@ use mimic::vision::{ImageView, Layout};
 use mimic_ipc::stereo::{Side, StereoPairer};
 use mimic_tools::scene::{render, Ball, SceneFile, View, HAND};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: AllocLayout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: AllocLayout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: support::alloc::Counting = support::alloc::Counting;
 
 #[test]
 fn a_frame_through_the_daemon_allocates_nothing_once_warmed_up() {
@@ -82,10 +65,10 @@ fn a_frame_through_the_daemon_allocates_nothing_once_warmed_up() {
     for i in 0..32 {
         frame(i, &mut fx);
     }
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = support::alloc::allocations();
     for i in 32..132 {
         frame(i, &mut fx);
     }
-    let allocated = ALLOCATIONS.load(Ordering::Relaxed) - before;
+    let allocated = support::alloc::allocations() - before;
     assert_eq!(allocated, 0, "{allocated} allocations in 100 stereo pairs");
 }

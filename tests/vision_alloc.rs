@@ -1,30 +1,12 @@
 //! The tracker allocates nothing per frame once its buffers have grown: counted
 //! by a global allocator of this test binary's own.
 
-use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
+mod support;
 
 use mimic::vision::{ColorClass, ImageView, Layout, Tracker};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: AllocLayout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: AllocLayout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: support::alloc::Counting = support::alloc::Counting;
 
 #[test]
 fn tracking_allocates_nothing_once_warmed_up() {
@@ -53,12 +35,12 @@ fn tracking_allocates_nothing_once_warmed_up() {
         tracker.find(v).expect("find");
         tracker.track(v).expect("track");
     }
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = support::alloc::allocations();
     for _ in 0..5 {
         for v in &views {
             assert!(tracker.find(v).expect("find").iter().all(Option::is_some));
             assert!(tracker.track(v).expect("track").iter().all(Option::is_some));
         }
     }
-    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed) - before, 0, "allocations in 80 warmed-up frames");
+    assert_eq!(support::alloc::allocations() - before, 0, "allocations in 80 warmed-up frames");
 }

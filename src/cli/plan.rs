@@ -188,28 +188,12 @@ fn plan_dim<const D: usize>(templates: &[Loaded], task: &TaskFile, task_name: &s
 /// A task feature no template has: the template's names and the nearest of them.
 fn unmatched_feature(task_name: &str, i: usize, name: &str, names: &[&str], templates: usize) -> String {
     let whose = if templates == 1 { "the template's" } else { "any template's" };
-    let nearest = names.iter().min_by_key(|n| edit_distance(name, n));
+    let nearest = names.iter().min_by_key(|n| crate::files::edit_distance(name, n));
     let hint = match nearest {
         Some(n) => format!(" ({}); the nearest is {n:?}", names.join(", ")),
         None => " (the template has no features)".to_string(),
     };
     format!("{task_name}: features[{i}].name: {name:?} matches none of {whose} features{hint}")
-}
-
-/// Levenshtein distance, by characters.
-fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut diag = row[0];
-        row[0] = i + 1;
-        for (j, cb) in b.iter().enumerate() {
-            let up = row[j + 1];
-            row[j + 1] = (diag + usize::from(ca != *cb)).min(up + 1).min(row[j] + 1);
-            diag = up;
-        }
-    }
-    row[b.len()]
 }
 
 /// The selection rule between templates: most matched features, then least bending

@@ -156,7 +156,7 @@ impl Config {
 
     fn set(&mut self, full: &str, value: &str, by: &str) -> Result<(), String> {
         if !known(full) {
-            let near = KEYS.iter().map(|k| full_name(k.group, k.name)).min_by_key(|k| distance(k, full)).unwrap_or_default();
+            let near = KEYS.iter().map(|k| full_name(k.group, k.name)).min_by_key(|k| crate::files::edit_distance(k, full)).unwrap_or_default();
             return Err(format!("{by}: unknown key {full:?} (did you mean {near:?}? `mimic daemon --print-config` lists them all)"));
         }
         if !value.is_ascii() {
@@ -254,22 +254,6 @@ pub fn documented_file() -> String {
         let _ = writeln!(out, "// {}\n{:<18} {value}", k.help, k.name);
     }
     out
-}
-
-/// Edit distance, for "did you mean".
-fn distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut prev = row[0];
-        row[0] = i + 1;
-        for (j, cb) in b.iter().enumerate() {
-            let cur = row[j + 1];
-            row[j + 1] = (prev + usize::from(ca != *cb)).min(row[j] + 1).min(row[j + 1] + 1);
-            prev = cur;
-        }
-    }
-    row[b.len()]
 }
 
 #[cfg(test)]

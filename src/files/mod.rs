@@ -174,3 +174,20 @@ fn features<const D: usize>(file: &str, list: &[RawFeature]) -> Result<Vec<crate
     }
     Ok(out)
 }
+
+/// Levenshtein distance, by characters: for "did you mean" in the messages
+/// about names (features, configuration keys).
+pub fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diag = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let up = row[j + 1];
+            row[j + 1] = (diag + usize::from(ca != *cb)).min(up + 1).min(row[j] + 1);
+            diag = up;
+        }
+    }
+    row[b.len()]
+}

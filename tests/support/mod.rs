@@ -8,6 +8,8 @@
 
 #![allow(dead_code)]
 
+pub mod alloc;
+
 use std::io::{BufRead, BufReader, Write};
 use std::net::SocketAddr;
 use std::path::PathBuf;
