@@ -438,6 +438,17 @@ fn a_task_s_obstacles_are_kept_clear_and_bad_ones_are_named() {
         let out = plan(&dir, TEMPLATE, &task);
         assert_one_line_error(&out, &[field]);
     }
+    // a box, and a box given both ways
+    let task = TASK.replace(
+        "\"waypoints\":[[6,7]],",
+        &format!("\"waypoints\":[[6,7]],\"obstacles\":[{{\"center\":[{},{}],\"half\":[0.8,0.6],\"rotation_deg\":[30],\"margin\":0.3}}],", mid[0], mid[1]),
+    );
+    let out = plan(&dir, TEMPLATE, &task);
+    assert!(out.status.success(), "{out:?}");
+    for (bad, says) in [("\"half\":[1,1],\"radius\":1", "not both"), ("\"half\":[1,0]", "positive"), ("\"half\":[1,1],\"rotation_deg\":[1,2,3]", "one angle")] {
+        let task = TASK.replace("\"waypoints\":[[6,7]],", &format!("\"waypoints\":[[6,7]],\"obstacles\":[{{\"center\":[3,3],{bad}}}],"));
+        assert_one_line_error(&plan(&dir, TEMPLATE, &task), &["obstacles[0]", says]);
+    }
     // the forced waypoint inside an obstacle
     let task = TASK.replace("\"waypoints\":[[6,7]],", "\"waypoints\":[[6,7]],\"obstacles\":[{\"center\":[6,7],\"radius\":1}],");
     assert_one_line_error(&plan(&dir, TEMPLATE, &task), &["waypoint 0 lies inside obstacle 0"]);

@@ -415,16 +415,16 @@ fn obstacles_are_kept_clear_by_their_margin_and_the_shape_away_from_them_is_kept
         .collect();
     let problem = Problem { template: &template, start: template[0], features: &corners, waypoints: &[], params: Params::default() };
     let free = plan(&problem).expect("a plan without obstacles");
-    let disc = |x: f64, y: f64| Obstacle { centre: P2::new(x, y), radius: 12.0, margin: 4.0 };
+    let disc = |x: f64, y: f64| Obstacle::ball(P2::new(x, y), 12.0, 4.0);
     for obstacles in [vec![disc(100.0, 0.0)], vec![disc(60.0, 2.0), disc(140.0, -2.0)]] {
         let avoided = Planner::default().plan_avoiding(&problem, &[], &obstacles).expect("a plan around the obstacles");
         for (k, o) in obstacles.iter().enumerate() {
             let closest = avoided.path.iter().map(|p| (p - o.centre).norm()).fold(f64::INFINITY, f64::min);
-            assert!(closest >= o.radius + o.margin - 1e-9, "obstacle {k}: the path comes within {closest:.2} of its centre");
+            assert!(closest >= 12.0 + o.margin - 1e-9, "obstacle {k}: the path comes within {closest:.2} of its centre");
         }
         assert!(avoided.adjustments > 0);
         // away from the obstacles (two radii and more), the path keeps its shape
-        let far = |p: &P2| obstacles.iter().all(|o| (p - o.centre).norm() > 2.0 * o.radius + 10.0);
+        let far = |p: &P2| obstacles.iter().all(|o| (p - o.centre).norm() > 2.0 * 12.0 + 10.0);
         let (a, b): (Vec<P2>, Vec<P2>) = free.path.iter().zip(&avoided.path).filter(|(p, _)| far(p)).map(|(p, q)| (*p, *q)).unzip();
         assert!(a.len() > 15, "{} points away from the obstacles", a.len());
         let r = score(&a, &b).expect("score").r.expect("r");
@@ -432,7 +432,7 @@ fn obstacles_are_kept_clear_by_their_margin_and_the_shape_away_from_them_is_kept
     }
     // in 3-D, a sphere across a straight reach
     let line: Vec<Point<3>> = (0..60).map(|i| Point::<3>::new(i as f64 * 0.005, 0.0, 0.1)).collect();
-    let sphere = Obstacle { centre: Point::<3>::new(0.15, 0.0, 0.1), radius: 0.03, margin: 0.01 };
+    let sphere = Obstacle::ball(Point::<3>::new(0.15, 0.0, 0.1), 0.03, 0.01);
     let p3 = Problem { template: &line, start: line[0], features: &[], waypoints: &[], params: Params::defaults(Units::M) };
     let around = Planner::default().plan_avoiding(&p3, &[], &[sphere]).expect("around the sphere");
     assert!(around.path.iter().all(|p| (p - sphere.centre).norm() >= 0.04 - 1e-9));
@@ -444,4 +444,32 @@ fn obstacles_are_kept_clear_by_their_margin_and_the_shape_away_from_them_is_kept
     ));
     let err = Planner::default().plan_avoiding(&problem, &[], &[disc(0.0, 0.0)]).expect_err("the start is inside");
     assert!(matches!(err, PlanError::Blocked { obstacle: 0, .. }), "{err}");
+    // boxes in 3-D, square to the axes and turned 30 degrees about z, across the reach
+    let turned = *nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 30f64.to_radians()).matrix();
+    for rotation in [nalgebra::Matrix3::identity(), turned] {
+        let cuboid = Obstacle::cuboid(Point::<3>::new(0.15, 0.005, 0.1), Point::<3>::new(0.02, 0.03, 0.015), rotation, 0.01);
+        let around = Planner::default().plan_avoiding(&p3, &[], &[cuboid]).expect("around the box");
+        let closest = around.path.iter().map(|p| cuboid.distance(p)).fold(f64::INFINITY, f64::min);
+        assert!(closest >= 0.01 - 1e-9, "the path comes {closest:.4} m from the box's surface");
+        assert!(cuboid.distance(&Point::<3>::new(0.15, 0.0, 0.1)) < 0.0, "the straight reach went through it");
+    }
+}
+
+#[test]
+fn a_box_measures_its_distance_and_pushes_points_out_through_the_nearest_face() {
+    use mimic::plan::Obstacle;
+    let square = Obstacle::cuboid(P2::new(0.0, 0.0), P2::new(1.0, 2.0), nalgebra::Matrix2::identity(), 0.5);
+    for (p, want) in [((3.0, 0.0), 2.0), ((2.0, 3.0), 2f64.sqrt()), ((0.0, 0.0), -1.0), ((0.5, 1.5), -0.5), ((0.0, -2.5), 0.5)] {
+        let d = square.distance(&P2::new(p.0, p.1));
+        assert!((d - want).abs() < 1e-12, "{p:?}: {d} not {want}");
+    }
+    // inside, out through the nearest face; within the margin, straight away from the box
+    assert_eq!(square.push_out(&P2::new(0.5, 1.8), 0.1), P2::new(0.5, 2.6));
+    assert_eq!(square.push_out(&P2::new(-0.9, 0.0), 0.1), P2::new(-1.6, 0.0));
+    let out = square.push_out(&P2::new(1.2, 2.2), 0.1);
+    assert!((square.distance(&out) - 0.6).abs() < 1e-12, "{out:?}");
+    // turned a quarter: its long side lies along x
+    let turned = Obstacle::cuboid(P2::new(0.0, 0.0), P2::new(1.0, 2.0), *nalgebra::Rotation2::new(std::f64::consts::FRAC_PI_2).matrix(), 0.0);
+    assert!((turned.distance(&P2::new(2.5, 0.0)) - 0.5).abs() < 1e-12);
+    assert!((turned.distance(&P2::new(0.0, 1.5)) - 0.5).abs() < 1e-12);
 }

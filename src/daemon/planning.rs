@@ -101,8 +101,7 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
                 }
                 _ => features,
             };
-            let spheres: Vec<Obstacle<3>> =
-                task.avoid.iter().map(|a| Obstacle { centre: Point::<3>::new(a[0], a[1], a[2]), radius: a[3], margin: s.obstacle_margin }).collect();
+            let spheres: Vec<Obstacle<3>> = task.avoid.iter().map(|a| Obstacle::ball(Point::<3>::new(a[0], a[1], a[2]), a[3], s.obstacle_margin)).collect();
             let (path, adjustments, _) = plan_one(&template, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric, &[], &spheres)?;
             (path.iter().map(|p| [p.x, p.y, p.z]).collect(), adjustments)
         }

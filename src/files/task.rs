@@ -24,14 +24,61 @@ pub struct TaskFile {
     params: RawParams,
 }
 
-/// A disc (2-D) or sphere (3-D) the path keeps clear of by `margin`.
+/// A disc or sphere (`radius`), or a box (`half` its sides, turned by
+/// `rotation_deg`), that the path keeps clear of by `margin`.
 #[derive(Debug, Clone, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawObstacle {
     center: Vec<f64>,
-    radius: f64,
+    #[serde(default)]
+    radius: Option<f64>,
+    #[serde(default)]
+    half: Option<Vec<f64>>,
+    #[serde(default)]
+    rotation_deg: Vec<f64>,
     #[serde(default)]
     margin: f64,
+}
+
+impl RawObstacle {
+    fn typed<const D: usize>(&self, file: &str, i: usize) -> Result<Obstacle<D>, FileError> {
+        let field = |f: &str| format!("obstacles[{i}].{f}");
+        let centre = point(file, field("center"), &self.center)?;
+        if !(self.margin.is_finite() && self.margin >= 0.0) {
+            return Err(FileError::new(file, field("margin"), format!("must be 0 or more, got {}", self.margin)));
+        }
+        match (self.radius, &self.half) {
+            (Some(r), None) if r.is_finite() && r > 0.0 => Ok(Obstacle::ball(centre, r, self.margin)),
+            (Some(r), None) => Err(FileError::new(file, field("radius"), format!("must be a positive number, got {r}"))),
+            (None, Some(half)) => {
+                let half: Point<D> = point(file, field("half"), half)?;
+                if half.iter().any(|h| !(*h > 0.0)) {
+                    return Err(FileError::new(file, field("half"), "half sides must be positive"));
+                }
+                Ok(Obstacle::cuboid(centre, half, rotation::<D>(file, &field("rotation_deg"), &self.rotation_deg)?, self.margin))
+            }
+            _ => Err(FileError::new(file, format!("obstacles[{i}]"), "give a radius (a disc or sphere) or half (a box), not both")),
+        }
+    }
+}
+
+/// A box's turn: none, an angle in 2-D, or roll, pitch and yaw in 3-D (degrees, about x, y, z).
+fn rotation<const D: usize>(file: &str, field: &str, deg: &[f64]) -> Result<nalgebra::SMatrix<f64, D, D>, FileError> {
+    if deg.iter().any(|d| !d.is_finite()) {
+        return Err(FileError::new(file, field, "angles must be finite"));
+    }
+    let m: nalgebra::DMatrix<f64> = match (D, deg.len()) {
+        (_, 0) => nalgebra::DMatrix::identity(D, D),
+        (2, 1) => nalgebra::DMatrix::from_column_slice(2, 2, nalgebra::Rotation2::new(deg[0].to_radians()).matrix().as_slice()),
+        (3, 3) => {
+            let r = nalgebra::Rotation3::from_euler_angles(deg[0].to_radians(), deg[1].to_radians(), deg[2].to_radians());
+            nalgebra::DMatrix::from_column_slice(3, 3, r.matrix().as_slice())
+        }
+        (d, n) => {
+            return Err(FileError::new(file, field, format!("{n} angles: a {d}-D box turns by {}", if d == 2 { "one angle" } else { "roll, pitch and yaw" })))
+        }
+    };
+    Ok(nalgebra::SMatrix::<f64, D, D>::from_fn(|r, c| m[(r, c)]))
 }
 
 /// Planner settings as a file or a command line gives them: each may be absent.
@@ -90,21 +137,7 @@ impl TaskFile {
             start: point(file, "start", &self.start)?,
             features: features(file, &self.features)?,
             waypoints: points(file, "waypoints", &self.waypoints)?,
-            obstacles: self
-                .obstacles
-                .iter()
-                .enumerate()
-                .map(|(i, o)| {
-                    let centre = point(file, format!("obstacles[{i}].center"), &o.center)?;
-                    if !(o.radius.is_finite() && o.radius > 0.0) {
-                        return Err(FileError::new(file, format!("obstacles[{i}].radius"), format!("must be a positive number, got {}", o.radius)));
-                    }
-                    if !(o.margin.is_finite() && o.margin >= 0.0) {
-                        return Err(FileError::new(file, format!("obstacles[{i}].margin"), format!("must be 0 or more, got {}", o.margin)));
-                    }
-                    Ok(Obstacle { centre, radius: o.radius, margin: o.margin })
-                })
-                .collect::<Result<_, _>>()?,
+            obstacles: self.obstacles.iter().enumerate().map(|(i, o)| o.typed(file, i)).collect::<Result<_, _>>()?,
             params,
             units,
         })

@@ -145,18 +145,90 @@ pub struct WarpSummary {
     pub affine_distortion: f64,
 }
 
-/// A sphere (a disc in 2-D) the path must keep clear of by `margin`.
+/// What the path must keep clear of, by `margin`: a ball (a disc in 2-D, a
+/// sphere in 3-D) or a box, axis-aligned or turned.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Obstacle<const D: usize> {
     pub centre: Point<D>,
-    pub radius: f64,
+    pub shape: Shape<D>,
     pub margin: f64,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shape<const D: usize> {
+    Ball {
+        radius: f64,
+    },
+    /// Half its sides along its own axes, and the rotation from its axes to the scene's.
+    Box {
+        half: Point<D>,
+        rotation: nalgebra::SMatrix<f64, D, D>,
+    },
+}
+
 impl<const D: usize> Obstacle<D> {
+    pub fn ball(centre: Point<D>, radius: f64, margin: f64) -> Self {
+        Obstacle { centre, shape: Shape::Ball { radius }, margin }
+    }
+
+    pub fn cuboid(centre: Point<D>, half: Point<D>, rotation: nalgebra::SMatrix<f64, D, D>, margin: f64) -> Self {
+        Obstacle { centre, shape: Shape::Box { half, rotation }, margin }
+    }
+
+    /// The signed distance from `p` to the shape's surface (negative inside).
+    pub fn distance(&self, p: &Point<D>) -> f64 {
+        match self.shape {
+            Shape::Ball { radius } => (p - self.centre).norm() - radius,
+            Shape::Box { half, rotation } => {
+                let q = (rotation.transpose() * (p - self.centre)).abs() - half;
+                q.map(|v| v.max(0.0)).norm() + q.max().min(0.0)
+            }
+        }
+    }
+
     /// How far `p` is inside the obstacle grown by its margin (negative: clear).
     pub fn depth(&self, p: &Point<D>) -> f64 {
-        self.radius + self.margin - (p - self.centre).norm()
+        self.margin - self.distance(p)
+    }
+
+    /// The point nearest `p` that is `extra` beyond the grown obstacle's surface:
+    /// where a point inside it is pinned.
+    pub fn push_out(&self, p: &Point<D>, extra: f64) -> Point<D> {
+        let clear = self.margin + extra;
+        match self.shape {
+            Shape::Ball { radius } => {
+                let away = p - self.centre;
+                let dir = if away.norm() > 0.0 { away / away.norm() } else { Point::<D>::from_fn(|d, _| if d == 0 { 1.0 } else { 0.0 }) };
+                self.centre + dir * (radius + clear)
+            }
+            Shape::Box { half, rotation } => {
+                let mut q = rotation.transpose() * (p - self.centre);
+                let outside = q.abs() - half;
+                if outside.max() <= 0.0 {
+                    // inside: out through the nearest face
+                    let k = outside.imax();
+                    let side = if q[k] >= 0.0 { 1.0 } else { -1.0 };
+                    q[k] = side * (half[k] + clear);
+                } else {
+                    // outside but within the margin: away from the nearest point of the box
+                    let nearest = q.zip_map(&half, |v, h| v.clamp(-h, h));
+                    let n = q - nearest;
+                    q = nearest + n / n.norm() * clear;
+                }
+                self.centre + rotation * q
+            }
+        }
+    }
+
+    fn finite(&self) -> bool {
+        let ok = |v: &Point<D>| v.iter().all(|x| x.is_finite());
+        ok(&self.centre)
+            && self.margin.is_finite()
+            && self.margin >= 0.0
+            && match self.shape {
+                Shape::Ball { radius } => radius.is_finite() && radius > 0.0,
+                Shape::Box { half, rotation } => ok(&half) && half.iter().all(|h| *h > 0.0) && rotation.iter().all(|x| x.is_finite()),
+            }
     }
 }
 
@@ -204,8 +276,8 @@ impl<const D: usize> Planner<D> {
     pub fn plan_avoiding(&mut self, problem: &Problem<'_, D>, at: &[Option<usize>], obstacles: &[Obstacle<D>]) -> Result<Plan<D>, PlanError> {
         let Problem { template, start, features, waypoints, params } = *problem;
         for (k, o) in obstacles.iter().enumerate() {
-            if !(o.centre.iter().all(|v| v.is_finite()) && o.radius.is_finite() && o.radius > 0.0 && o.margin.is_finite() && o.margin >= 0.0) {
-                return Err(PlanError::NonFinite { what: format!("obstacle {k}"), values: o.centre.iter().copied().chain([o.radius, o.margin]).collect() });
+            if !o.finite() {
+                return Err(PlanError::NonFinite { what: format!("obstacle {k}"), values: o.centre.iter().copied().chain([o.margin]).collect() });
             }
             if let Some(j) = waypoints.iter().position(|w| o.depth(w) > 0.0) {
                 return Err(PlanError::WaypointInObstacle { waypoint: j, obstacle: k });
@@ -256,10 +328,7 @@ impl<const D: usize> Planner<D> {
                 let (Some(l), true) = (l, tries[k] <= TRIES_AN_OBSTACLE) else {
                     return Err(PlanError::Blocked { obstacle: k, index: i, depth, tries: tries[k] });
                 };
-                let o = &obstacles[k];
-                let away = path[l] - o.centre;
-                let dir = if away.norm() > 0.0 { away / away.norm() } else { Point::<D>::from_fn(|d, _| if d == 0 { 1.0 } else { 0.0 }) };
-                let out = o.centre + dir * (o.radius + o.margin + params.relax_radius + params.lattice);
+                let out = obstacles[k].push_out(&path[l], params.relax_radius + params.lattice);
                 let at = self.pins.partition_point(|p| p.0 < l);
                 self.pins.insert(at, (l, out));
                 self.controls.push(Control { from: template[l], to: out, label: Label::Obstacle(k) });
