@@ -52,7 +52,7 @@ impl RawObstacle {
             (Some(r), None) => Err(FileError::new(file, field("radius"), format!("must be a positive number, got {r}"))),
             (None, Some(half)) => {
                 let half: Point<D> = point(file, field("half"), half)?;
-                if half.iter().any(|h| !(*h > 0.0)) {
+                if half.iter().any(|h| *h <= 0.0) {
                     return Err(FileError::new(file, field("half"), "half sides must be positive"));
                 }
                 Ok(Obstacle::cuboid(centre, half, rotation::<D>(file, &field("rotation_deg"), &self.rotation_deg)?, self.margin))
