@@ -142,6 +142,14 @@ impl Lab {
         }
     }
 
+    /// `do circle cell K`, planned, then `run` of the move streamed.
+    fn moving(&self, cell: usize, run: Duration) {
+        let planned = self.rpc(&format!("do circle cell {cell}"));
+        assert!(planned.starts_with("[ok] planned"), "{planned}");
+        self.event("moving", Duration::from_secs(5));
+        std::thread::sleep(run);
+    }
+
     /// `learn NAME cell K` while the scripted person draws in cell `demo_cell`.
     fn learn(&self, name: &str, cell: usize) -> String {
         std::thread::scope(|s| {
@@ -279,9 +287,7 @@ fn the_robot_or_the_cameras_going_silent_mid_move_stop_the_stream() {
     lab.start_daemon(&[]);
     assert!(lab.learn("circle", 4).starts_with("[ok]"));
     // the robot killed mid-move
-    assert!(lab.rpc("do circle cell 4").starts_with("[ok] planned"));
-    lab.event("moving", Duration::from_secs(5));
-    std::thread::sleep(Duration::from_millis(800));
+    lab.moving(4, Duration::from_millis(800));
     let killed = Instant::now();
     lab.robot = None;
     let (stopped, at) = lab.event("stopped", Duration::from_secs(5));
@@ -294,9 +300,7 @@ fn the_robot_or_the_cameras_going_silent_mid_move_stop_the_stream() {
     });
     assert!(lab.rpc("wait").starts_with("[ok] done"));
     // the camera killed mid-move
-    assert!(lab.rpc("do circle cell 5").starts_with("[ok] planned"));
-    lab.event("moving", Duration::from_secs(5));
-    std::thread::sleep(Duration::from_millis(500));
+    lab.moving(5, Duration::from_millis(500));
     let killed = Instant::now();
     lab.camera = None;
     let (stopped, at) = lab.event("stopped", Duration::from_secs(5));
@@ -377,9 +381,7 @@ fn the_daemon_killed_mid_move_comes_back_with_its_templates_and_moves_again() {
     let mut lab = Lab::start("killed");
     lab.start_daemon(&[]);
     assert!(lab.learn("circle", 4).starts_with("[ok]"));
-    assert!(lab.rpc("do circle cell 4").starts_with("[ok] planned"));
-    lab.event("moving", Duration::from_secs(5));
-    std::thread::sleep(Duration::from_millis(700));
+    lab.moving(4, Duration::from_millis(700));
     lab.daemon = None; // SIGKILL
     lab.events = None;
     lab.start_daemon(&[]);

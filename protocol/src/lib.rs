@@ -12,6 +12,7 @@ pub mod name;
 pub mod name_server;
 pub mod port;
 pub mod registry;
+pub mod signal;
 pub mod text;
 pub mod wire;
 

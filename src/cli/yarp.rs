@@ -260,14 +260,7 @@ async fn server(ip: std::net::IpAddr, socket: u16, write: bool, namespace: Optio
 
 /// Ctrl-C or SIGTERM: either ends a command cleanly, unregistering its port.
 async fn stop() {
-    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-        Ok(s) => s,
-        Err(_) => return std::future::pending().await,
-    };
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        _ = term.recv() => {}
-    }
+    mimic_protocol::signal::ctrl_c_or_term().await;
 }
 
 async fn write(ns: &NameServer, name: &str, dests: &[String]) -> Result<(), String> {

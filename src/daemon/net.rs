@@ -45,14 +45,7 @@ pub async fn serve_rpc(mut inbox: tokio::sync::mpsc::Receiver<mimic_protocol::po
 }
 
 pub async fn signals(ctl: Sender<Input>) {
-    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-        Ok(t) => t,
-        Err(_) => return,
-    };
-    let why = tokio::select! {
-        _ = tokio::signal::ctrl_c() => "Ctrl-C",
-        _ = term.recv() => "SIGTERM",
-    };
+    let why = mimic_protocol::signal::ctrl_c_or_term().await;
     let _ = ctl.send(Input::Quit(why));
 }
 

@@ -6,3 +6,12 @@ pub mod chain;
 pub mod hand;
 pub mod pattern;
 pub mod scene;
+
+/// Log lines on stderr, `info` and up unless `MIMIC_LOG` says otherwise (as `mimic`'s own).
+pub fn log_to_stderr() {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("MIMIC_LOG").unwrap_or_else(|_| "info".into()))
+        .init();
+}

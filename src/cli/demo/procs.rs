@@ -173,13 +173,7 @@ fn runtime() -> Result<tokio::runtime::Runtime, String> {
 fn watch_signals() {
     std::thread::spawn(|| {
         let Ok(rt) = runtime() else { return };
-        rt.block_on(async {
-            let Ok(mut term) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) else { return };
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = term.recv() => {}
-            }
-        });
+        rt.block_on(mimic_protocol::signal::ctrl_c_or_term());
         INTERRUPTED.store(true, Ordering::Relaxed);
     });
 }

@@ -93,11 +93,7 @@ struct Args {
 }
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("MIMIC_LOG").unwrap_or_else(|_| "info".into()))
-        .init();
+    mimic_tools::log_to_stderr();
     let args = Args::parse();
     if let Err(e) = run(&args) {
         eprintln!("mimic-fake-camera: {e}");

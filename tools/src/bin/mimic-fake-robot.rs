@@ -63,11 +63,7 @@ struct Args {
 }
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("MIMIC_LOG").unwrap_or_else(|_| "info".into()))
-        .init();
+    mimic_tools::log_to_stderr();
     let args = Args::parse();
     let result =
         tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| e.to_string()).and_then(|rt| rt.block_on(run(&args)));
@@ -156,7 +152,7 @@ async fn run(args: &Args) -> Result<(), String> {
     eprintln!("mimic-fake-robot: {prefix} ready, hand at {:?}", robot.hand.pose());
     let mut tick = tokio::time::interval(Duration::from_secs_f64(args.period));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut stop = std::pin::pin!(stop());
+    let mut stop = std::pin::pin!(mimic_protocol::signal::ctrl_c_or_term());
     loop {
         tokio::select! {
             biased;
@@ -303,17 +299,5 @@ impl Robot {
             Request::Acknowledged => ack(vec![]),
             Request::Unknown => cartesian::nack(),
         }
-    }
-}
-
-/// Ctrl-C or SIGTERM.
-async fn stop() {
-    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-        Ok(s) => s,
-        Err(_) => return std::future::pending().await,
-    };
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        _ = term.recv() => {}
     }
 }
