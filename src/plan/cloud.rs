@@ -19,7 +19,11 @@ pub const LANES: usize = 8;
 
 #[derive(Clone, Debug)]
 pub struct Clouds<const D: usize> {
+    /// Grown to the most a plan's clouds may hold and never shrunk: filling then
+    /// writes in place, and planning again touches no allocator.
     coords: [Vec<f64>; D],
+    /// Candidates written, padding included.
+    len: usize,
     /// Padded start of each stage, plus the end.
     starts: Vec<usize>,
     /// Real candidates of each stage (the rest of its chunk is padding).
@@ -28,13 +32,14 @@ pub struct Clouds<const D: usize> {
 
 impl<const D: usize> Default for Clouds<D> {
     fn default() -> Self {
-        Clouds { coords: std::array::from_fn(|_| Vec::new()), starts: vec![0], lens: Vec::new() }
+        Clouds { coords: std::array::from_fn(|_| Vec::new()), len: 0, starts: vec![0], lens: Vec::new() }
     }
 }
 
 /// Checks, before any point is made, that clouds of `radius` over `lattice` for
 /// `stages` points stay within [`MAX_CLOUD`] each and [`MAX_CANDIDATES`] in all.
-pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> Result<(), PlanError> {
+/// Returns the most candidates they may hold, padding included.
+pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> Result<usize, PlanError> {
     let estimate = (2.0 * radius / lattice + 1.0).powi(D as i32);
     // NaN (a NaN radius or lattice) must fail too
     if estimate.is_nan() || estimate > MAX_CLOUD as f64 {
@@ -44,14 +49,16 @@ pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> R
     if stages.saturating_mul(padded) > MAX_CANDIDATES {
         return Err(PlanError::TooManyCandidates { points: stages, per_point: padded, limit: MAX_CANDIDATES });
     }
-    Ok(())
+    // floor(2r / h) + 1 lattice points along an axis, one more for rounding
+    let most = ((2.0 * radius / lattice).floor() + 2.0).powi(D as i32) as usize;
+    Ok(stages * most.div_ceil(LANES) * LANES)
 }
 
 impl<const D: usize> Clouds<D> {
     /// Fills one cloud per warped point. Stage 0 is exactly `start`; a pinned stage
     /// (`pins` sorted by stage) is exactly its waypoint.
     pub fn build(&mut self, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], lattice: f64, radius: f64) -> Result<(), PlanError> {
-        check_size::<D>(radius, lattice, warped.len())?;
+        let most = check_size::<D>(radius, lattice, warped.len())?;
         const LIMIT: f64 = (1u64 << 52) as f64;
         let off = |v: f64| {
             let steps = (v.abs() + radius) / lattice;
@@ -61,8 +68,11 @@ impl<const D: usize> Clouds<D> {
             return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice });
         }
         for c in &mut self.coords {
-            c.clear();
+            if c.len() < most {
+                c.resize(most, 0.0);
+            }
         }
+        self.len = 0;
         self.starts.clear();
         self.starts.push(0);
         self.lens.clear();
@@ -70,22 +80,30 @@ impl<const D: usize> Clouds<D> {
         Ok(())
     }
 
+    #[inline(always)]
     fn push(&mut self, p: &[f64; D]) {
         for (c, v) in self.coords.iter_mut().zip(p) {
-            c.push(*v);
+            c[self.len] = *v;
         }
+        self.len += 1;
     }
 
     /// Closes the stage that began at `before`: pads it to whole chunks.
     fn close(&mut self, before: usize) {
-        let len = self.coords[0].len() - before;
+        let len = self.len - before;
         let padded = before + len.div_ceil(LANES) * LANES;
         for c in &mut self.coords {
             let pad = c[before];
-            c.resize(padded, pad);
+            c[before + len..padded].fill(pad);
         }
+        self.len = padded;
         self.lens.push(len);
         self.starts.push(padded);
+    }
+
+    /// Candidates in all stages, padding included.
+    pub fn len(&self) -> usize {
+        self.len
     }
 
     pub fn stages(&self) -> usize {
@@ -97,8 +115,8 @@ impl<const D: usize> Clouds<D> {
         (self.starts[l], self.lens[l])
     }
 
-    pub fn coords(&self) -> &[Vec<f64>; D] {
-        &self.coords
+    pub fn coords(&self) -> [&[f64]; D] {
+        std::array::from_fn(|d| &self.coords[d][..self.len])
     }
 
     pub fn point(&self, i: usize) -> Point<D> {
@@ -131,7 +149,7 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
         while pins.peek().is_some_and(|p| p.0 < l) {
             pins.next();
         }
-        let before = clouds.coords[0].len();
+        let before = clouds.len;
         if l == 0 {
             clouds.push(&std::array::from_fn(|d| start[d]));
         } else if let Some((_, b)) = pins.peek().filter(|p| p.0 == l) {
@@ -166,7 +184,7 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
                     }
                 }
             }
-            if clouds.coords[0].len() == before {
+            if clouds.len == before {
                 clouds.push(&std::array::from_fn(|d| (w[d] * inv_h).round() * h));
             }
         }
@@ -215,7 +233,7 @@ mod tests {
             } else {
                 prop_assert_eq!(got, want);
             }
-            prop_assert_eq!(c.coords()[0].len() % LANES, 0);
+            prop_assert_eq!(c.len() % LANES, 0);
         }
     }
 

@@ -11,8 +11,8 @@
 //! broadcasts the candidates `V` of the stage before. The index of `V` rides in
 //! the low bits of the (non-negative) cost, so the inner loop is a plain
 //! minimum with no compare-and-select chain; the few low bits it costs are far
-//! below the tie weight, and the route's energy is recomputed exactly from the path. Compiled for AVX-512 and AVX2 besides the baseline and
-//! chosen at run time.
+//! below the tie weight, and the route's energy is recomputed exactly from the
+//! path. Compiled for AVX-512 and AVX2 besides the baseline and chosen at run time.
 
 use multiversion::multiversion;
 
@@ -31,13 +31,15 @@ const _: () = assert!(MAX_CLOUD.is_power_of_two());
 pub struct Router {
     cost: Vec<f64>,
     back: Vec<u32>,
+    /// A stage's predecessor terms and centred coordinates.
+    scratch: Vec<f64>,
 }
 
 impl Router {
     /// Writes the chosen candidate of every stage into `path` and returns the
     /// route's energy `sum |m'_l - m'_{l-1}|^2`.
     pub fn route<const D: usize>(&mut self, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
-        let total = clouds.coords()[0].len();
+        let total = clouds.len();
         self.cost.clear();
         self.cost.resize(total, 0.0);
         self.back.clear();
@@ -47,7 +49,8 @@ impl Router {
         if stages == 0 {
             return 0.0;
         }
-        forward(clouds, warped, &mut self.cost, &mut self.back);
+        self.scratch.resize((D + 1) * MAX_CLOUD, 0.0);
+        forward(clouds, warped, &mut self.cost, &mut self.back, &mut self.scratch);
 
         let (ls, ln) = clouds.span(stages - 1);
         let mut at = ls;
@@ -66,70 +69,106 @@ impl Router {
 }
 
 /// `CE` and the best predecessor of every candidate, stage after stage.
+///
+/// Each stage is worked in coordinates centred on its warped point `w`, where
+/// `|U - V|^2 = |U|^2 + |V|^2 - 2 U.V`: the terms of a predecessor `V` are
+/// gathered once into `q_V = CE(V) - least + |V|^2 + M` (`M` the stage's largest
+/// `|U|^2`, which keeps every key non-negative), so that a pair costs two
+/// multiply-adds, and `|U|^2` is added back after the minimum (it is also the
+/// tie term's distance to `w`).
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
-#[allow(clippy::needless_range_loop)] // a stage indexes the clouds and the warped path together
-fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64], back: &mut [u32]) {
-    let coords = clouds.coords();
-    let mut best = [f64::INFINITY; MAX_CLOUD];
+#[allow(clippy::needless_range_loop)] // lanes index several arrays together
+fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64], back: &mut [u32], scratch: &mut [f64]) {
+    let coords = &clouds.coords();
     let (s0, _) = clouds.span(0);
     cost[s0..s0 + LANES].fill(f64::INFINITY);
     cost[s0] = TIE_WEIGHT * (clouds.point(s0) - warped[0]).norm_squared();
+    let (q, centred) = scratch.split_at_mut(MAX_CLOUD);
     for l in 1..clouds.stages() {
         let (ps, pn) = clouds.span(l - 1);
         let (cs, cn) = clouds.span(l);
-        let lanes = cn.div_ceil(LANES) * LANES;
+        let (plen, clen) = (pn.div_ceil(LANES) * LANES, cn.div_ceil(LANES) * LANES);
+        let w = warped[l];
+        // Stages are short, so the work around the pairs runs in whole chunks too
+        // (padding repeats a stage's first candidate and costs +inf).
         // Costs are kept relative to the stage before's least, so that the index bits
-        // cost the same tiny fraction on every stage. Padding holds +inf.
+        // cost the same tiny fraction on every stage.
         let mut least = [f64::INFINITY; LANES];
-        for chunk in cost[ps..ps + pn.div_ceil(LANES) * LANES].chunks_exact(LANES) {
+        for chunk in cost[ps..ps + plen].chunks_exact(LANES) {
             for i in 0..LANES {
                 least[i] = if chunk[i] < least[i] { chunk[i] } else { least[i] };
             }
         }
         let floor = least.iter().fold(f64::INFINITY, |m, &c| if c < m { c } else { m });
-        let u: [&[f64]; D] = std::array::from_fn(|d| &coords[d][cs..cs + lanes]);
-        let best = &mut best[..lanes];
-        best.fill(f64::INFINITY);
-        // Four predecessors a pass: the running minimum lives in memory, and one
-        // store-to-load round trip per four candidates keeps that chain short.
-        let mut v = 0;
-        while v < pn {
-            let k = (pn - v).min(4);
-            // Past the stage's end, repeat its last candidate: a repeat cannot change a minimum.
-            let at: [usize; 4] = std::array::from_fn(|j| v + j.min(k - 1));
-            let c: [f64; 4] = std::array::from_fn(|j| cost[ps + at[j]] - floor);
-            let p: [[f64; D]; 4] = std::array::from_fn(|j| std::array::from_fn(|d| coords[d][ps + at[j]]));
-            let tag: [u64; 4] = std::array::from_fn(|j| at[j] as u64);
-            for i in 0..lanes {
-                let key = |j: usize| {
-                    let mut e = c[j];
-                    for d in 0..D {
-                        let t = u[d][i] - p[j][d];
-                        e += t * t;
-                    }
-                    f64::from_bits((e.to_bits() & !INDEX_MASK) | tag[j])
-                };
-                let (k0, k1, k2, k3) = (key(0), key(1), key(2), key(3));
-                let a = if k1 < k0 { k1 } else { k0 };
-                let b = if k3 < k2 { k3 } else { k2 };
-                let m = if b < a { b } else { a };
-                best[i] = if m < best[i] { m } else { best[i] };
+        let mut most = [0.0f64; LANES];
+        for chunk in (cs..cs + clen).step_by(LANES) {
+            let u = chunk_of(coords, chunk);
+            for i in 0..LANES {
+                let mut n = 0.0;
+                for d in 0..D {
+                    let t = u[d][i] - w[d];
+                    n += t * t;
+                }
+                most[i] = if n > most[i] { n } else { most[i] };
             }
-            v += 4;
         }
-        let w = warped[l];
-        for i in 0..cn {
-            let bits = best[i].to_bits();
-            let mut dw = 0.0;
+        let m = most.iter().fold(0.0f64, |m, &c| if c > m { c } else { m });
+        for chunk in (0..plen).step_by(LANES) {
+            let v = chunk_of(coords, ps + chunk);
+            let mut n = [0.0; LANES];
             for d in 0..D {
-                let o = u[d][i] - w[d];
-                dw += o * o;
+                let out = &mut centred[d * MAX_CLOUD + chunk..d * MAX_CLOUD + chunk + LANES];
+                for i in 0..LANES {
+                    let t = v[d][i] - w[d];
+                    out[i] = t;
+                    n[i] += t * t;
+                }
             }
-            cost[cs + i] = f64::from_bits(bits & !INDEX_MASK) + floor + TIE_WEIGHT * dw;
-            back[cs + i] = (ps as u64 + (bits & INDEX_MASK)) as u32;
+            let (qc, cc) = (&mut q[chunk..chunk + LANES], &cost[ps + chunk..ps + chunk + LANES]);
+            for i in 0..LANES {
+                qc[i] = cc[i] - floor + n[i] + m;
+            }
         }
-        cost[cs + cn..cs + lanes].fill(f64::INFINITY);
+        let q = &q[..pn];
+        let vc: [&[f64]; D] = std::array::from_fn(|d| &centred[d * MAX_CLOUD..d * MAX_CLOUD + pn]);
+        for chunk in (cs..cs + clen).step_by(LANES) {
+            let u = chunk_of(coords, chunk);
+            let a: [[f64; LANES]; D] = std::array::from_fn(|d| std::array::from_fn(|i| -2.0 * (u[d][i] - w[d])));
+            let mut best = [f64::INFINITY; LANES];
+            for (v, &qv) in q.iter().enumerate() {
+                let p: [f64; D] = std::array::from_fn(|d| vc[d][v]);
+                for i in 0..LANES {
+                    let mut e = qv;
+                    for d in 0..D {
+                        e += a[d][i] * p[d];
+                    }
+                    let key = f64::from_bits((e.to_bits() & !INDEX_MASK) | v as u64);
+                    best[i] = if key < best[i] { key } else { best[i] };
+                }
+            }
+            let mut c = [0.0; LANES];
+            let mut b = [0u32; LANES];
+            for i in 0..LANES {
+                let bits = best[i].to_bits();
+                let mut n = 0.0;
+                for d in 0..D {
+                    n += a[d][i] * a[d][i];
+                }
+                let n = n * 0.25;
+                c[i] = f64::from_bits(bits & !INDEX_MASK) - m + n + floor + TIE_WEIGHT * n;
+                b[i] = (ps as u64 + (bits & INDEX_MASK)) as u32;
+            }
+            cost[chunk..chunk + LANES].copy_from_slice(&c);
+            back[chunk..chunk + LANES].copy_from_slice(&b);
+        }
+        cost[cs + cn..cs + clen].fill(f64::INFINITY);
     }
+}
+
+/// Candidates `at..at + LANES`, a slice a coordinate.
+#[inline(always)]
+fn chunk_of<'a, const D: usize>(coords: &[&'a [f64]; D], at: usize) -> [&'a [f64]; D] {
+    std::array::from_fn(|d| &coords[d][at..at + LANES])
 }
 
 #[cfg(test)]
