@@ -46,6 +46,16 @@ fn bench(c: &mut Criterion) {
         })
     });
     c.bench_function("fit 5 control points", |b| b.iter(|| Warp::fit(black_box(&controls), 0.0)));
+    // what benches/scipy_tps.py times for scipy's RBFInterpolator
+    c.bench_function("fit + warp 1000 points, 5 control points", |b| {
+        b.iter(|| {
+            cache.clear();
+            if let Ok(warp) = Warp::fit(black_box(&controls), 0.0) {
+                warp.apply_cached(&template, &mut cache, &mut out);
+            }
+            black_box(&out);
+        })
+    });
 
     let problem = Problem { template: &template, start, features: &features, waypoints: &waypoints, params: Params::default() };
     let mut planner = Planner::default();
