@@ -1,16 +1,29 @@
 //! The latency tool runs both halves as processes and reports what it saw.
 
+/// The number after `"key":` in a JSON line.
+fn field(line: &str, key: &str) -> Option<f64> {
+    line.split(&format!("\"{key}\":")).nth(1)?.split([',', '}']).next()?.parse().ok()
+}
+
 #[test]
-fn mimic_latency_measures_iceoryx2_between_two_processes() {
+fn mimic_latency_measures_iceoryx2_between_two_processes_beside_the_wakeup_floor() {
+    // the default size, a 640x480 rgb8 image's bytes, which no single row may hold
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_mimic-latency"))
-        .args(["transport", "--transport", "iceoryx2", "--size", "4096", "--rate", "200", "--count", "100", "--json"])
+        .args(["transport", "--transport", "wakeup,iceoryx2", "--rate", "200", "--count", "100", "--json"])
         .output()
         .expect("run mimic-latency");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let line = String::from_utf8_lossy(&out.stdout);
-    assert!(line.starts_with("{\"transport\":\"iceoryx2\",\"size\":4096"), "{line}");
-    let received: u64 = line.split("\"received\":").nth(1).and_then(|r| r.split(',').next()).and_then(|v| v.parse().ok()).expect("received");
-    assert!(received >= 90, "{line}");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    assert!(lines[0].starts_with("{\"transport\":\"wakeup\""), "{text}");
+    assert!(lines[1].starts_with("{\"transport\":\"iceoryx2\",\"size\":921600"), "{text}");
+    for line in &lines {
+        assert!(field(line, "received").is_some_and(|r| r >= 90.0), "{line}");
+    }
+    // the floor is named beside the frames' figures, not beside its own
+    assert!(field(lines[1], "p50_over_floor").is_some_and(|r| r > 0.0), "{text}");
+    assert!(field(lines[0], "p50_over_floor").is_none(), "{text}");
 }
 
 #[test]
@@ -43,7 +56,9 @@ fn without_a_name_server_yarp_is_skipped_and_iceoryx2_still_reported() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("yarp skipped") && err.contains("yarpserver --write"), "{err}");
-    assert!(String::from_utf8_lossy(&out.stdout).starts_with("{\"transport\":\"iceoryx2\""));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let transports: Vec<&str> = text.lines().filter_map(|l| l.split('"').nth(3)).collect();
+    assert_eq!(transports, ["wakeup", "iceoryx2"], "{text}");
     let _ = std::fs::remove_dir_all(conf);
 }
 

@@ -1,5 +1,7 @@
 //! Frame latency from one process to another, over iceoryx2 shared memory and
-//! over mimic's own YARP tcp port on loopback, in one run.
+//! over mimic's own YARP tcp port on loopback, in one run, beside the floor: a
+//! bare wake-up of the kind iceoryx2's events use (a unix datagram carrying
+//! only the stamp), which no transport between two processes can beat.
 //!
 //! The tool subscribes, then starts a copy of itself as the publisher. Each frame
 //! is written in full, stamped with CLOCK_MONOTONIC (the same clock in every
@@ -12,7 +14,7 @@ use bytes::{BufMut, BytesMut};
 use clap::{Parser, Subcommand, ValueEnum};
 use hdrhistogram::Histogram;
 use mimic_ipc::frames::{FramePublisher, FrameSubscriber};
-use mimic_ipc::header::{monotonic_ns, FrameHeader, PixelFormat};
+use mimic_ipc::header::{monotonic_ns, FrameHeader, PixelFormat, MAX_SIDE};
 use mimic_protocol::bottle::{encode_item, encode_mixed_head, skim, tag, Limits, Value};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Port, PortOptions};
@@ -27,8 +29,9 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Publisher and subscriber in two processes; prints p50/p90/p99/p99.9/max in
-    /// microseconds and the frames lost, per transport. The YARP transport needs a
-    /// yarpserver (found through yarp.conf, or --name-server).
+    /// microseconds and the frames lost, per transport, and each p50 and p99 as a
+    /// multiple of the wake-up floor measured in the same run. The YARP transport
+    /// needs a yarpserver (found through yarp.conf, or --name-server).
     Transport(TransportArgs),
     /// Stereo frames into a running `mimic daemon`, timed to the tracks it writes on
     /// <daemon>/tracks:o: p50/p90/p99/p99.9/max per camera, frames lost, the daemon's CPU and RSS.
@@ -62,8 +65,9 @@ struct Load {
 
 #[derive(clap::Args, Debug)]
 struct TransportArgs {
-    /// Transports to measure, one after the other.
-    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,yarp")]
+    /// Transports to measure, one after the other; `wakeup` is the floor, a bare
+    /// unix datagram of 8 bytes (the stamp) from one process to the other.
+    #[arg(long, value_delimiter = ',', default_value = "wakeup,iceoryx2,yarp")]
     transport: Vec<Transport>,
     #[command(flatten)]
     load: Load,
@@ -78,6 +82,7 @@ struct TransportArgs {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum Transport {
+    Wakeup,
     Iceoryx2,
     Yarp,
 }
@@ -85,6 +90,7 @@ enum Transport {
 impl Transport {
     fn name(self) -> &'static str {
         match self {
+            Transport::Wakeup => "wakeup",
             Transport::Iceoryx2 => "iceoryx2",
             Transport::Yarp => "yarp",
         }
@@ -97,6 +103,7 @@ fn main() {
         Cmd::Transport(args) => transport(&args),
         Cmd::Chain(args) => mimic_tools::chain::run(&args),
         Cmd::Publish { transport, target, load, name_server } => match transport {
+            Transport::Wakeup => publish_wakeup(&target, &load),
             Transport::Iceoryx2 => publish_iceoryx2(&target, &load),
             Transport::Yarp => runtime().and_then(|rt| rt.block_on(publish_yarp(&target, &load, name_server.as_deref()))),
         },
@@ -136,25 +143,34 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
     let mut reports = Vec::new();
     for t in transports {
         reports.push(match t {
+            Transport::Wakeup => measure_wakeup(&args.load)?,
             Transport::Iceoryx2 => measure_iceoryx2(&args.load)?,
             Transport::Yarp => runtime()?.block_on(measure_yarp(&args.load, ns))?,
         });
     }
     if !args.json {
         println!("{} frames of {} B at {} Hz, microseconds from send to receipt", args.load.count, args.load.size, args.load.rate);
-        println!("{:<10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6}", "transport", "p50", "p90", "p99", "p99.9", "max", "received", "lost");
+        println!(
+            "{:<10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6} {:>14}",
+            "transport", "p50", "p90", "p99", "p99.9", "max", "received", "lost", "x floor p50/99"
+        );
     }
+    let quantile = |r: &Report, p: f64| r.hist.value_at_quantile(p) as f64 / 1000.0;
+    let floor = reports.iter().find(|r| r.transport == Transport::Wakeup && r.received > 0).map(|r| (quantile(r, 0.5), quantile(r, 0.99)));
     for r in &reports {
-        let q = |p: f64| r.hist.value_at_quantile(p) as f64 / 1000.0;
+        let q = |p: f64| quantile(r, p);
         let max = r.hist.max() as f64 / 1000.0;
+        let ratio = floor.filter(|_| r.transport != Transport::Wakeup && r.received > 0).map(|(f50, f99)| (q(0.5) / f50, q(0.99) / f99));
         if args.json {
+            let ratio = ratio.map_or(String::new(), |(a, b)| format!(",\"p50_over_floor\":{a:.2},\"p99_over_floor\":{b:.2}"));
             println!(
-                "{{\"transport\":\"{}\",\"size\":{},\"rate\":{},\"count\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"received\":{},\"lost\":{}}}",
+                "{{\"transport\":\"{}\",\"size\":{},\"rate\":{},\"count\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"received\":{},\"lost\":{}{ratio}}}",
                 r.transport.name(), args.load.size, args.load.rate, args.load.count, q(0.5), q(0.9), q(0.99), q(0.999), max, r.received, r.lost
             );
         } else {
+            let ratio = ratio.map_or(String::new(), |(a, b)| format!("{a:.2} / {b:.2}"));
             println!(
-                "{:<10} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9} {:>6}",
+                "{:<10} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9} {:>6} {:>14}",
                 r.transport.name(),
                 q(0.5),
                 q(0.9),
@@ -162,7 +178,8 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
                 q(0.999),
                 max,
                 r.received,
-                r.lost
+                r.lost,
+                ratio
             );
         }
     }
@@ -222,12 +239,59 @@ fn measure_iceoryx2(load: &Load) -> Result<Report, String> {
     Ok(Report { transport: Transport::Iceoryx2, hist, received, lost: load.count.saturating_sub(received) })
 }
 
+/// The floor: the subscriber asleep in `recv` on a unix datagram socket, the
+/// publisher sending it 8 bytes (sequence and stamp, nothing else).
+fn measure_wakeup(load: &Load) -> Result<Report, String> {
+    let dir = std::env::temp_dir().join(format!("mimic-latency-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let path = dir.join("wakeup.sock");
+    let socket = std::os::unix::net::UnixDatagram::bind(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let target = path.to_string_lossy().into_owned();
+    let result = (|| {
+        let mut child = publisher(Transport::Wakeup, &target, load, None)?;
+        let mut hist = histogram()?;
+        let mut started = false;
+        let mut buf = [0u8; 16];
+        loop {
+            let wait = if started { idle(load) } else { Duration::from_secs(20) };
+            socket.set_read_timeout(Some(wait)).map_err(|e| e.to_string())?;
+            let Ok(16) = socket.recv(&mut buf) else { break };
+            let now = monotonic_ns();
+            let [seq, stamp] = [0, 8].map(|at| u64::from_le_bytes(buf[at..at + 8].try_into().unwrap_or_default()));
+            let _ = hist.record(now.saturating_sub(stamp).max(1));
+            started = true;
+            if seq + 1 >= load.count {
+                break;
+            }
+        }
+        let _ = child.wait();
+        let received = hist.len();
+        Ok(Report { transport: Transport::Wakeup, hist, received, lost: load.count.saturating_sub(received) })
+    })();
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}
+
+fn publish_wakeup(path: &str, load: &Load) -> Result<(), String> {
+    let socket = std::os::unix::net::UnixDatagram::unbound().map_err(|e| e.to_string())?;
+    socket.connect(path).map_err(|e| format!("{path}: {e}"))?;
+    paced(load, |n| {
+        let mut msg = [0u8; 16];
+        msg[..8].copy_from_slice(&n.to_le_bytes());
+        msg[8..].copy_from_slice(&monotonic_ns().to_le_bytes());
+        socket.send(&msg).map(|_| ()).map_err(|e| format!("{path}: {e}"))
+    })
+}
+
 fn publish_iceoryx2(camera: &str, load: &Load) -> Result<(), String> {
-    let width = u32::try_from(load.size).map_err(|_| "--size too large")?;
+    // A mono image of exactly --size bytes, each side within what a frame may have.
+    let side = MAX_SIDE as usize;
+    let width = (1..=side.min(load.size)).rev().find(|w| load.size % w == 0 && load.size / w <= side);
+    let Some(width) = width else { return Err(format!("--size {} is no image of at most {side} x {side} pixels", load.size)) };
     let mut publisher = FramePublisher::open(camera, load.size).map_err(|e| e.to_string())?;
     // Give the subscriber's side a moment to see the new publisher.
     std::thread::sleep(Duration::from_millis(200));
-    let header = FrameHeader::new(width, 1, None, PixelFormat::Mono8, 0);
+    let header = FrameHeader::new(width as u32, (load.size / width) as u32, None, PixelFormat::Mono8, 0);
     paced(load, |n| publisher.publish(header, |px| px.fill(n as u8)).map(|_| ()).map_err(|e| e.to_string()))
 }
 
