@@ -1,6 +1,7 @@
 //! The marker tracker on rendered frames: anti-aliased discs, noise, blur,
 //! occlusion, two classes, no marker at all, strides and layouts.
 
+use mimic::vision::boxes::Kind;
 use mimic::vision::{ColorClass, ImageView, Layout, TrackError, Tracker};
 
 const W: usize = 640;
@@ -245,4 +246,49 @@ fn bad_images_and_classes_are_errors() {
     let mono = vec![0u8; W * H];
     let mut t = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
     assert!(matches!(t.find(&ImageView::new(&mono, W, H, W, Layout::Mono8).expect("view")), Err(TrackError::Layout { .. })));
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+    /// The SIMD box scan finds the very regions the table scan finds, whole frame
+    /// and window by window, in both 3-byte layouts, on odd widths and strides.
+    #[test]
+    fn the_box_scan_finds_what_the_table_scan_finds(
+        seed in proptest::prelude::any::<u64>(),
+        width in 1usize..300,
+        height in 1usize..40,
+        pad in 0usize..7,
+        bgr in proptest::prelude::any::<bool>(),
+    ) {
+        let layout = if bgr { Layout::Bgr8 } else { Layout::Rgb8 };
+        let stride = width * 3 + pad;
+        let mut s = seed | 1;
+        let mut next = move || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; s };
+        // a third class that overlaps both: a pixel in two classes takes the first
+        let mut classes = classes();
+        classes.push(ColorClass { name: "wide".into(), min: [60, 30, 20], max: [230, 210, 100], min_area: 1 });
+        // blobs of every class and of colours on the boxes' edges, over noise
+        let mut bytes: Vec<u8> = (0..stride * height).map(|_| next() as u8).collect();
+        for _ in 0..6 {
+            let c = &classes[(next() % classes.len() as u64) as usize];
+            let (x0, y0, r) = ((next() % width as u64) as usize, (next() % height as u64) as usize, 1 + (next() % 9) as usize);
+            for y in y0.saturating_sub(r)..(y0 + r).min(height) {
+                for x in x0.saturating_sub(r)..(x0 + r).min(width) {
+                    let edge = next() % 4;
+                    let px: [u8; 3] = std::array::from_fn(|k| match edge { 0 => c.min[k], 1 => c.max[k], _ => c.min[k] + ((next() as u16 % (u16::from(c.max[k] - c.min[k]) + 1)) as u8) });
+                    let px = if bgr { [px[2], px[1], px[0]] } else { px };
+                    bytes[y * stride + x * 3..y * stride + x * 3 + 3].copy_from_slice(&px);
+                }
+            }
+        }
+        let img = ImageView::new(&bytes, width, height, stride, layout).expect("view");
+        let mut table = Tracker::with_kind(&classes, layout, Kind::Scalar).expect("tracker");
+        for kind in [Kind::Avx2, Kind::Avx512].into_iter().filter(|k| k.runs_here()) {
+            let mut simd = Tracker::with_kind(&classes, layout, kind).expect("tracker");
+            proptest::prop_assert_eq!(simd.kind(), kind);
+            proptest::prop_assert_eq!(simd.find(&img).expect("find"), table.find(&img).expect("find"));
+            proptest::prop_assert_eq!(simd.regions(), table.regions());
+            proptest::prop_assert_eq!(simd.track(&img).expect("track"), table.track(&img).expect("track"));
+        }
+    }
 }

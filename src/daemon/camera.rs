@@ -61,7 +61,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
         };
         times[n % 64] = obs.tracked_ns.saturating_sub(t0);
         n += 1;
-        if n % 64 == 0 {
+        if n.is_multiple_of(64) {
             let mut sorted = times;
             sorted.sort_unstable();
             stats.track_p50_ns.store(sorted[32], Ordering::Relaxed);

@@ -32,6 +32,8 @@ pub enum ClassError {
 pub struct Lut {
     pub(crate) tables: [[u32; 256]; 3],
     pub(crate) layout: Layout,
+    /// Each class's box, lowest and highest byte, in the layout's byte order.
+    pub(crate) boxes: Vec<([u8; 3], [u8; 3])>,
 }
 
 impl Lut {
@@ -64,7 +66,9 @@ impl Lut {
                 }
             }
         }
-        Ok(Lut { tables, layout })
+        let order = |v: [u8; 3]| if layout == Layout::Bgr8 { [v[2], v[1], v[0]] } else { v };
+        let boxes = classes.iter().map(|c| (order(c.min), order(c.max))).collect();
+        Ok(Lut { tables, layout, boxes })
     }
 
     /// The classes pixel `p` (its bytes, in the layout's order) belongs to.

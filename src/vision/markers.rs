@@ -6,6 +6,7 @@
 //!
 //! Every buffer is kept between frames: once warmed up, a frame allocates nothing.
 
+use super::boxes::{Boxes, Kind};
 use super::classes::{ClassError, ColorClass, Lut};
 use super::image::{ImageView, Layout};
 
@@ -80,6 +81,9 @@ pub enum TrackError {
 
 pub struct Tracker {
     lut: Lut,
+    boxes: Boxes,
+    /// A row's box-test words.
+    words: Vec<u64>,
     min_area: Vec<u32>,
     /// Pixels searched around a marker's last bounding box in [`Tracker::track`].
     pub margin: usize,
@@ -98,8 +102,16 @@ const NO_REGION: u32 = u32::MAX;
 
 impl Tracker {
     pub fn new(classes: &[ColorClass], layout: Layout) -> Result<Self, TrackError> {
+        Tracker::with_kind(classes, layout, Kind::detect())
+    }
+
+    /// As [`Tracker::new`], with the box tests of `kind` (where this CPU runs them).
+    pub fn with_kind(classes: &[ColorClass], layout: Layout, kind: Kind) -> Result<Self, TrackError> {
         let lut = Lut::compile(classes, layout)?;
+        let kind = if layout == Layout::Mono8 { Kind::Scalar } else { kind };
         Ok(Tracker {
+            boxes: Boxes::new(&lut.boxes, kind),
+            words: Vec::new(),
             lut,
             min_area: classes.iter().map(|c| c.min_area.max(1)).collect(),
             margin: 24,
@@ -152,6 +164,11 @@ impl Tracker {
         Ok(&self.markers)
     }
 
+    /// The box tests this tracker scans with.
+    pub fn kind(&self) -> Kind {
+        self.boxes.kind()
+    }
+
     /// The pixel layout this tracker reads.
     pub fn layout(&self) -> Layout {
         self.lut.layout
@@ -182,9 +199,10 @@ impl Tracker {
     fn search(&mut self, img: &ImageView, w: Window) {
         self.runs.clear();
         for y in w.y0..w.y1 {
-            match img.layout().bytes_per_pixel() {
-                1 => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
-                _ => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
+            match (img.layout().bytes_per_pixel(), self.boxes.kind()) {
+                (1, _) => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
+                (_, Kind::Scalar) => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
+                _ => scan_row_boxes(&self.lut, &self.boxes, img.row(y), y, w, &mut self.words, &mut self.runs),
             }
         }
         self.join();
@@ -349,6 +367,71 @@ fn scan_row<const BPP: usize>(lut: &Lut, row: &[u8], y: usize, w: Window, runs: 
     }
     if current != 0 {
         push(runs, current, start, n);
+    }
+}
+
+/// As [`scan_row`] for 3-byte pixels, with the box tests telling in one go which
+/// pixels of a block have a class: stretches of background are passed over a
+/// block or a bit run at a time, and tables are looked at only where a bit is set.
+fn scan_row_boxes(lut: &Lut, boxes: &Boxes, row: &[u8], y: usize, w: Window, words: &mut Vec<u64>, runs: &mut Vec<Run>) {
+    let pixels = &row[w.x0 * 3..w.x1 * 3];
+    let n = pixels.len() / 3;
+    let block = boxes.kind().block();
+    words.clear();
+    boxes.row(pixels, words);
+    let mut run = Runs { y: y as u16, x0: w.x0, current: 0, current_mask: 0, start: 0 };
+    let mut i = 0;
+    for &bits in words.iter() {
+        let len = block.min(n - i);
+        let mut j = 0;
+        while j < len {
+            let rest = bits >> j;
+            if rest & 1 == 0 {
+                run.pixel(runs, 0, i + j);
+                if rest == 0 {
+                    break;
+                }
+                j += rest.trailing_zeros() as usize;
+                continue;
+            }
+            let at = (i + j) * 3;
+            run.pixel(runs, lut.mask(&pixels[at..at + 3]), i + j);
+            j += 1;
+        }
+        i += len;
+    }
+    run.end(runs, n);
+}
+
+/// The run being cut from a row: what each pixel's class mask does to it.
+struct Runs {
+    y: u16,
+    x0: usize,
+    /// class + 1, 0 for none
+    current: u32,
+    current_mask: u32,
+    start: usize,
+}
+
+impl Runs {
+    #[inline(always)]
+    fn pixel(&mut self, runs: &mut Vec<Run>, m: u32, i: usize) {
+        if m == self.current_mask {
+            return;
+        }
+        self.current_mask = m;
+        let class = if m == 0 { 0 } else { m.trailing_zeros() + 1 };
+        if class != self.current {
+            self.end(runs, i);
+            self.current = class;
+            self.start = i;
+        }
+    }
+
+    fn end(&mut self, runs: &mut Vec<Run>, i: usize) {
+        if self.current != 0 {
+            runs.push(Run { y: self.y, x0: (self.x0 + self.start) as u16, x1: (self.x0 + i) as u16, class: (self.current - 1) as u8 });
+        }
     }
 }
 

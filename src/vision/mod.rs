@@ -5,6 +5,7 @@
 //! compiled to per-channel lookup tables, run-length encoding, union-find.
 
 pub mod board;
+pub mod boxes;
 pub mod calib;
 pub mod classes;
 pub mod demo;

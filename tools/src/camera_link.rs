@@ -189,7 +189,7 @@ impl Link {
         let Some((lp, rp)) = &self.images else { return };
         let stamp = format!("{} {time:.6}", self.sequence);
         self.sequence = self.sequence.wrapping_add(1);
-        let quantum = if (width * 3) % 8 == 0 { 8 } else { 1 };
+        let quantum = if (width * 3).is_multiple_of(8) { 8 } else { 1 };
         let header = ImageHeader { code: PixelCode::Rgb, width: width as usize, height: height as usize, quantum };
         for (port, px) in [(lp, left), (rp, right)] {
             let mut out = BytesMut::with_capacity(mimic_protocol::image::HEADER_LEN + px.len());

@@ -286,7 +286,7 @@ fn publish_wakeup(path: &str, load: &Load) -> Result<(), String> {
 fn publish_iceoryx2(camera: &str, load: &Load) -> Result<(), String> {
     // A mono image of exactly --size bytes, each side within what a frame may have.
     let side = MAX_SIDE as usize;
-    let width = (1..=side.min(load.size)).rev().find(|w| load.size % w == 0 && load.size / w <= side);
+    let width = (1..=side.min(load.size)).rev().find(|w| load.size.is_multiple_of(*w) && load.size / w <= side);
     let Some(width) = width else { return Err(format!("--size {} is no image of at most {side} x {side} pixels", load.size)) };
     let mut publisher = FramePublisher::open(camera, load.size).map_err(|e| e.to_string())?;
     // Give the subscriber's side a moment to see the new publisher.
