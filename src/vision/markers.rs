@@ -383,6 +383,12 @@ fn scan_row_boxes(lut: &Lut, boxes: &Boxes, row: &[u8], y: usize, w: Window, wor
     let mut i = 0;
     for &bits in words.iter() {
         let len = block.min(n - i);
+        if bits == 0 {
+            // a block of background, the commonest case by far
+            run.pixel(runs, 0, i);
+            i += len;
+            continue;
+        }
         let mut j = 0;
         while j < len {
             let rest = bits >> j;
