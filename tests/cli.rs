@@ -453,3 +453,59 @@ fn a_task_s_obstacles_are_kept_clear_and_bad_ones_are_named() {
     let task = TASK.replace("\"waypoints\":[[6,7]],", "\"waypoints\":[[6,7]],\"obstacles\":[{\"center\":[6,7],\"radius\":1}],");
     assert_one_line_error(&plan(&dir, TEMPLATE, &task), &["waypoint 0 lies inside obstacle 0"]);
 }
+
+/// Element names and how often each occurs, from python's own XML parser: the file
+/// must be well-formed XML for it to answer at all.
+fn svg_elements(path: &Path) -> std::collections::BTreeMap<String, usize> {
+    let out = Command::new("python3")
+        .args(["-c", "import sys, collections, xml.dom.minidom as m; d = m.parse(sys.argv[1]); c = collections.Counter(e.tagName for e in d.getElementsByTagName('*')); print(' '.join(f'{k}={v}' for k, v in c.items()))"])
+        .arg(path)
+        .output()
+        .expect("python3");
+    assert!(out.status.success(), "not XML: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).split_whitespace().filter_map(|kv| kv.split_once('=')).map(|(k, v)| (k.to_string(), v.parse().unwrap_or(0))).collect()
+}
+
+#[test]
+fn plot_draws_the_template_the_task_its_clouds_and_the_plan() {
+    let dir = Dir::new();
+    // 2-D with a disc and a turned box, planned here
+    let t = dir.file("t.json", TEMPLATE);
+    let task = TASK.replace(
+        "\"waypoints\":[[6,7]],",
+        "\"waypoints\":[[6,7]],\"obstacles\":[{\"center\":[3,6],\"radius\":0.6,\"margin\":0.2},{\"center\":[10,4],\"half\":[0.5,0.3],\"rotation_deg\":[20]}],",
+    );
+    let k = dir.file("k.json", &task);
+    let fig = dir.path("fig.svg");
+    let out = mimic(&[&arg("plot"), &arg("--template"), &t, &arg("--task"), &k, &arg("-o"), &fig]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let svg = std::fs::read_to_string(&fig).expect("svg");
+    let elements = svg_elements(&fig);
+    for title in ["demonstration: reach", "new scene", "close up"] {
+        assert!(svg.contains(title), "{title} missing");
+    }
+    // features: 3 in the demonstration, 3 in the scene and again in the close up (clipped or not)
+    assert!(elements["rect"] >= 9 + 8, "{elements:?}");
+    assert!(elements["circle"] > 50, "candidate clouds: {elements:?}");
+    assert!(svg.contains("w0"), "the forced waypoint is labelled");
+    // the disc and its margin, and the box's 4 edges and its margin's, in two panels
+    assert!(svg.matches("stroke=\"#7c3aed\"").count() >= 2 * (2 + 8), "obstacles drawn");
+    // a plan file drawn in place of planning here; a broken one is named
+    let p = dir.path("p.json");
+    assert!(mimic(&[&arg("plan"), &arg("--template"), &t, &arg("--task"), &k, &arg("-o"), &p]).status.success());
+    let out = mimic(&[&arg("plot"), &arg("--template"), &t, &arg("--task"), &k, &arg("--plan"), &p, &arg("-o"), &fig]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::read_to_string(&fig).expect("svg").contains("the plan drawn is the file's"));
+    let broken = dir.file("broken.json", r#"{"path": [[1, 2], [3, "x"]]}"#);
+    assert_one_line_error(
+        &mimic(&[&arg("plot"), &arg("--template"), &t, &arg("--task"), &k, &arg("--plan"), &broken, &arg("-o"), &fig]),
+        &["broken.json", "path[1]"],
+    );
+    // 3-D, from above
+    let t3 = dir.file("t3.json", &reach_3d());
+    let k3 = dir.file("k3.json", TASK_3D);
+    let out = mimic(&[&arg("plot"), &arg("--template"), &t3, &arg("--task"), &k3, &arg("-o"), &fig]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::read_to_string(&fig).expect("svg").contains("(m, from above)"));
+    svg_elements(&fig);
+}

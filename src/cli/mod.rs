@@ -5,6 +5,7 @@ mod daemon;
 mod demo;
 mod frames;
 mod plan;
+mod plot;
 mod score;
 mod yarp;
 
@@ -31,6 +32,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     Plan(plan::PlanArgs),
+    Plot(plot::PlotArgs),
     Score(score::ScoreArgs),
     Yarp(yarp::YarpArgs),
     Frames(frames::FramesArgs),
@@ -44,6 +46,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         Command::Plan(args) => plan::run(args),
+        Command::Plot(args) => plot::run(args),
         Command::Score(args) => score::run(args),
         Command::Yarp(args) => yarp::run(args),
         Command::Frames(args) => frames::run(args),
@@ -54,6 +57,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+/// Text made safe inside SVG or XML.
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
 fn read_text(path: &Path) -> Result<String, String> {

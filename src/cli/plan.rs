@@ -59,23 +59,18 @@ pub struct PlanArgs {
     pub strict: bool,
 }
 
-struct Loaded {
-    path: String,
-    file: TemplateFile,
+pub(super) struct Loaded {
+    pub path: String,
+    pub file: TemplateFile,
 }
 
-pub fn run(args: PlanArgs) -> Result<(), String> {
-    // Refuse a folder that is not there before planning, not after.
-    for out in args.output.iter().chain(&args.csv) {
-        let dir = out.parent().filter(|d| !d.as_os_str().is_empty());
-        if let Some(dir) = dir.filter(|d| !d.is_dir()) {
-            return Err(format!("{}: the folder {} does not exist", out.display(), dir.display()));
-        }
-    }
-    let task_name = args.task.display().to_string();
-    let task = TaskFile::parse(&task_name, &super::read_text(&args.task)?).map_err(|e| e.to_string())?;
-    let mut templates = Vec::with_capacity(args.template.len());
-    for path in &args.template {
+/// Reads a task and its templates, checks that they agree on dimension, units and
+/// frame, and works out the units they are in.
+pub(super) fn load(template_paths: &[PathBuf], task_path: &std::path::Path) -> Result<(String, TaskFile, Vec<Loaded>, Units), String> {
+    let task_name = task_path.display().to_string();
+    let task = TaskFile::parse(&task_name, &super::read_text(task_path)?).map_err(|e| e.to_string())?;
+    let mut templates = Vec::with_capacity(template_paths.len());
+    for path in template_paths {
         let name = path.display().to_string();
         let file = TemplateFile::parse(&name, &super::read_text(path)?).map_err(|e| e.to_string())?;
         if file.dim != task.dim {
@@ -95,6 +90,18 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
     }
     let declared = task.declared_units().or_else(|| templates.iter().find_map(|t| t.file.declared_units()));
     let units = declared.and_then(Units::parse).unwrap_or(Units::default_for(task.dim));
+    Ok((task_name, task, templates, units))
+}
+
+pub fn run(args: PlanArgs) -> Result<(), String> {
+    // Refuse a folder that is not there before planning, not after.
+    for out in args.output.iter().chain(&args.csv) {
+        let dir = out.parent().filter(|d| !d.as_os_str().is_empty());
+        if let Some(dir) = dir.filter(|d| !d.is_dir()) {
+            return Err(format!("{}: the folder {} does not exist", out.display(), dir.display()));
+        }
+    }
+    let (task_name, task, templates, units) = load(&args.template, &args.task)?;
     let overrides = RawParams { relax_radius: args.relax_radius, lattice: args.lattice, lambda: args.lambda, waypoint_tolerance: args.waypoint_tolerance };
     let planned = match task.dim {
         2 => plan_dim::<2>(&templates, &task, &task_name, units, overrides),

@@ -131,6 +131,9 @@ pub struct Plan<const D: usize> {
     /// Which template point each forced waypoint was pinned to, as (waypoint, point);
     /// waypoints the path met without a pin are not listed.
     pub pinned: Vec<(usize, usize)>,
+    /// The final warp's control points: the start, the features, and every pin
+    /// (to a waypoint or out of an obstacle).
+    pub controls: Vec<Control<D>>,
     /// The route's energy, `sum |m'_l - m'_{l-1}|^2`.
     pub cost: f64,
 }
@@ -348,6 +351,7 @@ impl<const D: usize> Planner<D> {
                     },
                     adjustments: self.pins.len(),
                     pinned: self.pin_of.iter().enumerate().filter_map(|(j, l)| l.map(|l| (j, l))).collect(),
+                    controls: self.controls.clone(),
                     cost,
                 });
             }

@@ -4,6 +4,7 @@
 
 use std::fmt::Write as _;
 
+use crate::cli::xml_escape as escape;
 use mimic_tools::scene::Board;
 use nalgebra::Point3;
 
@@ -81,8 +82,4 @@ pub fn svg(panels: &[Panel], legend: &[(&str, &str, bool)]) -> String {
     }
     out.push_str("</svg>\n");
     out
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
