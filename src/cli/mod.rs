@@ -3,6 +3,7 @@
 
 mod daemon;
 mod demo;
+mod eval;
 mod frames;
 mod plan;
 mod plot;
@@ -38,6 +39,7 @@ pub enum Command {
     Frames(frames::FramesArgs),
     Daemon(daemon::DaemonArgs),
     Demo(demo::DemoArgs),
+    Eval(eval::EvalArgs),
     /// Print the file formats (templates, tasks, plans, CSV paths) and exit.
     Formats,
 }
@@ -52,6 +54,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Frames(args) => frames::run(args),
         Command::Daemon(args) => daemon::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Eval(args) => eval::run(args),
         Command::Formats => {
             print!("{}", include_str!("../../docs/files.md"));
             Ok(())

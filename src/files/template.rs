@@ -22,6 +22,12 @@ pub struct TemplateFile {
     path: Vec<Vec<f64>>,
     #[serde(default)]
     features: Vec<RawFeature>,
+    /// What experiment of a set the demonstration belongs to (`mimic eval`).
+    #[serde(default)]
+    experiment: Option<String>,
+    /// Forced waypoints of the demonstration's scene, for when it serves as a task (`mimic eval`).
+    #[serde(default)]
+    waypoints: Vec<Vec<f64>>,
 }
 
 /// When each point of a path was demonstrated, so that it can be replayed at the
@@ -75,6 +81,16 @@ impl TemplateFile {
     /// The frame the template says it is in.
     pub fn frame(&self) -> Option<&str> {
         self.frame.as_deref()
+    }
+
+    /// The experiment the demonstration belongs to, if the file says.
+    pub fn experiment(&self) -> Option<&str> {
+        self.experiment.as_deref()
+    }
+
+    /// The forced waypoints of the demonstration's scene.
+    pub fn waypoints<const D: usize>(&self, file: &str) -> Result<Vec<Point<D>>, FileError> {
+        points(file, "waypoints", &self.waypoints)
     }
 
     /// The units the template gives, if it gives them.
