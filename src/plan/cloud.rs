@@ -19,9 +19,12 @@ pub const LANES: usize = 8;
 
 #[derive(Clone, Debug)]
 pub struct Clouds<const D: usize> {
-    /// Grown to the most a plan's clouds may hold and never shrunk: filling then
-    /// writes in place, and planning again touches no allocator.
+    /// Grown as stages are filled (doubling, so that it moves a few times a plan
+    /// at most) and never shrunk: filling writes in place, and planning again
+    /// touches no allocator.
     coords: [Vec<f64>; D],
+    /// The most candidates one stage may hold, padding included.
+    per_stage: usize,
     /// Candidates written, padding included.
     len: usize,
     /// Padded start of each stage, plus the end.
@@ -32,13 +35,13 @@ pub struct Clouds<const D: usize> {
 
 impl<const D: usize> Default for Clouds<D> {
     fn default() -> Self {
-        Clouds { coords: std::array::from_fn(|_| Vec::new()), len: 0, starts: vec![0], lens: Vec::new() }
+        Clouds { coords: std::array::from_fn(|_| Vec::new()), per_stage: 0, len: 0, starts: vec![0], lens: Vec::new() }
     }
 }
 
 /// Checks, before any point is made, that clouds of `radius` over `lattice` for
 /// `stages` points stay within [`MAX_CLOUD`] each and [`MAX_CANDIDATES`] in all.
-/// Returns the most candidates they may hold, padding included.
+/// Returns the most candidates one stage may hold, padding included.
 pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> Result<usize, PlanError> {
     let estimate = (2.0 * radius / lattice + 1.0).powi(D as i32);
     // NaN (a NaN radius or lattice) must fail too
@@ -51,14 +54,14 @@ pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> R
     }
     // floor(2r / h) + 1 lattice points along an axis, one more for rounding
     let most = ((2.0 * radius / lattice).floor() + 2.0).powi(D as i32) as usize;
-    Ok(stages * most.div_ceil(LANES) * LANES)
+    Ok(most.div_ceil(LANES) * LANES)
 }
 
 impl<const D: usize> Clouds<D> {
     /// Fills one cloud per warped point. Stage 0 is exactly `start`; a pinned stage
     /// (`pins` sorted by stage) is exactly its waypoint.
     pub fn build(&mut self, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], lattice: f64, radius: f64) -> Result<(), PlanError> {
-        let most = check_size::<D>(radius, lattice, warped.len())?;
+        self.per_stage = check_size::<D>(radius, lattice, warped.len())?;
         const LIMIT: f64 = (1u64 << 52) as f64;
         let off = |v: f64| {
             let steps = (v.abs() + radius) / lattice;
@@ -66,11 +69,6 @@ impl<const D: usize> Clouds<D> {
         };
         if let Some(index) = warped.iter().position(|w| w.iter().any(|&v| off(v))) {
             return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice });
-        }
-        for c in &mut self.coords {
-            if c.len() < most {
-                c.resize(most, 0.0);
-            }
         }
         self.len = 0;
         self.starts.clear();
@@ -86,6 +84,18 @@ impl<const D: usize> Clouds<D> {
             c[self.len] = *v;
         }
         self.len += 1;
+    }
+
+    /// Makes room for one more stage.
+    #[inline(always)]
+    fn open(&mut self) {
+        let need = self.len + self.per_stage;
+        if self.coords[0].len() < need {
+            let grown = need.max(2 * self.coords[0].len());
+            for c in &mut self.coords {
+                c.resize(grown, 0.0);
+            }
+        }
     }
 
     /// Closes the stage that began at `before`: pads it to whole chunks.
@@ -149,6 +159,7 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
         while pins.peek().is_some_and(|p| p.0 < l) {
             pins.next();
         }
+        clouds.open();
         let before = clouds.len;
         if l == 0 {
             clouds.push(&std::array::from_fn(|d| start[d]));
