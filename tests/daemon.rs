@@ -414,3 +414,72 @@ fn a_restarted_name_server_gets_every_port_back_and_the_work_goes_on() {
     let done = lab.rpc("wait");
     assert!(done.starts_with("[ok] done"), "{done}");
 }
+
+#[test]
+fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture() {
+    let y = Yarp::start_mimic();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let d = dir.path();
+    std::fs::write(d.join("scene.json"), SCENE).expect("scene");
+    assert!(beside_mimic("mimic-fake-camera")
+        .arg("--scene")
+        .arg(d.join("scene.json"))
+        .arg("--write-calibration")
+        .arg(d)
+        .status()
+        .expect("calibration")
+        .success());
+    let id = std::process::id();
+    let (l, r) = (format!("chain-l-{id}"), format!("chain-r-{id}"));
+    let daemon = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .args(["daemon", "--name_server", &y.ns.addr.to_string(), "--cameras.left", &l, "--cameras.right", &r])
+        .arg("--eyes")
+        .arg(d.join("icubEyes.ini"))
+        .arg("--camera_to_root")
+        .arg(d.join("cameraToRoot.ini"))
+        .arg("--templates")
+        .arg(d.join("templates"))
+        .env("MIMIC_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("mimic daemon");
+    let pid = daemon.id().to_string();
+    let _daemon = Kill(daemon);
+    y.wait_for("/mimic/tracks:o");
+    let (csv, svg) = (d.join("chain.csv"), d.join("chain.svg"));
+    let out = beside_mimic("mimic-latency")
+        .args(["chain", "--rate", "40", "--duration", "3", "--pair", &format!("{l},{r}"), "--name-server", &y.ns.addr.to_string(), "--pid", &pid, "--json"])
+        .arg("--csv")
+        .arg(&csv)
+        .arg("--svg")
+        .arg(&svg)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .output()
+        .expect("mimic-latency chain");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let reports: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("a JSON line")).collect();
+    assert_eq!(reports.iter().map(|r| r["camera"].as_str().unwrap_or("")).collect::<Vec<_>>(), ["left", "right"], "{text}");
+    let mut tracks = 0;
+    for r in &reports {
+        // 120 pairs sent; a slow machine may skip a few for newer ones, never most
+        assert!(r["tracks"].as_u64().is_some_and(|t| t >= 60), "{r}");
+        assert!(r["p50_us"].as_f64().is_some_and(|p| p > 0.0), "{r}");
+        assert!(r["daemon_rss_first_max_last_mb"].as_str().is_some_and(|s| s.split(" / ").count() == 3), "RSS over the run: {r}");
+        tracks += r["tracks"].as_u64().unwrap_or(0);
+    }
+    // a row a track, under a header of names
+    let rows: Vec<String> = std::fs::read_to_string(&csv).expect("csv").lines().map(str::to_string).collect();
+    assert_eq!(rows[0], "t_s,camera,latency_us");
+    assert_eq!(rows.len() as u64 - 1, tracks);
+    assert!(rows[1..].iter().all(|r| r.split(',').count() == 3 && (r.contains(",left,") || r.contains(",right,"))));
+    let check = std::process::Command::new("python3")
+        .args(["-c", "import sys, xml.dom.minidom as m; print(len(m.parse(sys.argv[1]).getElementsByTagName('circle')))"])
+        .arg(&svg)
+        .output()
+        .expect("python3");
+    assert!(check.status.success(), "not XML: {}", String::from_utf8_lossy(&check.stderr));
+    assert!(String::from_utf8_lossy(&check.stdout).trim().parse::<u64>().is_ok_and(|n| n == tracks), "a dot a track");
+}

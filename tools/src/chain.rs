@@ -16,7 +16,11 @@ use mimic_protocol::image::{ImageHeader, PixelCode, HEADER_LEN};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Port, PortOptions, RpcClient};
 
+use crate::chain_plot::Sample;
 use crate::scene::{CORNERS, HAND};
+
+/// Samples kept for --csv and --svg at most (a 10-minute run at 1 kHz is 1.2 million).
+const MOST_SAMPLES: usize = 4_000_000;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct ChainArgs {
@@ -44,6 +48,12 @@ pub struct ChainArgs {
     pub pid: Option<u32>,
     #[arg(long)]
     pub json: bool,
+    /// Every track as a row: seconds into the run, camera, microseconds.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<std::path::PathBuf>,
+    /// A picture of the run: each track's latency over time and each camera's histogram.
+    #[arg(long, value_name = "FILE")]
+    pub svg: Option<std::path::PathBuf>,
     /// The name server (HOST:PORT); default: YARP's configuration.
     #[arg(long, value_name = "HOST:PORT")]
     pub name_server: Option<String>,
@@ -108,8 +118,12 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         }
     })?;
     let timed = std::sync::Arc::new(std::sync::Mutex::new((histogram()?, histogram()?, 0u64)));
+    let keep = a.csv.is_some() || a.svg.is_some();
+    let samples = std::sync::Arc::new(std::sync::Mutex::new(Vec::<Sample>::new()));
+    let began = monotonic_ns();
     let collector = {
         let timed = timed.clone();
+        let samples = samples.clone();
         rt.spawn(async move {
             let limits = Limits::default();
             while let Some(m) = inbox.recv().await {
@@ -122,6 +136,13 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
                     let _ = if cam == "left" { t.0.record(ns) } else { t.1.record(ns) };
                     t.2 += 1;
                 }
+                if keep {
+                    if let Ok(mut s) = samples.lock() {
+                        if s.len() < MOST_SAMPLES {
+                            s.push(Sample { t: (monotonic_ns() - began) as f64 * 1e-9, camera: u8::from(cam != "left"), us: ns as f64 / 1000.0 });
+                        }
+                    }
+                }
             }
         })
     };
@@ -131,6 +152,8 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
     let started = Instant::now();
     let period = (a.rate > 0.0).then(|| Duration::from_secs_f64(1.0 / a.rate));
     let mut sent = 0u64;
+    let mut watch =
+        Watch { pid: a.pid, started, duration: a.duration, last: started, rss: Vec::new(), terminal: std::io::IsTerminal::is_terminal(&std::io::stderr()) };
     if yarp {
         let ports = rt.block_on(async {
             let mut out = Vec::new();
@@ -152,6 +175,7 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
                 p.write_bytes(msg.freeze(), Some(envelope.clone()));
             }
             sent += 1;
+            watch.tick(sent);
             pace(started, period, sent);
         }
         rt.block_on(async {
@@ -172,9 +196,11 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
                 p.publish(hd, |out| out.copy_from_slice(px)).map_err(|e| e.to_string())?;
             }
             sent += 1;
+            watch.tick(sent);
             pace(started, period, sent);
         }
     }
+    watch.done();
     std::thread::sleep(Duration::from_millis(500));
     let elapsed = started.elapsed().as_secs_f64();
     let after = a.pid.and_then(usage);
@@ -187,11 +213,30 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         _ => "-".into(),
     };
     let rss = after.map_or("-".to_string(), |a| format!("{:.1}", a.1 as f64 / 1024.0));
+    // resident memory over the run: first, largest and last sample, MB
+    let mb = |kb: u64| kb as f64 / 1024.0;
+    let rss_run = match (watch.rss.first(), watch.rss.iter().max(), watch.rss.last()) {
+        (Some(&f), Some(&m), Some(&l)) => format!("{:.1} / {:.1} / {:.1}", mb(f), mb(m), mb(l)),
+        _ => "-".into(),
+    };
+    let samples = samples.lock().map(|s| s.clone()).map_err(|_| "lock")?;
+    if let Some(path) = &a.csv {
+        let mut text = String::with_capacity(samples.len() * 24 + 32);
+        text.push_str("t_s,camera,latency_us\n");
+        for s in &samples {
+            text.push_str(&format!("{:.6},{},{:.1}\n", s.t, ["left", "right"][usize::from(s.camera)], s.us));
+        }
+        std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    if let Some(path) = &a.svg {
+        let title = format!("{} stereo pairs {w}x{h} over {} at {} Hz: frame stamp to track, per track", sent, a.transport, a.rate);
+        std::fs::write(path, crate::chain_plot::svg(&samples, &title)).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
     let lost = (2 * sent).saturating_sub(received);
     if a.json {
         for (cam, hist) in [("left", &hl), ("right", &hr)] {
             println!(
-                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\"}}",
+                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\"}}",
                 a.transport, a.rate, hist.len(), q(hist, 0.5), q(hist, 0.9), q(hist, 0.99), q(hist, 0.999), hist.max() as f64 / 1000.0
             );
         }
@@ -210,9 +255,43 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
                 hist.len()
             );
         }
-        println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB");
+        println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB (first / largest / last each second: {rss_run})");
     }
     Ok(())
+}
+
+/// Once a second: the daemon's resident memory, and on a terminal how far the run is.
+struct Watch {
+    pid: Option<u32>,
+    started: Instant,
+    duration: f64,
+    last: Instant,
+    /// kB, a sample a second
+    rss: Vec<u64>,
+    terminal: bool,
+}
+
+impl Watch {
+    fn tick(&mut self, sent: u64) {
+        if self.last.elapsed() < Duration::from_secs(1) {
+            return;
+        }
+        self.last = Instant::now();
+        if let Some((_, rss)) = self.pid.and_then(usage) {
+            self.rss.push(rss);
+        }
+        if self.terminal {
+            let t = self.started.elapsed().as_secs_f64();
+            let bar = ((t / self.duration).min(1.0) * 30.0) as usize;
+            eprint!("\r[{}{}] {t:.0} / {:.0} s, {sent} pairs sent", "#".repeat(bar), " ".repeat(30 - bar), self.duration);
+        }
+    }
+
+    fn done(&self) {
+        if self.terminal {
+            eprintln!();
+        }
+    }
 }
 
 fn pace(started: Instant, period: Option<Duration>, sent: u64) {

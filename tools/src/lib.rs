@@ -3,6 +3,7 @@
 
 pub mod camera_link;
 pub mod chain;
+pub mod chain_plot;
 pub mod hand;
 pub mod pattern;
 pub mod scene;
