@@ -338,36 +338,18 @@ fn scan_row<const BPP: usize>(lut: &Lut, row: &[u8], y: usize, w: Window, runs: 
     let [t0, t1, t2] = &lut.tables;
     let mask = |p: &[u8]| if BPP == 1 { t0[p[0] as usize] } else { t0[p[0] as usize] & t1[p[1] as usize] & t2[p[2] as usize] };
     let pixels = &row[w.x0 * BPP..w.x1 * BPP];
-    let mut current: u32 = 0; // class + 1, 0 for none
-    let mut current_mask: u32 = 0;
-    let mut start = 0usize;
-    let mut i = 0usize;
-    let push = |runs: &mut Vec<Run>, class: u32, from: usize, to: usize| {
-        runs.push(Run { y: y as u16, x0: (w.x0 + from) as u16, x1: (w.x0 + to) as u16, class: (class - 1) as u8 });
-    };
+    let mut run = Runs { y: y as u16, x0: w.x0, current: 0, current_mask: 0, start: 0 };
     let n = pixels.len() / BPP;
+    let mut i = 0usize;
     while i < n {
-        if current == 0 && i + 8 <= n && block_mask::<BPP>(&lut.tables, &pixels[i * BPP..(i + 8) * BPP]) == 0 {
+        if run.current == 0 && i + 8 <= n && block_mask::<BPP>(&lut.tables, &pixels[i * BPP..(i + 8) * BPP]) == 0 {
             i += 8;
             continue;
         }
-        let m = mask(&pixels[i * BPP..i * BPP + BPP]);
-        if m != current_mask {
-            current_mask = m;
-            let class = if m == 0 { 0 } else { m.trailing_zeros() + 1 };
-            if class != current {
-                if current != 0 {
-                    push(runs, current, start, i);
-                }
-                current = class;
-                start = i;
-            }
-        }
+        run.pixel(runs, mask(&pixels[i * BPP..i * BPP + BPP]), i);
         i += 1;
     }
-    if current != 0 {
-        push(runs, current, start, n);
-    }
+    run.end(runs, n);
 }
 
 /// As [`scan_row`] for 3-byte pixels, with the box tests telling in one go which
