@@ -390,6 +390,8 @@ fn daemon_and_demo_refuse_bad_setups_with_one_line_that_says_why() {
     assert_one_line_error(&out, &["unknown key", "safety.max_speed"]);
     let out = mimic(&[&arg("daemon"), &arg("--safety.box"), &arg("0 0 0 1 1")]);
     assert_one_line_error(&out, &["safety.box", "expected 6"]);
+    let out = mimic(&[&arg("daemon"), &arg("--cameras.busy_wait"), &arg("true")]);
+    assert_one_line_error(&out, &["cameras.busy_wait", "yes or no"]);
     let out = mimic(&[&arg("daemon"), &arg("--from"), &dir.path("none.ini")]);
     assert_one_line_error(&out, &["none.ini", "cannot read"]);
     // the demo: scenes it cannot play

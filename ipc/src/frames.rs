@@ -214,6 +214,23 @@ impl FrameSubscriber {
         }
     }
 
+    /// As [`FrameSubscriber::latest`], but spinning on the queue instead of
+    /// sleeping on the event service: a core kept busy for the wake-up's latency.
+    /// The notifications are still taken, so that the publisher's never fill up.
+    pub fn latest_spinning(&mut self, timeout: Duration) -> Result<Option<Frame>, IpcError> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(frame) = self.drain()? {
+                self.listener.try_wait_all(|_| {}).map_err(|e| IpcError::new(format!("taking the notifications: {e:?}")))?;
+                return Ok(Some(frame));
+            }
+            if std::time::Instant::now() >= deadline {
+                return Ok(None);
+            }
+            std::hint::spin_loop();
+        }
+    }
+
     /// Takes everything queued and keeps the newest good frame.
     fn drain(&mut self) -> Result<Option<Frame>, IpcError> {
         let mut newest: Option<Frame> = None;

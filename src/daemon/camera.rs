@@ -19,8 +19,8 @@ use crate::vision::{ImageView, Layout};
 
 /// Where one camera's frames come from.
 pub enum FrameSource {
-    /// The iceoryx2 service `mimic/frames/<name>`.
-    Iceoryx2(String),
+    /// The iceoryx2 service `mimic/frames/<name>`; `spin`: wait for frames spinning.
+    Iceoryx2 { service: String, spin: bool },
     /// What a YARP image port receives, bridged from its inbox.
     Yarp(Receiver<Incoming>),
 }
@@ -75,7 +75,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
         }
     };
     match source {
-        FrameSource::Iceoryx2(service) => {
+        FrameSource::Iceoryx2 { service, spin } => {
             let mut sub = match FrameSubscriber::open(&service) {
                 Ok(s) => s,
                 Err(e) => {
@@ -83,10 +83,11 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                     return;
                 }
             };
-            tracing::info!("camera {}: reading {}{service}", cam.name, mimic_ipc::PREFIX);
+            tracing::info!("camera {}: reading {}{service}{}", cam.name, mimic_ipc::PREFIX, if spin { ", spinning" } else { "" });
             let mut lost = 0;
             while !quit.load(Ordering::Relaxed) {
-                match sub.latest(WAIT) {
+                let frame = if spin { sub.latest_spinning(WAIT) } else { sub.latest(WAIT) };
+                match frame {
                     Ok(Some(f)) => {
                         let h = *f.header();
                         let layout = match f.format() {

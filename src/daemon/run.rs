@@ -81,7 +81,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let names: Vec<String> = settings.classes.iter().map(|c| c.name.clone()).collect();
     for (index, side) in ["left", "right"].into_iter().enumerate() {
         let source = match &settings.transport {
-            Transport::Iceoryx2 { left, right } => FrameSource::Iceoryx2(if index == 0 { left.clone() } else { right.clone() }),
+            Transport::Iceoryx2 { left, right, spin } => FrameSource::Iceoryx2 { service: if index == 0 { left.clone() } else { right.clone() }, spin: *spin },
             Transport::Yarp { left, right } => {
                 let port_name = format!("{name}/cam/{side}:i");
                 let (port, inbox) = open(port_name.clone())?;

@@ -13,8 +13,16 @@ use crate::vision::ColorClass;
 
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Transport {
-    Iceoryx2 { left: String, right: String },
-    Yarp { left: Option<String>, right: Option<String> },
+    /// `spin`: each camera thread spins on its queue instead of sleeping on the event.
+    Iceoryx2 {
+        left: String,
+        right: String,
+        spin: bool,
+    },
+    Yarp {
+        left: Option<String>,
+        right: Option<String>,
+    },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,7 +77,14 @@ impl Settings {
         let ip: IpAddr = c.get("ip").parse().map_err(|_| format!("ip {:?}: not an IP address", c.get("ip")))?;
         let allow = c.get("allow").split_whitespace().map(|h| h.parse().map_err(|_| format!("allow: {h:?} is not an IP address"))).collect::<Result<_, _>>()?;
         let transport = match c.get("cameras.transport") {
-            "iceoryx2" => Transport::Iceoryx2 { left: c.get("cameras.left").into(), right: c.get("cameras.right").into() },
+            "iceoryx2" => {
+                let spin = match c.get("cameras.busy_wait") {
+                    "yes" => true,
+                    "no" => false,
+                    other => return Err(format!("cameras.busy_wait {other:?}: yes or no")),
+                };
+                Transport::Iceoryx2 { left: c.get("cameras.left").into(), right: c.get("cameras.right").into(), spin }
+            }
             "yarp" => {
                 let source = |k: &str| Some(c.get(k).to_string()).filter(|s| !s.is_empty());
                 Transport::Yarp { left: source("cameras.yarp_left"), right: source("cameras.yarp_right") }

@@ -6,18 +6,20 @@ fn field(line: &str, key: &str) -> Option<f64> {
 }
 
 #[test]
-fn mimic_latency_measures_iceoryx2_between_two_processes_beside_the_wakeup_floor() {
+fn mimic_latency_measures_iceoryx2_asleep_and_spinning_beside_the_wakeup_floor() {
     // the default size, a 640x480 rgb8 image's bytes, which no single row may hold
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_mimic-latency"))
-        .args(["transport", "--transport", "wakeup,iceoryx2", "--rate", "200", "--count", "100", "--json"])
+        .args(["transport", "--transport", "wakeup,iceoryx2", "--busy-wait", "--rate", "200", "--count", "100", "--json"])
         .output()
         .expect("run mimic-latency");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 2, "{text}");
+    assert_eq!(lines.len(), 3, "{text}");
     assert!(lines[0].starts_with("{\"transport\":\"wakeup\""), "{text}");
     assert!(lines[1].starts_with("{\"transport\":\"iceoryx2\",\"size\":921600"), "{text}");
+    // the subscriber spinning instead of sleeping
+    assert!(lines[2].starts_with("{\"transport\":\"iceoryx2-spin\",\"size\":921600"), "{text}");
     for line in &lines {
         assert!(field(line, "received").is_some_and(|r| r >= 90.0), "{line}");
     }

@@ -78,12 +78,18 @@ struct TransportArgs {
     /// configuration names, as `mimic yarp` finds it).
     #[arg(long, value_name = "HOST:PORT")]
     name_server: Option<String>,
+    /// Also measure iceoryx2 with the subscriber spinning on its queue instead of
+    /// sleeping on the event (`iceoryx2-spin`): a core traded for the wake-up.
+    #[arg(long)]
+    busy_wait: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum Transport {
     Wakeup,
     Iceoryx2,
+    #[value(name = "iceoryx2-spin")]
+    Iceoryx2Spin,
     Yarp,
 }
 
@@ -92,6 +98,7 @@ impl Transport {
         match self {
             Transport::Wakeup => "wakeup",
             Transport::Iceoryx2 => "iceoryx2",
+            Transport::Iceoryx2Spin => "iceoryx2-spin",
             Transport::Yarp => "yarp",
         }
     }
@@ -104,7 +111,7 @@ fn main() {
         Cmd::Chain(args) => mimic_tools::chain::run(&args),
         Cmd::Publish { transport, target, load, name_server } => match transport {
             Transport::Wakeup => publish_wakeup(&target, &load),
-            Transport::Iceoryx2 => publish_iceoryx2(&target, &load),
+            Transport::Iceoryx2 | Transport::Iceoryx2Spin => publish_iceoryx2(&target, &load),
             Transport::Yarp => runtime().and_then(|rt| rt.block_on(publish_yarp(&target, &load, name_server.as_deref()))),
         },
     };
@@ -134,6 +141,10 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
     // Checked before anything is measured, so that a missing name server skips YARP
     // with a note instead of throwing away what the other transports measured.
     let mut transports = args.transport.clone();
+    if args.busy_wait && !transports.contains(&Transport::Iceoryx2Spin) {
+        let at = transports.iter().position(|t| *t == Transport::Iceoryx2).map_or(transports.len(), |i| i + 1);
+        transports.insert(at, Transport::Iceoryx2Spin);
+    }
     if transports.contains(&Transport::Yarp) {
         if let Err(e) = runtime()?.block_on(yarp_ready(ns)) {
             eprintln!("mimic-latency: yarp skipped: {e}");
@@ -144,14 +155,15 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
     for t in transports {
         reports.push(match t {
             Transport::Wakeup => measure_wakeup(&args.load)?,
-            Transport::Iceoryx2 => measure_iceoryx2(&args.load)?,
+            Transport::Iceoryx2 => measure_iceoryx2(&args.load, false)?,
+            Transport::Iceoryx2Spin => measure_iceoryx2(&args.load, true)?,
             Transport::Yarp => runtime()?.block_on(measure_yarp(&args.load, ns))?,
         });
     }
     if !args.json {
         println!("{} frames of {} B at {} Hz, microseconds from send to receipt", args.load.count, args.load.size, args.load.rate);
         println!(
-            "{:<10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6} {:>14}",
+            "{:<14} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6} {:>14}",
             "transport", "p50", "p90", "p99", "p99.9", "max", "received", "lost", "x floor p50/99"
         );
     }
@@ -170,7 +182,7 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
         } else {
             let ratio = ratio.map_or(String::new(), |(a, b)| format!("{a:.2} / {b:.2}"));
             println!(
-                "{:<10} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9} {:>6} {:>14}",
+                "{:<14} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9} {:>6} {:>14}",
                 r.transport.name(),
                 q(0.5),
                 q(0.9),
@@ -213,16 +225,18 @@ fn idle(load: &Load) -> Duration {
     Duration::from_secs_f64((10.0 / load.rate).max(2.0))
 }
 
-fn measure_iceoryx2(load: &Load) -> Result<Report, String> {
+fn measure_iceoryx2(load: &Load, spin: bool) -> Result<Report, String> {
     let camera = format!("latency-{}", std::process::id());
     let mut sub = FrameSubscriber::open(&camera).map_err(|e| e.to_string())?;
-    let mut child = publisher(Transport::Iceoryx2, &camera, load, None)?;
+    let transport = if spin { Transport::Iceoryx2Spin } else { Transport::Iceoryx2 };
+    let mut child = publisher(transport, &camera, load, None)?;
     let mut hist = histogram()?;
     let mut started = false;
     loop {
         // The first frame may take as long as the publisher takes to start.
         let wait = if started { idle(load) } else { Duration::from_secs(20) };
-        match sub.latest(wait).map_err(|e| e.to_string())? {
+        let frame = if spin { sub.latest_spinning(wait) } else { sub.latest(wait) };
+        match frame.map_err(|e| e.to_string())? {
             Some(f) => {
                 let now = monotonic_ns();
                 let _ = hist.record(now.saturating_sub(f.header().capture_ns).max(1));
@@ -236,7 +250,7 @@ fn measure_iceoryx2(load: &Load) -> Result<Report, String> {
     }
     let _ = child.wait();
     let received = hist.len();
-    Ok(Report { transport: Transport::Iceoryx2, hist, received, lost: load.count.saturating_sub(received) })
+    Ok(Report { transport, hist, received, lost: load.count.saturating_sub(received) })
 }
 
 /// The floor: the subscriber asleep in `recv` on a unix datagram socket, the
