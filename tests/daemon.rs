@@ -75,20 +75,8 @@ impl Lab {
     fn start_daemon(&mut self, extra: &[&str]) {
         let d = self.dir.path();
         let log = std::fs::File::options().create(true).append(true).open(d.join("daemon.log")).expect("log");
-        let daemon = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
-            .args(["daemon", "--name_server", &self.ns(), "--cameras.left", &self.pair.0, "--cameras.right", &self.pair.1])
-            .arg("--eyes")
-            .arg(d.join("icubEyes.ini"))
-            .arg("--camera_to_root")
-            .arg(d.join("cameraToRoot.ini"))
-            .arg("--templates")
-            .arg(d.join("templates"))
-            .args(extra)
-            .env("MIMIC_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(log)
-            .spawn()
-            .expect("mimic daemon");
+        let daemon =
+            daemon_command(&self.ns(), d, &self.pair).args(extra).env("MIMIC_LOG", "info").stdout(Stdio::null()).stderr(log).spawn().expect("mimic daemon");
         self.daemon = Some(Kill(daemon));
         self.y.wait_for("/mimic/rpc:i");
         self.y.wait_for("/mimic/events:o");
@@ -160,6 +148,20 @@ impl Lab {
             learning.join().expect("learn")
         })
     }
+}
+
+/// `mimic daemon` on name server `ns`, its calibration and templates in `d`, reading
+/// the iceoryx2 cameras `pair`.
+fn daemon_command(ns: &str, d: &Path, pair: &(String, String)) -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"));
+    c.args(["daemon", "--name_server", ns, "--cameras.left", &pair.0, "--cameras.right", &pair.1])
+        .arg("--eyes")
+        .arg(d.join("icubEyes.ini"))
+        .arg("--camera_to_root")
+        .arg(d.join("cameraToRoot.ini"))
+        .arg("--templates")
+        .arg(d.join("templates"));
+    c
 }
 
 /// One request through real `yarp rpc`; the reply line.
@@ -431,14 +433,7 @@ fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture()
         .success());
     let id = std::process::id();
     let (l, r) = (format!("chain-l-{id}"), format!("chain-r-{id}"));
-    let daemon = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
-        .args(["daemon", "--name_server", &y.ns.addr.to_string(), "--cameras.left", &l, "--cameras.right", &r])
-        .arg("--eyes")
-        .arg(d.join("icubEyes.ini"))
-        .arg("--camera_to_root")
-        .arg(d.join("cameraToRoot.ini"))
-        .arg("--templates")
-        .arg(d.join("templates"))
+    let daemon = daemon_command(&y.ns.addr.to_string(), d, &(l.clone(), r.clone()))
         .env("MIMIC_LOG", "warn")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
