@@ -55,7 +55,7 @@ impl Kind {
 #[derive(Clone, Debug)]
 struct Pattern {
     lo: [[u8; 64]; 3],
-    span: [u8; 192],
+    span: [[u8; 64]; 3],
 }
 
 #[derive(Clone, Debug)]
@@ -72,12 +72,7 @@ impl Boxes {
             .iter()
             .map(|(lo, hi)| {
                 let phase = |v: [u8; 3]| std::array::from_fn(|p| std::array::from_fn(|b| v[(p + b) % 3]));
-                let span: [[u8; 64]; 3] = phase(std::array::from_fn(|c| hi[c].wrapping_sub(lo[c])));
-                let mut flat = [0u8; 192];
-                for (p, s) in span.iter().enumerate() {
-                    flat[p * 64..p * 64 + 64].copy_from_slice(s);
-                }
-                Pattern { lo: phase(*lo), span: flat }
+                Pattern { lo: phase(*lo), span: phase(std::array::from_fn(|c| hi[c].wrapping_sub(lo[c]))) }
             })
             .collect();
         Boxes { kind, patterns }
@@ -159,7 +154,7 @@ mod x86 {
         for p in patterns {
             let m: [u64; 3] = std::array::from_fn(|l| unsafe {
                 let lo = _mm512_loadu_si512(p.lo[l].as_ptr().cast());
-                let span = _mm512_loadu_si512(p.span.as_ptr().add(64 * l).cast());
+                let span = _mm512_loadu_si512(p.span[l].as_ptr().cast());
                 _mm512_cmple_epu8_mask(_mm512_sub_epi8(v[l], lo), span)
             });
             // a pixel's bit where its first byte's is: that byte and the two after it
@@ -181,7 +176,7 @@ mod x86 {
             let m: [u32; 3] = std::array::from_fn(|l| unsafe {
                 let phase = (32 * l) % 3;
                 let lo = _mm256_loadu_si256(p.lo[phase].as_ptr().cast());
-                let span = _mm256_loadu_si256(p.span.as_ptr().add(64 * phase).cast());
+                let span = _mm256_loadu_si256(p.span[phase].as_ptr().cast());
                 let d = _mm256_sub_epi8(v[l], lo);
                 _mm256_movemask_epi8(_mm256_cmpeq_epi8(_mm256_min_epu8(d, span), d)) as u32
             });

@@ -219,7 +219,7 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         (Some(&f), Some(&m), Some(&l)) => format!("{:.1} / {:.1} / {:.1}", mb(f), mb(m), mb(l)),
         _ => "-".into(),
     };
-    let samples = samples.lock().map(|s| s.clone()).map_err(|_| "lock")?;
+    let samples = samples.lock().map(|mut s| std::mem::take(&mut *s)).map_err(|_| "lock")?;
     if let Some(path) = &a.csv {
         let mut text = String::with_capacity(samples.len() * 24 + 32);
         text.push_str("t_s,camera,latency_us\n");
