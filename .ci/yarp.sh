@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Builds the real YARP 3.5 (yarpserver, yarp, yarpdev with fakeFrameGrabber) that the
+# Builds the real YARP 3.5 (yarpserver, yarp, yarpdev with fakeFrameGrabber, yarpdatadumper) that the
 # interoperability tests run against, from the yarp-middleware==3.5.0 source package, into a
 # prefix outside the checkout so that a machine builds it once. Prints the prefix last.
 #
@@ -8,7 +8,7 @@ set -euo pipefail
 
 prefix=${MIMIC_YARP_PREFIX:-/opt/mimic/yarp-3.5.0}
 stamp="$prefix/.mimic-built"
-if [ -f "$stamp" ] && [ -x "$prefix/bin/yarpserver" ] && [ -x "$prefix/bin/yarpdev" ]; then
+if [ -f "$stamp" ] && [ -x "$prefix/bin/yarpserver" ] && [ -x "$prefix/bin/yarpdev" ] && [ -x "$prefix/bin/yarpdatadumper" ]; then
   echo "$prefix"
   exit 0
 fi
@@ -32,7 +32,8 @@ src=$(find "$work" -maxdepth 3 -name CMakeLists.txt -path '*3.5.0*' -printf '%h\
 log "building YARP from $src into $prefix (about 5 minutes on 2 cores)"
 includes="-include utility -include cstdint -include limits -include iterator -include algorithm \
 -include functional -include memory -include string -include stdexcept -include cstring"
-# Only what the tests run: the name server, the companion, yarpdev with the fake grabber.
+# Only what the tests run: the name server, the companion, yarpdev with the fake grabber,
+# yarpdatadumper.
 # Every other device and plugin is switched off, which halves the build.
 off=""
 for dev in AudioPlayerWrapper AudioRecorderWrapper JoypadControlClient JoypadControlServer RGBDSensorClient RGBDSensorWrapper Rangefinder2DWrapper analogServer analogsensorclient audioFromFileDevice audioToFileDevice batteryClient batteryWrapper controlBoard_nws_ros controlBoard_nws_yarp controlboardremapper controlboardwrapper2 frameGrabberCropper frameGrabber_nwc_yarp frameGrabber_nws_ros frameGrabber_nws_yarp group inertial multipleanalogsensorsclient multipleanalogsensorsremapper multipleanalogsensorsserver pipe rangefinder2D_nws_ros rangefinder2D_nws_yarp remote_controlboard remote_grabber remotecontrolboardremapper rgbdSensor_nws_ros rgbdSensor_nws_yarp rgbdToPointCloudSensor_nws_ros robotDescriptionClient robotDescriptionServer serial virtualAnalogServer; do
@@ -43,13 +44,13 @@ cmake -S "$src" -B "$work/build" -DCMAKE_BUILD_TYPE=Release -DCMAKE_INSTALL_PREF
   -DSKIP_ACE=ON -DYARP_COMPILE_BINDINGS=OFF -DYARP_COMPILE_GUIS=OFF -DYARP_COMPILE_TESTS=OFF \
   -DYARP_COMPILE_CARRIER_PLUGINS=OFF -DYARP_COMPILE_PORTMONITOR_PLUGINS=OFF \
   -DYARP_COMPILE_libYARP_robotinterface=OFF -DYARP_COMPILE_yarprobotinterface=OFF \
-  -DYARP_COMPILE_yarpdatadumper=OFF -DYARP_COMPILE_yarpmanager-console=OFF \
+  -DYARP_COMPILE_yarpdatadumper=ON -DYARP_COMPILE_yarpmanager-console=OFF \
   -DYARP_USE_OpenGL=OFF -DYARP_USE_JPEG=OFF -DYARP_USE_PNG=OFF \
   -DENABLE_yarpmod_fakeFrameGrabber=ON -DENABLE_yarpmod_grabberDual=ON $off \
   -DCMAKE_CXX_FLAGS="$includes" >&2
 cmake --build "$work/build" --parallel "$(nproc)" >&2
 cmake --install "$work/build" >&2
-for tool in yarpserver yarp yarpdev; do
+for tool in yarpserver yarp yarpdev yarpdatadumper; do
   [ -x "$prefix/bin/$tool" ] || { log "the build did not produce $tool"; exit 1; }
 done
 touch "$stamp"

@@ -73,6 +73,11 @@ impl Lab {
     }
 
     fn start_daemon(&mut self, extra: &[&str]) {
+        self.start_daemon_seeing(extra, true);
+    }
+
+    /// The daemon, waited on until it sees the arm and, when `cameras`, until its cameras pair.
+    fn start_daemon_seeing(&mut self, extra: &[&str], cameras: bool) {
         let d = self.dir.path();
         let log = std::fs::File::options().create(true).append(true).open(d.join("daemon.log")).expect("log");
         let daemon =
@@ -92,7 +97,7 @@ impl Lab {
         // the arm connects, and the cameras pair
         self.until("the daemon sees the arm and the cameras", Duration::from_secs(30), |lab| {
             let s = lab.rpc("status");
-            s.contains("(arm \"/icub/cartesianController/left_arm\")") && !s.contains("(pair_age_ms never)")
+            s.contains("(arm \"/icub/cartesianController/left_arm\")") && (!cameras || !s.contains("(pair_age_ms never)"))
         });
     }
 
@@ -477,4 +482,80 @@ fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture()
         .expect("python3");
     assert!(check.status.success(), "not XML: {}", String::from_utf8_lossy(&check.stderr));
     assert!(String::from_utf8_lossy(&check.stdout).trim().parse::<u64>().is_ok_and(|n| n == tracks), "a dot a track");
+}
+
+#[test]
+fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_byte_for_byte() {
+    let mut lab = Lab::start("replay");
+    let d = lab.dir.path().to_path_buf();
+    let live = d.join("live");
+    lab.start_daemon(&["--templates", &live.join("templates").to_string_lossy(), "--plans", &live.join("plans").to_string_lossy()]);
+    let recording = d.join("recording");
+    let recorder = mimic(&["record", &recording.to_string_lossy(), "--name-server", &lab.ns()]).stderr(Stdio::piped()).spawn().expect("mimic record");
+    let recorder = Kill(recorder);
+    lab.y.wait_for("/mimic/record");
+    lab.until("the recording begins", Duration::from_secs(10), |_| std::fs::metadata(recording.join("data.log")).is_ok_and(|m| m.len() > 0));
+    // room, in the replay, to learn before the hand moves
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(lab.learn("circle", 4).starts_with("[ok]"));
+    assert!(lab.rpc("do circle cell 2").starts_with("[ok] planned"));
+    assert!(lab.rpc("wait").starts_with("[ok] done"));
+    let said = stop(recorder);
+    assert!(said.contains("messages kept, 0 not Bottles, from /mimic/tracks:o"), "{said}");
+    let info = std::fs::read_to_string(recording.join("info.log")).expect("info.log");
+    assert!(info.starts_with("Type: Bottle;\nStamp: rx;\n[") && info.contains("] /mimic/tracks:o [connected]"), "{info}");
+
+    // the same session again, from the recording alone: no cameras, a fresh robot
+    lab.daemon = None;
+    lab.events = None;
+    lab.camera = None;
+    lab.robot = None;
+    lab.start_robot();
+    let again = d.join("replayed");
+    let tracks = ["--cameras.transport", "tracks"];
+    lab.start_daemon_seeing(
+        &[&tracks[..], &["--templates", &again.join("templates").to_string_lossy(), "--plans", &again.join("plans").to_string_lossy()]].concat(),
+        false,
+    );
+    // learn as the replayed scene comes into view, in the seconds before the hand moves
+    let replay = mimic(&["replay", &recording.to_string_lossy(), "--name-server", &lab.ns()]).stderr(Stdio::piped()).spawn().expect("mimic replay");
+    lab.until("the replayed cameras pair", Duration::from_secs(10), |lab| !lab.rpc("status").contains("(pair_age_ms never)"));
+    let learnt = lab.rpc("learn circle cell 4");
+    assert!(learnt.starts_with("[ok]"), "{learnt}\n{}", lab.log());
+    let planned = lab.rpc("do circle cell 2");
+    assert!(planned.starts_with("[ok] planned"), "{planned}\n{}", lab.log());
+    let out = replay.wait_with_output().expect("replay");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for file in ["templates/circle", "plans"] {
+        let (a, b) = (files(&live.join(file)), files(&again.join(file)));
+        assert!(!a.is_empty());
+        assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>(), "{file}");
+        for ((name, x), (_, y)) in a.iter().zip(&b) {
+            assert!(x == y, "{file}/{name} differs:\n{}\n---\n{}", String::from_utf8_lossy(x), String::from_utf8_lossy(y));
+        }
+    }
+}
+
+/// A `mimic` command.
+fn mimic(args: &[&str]) -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"));
+    c.args(args).env("MIMIC_LOG", "warn").stdout(Stdio::null());
+    c
+}
+
+/// SIGTERM, and what it said on stderr.
+fn stop(mut k: Kill) -> String {
+    let _ = std::process::Command::new("kill").args(["-TERM", &k.0.id().to_string()]).status();
+    let mut err = String::new();
+    let _ = std::io::Read::read_to_string(&mut k.0.stderr.take().expect("stderr"), &mut err);
+    err
+}
+
+/// Every file in `dir`, by name, with its bytes.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .map(|d| d.filter_map(|e| e.ok()).map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap_or_default())).collect())
+        .unwrap_or_default();
+    out.sort();
+    out
 }

@@ -7,6 +7,8 @@ mod eval;
 mod frames;
 mod plan;
 mod plot;
+mod record;
+mod replay;
 mod score;
 mod yarp;
 
@@ -40,6 +42,8 @@ pub enum Command {
     Daemon(daemon::DaemonArgs),
     Demo(demo::DemoArgs),
     Eval(eval::EvalArgs),
+    Record(record::RecordArgs),
+    Replay(replay::ReplayArgs),
     /// Print the file formats (templates, tasks, plans, CSV paths) and exit.
     Formats,
 }
@@ -55,6 +59,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Daemon(args) => daemon::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Record(args) => record::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::Formats => {
             print!("{}", include_str!("../../docs/files.md"));
             Ok(())

@@ -189,14 +189,20 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
 
 /// Sends one admin Bottle to `port` and reports YARP's `0 "message"` / `-1 "message"` reply.
 async fn admin_command(ns: &NameServer, port: &str, cmd: Bottle) -> Result<(), String> {
+    let message = admin(ns, port, cmd).await?;
+    println!("Success: {message}");
+    Ok(())
+}
+
+/// One admin Bottle to `port`: YARP's message on success, `Failure: ...` else.
+pub(super) async fn admin(ns: &NameServer, port: &str, cmd: Bottle) -> Result<String, String> {
     let mut client = RpcClient::connect(ns, "admin", port).await.map_err(|e| e.to_string())?;
     let reply = client.admin(&cmd).await.map_err(|e| format!("{port}: {e}"))?;
     let ok = reply.0.first().and_then(Value::as_i64) == Some(0);
     // YARP's messages end in \r\n and may hold several lines: one line for the terminal.
     let message = reply.0.get(1).and_then(Value::as_str).unwrap_or("").lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join("; ");
     if ok {
-        println!("Success: {message}");
-        Ok(())
+        Ok(message)
     } else {
         Err(format!("Failure: {}", if message.is_empty() { to_text(&reply) } else { message }))
     }

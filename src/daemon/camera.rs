@@ -2,6 +2,8 @@
 //! (iceoryx2 shared memory, or a YARP image port's inbox), tracks each frame
 //! where it lies, hands the observation on without blocking (a full channel
 //! drops it, counted) and writes it on `<name>/tracks:o` when someone reads.
+//! In place of the cameras, `<name>/tracks:i` takes what a `tracks:o` carried
+//! (a recording played back): the observations as they were, untracked.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -14,7 +16,7 @@ use mimic_protocol::bottle::{Bottle, Value};
 use mimic_protocol::image::{ImageHeader, PixelCode, HEADER_LEN};
 use mimic_protocol::port::{Incoming, Port};
 
-use super::tracking::{Observation, TrackStage};
+use super::tracking::{Observation, TrackStage, MAX_MARKERS};
 use crate::vision::{ImageView, Layout};
 
 /// Where one camera's frames come from.
@@ -159,11 +161,90 @@ fn envelope_time(e: &str) -> Option<f64> {
     e.split_whitespace().nth(1)?.parse::<f64>().ok().filter(|t| t.is_finite() && *t >= 0.0)
 }
 
-/// `camera sequence stamp ((name x y) ...)` with the markers seen.
+/// `camera sequence stamp ((name x y) ...) stamp_ns` with the markers seen: the
+/// capture time in seconds for YARP tools, and exactly, in nanoseconds, for a
+/// replay (seconds in a float lose nanoseconds once a clock is past 2^53 ns).
 fn track_bottle(camera: &str, o: &Observation, names: &[String]) -> Bottle {
     let seen =
         names.iter().zip(&o.points).filter_map(|(n, p)| p.map(|[x, y]| Value::List(vec![Value::String(n.clone()), Value::Float64(x), Value::Float64(y)])));
-    Bottle(vec![Value::String(camera.into()), Value::Int64(o.sequence as i64), Value::Float64(o.stamp_ns as f64 * 1e-9), Value::List(seen.collect())])
+    Bottle(vec![
+        Value::String(camera.into()),
+        Value::Int64(o.sequence as i64),
+        Value::Float64(o.stamp_ns as f64 * 1e-9),
+        Value::List(seen.collect()),
+        Value::Int64(o.stamp_ns as i64),
+    ])
+}
+
+/// The observation a [`track_bottle`] carries, its classes named as in `names`
+/// (a marker of a name not in `names` is left out).
+pub fn observation_from(b: &Bottle, names: &[String], now_ns: u64) -> Result<Observation, String> {
+    let camera = match b.0.first().and_then(Value::as_str) {
+        Some("left") => 0,
+        Some("right") => 1,
+        _ => return Err("not a camera's track (left or right first)".into()),
+    };
+    let sequence = b.0.get(1).and_then(Value::as_i64).filter(|s| *s >= 0).ok_or("no frame number after the camera")?;
+    let stamp = b.0.get(2).and_then(Value::as_f64).filter(|t| t.is_finite() && *t >= 0.0 && *t < 1.8e10).ok_or("no capture time after the frame number")?;
+    // the exact time where the track has it, else the seconds to the nearest nanosecond
+    let stamp_ns = match b.0.get(4) {
+        Some(v) => v.as_i64().filter(|n| *n >= 0).ok_or("the capture time in ns is not a count")? as u64,
+        None => (stamp * 1e9).round() as u64,
+    };
+    let seen = b.0.get(3).and_then(Value::as_list).ok_or("no list of markers after the capture time")?;
+    let mut points = [None; MAX_MARKERS];
+    for m in seen {
+        let m = m.as_list().unwrap_or_default();
+        let (Some(name), Some(x), Some(y)) = (m.first().and_then(Value::as_str), m.get(1).and_then(Value::as_f64), m.get(2).and_then(Value::as_f64)) else {
+            return Err("a marker is not (name x y)".into());
+        };
+        if !(x.is_finite() && y.is_finite()) {
+            return Err(format!("marker {name} is at ({x}, {y})"));
+        }
+        if let Some(k) = names.iter().position(|n| n == name).filter(|&k| k < MAX_MARKERS) {
+            points[k] = Some([x, y]);
+        }
+    }
+    Ok(Observation { camera, stamp_ns, sequence: sequence as u64, tracked_ns: now_ns, points, classes: names.len().min(MAX_MARKERS) })
+}
+
+/// `<name>/tracks:i` in place of the cameras: each camera's track, as a
+/// `tracks:o` carried it, goes to the loop as that camera's observation and out
+/// on `tracks:o` again; anything else is counted as malformed.
+pub async fn tracks_in(
+    mut inbox: tokio::sync::mpsc::Receiver<Incoming>,
+    out: Sender<Observation>,
+    tracks: Arc<Port>,
+    stats: Vec<Arc<CameraStats>>,
+    names: Vec<String>,
+) {
+    let limits = mimic_protocol::bottle::Limits::default();
+    while let Some(m) = inbox.recv().await {
+        let Ok(b) = m.bottle(&limits) else {
+            stats[0].malformed.fetch_add(1, Ordering::Relaxed);
+            continue;
+        };
+        // the stereo hand a recording also holds is the daemon's own to make
+        if b.0.first().and_then(Value::as_str) == Some("hand") {
+            continue;
+        }
+        match observation_from(&b, &names, monotonic_ns()) {
+            Ok(o) => {
+                let st = &stats[o.camera];
+                st.frames.fetch_add(1, Ordering::Relaxed);
+                if out.try_send(o).is_err() {
+                    st.dropped.fetch_add(1, Ordering::Relaxed);
+                }
+                if tracks.output_count() > 0 {
+                    tracks.write(&b, None);
+                }
+            }
+            Err(e) => {
+                stats[0].malformed.fetch_add(1, Ordering::Relaxed);
+                tracing::debug!("tracks:i: {e}: {}", mimic_protocol::text::to_text(&b));
+            }
+        }
+    }
 }
 
 /// Bridges a port's inbox into a camera's channel without waiting: a frame the
@@ -195,5 +276,49 @@ mod tests {
         assert_eq!(envelope_time("12 1700000000.25"), Some(1_700_000_000.25));
         assert_eq!(envelope_time("12 nan"), None);
         assert_eq!(envelope_time("12"), None);
+    }
+
+    #[test]
+    fn a_track_read_back_from_its_text_is_the_observation_it_came_from() {
+        let names: Vec<String> = ["hand", "red", "green"].map(String::from).to_vec();
+        let mut points = [None; MAX_MARKERS];
+        points[0] = Some([320.123456789, 1.0 / 3.0]);
+        points[2] = Some([0.5, 479.99999]);
+        // a monotonic stamp of a machine up for a year
+        let o = Observation { camera: 1, stamp_ns: 31_536_000_123_456_789, sequence: 77, tracked_ns: 0, points, classes: 3 };
+        let text = mimic_protocol::text::to_text(&track_bottle("right", &o, &names));
+        let back = observation_from(&mimic_protocol::text::from_text(&text).unwrap(), &names, 0).unwrap();
+        assert_eq!(back, o, "{text}");
+        // another daemon's classes: the markers it does not know are left out
+        let fewer = observation_from(&mimic_protocol::text::from_text(&text).unwrap(), &names[..1], 0).unwrap();
+        assert_eq!((fewer.points[0], fewer.points[2], fewer.classes), (points[0], None, 1));
+        // without the count of nanoseconds, the seconds to the nearest one
+        let seconds = observation_from(&mimic_protocol::text::from_text("left 1 81234.000000123 ()").unwrap(), &names, 0).unwrap();
+        assert_eq!(seconds.stamp_ns, 81_234_000_000_123);
+    }
+
+    #[test]
+    fn tracks_that_are_not_a_cameras_are_refused() {
+        let names = vec!["hand".to_string()];
+        for bad in [
+            "",
+            "hand 1.5 (1 2 3)",
+            "middle 1 2.5 ()",
+            "left -1 2.5 ()",
+            "left 1 nan ()",
+            "left 1 -3.0 ()",
+            "left 1 1e300 ()",
+            "left 1 2.5",
+            "left 1 2.5 ((hand 1))",
+            "left 1 2.5 ((hand nan 2))",
+            "left 1 2.5 ((hand inf 2))",
+            "left 1 2.5 ((3 1 2))",
+            "left 1 2.5 (hand)",
+            "left 1 2.5 () -5",
+            "left 1 2.5 () 2.5",
+        ] {
+            let b = mimic_protocol::text::from_text(bad).unwrap();
+            assert!(observation_from(&b, &names, 0).is_err(), "{bad:?}");
+        }
     }
 }

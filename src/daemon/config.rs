@@ -33,7 +33,7 @@ pub const KEYS: &[Key] = &[
     key("", "plans", "", "a folder where every planned move is written (a template file: root frame, m, each waypoint's time); empty: none"),
     key("", "eyes", "icubEyes.ini", "the stereo calibration (icubEyes.ini format), relative to the configuration file"),
     key("", "camera_to_root", "cameraToRoot.ini", "the left camera's pose in the root frame ([CAMERA_TO_ROOT] HN)"),
-    key("CAMERAS", "transport", "iceoryx2", "where frames come from: iceoryx2 (shared memory) or yarp (image ports)"),
+    key("CAMERAS", "transport", "iceoryx2", "where frames come from: iceoryx2 (shared memory), yarp (image ports), or tracks: no cameras, <name>/tracks:i takes the tracks a tracks:o carried (mimic replay)"),
     key("CAMERAS", "left", "left", "iceoryx2: the left camera's service mimic/frames/<left>"),
     key("CAMERAS", "right", "right", "iceoryx2: the right camera's service mimic/frames/<right>"),
     key("CAMERAS", "yarp_left", "/icub/cam/left", "yarp: the port connected to <name>/cam/left:i; empty: connect it yourself"),

@@ -79,8 +79,15 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let mut threads = Vec::new();
     let stats: Vec<Arc<CameraStats>> = (0..2).map(|_| Arc::default()).collect();
     let names: Vec<String> = settings.classes.iter().map(|c| c.name.clone()).collect();
+    if settings.transport == Transport::Tracks {
+        let (port, inbox) = open(format!("{name}/tracks:i"))?;
+        rt.spawn(camera::tracks_in(inbox, obs_tx.clone(), tracks.clone(), stats.clone(), names.clone()));
+        camera_ports.push(port);
+        tracing::info!("cameras: none; the tracks {name}/tracks:i takes stand in for them");
+    }
     for (index, side) in ["left", "right"].into_iter().enumerate() {
         let source = match &settings.transport {
+            Transport::Tracks => break,
             Transport::Iceoryx2 { left, right, spin } => FrameSource::Iceoryx2 { service: if index == 0 { left.clone() } else { right.clone() }, spin: *spin },
             Transport::Yarp { left, right } => {
                 let port_name = format!("{name}/cam/{side}:i");

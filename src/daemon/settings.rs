@@ -23,6 +23,8 @@ pub enum Transport {
         left: Option<String>,
         right: Option<String>,
     },
+    /// No cameras: `<name>/tracks:i` takes each camera's track as a `tracks:o` carried it.
+    Tracks,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -89,7 +91,8 @@ impl Settings {
                 let source = |k: &str| Some(c.get(k).to_string()).filter(|s| !s.is_empty());
                 Transport::Yarp { left: source("cameras.yarp_left"), right: source("cameras.yarp_right") }
             }
-            other => return Err(format!("cameras.transport {other:?}: iceoryx2 or yarp")),
+            "tracks" => Transport::Tracks,
+            other => return Err(format!("cameras.transport {other:?}: iceoryx2, yarp or tracks")),
         };
         let (classes, board) = classes(c)?;
         let segment = SegmentParams {

@@ -2,6 +2,7 @@
 //! JSON, paths also as CSV. Parsing works on text, so it is testable without
 //! a disk; every error names the file, the field and the index.
 
+pub mod dump;
 mod plan;
 mod points;
 mod task;

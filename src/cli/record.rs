@@ -1,0 +1,113 @@
+//! `mimic record DIR`: what a port writes (by default the daemon's tracks),
+//! kept in yarpdatadumper's layout so that yarpdataplayer plays it back, and
+//! `mimic replay` feeds it to a daemon in place of its cameras.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Args;
+use mimic_protocol::admin;
+use mimic_protocol::bottle::Limits;
+use mimic_protocol::latency::now;
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Port, PortOptions};
+
+use crate::files::dump;
+
+/// Record what a port writes into DIR/info.log and DIR/data.log, as yarpdatadumper does.
+#[derive(Debug, Args)]
+#[command(long_about = "Record what a port writes into DIR/info.log and DIR/data.log, as yarpdatadumper does.\n\n\
+    Each message is a line: its envelope's count and time (or -1 and the time it arrived, s),\n\
+    then the Bottle in YARP's text form. yarpdataplayer plays DIR back (open the folder\n\
+    above it); `mimic replay DIR` feeds it to a daemon started with --cameras.transport tracks.\n\
+    Ends on Ctrl-C, SIGTERM or --duration.")]
+pub struct RecordArgs {
+    /// The folder to write; refused if it holds a recording already, unless --overwrite.
+    pub dir: PathBuf,
+    /// The port whose output to record.
+    #[arg(long, default_value = "/mimic/tracks:o")]
+    pub from: String,
+    /// The name of the port to open.
+    #[arg(long, default_value = "/mimic/record")]
+    pub name: String,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    #[arg(long)]
+    pub overwrite: bool,
+    /// The name server as HOST:PORT; default: the one YARP's configuration names.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub name_server: Option<String>,
+}
+
+pub fn run(a: RecordArgs) -> Result<(), String> {
+    if a.duration.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
+        return Err("--duration: a positive number of seconds".into());
+    }
+    let data_path = a.dir.join("data.log");
+    if data_path.exists() && !a.overwrite {
+        return Err(format!("{}: a recording is there already (--overwrite replaces it)", data_path.display()));
+    }
+    std::fs::create_dir_all(&a.dir).map_err(|e| format!("{}: {e}", a.dir.display()))?;
+    let open = |name: &str| std::fs::File::create(a.dir.join(name)).map_err(|e| format!("{}: {e}", a.dir.join(name).display()));
+    let mut info = open("info.log")?;
+    let mut data = std::io::BufWriter::new(open("data.log")?);
+    let fail = |e: std::io::Error| format!("{}: {e}", a.dir.display());
+    info.write_all(dump::info_header().as_bytes()).map_err(fail)?;
+
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| format!("cannot start the network runtime: {e}"))?;
+    rt.block_on(async {
+        let ns = NameServer::locate(a.name_server.as_deref(), None).map_err(|e| e.to_string())?;
+        let (port, mut inbox) = Port::open(&a.name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
+        if let Err(e) = super::yarp::admin(&ns, &a.from, admin::add_request(&a.name)).await {
+            let _ = port.close().await;
+            return Err(format!("cannot connect {} to {}: {e}", a.from, a.name));
+        }
+        eprintln!("mimic record: {} -> {} into {}", a.from, a.name, a.dir.display());
+        let limits = Limits::default();
+        let (mut kept, mut refused) = (0u64, 0u64);
+        let mut sources: Vec<String> = Vec::new();
+        let deadline = tokio::time::sleep(a.duration.map_or(Duration::MAX, Duration::from_secs_f64));
+        tokio::pin!(deadline);
+        let mut flush = tokio::time::interval(Duration::from_secs(1));
+        let why = loop {
+            tokio::select! {
+                m = inbox.recv() => {
+                    let Some(m) = m else { break "the port closed" };
+                    let at = now();
+                    if !sources.contains(&m.from) {
+                        info.write_all(dump::info_source(at, &m.from, true).as_bytes()).map_err(fail)?;
+                        sources.push(m.from.clone());
+                    }
+                    let Ok(b) = m.bottle(&limits) else {
+                        refused += 1;
+                        continue;
+                    };
+                    // the sender's envelope (count, time) when it sent one, as yarpdatadumper takes it
+                    let stamp = m.envelope.as_deref().and_then(envelope);
+                    let (seq, t) = stamp.unwrap_or((-1, at));
+                    data.write_all(dump::data_line(seq, t, &b).as_bytes()).map_err(fail)?;
+                    kept += 1;
+                }
+                _ = flush.tick() => data.flush().map_err(fail)?,
+                _ = &mut deadline => break "its duration ran out",
+                why = mimic_protocol::signal::ctrl_c_or_term() => break why,
+            }
+        };
+        data.flush().map_err(fail)?;
+        eprintln!(
+            "mimic record: {kept} messages kept, {refused} not Bottles, from {} ({why})",
+            if sources.is_empty() { "no one".into() } else { sources.join(", ") }
+        );
+        port.close().await.map_err(|e| e.to_string())
+    })
+}
+
+/// A YARP envelope's text, `count time`.
+fn envelope(e: &str) -> Option<(i64, f64)> {
+    let mut w = e.split_whitespace();
+    let seq = w.next()?.parse().ok()?;
+    let t = w.next()?.parse::<f64>().ok().filter(|t| t.is_finite())?;
+    Some((seq, t))
+}

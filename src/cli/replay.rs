@@ -1,0 +1,136 @@
+//! `mimic replay DIR`: a recording in yarpdatadumper's layout written to a port
+//! at the pace it was recorded, by default into a daemon that stands its
+//! `tracks:i` in for its cameras.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use mimic_protocol::name::NameServer;
+use mimic_protocol::port::{Port, PortOptions};
+
+use crate::files::dump::{self, Entry};
+
+/// Play a recording (DIR/info.log and DIR/data.log, as mimic record or yarpdatadumper wrote it) into a port.
+#[derive(Debug, Args)]
+#[command(long_about = "Play a recording (DIR/info.log and DIR/data.log, as mimic record or yarpdatadumper\n\
+    wrote it) into a port, at the pace of its stamps.\n\n\
+    A daemon started with --cameras.transport tracks takes the tracks on <name>/tracks:i in\n\
+    place of its cameras, so that a session recorded from its tracks:o runs again as it ran:\n\
+    start the daemon, send it `learn` or `do`, then replay. DIR may also be a dataset folder\n\
+    with one recording in it, as yarpdataplayer opens them.")]
+pub struct ReplayArgs {
+    pub dir: PathBuf,
+    /// The port to write to.
+    #[arg(long, default_value = "/mimic/tracks:i")]
+    pub to: String,
+    /// The name of the port to open.
+    #[arg(long, default_value = "/mimic/replay")]
+    pub name: String,
+    /// How many times as fast as recorded; 0: as fast as the reader takes them.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// How long to wait for the port to write to, seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub wait: f64,
+    /// The name server as HOST:PORT; default: the one YARP's configuration names.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub name_server: Option<String>,
+}
+
+pub fn run(a: ReplayArgs) -> Result<(), String> {
+    if !(a.speed >= 0.0 && a.speed.is_finite()) {
+        return Err(format!("--speed {}: 0 or more", a.speed));
+    }
+    if !(a.wait >= 0.0 && a.wait.is_finite()) {
+        return Err(format!("--wait {}: 0 or more seconds", a.wait));
+    }
+    let dir = recording_in(&a.dir)?;
+    let entries = read(&dir)?;
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| format!("cannot start the network runtime: {e}"))?;
+    rt.block_on(async {
+        let ns = NameServer::locate(a.name_server.as_deref(), None).map_err(|e| e.to_string())?;
+        let (port, _inbox) = Port::open(&a.name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
+        let connected = connect(&port, &ns, &a.to, Duration::from_secs_f64(a.wait)).await;
+        if let Err(e) = connected {
+            let _ = port.close().await;
+            return Err(e);
+        }
+        eprintln!("mimic replay: {} messages from {} into {}", entries.len(), dir.display(), a.to);
+        let started = Instant::now();
+        let t0 = entries.first().map_or(0.0, |e| e.stamp);
+        let mut why = "the recording ended";
+        for e in &entries {
+            if a.speed > 0.0 {
+                // stamps that go back in time are sent at once
+                let due = started + Duration::from_secs_f64(((e.stamp - t0) / a.speed).max(0.0));
+                tokio::select! {
+                    _ = tokio::time::sleep_until(due.into()) => {}
+                    w = mimic_protocol::signal::ctrl_c_or_term() => { why = w; break; }
+                }
+            }
+            port.write_waiting(&e.bottle).await;
+        }
+        eprintln!("mimic replay: done in {:.1} s ({why})", started.elapsed().as_secs_f64());
+        port.close().await.map_err(|e| e.to_string())
+    })
+}
+
+/// `dir` itself when it holds a recording, else its one sub-folder that does.
+fn recording_in(dir: &Path) -> Result<PathBuf, String> {
+    if dir.join("data.log").is_file() {
+        return Ok(dir.to_path_buf());
+    }
+    let subs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("data.log").is_file())
+        .collect();
+    match subs.as_slice() {
+        [one] => Ok(one.clone()),
+        [] => Err(format!("{}: no data.log in it or in a folder in it", dir.display())),
+        many => Err(format!("{}: {} recordings in it; name one", dir.display(), many.len())),
+    }
+}
+
+/// Every Bottle of the recording; broken lines are reported and skipped.
+fn read(dir: &Path) -> Result<Vec<Entry>, String> {
+    let text = |name: &str| super::read_text(&dir.join(name));
+    let info = dump::parse_info(&text("info.log")?).map_err(|e| format!("{}: {e}", dir.join("info.log").display()))?;
+    if info.kind != "Bottle" {
+        return Err(format!("{}: a recording of {}, and only Bottles are replayed", dir.join("info.log").display(), info.kind));
+    }
+    let data = text("data.log")?;
+    let mut entries = Vec::new();
+    let mut broken = 0;
+    for (i, line) in data.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        match dump::parse_data_line(line, info.stamps) {
+            Ok(e) => entries.push(e),
+            Err(e) => {
+                broken += 1;
+                if broken <= 5 {
+                    eprintln!("mimic replay: {}:{}: {e}; skipped", dir.join("data.log").display(), i + 1);
+                }
+            }
+        }
+    }
+    if broken > 5 {
+        eprintln!("mimic replay: {broken} broken lines skipped in all");
+    }
+    if entries.is_empty() {
+        return Err(format!("{}: no message to replay", dir.join("data.log").display()));
+    }
+    Ok(entries)
+}
+
+/// Connects `port` to `to`, waiting up to `wait` for `to` to appear.
+async fn connect(port: &Port, ns: &NameServer, to: &str, wait: Duration) -> Result<(), String> {
+    let deadline = Instant::now() + wait;
+    loop {
+        match ns.query(to).await {
+            Ok(_) => return port.connect(to).await.map(|_| ()).map_err(|e| format!("cannot connect to {to}: {e}")),
+            Err(_) if Instant::now() < deadline => tokio::time::sleep(Duration::from_millis(100)).await,
+            Err(e) => return Err(format!("{to}: {e} (is a daemon running with --cameras.transport tracks?)")),
+        }
+    }
+}
