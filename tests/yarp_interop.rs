@@ -356,3 +356,95 @@ fn latency_test_runs_between_mimic_and_real_yarp_both_ways() {
     let rt = runtime();
     assert!(rt.block_on(y.ns.query("/latencyTest/server")).is_err(), "a stopped server unregisters");
 }
+
+/// `mimic record` beside real yarpdatadumper on one real `yarp write`: the same
+/// files; then `mimic replay` plays the dumper's recording to a real `yarp read`.
+#[test]
+fn mimic_record_writes_what_yarpdatadumper_writes_and_replays_what_it_wrote() {
+    let mut y = Yarp::start();
+    let ns = y.ns.addr.to_string();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mimic = |args: &[&str]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"));
+        c.args(args).arg("--name-server").arg(&ns).env("MIMIC_LOG", "warn").stderr(std::process::Stdio::piped());
+        c
+    };
+    let writer = y.spawn("yarp", &["write", "/src"]);
+    let mut input = writer.stdin.take().expect("stdin");
+    y.wait_for("/src");
+    // yarpdatadumper writes under the folder it runs in, whatever --dir says
+    let dumper = y
+        .command("yarpdatadumper")
+        .args(["--name", "/dump", "--dir", "dumper"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("yarpdatadumper");
+    let mut dumper = support::Kill(dumper);
+    y.wait_for("/dump");
+    y.run("yarp", &["connect", "/src", "/dump"], "");
+    let ours = dir.path().join("mimic");
+    let mut recorder = support::Kill(mimic(&["record", &ours.to_string_lossy(), "--from", "/src", "--name", "/rec"]).spawn().expect("mimic record"));
+    y.wait_for("/rec");
+    let sent: Vec<&str> =
+        every_type().iter().map(|(l, _)| *l).chain(["left 7 81234.000000123 ((hand 320.25 240.5) (red 1 2)) 81234000000123", "\"\""]).collect();
+    // both connected before the first line (mimic record connects itself)
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while !connected(&y, "/src", "/rec") || !connected(&y, "/src", "/dump") {
+        assert!(std::time::Instant::now() < deadline, "mimic record never connected");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    for l in &sent {
+        writeln!(input, "{l}").expect("yarp write");
+    }
+    let lines_in = |p: &std::path::Path| std::fs::read_to_string(p.join("data.log")).map(|t| t.lines().count()).unwrap_or(0);
+    let theirs = dir.path().join("dumper");
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while lines_in(&theirs) < sent.len() || lines_in(&ours) < sent.len() {
+        assert!(std::time::Instant::now() < deadline, "dumped {} and recorded {} of {} lines", lines_in(&theirs), lines_in(&ours), sent.len());
+        std::thread::sleep(Duration::from_millis(200));
+        // mimic record writes its file out once a second
+    }
+    for child in [&mut dumper.0, &mut recorder.0] {
+        let _ = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+        let _ = child.wait();
+    }
+    let read = |p: &std::path::Path, f: &str| std::fs::read_to_string(p.join(f)).expect("a recording file");
+    // info.log: the same lines, the time of the connection aside
+    let info = |p: &std::path::Path| {
+        read(p, "info.log").lines().map(|l| l.split_once("] ").map_or(l.to_string(), |(_, rest)| format!("[t] {rest}"))).collect::<Vec<_>>()
+    };
+    assert_eq!(info(&ours), info(&theirs), "info.log");
+    assert_eq!(info(&theirs), ["Type: Bottle;", "Stamp: rx;", "[t] /src [connected]"]);
+    // data.log: the same count and content; the time each was received aside
+    let data = |p: &std::path::Path| {
+        read(p, "data.log")
+            .lines()
+            .map(|l| {
+                l.split_once(' ')
+                    .and_then(|(seq, rest)| rest.split_once(' ').map(|(t, c)| (seq.to_string(), t.len() - t.find('.').unwrap_or(0), c.to_string())))
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(data(&ours), data(&theirs), "data.log");
+    assert_eq!(data(&theirs).len(), sent.len());
+
+    // the dumper's recording, played by mimic to real yarp read
+    let reader = y.spawn("yarp", &["read", "/yr"]);
+    let printed = lines(reader.stdout.take().expect("stdout"));
+    y.wait_for("/yr");
+    // the folder holds two recordings: it asks which
+    let out = mimic(&["replay", &dir.path().to_string_lossy(), "--to", "/yr", "--speed", "0"]).output().expect("mimic replay");
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && said.contains("2 recordings in it; name one"), "{said}");
+    let out = mimic(&["replay", &theirs.to_string_lossy(), "--to", "/yr", "--speed", "0"]).output().expect("mimic replay");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let want: Vec<String> = data(&theirs).into_iter().flatten().map(|(_, _, c)| c).collect();
+    assert_eq!(take_lines(&printed, want.len()), want);
+}
+
+/// Whether `src` sends to `dest`, as `yarp ping` says.
+fn connected(y: &Yarp, src: &str, dest: &str) -> bool {
+    y.run("yarp", &["ping", src], "").contains(&format!("output connection from \"{src}\" to \"{dest}\""))
+}

@@ -34,6 +34,7 @@ pub struct RecordArgs {
     /// Stop after this many seconds.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Write over the recording in DIR.
     #[arg(long)]
     pub overwrite: bool,
     /// The name server as HOST:PORT; default: the one YARP's configuration names.
