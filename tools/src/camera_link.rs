@@ -29,6 +29,8 @@ pub enum SceneRequest {
     Show { board: String },
     /// An opponent's cross in `cell` of `board` (the shown one when absent).
     Mark { cell: usize, board: Option<String> },
+    /// Person `person`'s reach, as the scene's `reach` describes it.
+    Reach { person: u32 },
 }
 
 /// What the ports have received, for the render loop to take.
@@ -49,7 +51,7 @@ pub struct Link {
     sequence: i32,
 }
 
-const HELP: &str = "board NAME x y z roll pitch yaw size | demo CELL [BOARD] | show BOARD | mark CELL [BOARD] | clear | help";
+const HELP: &str = "board NAME x y z roll pitch yaw size | demo CELL [BOARD] | reach PERSON | show BOARD | mark CELL [BOARD] | clear | help";
 
 /// Parses one RPC request.
 pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
@@ -71,6 +73,11 @@ pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
         Some("demo") => {
             let cell = b.0.get(1).and_then(Value::as_i64).filter(|c| (0..9).contains(c)).ok_or("demo CELL: a cell from 0 to 8")?;
             Ok(SceneRequest::Demo { cell: cell as usize, board: word(2) })
+        }
+        Some("reach") => {
+            let person =
+                b.0.get(1).and_then(Value::as_i64).filter(|p| (0..=u32::MAX as i64).contains(p)).ok_or("reach PERSON: a person's number, 0 or more")?;
+            Ok(SceneRequest::Reach { person: person as u32 })
         }
         Some("clear") => Ok(SceneRequest::Clear),
         Some("show") => Ok(SceneRequest::Show { board: word(1).ok_or("show BOARD: a board's name")? }),
@@ -235,7 +242,23 @@ mod tests {
         assert_eq!(request(&from_text("show B").unwrap()), Ok(SceneRequest::Show { board: "B".into() }));
         assert_eq!(request(&from_text("mark 3").unwrap()), Ok(SceneRequest::Mark { cell: 3, board: None }));
         assert_eq!(request(&from_text("[demo] 3").unwrap()), Ok(SceneRequest::Demo { cell: 3, board: None }));
-        for bad in ["board", "board B 1 2 3", "board B 1 2 3 0 0 0 -1", "board B 1 2 nan 0 0 0 1", "demo 9", "demo x", "fly", "", "show", "mark 9", "mark"] {
+        assert_eq!(request(&from_text("reach 17").unwrap()), Ok(SceneRequest::Reach { person: 17 }));
+        for bad in [
+            "board",
+            "board B 1 2 3",
+            "board B 1 2 3 0 0 0 -1",
+            "board B 1 2 nan 0 0 0 1",
+            "demo 9",
+            "demo x",
+            "reach",
+            "reach -1",
+            "reach 1.5",
+            "fly",
+            "",
+            "show",
+            "mark 9",
+            "mark",
+        ] {
             assert!(request(&from_text(bad).unwrap()).is_err(), "{bad:?}");
         }
     }

@@ -4,6 +4,7 @@
 pub mod camera_link;
 pub mod chain;
 pub mod chain_plot;
+pub mod experiment_a;
 pub mod hand;
 pub mod pattern;
 pub mod scene;

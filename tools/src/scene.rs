@@ -141,6 +141,9 @@ pub struct SceneFile {
     pub markers: Vec<Marker>,
     #[serde(default)]
     pub demo: Option<Demo>,
+    /// A scripted reach for a marker, started by the camera's `reach PERSON`.
+    #[serde(default)]
+    pub reach: Option<Reach>,
     /// The board the game of `mimic demo` is played on (the demonstration's is
     /// taught on): only one board is in view at a time.
     #[serde(default)]
@@ -206,6 +209,25 @@ pub struct Demo {
     pub board: Option<String>,
 }
 
+/// A reach for a marker (the paper's Experiment A: a grasp of a cup).
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reach {
+    /// Where the hand rests before it moves (m).
+    pub from: [f64; 3],
+    /// The marker reached for: the hand stops `short` of its centre, on the side it came from.
+    pub to: String,
+    #[serde(default = "default_short")]
+    pub short: f64,
+    /// A point the hand must pass (the waypoint patch), half-way in time.
+    #[serde(default)]
+    pub via: Option<[f64; 3]>,
+}
+
+fn default_short() -> f64 {
+    0.03
+}
+
 impl SceneFile {
     pub fn parse(text: &str) -> Result<SceneFile, String> {
         let s: SceneFile = serde_json::from_str(text).map_err(|e| e.to_string())?;
@@ -235,6 +257,14 @@ impl SceneFile {
             }
             if s.board_named(d.board.as_deref()).is_none() {
                 return Err(format!("demo: no board {:?}", d.board.as_deref().unwrap_or("(the first)")));
+            }
+        }
+        if let Some(r) = &s.reach {
+            if !(finite(&r.from) && r.via.as_ref().is_none_or(|v| finite(v)) && r.short >= 0.0 && r.short < 1.0) {
+                return Err("reach: a finite from and via, and short between 0 and 1 m".into());
+            }
+            if !s.markers.iter().any(|m| m.name == r.to) {
+                return Err(format!("reach: no marker {:?} to reach for", r.to));
             }
         }
         if let Some(p) = &s.play {
@@ -478,6 +508,55 @@ pub fn circle_demo(board: &Board, cell: usize, rate: f64, noise: f64) -> Vec<(Po
         // pen-down points stay on the plane
         let j = if *down { j - n * n.dot(&j) } else { j };
         *p += j;
+    }
+    out
+}
+
+/// Person `person`'s reach from `from` to `to`, through `via` if given: a
+/// rest, the movement along a curved path (lifted, and bowed to one side unless
+/// it must pass `via`) with a minimum-jerk speed profile, a rest at the end. Each
+/// person has a speed, a curve and a tremor of their own, fixed by the number,
+/// so that a set of demonstrations repeats.
+pub fn reach_demo(from: Point3<f64>, to: Point3<f64>, via: Option<Point3<f64>>, person: u32, rate: f64) -> Vec<Point3<f64>> {
+    // low-discrepancy draws in [0, 1): people spread evenly over the ranges
+    let draw = |k: f64| (f64::from(person) * k + 0.5 * k).fract();
+    let seconds = 1.2 + 1.0 * draw(0.618_033_988_75);
+    let lift = 0.03 + 0.015 * draw(0.414_213_562_37);
+    let bow = 0.012 * (2.0 * draw(0.732_050_807_57) - 1.0);
+    let tremor = 0.0003 + 0.0007 * draw(0.236_067_977_5);
+    let chord = to - from;
+    let side = Vector3::z().cross(&chord).try_normalize(1e-9).unwrap_or_else(Vector3::y);
+    let at = |s: f64| -> Point3<f64> {
+        let hump = 4.0 * s * (1.0 - s);
+        match via {
+            // a smooth curve through via at s = 1/2
+            Some(v) => {
+                let c = v.coords * 2.0 - (from.coords + to.coords) * 0.5;
+                Point3::from(from.coords * (1.0 - s) * (1.0 - s) + c * 2.0 * s * (1.0 - s) + to.coords * s * s)
+            }
+            None => from + chord * s + (Vector3::z() * lift + side * bow) * hump,
+        }
+    };
+    let mj = |s: f64| s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+    let moving = (seconds * rate).round().max(2.0) as usize;
+    let rest = (0.6 * rate).round().max(1.0) as usize;
+    let mut out: Vec<Point3<f64>> = std::iter::repeat_n(from, rest).collect();
+    out.extend((0..moving).map(|i| at(mj(i as f64 / (moving - 1) as f64))));
+    out.extend(std::iter::repeat_n(to, rest));
+    // a tremor is slow and smooth (a few hertz), not noise from frame to frame: at
+    // rest it stays under the speed that counts as moving
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64 ^ u64::from(person).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    let mut rand = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let phases: [f64; 6] = std::array::from_fn(|_| rand() * std::f64::consts::TAU);
+    for (i, p) in out.iter_mut().enumerate() {
+        let t = i as f64 / rate;
+        let wave = |a: usize| 0.6 * (1.3 * std::f64::consts::TAU * t + phases[a]).sin() + 0.4 * (2.1 * std::f64::consts::TAU * t + phases[a + 3]).sin();
+        *p += Vector3::new(wave(0), wave(1), wave(2)) * tremor;
     }
     out
 }

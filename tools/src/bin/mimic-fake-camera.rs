@@ -139,7 +139,7 @@ fn run(args: &Args) -> Result<(), String> {
 
 /// The scene mode: a stereo pair of the scene every period.
 fn scene(args: &Args) -> Result<(), String> {
-    use mimic_tools::scene::{circle_demo, render, Ball, SceneFile, View, HAND};
+    use mimic_tools::scene::{circle_demo, reach_demo, render, Ball, SceneFile, View, HAND};
     let scene = match &args.scene {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| format!("--scene {}: {e}", path.display()))?;
@@ -163,7 +163,8 @@ fn scene(args: &Args) -> Result<(), String> {
     let unthrottled = asked == 0.0;
     let rate = if unthrottled { 20.0 } else { asked };
     let mut scene = scene;
-    let mut demo = scene.demo.as_ref().and_then(|d| scene.board_named(d.board.as_deref()).map(|b| circle_demo(&b, d.cell, rate, 0.001)));
+    // the frames of a scripted person, and whether an arm hides the hand on the way
+    let mut demo = scene.demo.as_ref().and_then(|d| scene.board_named(d.board.as_deref()).map(|b| (circle_demo(&b, d.cell, rate, 0.001), true)));
     let yarp = args.transport != "iceoryx2";
     let shm = args.transport != "yarp";
     let mut link = if yarp || args.rpc || args.follow.is_some() {
@@ -203,7 +204,20 @@ fn scene(args: &Args) -> Result<(), String> {
                 }
                 SceneRequest::Demo { cell, board } => {
                     if let Some(b) = scene.board_named(board.as_deref()) {
-                        demo = Some(circle_demo(&b, cell, rate, 0.001));
+                        demo = Some((circle_demo(&b, cell, rate, 0.001), true));
+                        first_demo_frame = n;
+                    }
+                }
+                SceneRequest::Reach { person } => {
+                    if let Some(r) = &scene.reach {
+                        let target = scene.markers.iter().find(|m| m.name == r.to).map(|m| nalgebra::Point3::from(m.pos)).unwrap_or_default();
+                        let from = nalgebra::Point3::from(r.from);
+                        // short of the target, on the side the hand comes from
+                        let mut back = from - target;
+                        back.z = 0.0;
+                        let to = target + back.try_normalize(1e-9).unwrap_or_default() * r.short;
+                        let frames = reach_demo(from, to, r.via.map(nalgebra::Point3::from), person, rate);
+                        demo = Some((frames.into_iter().map(|p| (p, false)).collect(), false));
                         first_demo_frame = n;
                     }
                 }
@@ -218,7 +232,7 @@ fn scene(args: &Args) -> Result<(), String> {
         }
         view.balls = scene.still_of(shown.as_deref());
         let mut scripted = false;
-        if let Some(frames) = &demo {
+        if let Some((frames, hides)) = &demo {
             // a demonstration, then a second's pause before the next when looping
             let cycle = frames.len() as u64 + rate as u64;
             let k = n.checked_sub(first_demo_frame).map(|k| if args.repeat { k % cycle } else { k });
@@ -227,7 +241,7 @@ fn scene(args: &Args) -> Result<(), String> {
                     view.ink.push(*p);
                 }
                 // the hand is hidden for a few frames of the approach, as by an arm
-                let hidden = k.is_some_and(|k| (12..15).contains(&k));
+                let hidden = *hides && k.is_some_and(|k| (12..15).contains(&k));
                 if !hidden {
                     view.balls.push(Ball { center: *p, radius: 0.008, color: HAND });
                 }
