@@ -74,7 +74,7 @@ struct Args {
     #[arg(long, value_name = "LEFT,RIGHT", default_value = "/icub/cam/left,/icub/cam/right")]
     yarp_pair: String,
     /// Open the RPC port <NAME>/rpc (also opened with --follow or a YARP transport), which
-    /// takes: board NAME x y z roll pitch yaw size | demo CELL [BOARD] | clear.
+    /// takes: board NAME x y z roll pitch yaw size | demo CELL [BOARD] | reach PERSON | clear.
     #[arg(long)]
     rpc: bool,
     /// Show only this board at start (`show BOARD` on the RPC port changes it).
@@ -219,6 +219,8 @@ fn scene(args: &Args) -> Result<(), String> {
                         let frames = reach_demo(from, to, r.via.map(nalgebra::Point3::from), person, rate);
                         demo = Some((frames.into_iter().map(|p| (p, false)).collect(), false));
                         first_demo_frame = n;
+                    } else {
+                        eprintln!("mimic-fake-camera: reach {person}: the scene has no reach to script");
                     }
                 }
                 SceneRequest::Clear => view.ink.clear(),
