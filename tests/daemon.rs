@@ -500,6 +500,7 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
     assert!(lab.learn("circle", 4).starts_with("[ok]"));
     assert!(lab.rpc("do circle cell 2").starts_with("[ok] planned"));
     assert!(lab.rpc("wait").starts_with("[ok] done"));
+    assert!(lab.rpc("status").contains("(dropped_tracks 0)"), "the recorder missed tracks: {}", lab.rpc("status"));
     let said = stop(recorder);
     assert!(said.contains("messages kept, 0 not Bottles, from /mimic/tracks:o"), "{said}");
     let info = std::fs::read_to_string(recording.join("info.log")).expect("info.log");

@@ -358,7 +358,8 @@ fn latency_test_runs_between_mimic_and_real_yarp_both_ways() {
 }
 
 /// `mimic record` beside real yarpdatadumper on one real `yarp write`: the same
-/// files; then `mimic replay` plays the dumper's recording to a real `yarp read`.
+/// files; real yarpdataplayer plays mimic's recording, and `mimic replay` the
+/// dumper's, to a real `yarp read`.
 #[test]
 fn mimic_record_writes_what_yarpdatadumper_writes_and_replays_what_it_wrote() {
     let mut y = Yarp::start();
@@ -384,7 +385,8 @@ fn mimic_record_writes_what_yarpdatadumper_writes_and_replays_what_it_wrote() {
     let mut dumper = support::Kill(dumper);
     y.wait_for("/dump");
     y.run("yarp", &["connect", "/src", "/dump"], "");
-    let ours = dir.path().join("mimic");
+    // a dataset folder with mimic's recording in it, as yarpdataplayer opens them
+    let ours = dir.path().join("dataset/mimic");
     let mut recorder = support::Kill(mimic(&["record", &ours.to_string_lossy(), "--from", "/src", "--name", "/rec"]).spawn().expect("mimic record"));
     y.wait_for("/rec");
     let sent: Vec<&str> =
@@ -434,14 +436,42 @@ fn mimic_record_writes_what_yarpdatadumper_writes_and_replays_what_it_wrote() {
     let reader = y.spawn("yarp", &["read", "/yr"]);
     let printed = lines(reader.stdout.take().expect("stdout"));
     y.wait_for("/yr");
-    // the folder holds two recordings: it asks which
-    let out = mimic(&["replay", &dir.path().to_string_lossy(), "--to", "/yr", "--speed", "0"]).output().expect("mimic replay");
+    // a folder of two recordings: it asks which
+    std::fs::create_dir_all(dir.path().join("dataset/again")).expect("dir");
+    for f in ["info.log", "data.log"] {
+        std::fs::copy(ours.join(f), dir.path().join("dataset/again").join(f)).expect("copy");
+    }
+    let out = mimic(&["replay", &dir.path().join("dataset").to_string_lossy(), "--to", "/yr", "--speed", "0"]).output().expect("mimic replay");
     let said = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && said.contains("2 recordings in it; name one"), "{said}");
+    std::fs::remove_dir_all(dir.path().join("dataset/again")).expect("remove");
     let out = mimic(&["replay", &theirs.to_string_lossy(), "--to", "/yr", "--speed", "0"]).output().expect("mimic replay");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let want: Vec<String> = data(&theirs).into_iter().flatten().map(|(_, _, c)| c).collect();
     assert_eq!(take_lines(&printed, want.len()), want);
+
+    // real yarpdataplayer plays mimic's recording on the port it came from, once that is gone
+    drop(input);
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while runtime().block_on(y.ns.query("/src")).is_ok() {
+        assert!(std::time::Instant::now() < deadline, "yarp write /src never closed");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let player = y
+        .command("yarpdataplayer-console")
+        .arg("--dataset")
+        .arg(dir.path().join("dataset"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("yarpdataplayer-console");
+    let _player = support::Kill(player);
+    y.wait_for("/yarpdataplayer/rpc:i");
+    y.wait_for("/src");
+    y.run("yarp", &["connect", "/src", "/yr"], "");
+    let said = y.run("yarp", &["rpc", "/yarpdataplayer/rpc:i"], "play\n");
+    assert!(said.contains("[ok]"), "play: {said}");
+    assert_eq!(take_lines(&printed, want.len()), want, "what yarpdataplayer played of mimic's recording");
 }
 
 /// Whether `src` sends to `dest`, as `yarp ping` says.

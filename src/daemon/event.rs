@@ -75,6 +75,8 @@ pub struct IoStats {
     pub pairs: u64,
     pub unpaired: u64,
     pub dropped_events: u64,
+    /// Tracks a reader of tracks:o did not take in time.
+    pub dropped_tracks: u64,
     /// Peers the daemon's ports dropped for misbehaving (malformed, over budget, too many).
     pub port_faults: u64,
 }
@@ -96,6 +98,7 @@ impl IoStats {
         v.push(pair("pairs", Value::Int64(self.pairs as i64)));
         v.push(pair("unpaired", Value::Int64(self.unpaired as i64)));
         v.push(pair("dropped_events", Value::Int64(self.dropped_events as i64)));
+        v.push(pair("dropped_tracks", Value::Int64(self.dropped_tracks as i64)));
         v.push(pair("port_faults", Value::Int64(self.port_faults as i64)));
         v
     }

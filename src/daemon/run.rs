@@ -46,6 +46,10 @@ enum Job {
 
 pub(super) type Replies = Arc<Mutex<HashMap<ReplyId, oneshot::Sender<Answer>>>>;
 
+/// Tracks queued for each reader of tracks:o before new ones are dropped (counted):
+/// at 60 a second, 17 s of a reader that does not read.
+const TRACKS_QUEUE: usize = 1024;
+
 /// How long without a state message before the arm counts as gone.
 const ARM_SILENT_S: f64 = 1.0;
 
@@ -64,7 +68,9 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let open = |port: String| rt.block_on(Port::open(&port, ns.clone(), opts.clone())).map_err(|e| format!("{port}: {e}"));
     let (rpc_port, rpc_inbox) = open(format!("{name}/rpc:i"))?;
     let (events, _) = open(format!("{name}/events:o"))?;
-    let (tracks, _) = open(format!("{name}/tracks:o"))?;
+    // tracks are small and a recorder must miss none: a reader may fall seconds behind
+    let tracks_opts = PortOptions { queue: TRACKS_QUEUE, ..opts.clone() };
+    let (tracks, _) = rt.block_on(Port::open(&format!("{name}/tracks:o"), ns.clone(), tracks_opts)).map_err(|e| format!("{name}/tracks:o: {e}"))?;
     let tracks = Arc::new(tracks);
 
     let (ctl_tx, ctl_rx) = unbounded::<Input>();
@@ -81,7 +87,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let names: Vec<String> = settings.classes.iter().map(|c| c.name.clone()).collect();
     if settings.transport == Transport::Tracks {
         let (port, inbox) = open(format!("{name}/tracks:i"))?;
-        rt.spawn(camera::tracks_in(inbox, obs_tx.clone(), tracks.clone(), stats.clone(), names.clone()));
+        rt.spawn(camera::tracks_in(inbox, obs_tx.clone(), stats.clone(), names.clone()));
         camera_ports.push(port);
         tracing::info!("cameras: none; the tracks {name}/tracks:i takes stand in for them");
     }
@@ -102,13 +108,10 @@ pub fn run(settings: Settings) -> Result<(), String> {
             }
         };
         let stage = TrackStage::new(index, &settings.classes)?;
-        let cam = Camera { name: side.to_string(), stage, names: names.clone() };
-        let (out, tracks, st, quit) = (obs_tx.clone(), tracks.clone(), stats[index].clone(), quit.clone());
+        let cam = Camera { name: side.to_string(), stage };
+        let (out, st, quit) = (obs_tx.clone(), stats[index].clone(), quit.clone());
         threads.push(
-            std::thread::Builder::new()
-                .name(format!("camera-{side}"))
-                .spawn(move || camera::run(cam, source, out, tracks, st, quit))
-                .map_err(|e| e.to_string())?,
+            std::thread::Builder::new().name(format!("camera-{side}")).spawn(move || camera::run(cam, source, out, st, quit)).map_err(|e| e.to_string())?,
         );
     }
     drop(obs_tx);
@@ -164,6 +167,11 @@ pub fn run(settings: Settings) -> Result<(), String> {
             recv(obs_rx) -> o => {
                 let Ok(o) = o else { break 'run };
                 let side = if o.camera == 0 { Side::Left } else { Side::Right };
+                // written here, in the order the pairing takes them, so that a recording
+                // played back pairs as the daemon did
+                if tracks.output_count() > 0 {
+                    tracks.write(&camera::track_bottle(["left", "right"][o.camera.min(1)], &o, &names), None);
+                }
                 if let Some((l, r)) = pairer.push(side, o) {
                     daemon.io.pairs += 1;
                     if tracks.output_count() > 0 {
@@ -209,6 +217,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
                     counted.0 = Instant::now();
                     daemon.io.unpaired = pairer.unmatched;
                     daemon.io.dropped_events = events.stats().dropped_out.load(Ordering::Relaxed);
+                    daemon.io.dropped_tracks = tracks.stats().dropped_out.load(Ordering::Relaxed);
                     let own: u64 = [&rpc_port, &events, &*tracks].into_iter().chain(&camera_ports).map(|p| super::arm::faults(p.stats())).sum();
                     daemon.io.port_faults = own + arm.as_ref().map_or(0, |a| a.port_faults());
                 }
