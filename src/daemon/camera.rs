@@ -1,9 +1,7 @@
 //! Camera inputs: one thread a camera that waits only on its frame source
 //! (iceoryx2 shared memory, or a YARP image port's inbox), tracks each frame
-//! where it lies and hands the observation on without blocking (a full channel
-//! drops it, counted). In place of the cameras, `<name>/tracks:i` takes what a
-//! `tracks:o` carried (a recording played back): the observations as they
-//! were, untracked.
+//! where it lies, hands the observation on without blocking (a full channel
+//! drops it, counted) and writes it on `<name>/tracks:o` when someone reads.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -14,7 +12,7 @@ use mimic_ipc::frames::FrameSubscriber;
 use mimic_ipc::header::{monotonic_ns, PixelFormat};
 use mimic_protocol::bottle::{Bottle, Value};
 use mimic_protocol::image::{ImageHeader, PixelCode, HEADER_LEN};
-use mimic_protocol::port::Incoming;
+use mimic_protocol::port::{Incoming, Port};
 
 use super::tracking::{Observation, TrackStage, MAX_MARKERS};
 use crate::vision::{ImageView, Layout};
@@ -42,12 +40,13 @@ pub struct CameraStats {
 pub struct Camera {
     pub name: String,
     pub stage: TrackStage,
+    pub names: Vec<String>,
 }
 
 const WAIT: Duration = Duration::from_millis(100);
 
 /// Runs one camera until `quit`.
-pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, stats: Arc<CameraStats>, quit: Arc<AtomicBool>) {
+pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, tracks: Arc<Port>, stats: Arc<CameraStats>, quit: Arc<AtomicBool>) {
     let mut times = [0u64; 64];
     let mut n = 0usize;
     let mut handle = |img: &ImageView, stamp_ns: u64, sequence: u64| {
@@ -70,6 +69,9 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, stats
         stats.frames.fetch_add(1, Ordering::Relaxed);
         if out.try_send(obs).is_err() {
             stats.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        if tracks.output_count() > 0 {
+            tracks.write(&track_bottle(&cam.name, &obs, &cam.names), None);
         }
     };
     match source {
@@ -160,7 +162,7 @@ fn envelope_time(e: &str) -> Option<f64> {
 /// `camera sequence stamp ((name x y) ...) stamp_ns` with the markers seen: the
 /// capture time in seconds for YARP tools, and exactly, in nanoseconds, for a
 /// replay (seconds in a float lose nanoseconds once a clock is past 2^53 ns).
-pub fn track_bottle(camera: &str, o: &Observation, names: &[String]) -> Bottle {
+fn track_bottle(camera: &str, o: &Observation, names: &[String]) -> Bottle {
     let seen =
         names.iter().zip(&o.points).filter_map(|(n, p)| p.map(|[x, y]| Value::List(vec![Value::String(n.clone()), Value::Float64(x), Value::Float64(y)])));
     Bottle(vec![
@@ -202,36 +204,6 @@ pub fn observation_from(b: &Bottle, names: &[String], now_ns: u64) -> Result<Obs
         }
     }
     Ok(Observation { camera, stamp_ns, sequence: sequence as u64, tracked_ns: now_ns, points, classes: names.len().min(MAX_MARKERS) })
-}
-
-/// `<name>/tracks:i` in place of the cameras: each camera's track, as a
-/// `tracks:o` carried it, goes to the loop as that camera's observation;
-/// anything else is counted as malformed.
-pub async fn tracks_in(mut inbox: tokio::sync::mpsc::Receiver<Incoming>, out: Sender<Observation>, stats: Vec<Arc<CameraStats>>, names: Vec<String>) {
-    let limits = mimic_protocol::bottle::Limits::default();
-    while let Some(m) = inbox.recv().await {
-        let Ok(b) = m.bottle(&limits) else {
-            stats[0].malformed.fetch_add(1, Ordering::Relaxed);
-            continue;
-        };
-        // the stereo hand a recording also holds is the daemon's own to make
-        if b.0.first().and_then(Value::as_str) == Some("hand") {
-            continue;
-        }
-        match observation_from(&b, &names, monotonic_ns()) {
-            Ok(o) => {
-                let st = &stats[o.camera];
-                st.frames.fetch_add(1, Ordering::Relaxed);
-                if out.try_send(o).is_err() {
-                    st.dropped.fetch_add(1, Ordering::Relaxed);
-                }
-            }
-            Err(e) => {
-                stats[0].malformed.fetch_add(1, Ordering::Relaxed);
-                tracing::debug!("tracks:i: {e}: {}", mimic_protocol::text::to_text(&b));
-            }
-        }
-    }
 }
 
 /// Bridges a port's inbox into a camera's channel without waiting: a frame the

@@ -14,6 +14,7 @@ pub mod event;
 mod net;
 pub mod planning;
 pub mod recorder;
+mod replayed;
 pub mod rpc;
 pub mod run;
 pub mod safety;

@@ -23,6 +23,7 @@ use super::camera::{self, Camera, CameraStats, FrameSource};
 use super::event::{Effect, Event, PlanJob, ReplyId};
 use super::net;
 use super::planning::plan_move;
+use super::replayed;
 use super::scene::SceneReader;
 use super::settings::{Settings, Transport};
 use super::state::{Calibration, Daemon};
@@ -87,7 +88,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let names: Vec<String> = settings.classes.iter().map(|c| c.name.clone()).collect();
     if settings.transport == Transport::Tracks {
         let (port, inbox) = open(format!("{name}/tracks:i"))?;
-        rt.spawn(camera::tracks_in(inbox, obs_tx.clone(), stats.clone(), names.clone()));
+        rt.spawn(replayed::tracks_in(inbox, obs_tx.clone(), tracks.clone(), stats.clone(), names.clone()));
         camera_ports.push(port);
         tracing::info!("cameras: none; the tracks {name}/tracks:i takes stand in for them");
     }
@@ -108,10 +109,13 @@ pub fn run(settings: Settings) -> Result<(), String> {
             }
         };
         let stage = TrackStage::new(index, &settings.classes)?;
-        let cam = Camera { name: side.to_string(), stage };
-        let (out, st, quit) = (obs_tx.clone(), stats[index].clone(), quit.clone());
+        let cam = Camera { name: side.to_string(), stage, names: names.clone() };
+        let (out, tracks, st, quit) = (obs_tx.clone(), tracks.clone(), stats[index].clone(), quit.clone());
         threads.push(
-            std::thread::Builder::new().name(format!("camera-{side}")).spawn(move || camera::run(cam, source, out, st, quit)).map_err(|e| e.to_string())?,
+            std::thread::Builder::new()
+                .name(format!("camera-{side}"))
+                .spawn(move || camera::run(cam, source, out, tracks, st, quit))
+                .map_err(|e| e.to_string())?,
         );
     }
     drop(obs_tx);
@@ -167,14 +171,11 @@ pub fn run(settings: Settings) -> Result<(), String> {
             recv(obs_rx) -> o => {
                 let Ok(o) = o else { break 'run };
                 let side = if o.camera == 0 { Side::Left } else { Side::Right };
-                // written here, in the order the pairing takes them, so that a recording
-                // played back pairs as the daemon did
-                if tracks.output_count() > 0 {
-                    tracks.write(&camera::track_bottle(["left", "right"][o.camera.min(1)], &o, &names), None);
-                }
                 if let Some((l, r)) = pairer.push(side, o) {
                     daemon.io.pairs += 1;
                     if tracks.output_count() > 0 {
+                        // which frames made the pair: a recording played back pairs the same
+                        tracks.write(&replayed::pair_bottle(&l, &r), None);
                         if let Some(h) = reader.hand(&(l, r), settings.stereo_limit_px) {
                             let xyz = Value::List(h.iter().map(|v| Value::Float64(*v)).collect());
                             tracks.write(&Bottle(vec![Value::String("hand".into()), Value::Float64(l.stamp_ns as f64 * 1e-9), xyz]), None);
