@@ -130,7 +130,8 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
                 let now_mono = monotonic_ns() as f64 * 1e-9;
                 let now_wall = mimic_protocol::latency::now();
                 let Ok(b) = m.bottle(&limits) else { continue };
-                let (Some(cam), Some(stamp)) = (b.0.first().and_then(Value::as_str), b.0.get(2).and_then(Value::as_f64)) else { continue };
+                // each camera's track; the pair and hand lines are the loop's
+                let (Some(cam @ ("left" | "right")), Some(stamp)) = (b.0.first().and_then(Value::as_str), b.0.get(2).and_then(Value::as_f64)) else { continue };
                 let ns = (((if yarp { now_wall } else { now_mono }) - stamp) * 1e9).max(1.0) as u64;
                 if let Ok(mut t) = timed.lock() {
                     let _ = if cam == "left" { t.0.record(ns) } else { t.1.record(ns) };
