@@ -460,8 +460,13 @@ fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture()
         .expect("mimic-latency chain");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
-    let reports: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("a JSON line")).collect();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("a JSON line")).collect();
+    let (reports, stages): (Vec<_>, Vec<_>) = lines.into_iter().partition(|r| r.get("camera").is_some());
     assert_eq!(reports.iter().map(|r| r["camera"].as_str().unwrap_or("")).collect::<Vec<_>>(), ["left", "right"], "{text}");
+    // the way in stages, as the daemon timed it: together no longer than the whole
+    assert_eq!(stages.iter().map(|r| r["stage"].as_str().unwrap_or("")).collect::<Vec<_>>(), ["delivery", "tracking", "out"], "{text}");
+    let p50 = |r: &serde_json::Value| r["p50_us"].as_f64().unwrap_or(f64::NAN);
+    assert!(stages.iter().all(|s| p50(s) > 0.0 && p50(s) <= p50(&reports[0]).max(p50(&reports[1]))), "{text}");
     let mut tracks = 0;
     for r in &reports {
         // 120 pairs sent; a slow machine may skip a few for newer ones, never most
@@ -472,9 +477,15 @@ fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture()
     }
     // a row a track, under a header of names
     let rows: Vec<String> = std::fs::read_to_string(&csv).expect("csv").lines().map(str::to_string).collect();
-    assert_eq!(rows[0], "t_s,camera,latency_us");
+    assert_eq!(rows[0], "t_s,camera,latency_us,delivery_us,tracking_us,out_us");
     assert_eq!(rows.len() as u64 - 1, tracks);
-    assert!(rows[1..].iter().all(|r| r.split(',').count() == 3 && (r.contains(",left,") || r.contains(",right,"))));
+    for r in &rows[1..] {
+        let v: Vec<&str> = r.split(',').collect();
+        assert!(v.len() == 6 && (v[1] == "left" || v[1] == "right"), "{r}");
+        // the stages add up to the whole, to the rounding of a printed tenth
+        let n: Vec<f64> = [2, 3, 4, 5].iter().map(|&i| v[i].parse().expect("a number")).collect();
+        assert!((n[1] + n[2] + n[3] - n[0]).abs() <= 0.3, "{r}");
+    }
     let check = std::process::Command::new("python3")
         .args(["-c", "import sys, xml.dom.minidom as m; print(len(m.parse(sys.argv[1]).getElementsByTagName('circle')))"])
         .arg(&svg)

@@ -71,7 +71,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
             stats.dropped.fetch_add(1, Ordering::Relaxed);
         }
         if tracks.output_count() > 0 {
-            tracks.write(&track_bottle(&cam.name, &obs, &cam.names), None);
+            tracks.write(&track_bottle(&cam.name, &obs, &cam.names, t0), None);
         }
     };
     match source {
@@ -159,18 +159,23 @@ fn envelope_time(e: &str) -> Option<f64> {
     e.split_whitespace().nth(1)?.parse::<f64>().ok().filter(|t| t.is_finite() && *t >= 0.0)
 }
 
-/// `camera sequence stamp ((name x y) ...) stamp_ns` with the markers seen: the
-/// capture time in seconds for YARP tools, and exactly, in nanoseconds, for a
-/// replay (seconds in a float lose nanoseconds once a clock is past 2^53 ns).
-fn track_bottle(camera: &str, o: &Observation, names: &[String]) -> Bottle {
+/// `camera sequence stamp ((name x y) ...) stamp_ns received_ns tracked_ns` with
+/// the markers seen: the capture time in seconds for YARP tools, and exactly, in
+/// nanoseconds, for a replay (seconds in a float lose nanoseconds once a clock is
+/// past 2^53 ns); then when the camera thread had the frame and when it had
+/// tracked it (CLOCK_MONOTONIC, ns), which time the stages of the way.
+fn track_bottle(camera: &str, o: &Observation, names: &[String], received_ns: u64) -> Bottle {
     let seen =
         names.iter().zip(&o.points).filter_map(|(n, p)| p.map(|[x, y]| Value::List(vec![Value::String(n.clone()), Value::Float64(x), Value::Float64(y)])));
+    let ns = |t: u64| Value::Int64(t as i64);
     Bottle(vec![
         Value::String(camera.into()),
         Value::Int64(o.sequence as i64),
         Value::Float64(o.stamp_ns as f64 * 1e-9),
         Value::List(seen.collect()),
-        Value::Int64(o.stamp_ns as i64),
+        ns(o.stamp_ns),
+        ns(received_ns),
+        ns(o.tracked_ns),
     ])
 }
 
@@ -245,7 +250,7 @@ mod tests {
         points[2] = Some([0.5, 479.99999]);
         // a monotonic stamp of a machine up for a year
         let o = Observation { camera: 1, stamp_ns: 31_536_000_123_456_789, sequence: 77, tracked_ns: 0, points, classes: 3 };
-        let text = mimic_protocol::text::to_text(&track_bottle("right", &o, &names));
+        let text = mimic_protocol::text::to_text(&track_bottle("right", &o, &names, 5));
         let back = observation_from(&mimic_protocol::text::from_text(&text).unwrap(), &names, 0).unwrap();
         assert_eq!(back, o, "{text}");
         // another daemon's classes: the markers it does not know are left out

@@ -19,6 +19,13 @@ use mimic_protocol::port::{Port, PortOptions, RpcClient};
 use crate::chain_plot::Sample;
 use crate::scene::{CORNERS, HAND};
 
+/// The stages of a track's way, and what each ends with.
+const STAGES: [(&str, &str); 3] = [
+    ("delivery", "the frame's stamp to the daemon's camera thread having it"),
+    ("tracking", "to its markers found"),
+    ("out", "to the track read here (through tracks:o)"),
+];
+
 /// Samples kept for --csv and --svg at most (a 10-minute run at 1 kHz is 1.2 million).
 const MOST_SAMPLES: usize = 4_000_000;
 
@@ -117,7 +124,7 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
             _ => Err(format!("{tracks} would not connect to {me}")),
         }
     })?;
-    let timed = std::sync::Arc::new(std::sync::Mutex::new((histogram()?, histogram()?, 0u64)));
+    let timed = std::sync::Arc::new(std::sync::Mutex::new((histogram()?, histogram()?, 0u64, [histogram()?, histogram()?, histogram()?])));
     let keep = a.csv.is_some() || a.svg.is_some();
     let samples = std::sync::Arc::new(std::sync::Mutex::new(Vec::<Sample>::new()));
     let began = monotonic_ns();
@@ -127,20 +134,36 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         rt.spawn(async move {
             let limits = Limits::default();
             while let Some(m) = inbox.recv().await {
-                let now_mono = monotonic_ns() as f64 * 1e-9;
+                let arrived = monotonic_ns();
+                let now_mono = arrived as f64 * 1e-9;
                 let now_wall = mimic_protocol::latency::now();
                 let Ok(b) = m.bottle(&limits) else { continue };
                 // each camera's track; the pair and hand lines are the loop's
                 let (Some(cam @ ("left" | "right")), Some(stamp)) = (b.0.first().and_then(Value::as_str), b.0.get(2).and_then(Value::as_f64)) else { continue };
                 let ns = (((if yarp { now_wall } else { now_mono }) - stamp) * 1e9).max(1.0) as u64;
+                // the daemon's own times (monotonic, as here): the frame in its camera thread, then tracked
+                let at = |i: usize| b.0.get(i).and_then(Value::as_i64).map(|t| t as u64);
+                let stages = match (at(5), at(6)) {
+                    (Some(got), Some(done)) if done >= got => {
+                        let (tracking, out) = (done - got, arrived.saturating_sub(done).max(1));
+                        Some([ns.saturating_sub(tracking + out).max(1), tracking.max(1), out])
+                    }
+                    _ => None,
+                };
                 if let Ok(mut t) = timed.lock() {
                     let _ = if cam == "left" { t.0.record(ns) } else { t.1.record(ns) };
                     t.2 += 1;
+                    if let Some(s) = stages {
+                        for (h, v) in t.3.iter_mut().zip(s) {
+                            let _ = h.record(v);
+                        }
+                    }
                 }
                 if keep {
                     if let Ok(mut s) = samples.lock() {
                         if s.len() < MOST_SAMPLES {
-                            s.push(Sample { t: (monotonic_ns() - began) as f64 * 1e-9, camera: u8::from(cam != "left"), us: ns as f64 / 1000.0 });
+                            let us = stages.map(|s| s.map(|v| v as f32 / 1000.0));
+                            s.push(Sample { t: (monotonic_ns() - began) as f64 * 1e-9, camera: u8::from(cam != "left"), us: ns as f64 / 1000.0, stages: us });
                         }
                     }
                 }
@@ -207,7 +230,7 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
     let after = a.pid.and_then(usage);
     collector.abort();
     let _ = rt.block_on(reader.close());
-    let (hl, hr, received) = timed.lock().map(|t| (t.0.clone(), t.1.clone(), t.2)).map_err(|_| "lock")?;
+    let (hl, hr, received, stages) = timed.lock().map(|t| (t.0.clone(), t.1.clone(), t.2, t.3.clone())).map_err(|_| "lock")?;
     let q = |hist: &Histogram<u64>, p: f64| hist.value_at_quantile(p) as f64 / 1000.0;
     let cpu = match (before, after) {
         (Some(b), Some(a)) => format!("{:.0}", (a.0 - b.0) / elapsed * 100.0),
@@ -223,9 +246,10 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
     let samples = samples.lock().map(|mut s| std::mem::take(&mut *s)).map_err(|_| "lock")?;
     if let Some(path) = &a.csv {
         let mut text = String::with_capacity(samples.len() * 24 + 32);
-        text.push_str("t_s,camera,latency_us\n");
+        text.push_str("t_s,camera,latency_us,delivery_us,tracking_us,out_us\n");
         for s in &samples {
-            text.push_str(&format!("{:.6},{},{:.1}\n", s.t, ["left", "right"][usize::from(s.camera)], s.us));
+            let st = s.stages.map_or(",,".to_string(), |v| format!("{:.1},{:.1},{:.1}", v[0], v[1], v[2]));
+            text.push_str(&format!("{:.6},{},{:.1},{st}\n", s.t, ["left", "right"][usize::from(s.camera)], s.us));
         }
         std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))?;
     }
@@ -239,6 +263,19 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
             println!(
                 "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\"}}",
                 a.transport, a.rate, hist.len(), q(hist, 0.5), q(hist, 0.9), q(hist, 0.99), q(hist, 0.999), hist.max() as f64 / 1000.0
+            );
+        }
+        for (stage, hist) in STAGES.iter().zip(&stages).filter(|(_, h)| !h.is_empty()) {
+            println!(
+                "{{\"transport\":\"{}\",\"stage\":\"{}\",\"tracks\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1}}}",
+                a.transport,
+                stage.0,
+                hist.len(),
+                q(hist, 0.5),
+                q(hist, 0.9),
+                q(hist, 0.99),
+                q(hist, 0.999),
+                hist.max() as f64 / 1000.0
             );
         }
     } else {
@@ -255,6 +292,22 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
                 hist.max() as f64 / 1000.0,
                 hist.len()
             );
+        }
+        if !stages[0].is_empty() {
+            println!("the way, both cameras, as the daemon timed it:");
+            println!("{:<9} {:>8} {:>8} {:>8} {:>8} {:>8}", "stage", "p50", "p90", "p99", "p99.9", "max");
+            for (stage, hist) in STAGES.iter().zip(&stages) {
+                println!(
+                    "{:<9} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1}  {}",
+                    stage.0,
+                    q(hist, 0.5),
+                    q(hist, 0.9),
+                    q(hist, 0.99),
+                    q(hist, 0.999),
+                    hist.max() as f64 / 1000.0,
+                    stage.1
+                );
+            }
         }
         println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB (first / largest / last each second: {rss_run})");
     }

@@ -9,6 +9,9 @@ pub struct Sample {
     pub t: f64,
     pub camera: u8,
     pub us: f64,
+    /// The stages of `us`, when the daemon says when it had and tracked the frame:
+    /// delivery, tracking, out to the reader.
+    pub stages: Option<[f32; 3]>,
 }
 
 const COLOURS: [&str; 2] = ["#2563eb", "#dc2626"];
