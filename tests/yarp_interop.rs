@@ -370,6 +370,10 @@ fn mimic_record_writes_what_yarpdatadumper_writes_and_replays_what_it_wrote() {
         c.args(args).arg("--name-server").arg(&ns).env("MIMIC_LOG", "warn").stderr(std::process::Stdio::piped());
         c
     };
+    // a port that is not there: refused, and nothing written
+    let out = mimic(&["record", &dir.path().join("none").to_string_lossy(), "--from", "/nobody"]).output().expect("mimic record");
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("/nobody is not registered"), "{out:?}");
+    assert!(!dir.path().join("none").exists(), "a recording that never began leaves no folder");
     let writer = y.spawn("yarp", &["write", "/src"]);
     let mut input = writer.stdin.take().expect("stdin");
     y.wait_for("/src");

@@ -50,21 +50,27 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
     if data_path.exists() && !a.overwrite {
         return Err(format!("{}: a recording is there already (--overwrite replaces it)", data_path.display()));
     }
-    std::fs::create_dir_all(&a.dir).map_err(|e| format!("{}: {e}", a.dir.display()))?;
-    let open = |name: &str| std::fs::File::create(a.dir.join(name)).map_err(|e| format!("{}: {e}", a.dir.join(name).display()));
-    let mut info = open("info.log")?;
-    let mut data = std::io::BufWriter::new(open("data.log")?);
-    let fail = |e: std::io::Error| format!("{}: {e}", a.dir.display());
-    info.write_all(dump::info_header().as_bytes()).map_err(fail)?;
-
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| format!("cannot start the network runtime: {e}"))?;
     rt.block_on(async {
         let ns = NameServer::locate(a.name_server.as_deref(), None).map_err(|e| e.to_string())?;
         let (port, mut inbox) = Port::open(&a.name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
-        if let Err(e) = super::yarp::admin(&ns, &a.from, admin::add_request(&a.name)).await {
-            let _ = port.close().await;
-            return Err(format!("cannot connect {} to {}: {e}", a.from, a.name));
-        }
+        // the files only once there is something to record
+        let files = async {
+            super::yarp::admin(&ns, &a.from, admin::add_request(&a.name)).await.map_err(|e| format!("cannot connect {} to {}: {e}", a.from, a.name))?;
+            std::fs::create_dir_all(&a.dir).map_err(|e| format!("{}: {e}", a.dir.display()))?;
+            let open = |name: &str| std::fs::File::create(a.dir.join(name)).map_err(|e| format!("{}: {e}", a.dir.join(name).display()));
+            let mut info = open("info.log")?;
+            info.write_all(dump::info_header().as_bytes()).map_err(|e| format!("{}: {e}", a.dir.display()))?;
+            Ok::<_, String>((info, std::io::BufWriter::new(open("data.log")?)))
+        };
+        let (mut info, mut data) = match files.await {
+            Ok(f) => f,
+            Err(e) => {
+                let _ = port.close().await;
+                return Err(e);
+            }
+        };
+        let fail = |e: std::io::Error| format!("{}: {e}", a.dir.display());
         eprintln!("mimic record: {} -> {} into {}", a.from, a.name, a.dir.display());
         let limits = Limits::default();
         let (mut kept, mut refused) = (0u64, 0u64);
