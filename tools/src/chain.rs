@@ -64,6 +64,10 @@ pub struct ChainArgs {
     /// The name server (HOST:PORT); default: YARP's configuration.
     #[arg(long, value_name = "HOST:PORT")]
     pub name_server: Option<String>,
+    /// Also run real YARP's `yarp latency-test` (PREFIX/bin/yarp) on the same name server
+    /// for frames of this size, and print half its round trip: a frame's floor over YARP tcp.
+    #[arg(long, value_name = "PREFIX")]
+    pub yarp_floor: Option<std::path::PathBuf>,
 }
 
 /// A grey frame with the hand and the four corner markers as discs, the right
@@ -258,7 +262,13 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         std::fs::write(path, crate::chain_plot::svg(&samples, &title)).map_err(|e| format!("{}: {e}", path.display()))?;
     }
     let lost = (2 * sent).saturating_sub(received);
+    // the chain's figures stand without it, so a floor that cannot be had is only said
+    let floor =
+        a.yarp_floor.as_ref().and_then(|prefix| yarp_floor(prefix, &ns, w * h * 3, 200).inspect_err(|e| eprintln!("mimic-latency: no YARP floor: {e}")).ok());
     if a.json {
+        if let Some((p50, p99, n)) = floor {
+            println!("{{\"floor\":\"yarp latency-test, half the round trip\",\"bytes\":{},\"frames\":{n},\"p50_us\":{p50:.1},\"p99_us\":{p99:.1}}}", w * h * 3);
+        }
         for (cam, hist) in [("left", &hl), ("right", &hr)] {
             println!(
                 "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\"}}",
@@ -309,9 +319,64 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
                 );
             }
         }
+        if let Some((p50, p99, n)) = floor {
+            println!("floor: real YARP's latency-test, {} B frames, half the round trip of {n}: p50 {p50:.1} us, p99 {p99:.1} us", w * h * 3);
+        }
         println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB (first / largest / last each second: {rss_run})");
     }
     Ok(())
+}
+
+/// Real YARP's `yarp latency-test`, server and client, on the name server `ns`:
+/// `frames` round trips of `bytes`; half of them, p50 and p99 in us, and how many.
+fn yarp_floor(prefix: &std::path::Path, ns: &NameServer, bytes: usize, frames: usize) -> Result<(f64, f64, usize), String> {
+    use std::process::{Command, Stdio};
+    let dir = std::env::temp_dir().join(format!("mimic-latency-floor-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    // real YARP finds the name server through its configuration file
+    std::fs::write(dir.join("yarp.conf"), format!("{} {} yarp\n", ns.addr.ip(), ns.addr.port())).map_err(|e| e.to_string())?;
+    let yarp = || {
+        let mut c = Command::new(prefix.join("bin/yarp"));
+        c.env("LD_LIBRARY_PATH", prefix.join("lib"))
+            .env("YARP_DATA_DIRS", prefix.join("share/yarp"))
+            .env("YARP_CONFIG_HOME", &dir)
+            .env_remove("YARP_NAMESPACE");
+        c.stdout(Stdio::null()).stderr(Stdio::null());
+        c
+    };
+    let mut server = yarp().args(["latency-test", "--server"]).spawn().map_err(|e| format!("{}: {e}", prefix.join("bin/yarp").display()))?;
+    std::thread::sleep(Duration::from_secs(1));
+    let log = dir.join("floor_");
+    // the client exits with -1 after --customtest; what it logged is what counts. It is
+    // given a minute: real YARP's client has been seen not to finish with large frames.
+    let mut client = yarp()
+        .args(["latency-test", "--client", "--nframes", &frames.to_string(), "--customtest", &format!("({bytes})"), "--logfile"])
+        .arg(&log)
+        .spawn()
+        .map_err(|e| format!("yarp latency-test --client: {e}"))?;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while client.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let finished = client.try_wait().ok().flatten().is_some();
+    for p in [&mut client, &mut server] {
+        let _ = p.kill();
+        let _ = p.wait();
+    }
+    if !finished {
+        let _ = std::fs::remove_dir_all(&dir);
+        return Err(format!("real yarp latency-test did not finish {frames} round trips of {bytes} B in 60 s"));
+    }
+    let file = dir.join(format!("floor_{bytes}.txt"));
+    let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e} (did real yarp latency-test run?)", file.display()))?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut half: Vec<f64> = text.lines().filter_map(|l| l.split_whitespace().next()?.parse::<f64>().ok()).map(|ms| ms * 500.0).collect();
+    if half.is_empty() {
+        return Err(format!("{}: no round trip logged", file.display()));
+    }
+    half.sort_by(f64::total_cmp);
+    let at = |p: f64| half[((p * half.len() as f64).ceil() as usize).clamp(1, half.len()) - 1];
+    Ok((at(0.5), at(0.99), half.len()))
 }
 
 /// Once a second: the daemon's resident memory, and on a terminal how far the run is.
