@@ -80,7 +80,16 @@ impl Matcher {
     fn release(&mut self, out: &mut Vec<Observation>) {
         while let Some(&(l, r)) = self.pending.front() {
             let find = |camera: usize, seq: u64| self.held.iter().position(|o| o.camera == camera && o.sequence == seq);
-            let (Some(il), Some(ir)) = (find(0, l), find(1, r)) else { return };
+            let (Some(il), Some(ir)) = (find(0, l), find(1, r)) else {
+                // a frame its camera has sent a later one than will never come (it was
+                // before the recording began, or lost): the pair is let go, not waited on
+                let gone = |camera: usize, seq: u64| find(camera, seq).is_none() && self.held.iter().any(|o| o.camera == camera && o.sequence > seq);
+                if gone(0, l) || gone(1, r) {
+                    self.pending.pop_front();
+                    continue;
+                }
+                return;
+            };
             let (left, right) = (self.held[il], self.held[ir]);
             // what came before them from the same camera was never paired
             self.held.retain(|o| (o.camera == 0 && o.sequence > l) || (o.camera == 1 && o.sequence > r));
@@ -181,6 +190,19 @@ mod tests {
             m.observation(obs(0, s), &mut out);
         }
         assert!(m.held.len() <= HOLD);
+    }
+
+    #[test]
+    fn a_pair_whose_frames_came_before_the_recording_holds_up_nothing() {
+        let mut m = Matcher::default();
+        let mut out = Vec::new();
+        // the recording began between frame 4's tracks and its pair line
+        m.pair(4, 4, &mut out);
+        for (c, s) in [(0, 5), (1, 5)] {
+            m.observation(obs(c, s), &mut out);
+        }
+        m.pair(5, 5, &mut out);
+        assert_eq!(ids(&out), [(0, 5), (1, 5)]);
     }
 
     #[test]
