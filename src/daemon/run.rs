@@ -47,8 +47,8 @@ enum Job {
 
 pub(super) type Replies = Arc<Mutex<HashMap<ReplyId, oneshot::Sender<Answer>>>>;
 
-/// Tracks queued for each reader of tracks:o before new ones are dropped (counted):
-/// at 60 a second, 17 s of a reader that does not read.
+/// Lines queued for each reader of tracks:o before new ones are dropped (counted):
+/// four a stereo pair (two tracks, the pair, the hand), so 12 s at 20 Hz.
 const TRACKS_QUEUE: usize = 1024;
 
 /// How long without a state message before the arm counts as gone.
