@@ -105,6 +105,19 @@ impl Incoming {
     pub fn bottle(&self, limits: &Limits) -> Result<Bottle, WireError> {
         Bottle::decode(&self.payload, limits)
     }
+
+    /// The envelope as YARP's `Stamp`: its count and time (s), when it is one.
+    pub fn stamp(&self) -> Option<(i64, f64)> {
+        stamp(self.envelope.as_deref()?)
+    }
+}
+
+/// A `Stamp` envelope's text, `count time`.
+fn stamp(e: &str) -> Option<(i64, f64)> {
+    let mut w = e.split_whitespace();
+    let count = w.next()?.parse().ok()?;
+    let time = w.next()?.parse::<f64>().ok().filter(|t| t.is_finite())?;
+    Some((count, time))
 }
 
 /// Counters a port keeps of what went wrong.
@@ -877,6 +890,14 @@ a       Signals the beginning of an administrative message\r\n\
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_stamp_envelope_reads_as_its_count_and_time() {
+        assert_eq!(stamp("12 1700000000.25"), Some((12, 1_700_000_000.25)));
+        assert_eq!(stamp("12 nan"), None);
+        assert_eq!(stamp("12"), None);
+        assert_eq!(stamp("x 1.5"), None);
+    }
 
     #[tokio::test]
     async fn a_panic_in_a_connection_task_is_caught_logged_and_counted() {

@@ -78,6 +78,8 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
         let deadline = tokio::time::sleep(a.duration.map_or(Duration::MAX, Duration::from_secs_f64));
         tokio::pin!(deadline);
         let mut flush = tokio::time::interval(Duration::from_secs(1));
+        let signal = mimic_protocol::signal::ctrl_c_or_term();
+        tokio::pin!(signal);
         let why = loop {
             tokio::select! {
                 m = inbox.recv() => {
@@ -92,14 +94,13 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
                         continue;
                     };
                     // the sender's envelope (count, time) when it sent one, as yarpdatadumper takes it
-                    let stamp = m.envelope.as_deref().and_then(envelope);
-                    let (seq, t) = stamp.unwrap_or((-1, at));
+                    let (seq, t) = m.stamp().unwrap_or((-1, at));
                     data.write_all(dump::data_line(seq, t, &b).as_bytes()).map_err(fail)?;
                     kept += 1;
                 }
                 _ = flush.tick() => data.flush().map_err(fail)?,
                 _ = &mut deadline => break "its duration ran out",
-                why = mimic_protocol::signal::ctrl_c_or_term() => break why,
+                why = &mut signal => break why,
             }
         };
         data.flush().map_err(fail)?;
@@ -109,12 +110,4 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
         );
         port.close().await.map_err(|e| e.to_string())
     })
-}
-
-/// A YARP envelope's text, `count time`.
-fn envelope(e: &str) -> Option<(i64, f64)> {
-    let mut w = e.split_whitespace();
-    let seq = w.next()?.parse().ok()?;
-    let t = w.next()?.parse::<f64>().ok().filter(|t| t.is_finite())?;
-    Some((seq, t))
 }

@@ -59,18 +59,19 @@ pub fn run(a: ReplayArgs) -> Result<(), String> {
         eprintln!("mimic replay: {} messages from {} into {}", entries.len(), dir.display(), a.to);
         let started = Instant::now();
         let t0 = entries.first().map_or(0.0, |e| e.stamp);
-        let mut why = "the recording ended";
-        for e in &entries {
-            if a.speed > 0.0 {
-                // stamps that go back in time are sent at once
-                let due = started + Duration::from_secs_f64(((e.stamp - t0) / a.speed).max(0.0));
-                tokio::select! {
-                    _ = tokio::time::sleep_until(due.into()) => {}
-                    w = mimic_protocol::signal::ctrl_c_or_term() => { why = w; break; }
+        let play = async {
+            for e in &entries {
+                if a.speed > 0.0 {
+                    // stamps that go back in time are sent at once
+                    tokio::time::sleep_until((started + Duration::from_secs_f64(((e.stamp - t0) / a.speed).max(0.0))).into()).await;
                 }
+                port.write_waiting(&e.bottle).await;
             }
-            port.write_waiting(&e.bottle).await;
-        }
+        };
+        let why = tokio::select! {
+            _ = play => "the recording ended",
+            w = mimic_protocol::signal::ctrl_c_or_term() => w,
+        };
         eprintln!("mimic replay: done in {:.1} s ({why})", started.elapsed().as_secs_f64());
         port.close().await.map_err(|e| e.to_string())
     })

@@ -127,7 +127,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                     Err(RecvTimeoutError::Timeout) => continue,
                     Err(RecvTimeoutError::Disconnected) => break,
                 };
-                let stamp = m.envelope.as_deref().and_then(envelope_time).map(|t| (t * 1e9) as u64).unwrap_or_else(monotonic_ns);
+                let stamp = m.stamp().map(|(_, t)| t).filter(|t| *t >= 0.0).map(|t| (t * 1e9) as u64).unwrap_or_else(monotonic_ns);
                 sequence += 1;
                 match yarp_view(&m.payload) {
                     Some(img) => handle(&img, stamp, sequence),
@@ -152,11 +152,6 @@ pub fn yarp_view(payload: &[u8]) -> Option<ImageView<'_>> {
     };
     let px = payload.get(HEADER_LEN..HEADER_LEN.checked_add(h.image_bytes())?)?;
     ImageView::new(px, h.width, h.height, h.row_bytes(), layout).ok()
-}
-
-/// The time of a YARP envelope (`sequence time`), seconds.
-fn envelope_time(e: &str) -> Option<f64> {
-    e.split_whitespace().nth(1)?.parse::<f64>().ok().filter(|t| t.is_finite() && *t >= 0.0)
 }
 
 /// `camera sequence stamp ((name x y) ...) stamp_ns received_ns tracked_ns` with
@@ -237,9 +232,6 @@ mod tests {
         assert!(yarp_view(&out[..out.len() - 1]).is_none(), "one byte short");
         assert!(yarp_view(&out[..10]).is_none(), "a cut header");
         assert!(yarp_view(&[]).is_none());
-        assert_eq!(envelope_time("12 1700000000.25"), Some(1_700_000_000.25));
-        assert_eq!(envelope_time("12 nan"), None);
-        assert_eq!(envelope_time("12"), None);
     }
 
     #[test]

@@ -66,12 +66,12 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let ns = NameServer::locate(settings.name_server.as_deref(), None).map_err(|e| e.to_string())?;
     let opts = PortOptions { ip: Some(settings.ip), ..PortOptions::default() };
     let name = settings.name.clone();
-    let open = |port: String| rt.block_on(Port::open(&port, ns.clone(), opts.clone())).map_err(|e| format!("{port}: {e}"));
+    let open_with = |port: String, opts: PortOptions| rt.block_on(Port::open(&port, ns.clone(), opts)).map_err(|e| format!("{port}: {e}"));
+    let open = |port: String| open_with(port, opts.clone());
     let (rpc_port, rpc_inbox) = open(format!("{name}/rpc:i"))?;
     let (events, _) = open(format!("{name}/events:o"))?;
     // tracks are small and a recorder must miss none: a reader may fall seconds behind
-    let tracks_opts = PortOptions { queue: TRACKS_QUEUE, ..opts.clone() };
-    let (tracks, _) = rt.block_on(Port::open(&format!("{name}/tracks:o"), ns.clone(), tracks_opts)).map_err(|e| format!("{name}/tracks:o: {e}"))?;
+    let (tracks, _) = open_with(format!("{name}/tracks:o"), PortOptions { queue: TRACKS_QUEUE, ..opts.clone() })?;
     let tracks = Arc::new(tracks);
 
     let (ctl_tx, ctl_rx) = unbounded::<Input>();
