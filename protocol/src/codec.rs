@@ -210,27 +210,34 @@ impl Encoder<Message> for MessageCodec {
     type Error = WireError;
 
     fn encode(&mut self, m: Message, dst: &mut BytesMut) -> Result<(), WireError> {
-        let (letter, string) = m.command.wire();
-        let head_len = 8 + string.as_ref().map_or(0, |s| s.len() + 1);
-        let blocks: u8 = if m.payload.is_empty() { 1 } else { 2 };
-        dst.reserve(18 + 4 * (blocks as usize + 1) + head_len + m.payload.len());
-        dst.put_slice(&INDEX_MARK);
-        dst.put_u8(blocks);
-        dst.put_u8(1);
-        dst.put_slice(&[0xff; 8]);
-        dst.put_i32_le(head_len as i32);
-        if !m.payload.is_empty() {
-            dst.put_i32_le(m.payload.len() as i32);
-        }
-        dst.put_i32_le(0);
-        dst.put_i32_le(string.as_ref().map_or(0, |s| s.len() as i32 + 1));
-        dst.put_slice(&[b'~', letter, 0, 1]);
-        if let Some(s) = string {
-            dst.put_slice(s.as_bytes());
-            dst.put_u8(0);
-        }
+        dst.reserve(m.payload.len());
+        encode_head(&m, dst);
         dst.put_slice(&m.payload);
         Ok(())
+    }
+}
+
+/// Everything of a message that precedes its payload: a writer sends this and
+/// then the payload as it is, without copying the payload in behind it.
+pub fn encode_head(m: &Message, dst: &mut BytesMut) {
+    let (letter, string) = m.command.wire();
+    let head_len = 8 + string.as_ref().map_or(0, |s| s.len() + 1);
+    let blocks: u8 = if m.payload.is_empty() { 1 } else { 2 };
+    dst.reserve(18 + 4 * (blocks as usize + 1) + head_len);
+    dst.put_slice(&INDEX_MARK);
+    dst.put_u8(blocks);
+    dst.put_u8(1);
+    dst.put_slice(&[0xff; 8]);
+    dst.put_i32_le(head_len as i32);
+    if !m.payload.is_empty() {
+        dst.put_i32_le(m.payload.len() as i32);
+    }
+    dst.put_i32_le(0);
+    dst.put_i32_le(string.as_ref().map_or(0, |s| s.len() as i32 + 1));
+    dst.put_slice(&[b'~', letter, 0, 1]);
+    if let Some(s) = string {
+        dst.put_slice(s.as_bytes());
+        dst.put_u8(0);
     }
 }
 

@@ -22,7 +22,7 @@ use tokio_util::codec::{Decoder, FramedRead, FramedWrite, LinesCodec, LinesCodec
 
 use crate::admin::{self, AdminRequest};
 use crate::bottle::{Bottle, Limits};
-use crate::codec::{hello_reply, Back, BackCodec, Command, Hello, HelloCodec, Message, MessageCodec};
+use crate::codec::{encode_head, hello_reply, Back, BackCodec, Command, Hello, HelloCodec, Message, MessageCodec};
 use crate::error::WireError;
 use crate::name::{Contact, NameError, NameServer};
 use crate::text::{from_text, to_text};
@@ -536,7 +536,8 @@ async fn serve_binary(
         if hello.carrier.acknowledges() {
             answer.0.push(Bytes::from_static(&ACK));
         }
-        write_pieces(&mut write, &answer.0).await?;
+        let pieces: Vec<&[u8]> = answer.0.iter().map(|p| &p[..]).collect();
+        write_pieces(&mut write, &pieces).await?;
         if quit {
             break;
         }
@@ -545,7 +546,7 @@ async fn serve_binary(
 }
 
 /// Writes `pieces` back to back, in as few system calls as the socket allows.
-async fn write_pieces(write: &mut tokio::net::tcp::OwnedWriteHalf, pieces: &[Bytes]) -> std::io::Result<()> {
+async fn write_pieces(write: &mut tokio::net::tcp::OwnedWriteHalf, pieces: &[&[u8]]) -> std::io::Result<()> {
     let mut slices: Vec<std::io::IoSlice> = pieces.iter().filter(|p| !p.is_empty()).map(|p| std::io::IoSlice::new(p)).collect();
     let mut slices = &mut slices[..];
     while !slices.is_empty() {
@@ -724,7 +725,7 @@ async fn add_output(shared: &Arc<Shared>, target: &str) -> Result<String, PortEr
     let shared2 = shared.clone();
     let to = name.clone();
     let task = tokio::spawn(async move {
-        match AssertUnwindSafe(output_task(stream, carrier, rx, shared2.opts.max_message)).catch_unwind().await {
+        match AssertUnwindSafe(output_task(stream, carrier, rx)).catch_unwind().await {
             Ok(Ok(())) => {}
             Ok(Err(e)) => tracing::warn!("{}: output to {to} ended: {e}", shared2.name),
             Err(_) => {
@@ -774,17 +775,23 @@ pub async fn connect_as(contact: &Contact, sender: &str, carrier: Carrier) -> Re
     Ok(stream)
 }
 
-async fn output_task(stream: TcpStream, carrier: Carrier, mut rx: mpsc::Receiver<Message>, max: usize) -> Result<(), PortError> {
-    let (read, write) = stream.into_split();
-    let mut sink = FramedWrite::new(write, MessageCodec { max_len: max });
+/// Writes each queued message as its head and its payload, the payload from where
+/// the writer left it (a frame is not copied on its way to the socket).
+async fn output_task(stream: TcpStream, carrier: Carrier, mut rx: mpsc::Receiver<Message>) -> Result<(), PortError> {
+    let (read, mut write) = stream.into_split();
     let mut back = FramedRead::new(read, BackCodec::default());
+    let mut head = BytesMut::new();
     while let Some(m) = rx.recv().await {
-        sink.send(m).await?;
+        head.clear();
+        encode_head(&m, &mut head);
+        write_pieces(&mut write, &[&head, &m.payload]).await?;
         if carrier.acknowledges() {
             expect_ack(&mut back).await?;
         }
     }
-    sink.send(Message { command: Command::Quit, payload: Bytes::new() }).await?;
+    head.clear();
+    encode_head(&Message { command: Command::Quit, payload: Bytes::new() }, &mut head);
+    write_pieces(&mut write, &[&head]).await?;
     if carrier.acknowledges() {
         let _ = tokio::time::timeout(Duration::from_secs(1), back.next()).await;
     }

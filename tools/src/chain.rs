@@ -193,14 +193,18 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
             }
             Ok::<_, String>(out)
         })?;
+        // the images are made once: a frame's time is the sending, not its making
         let header = ImageHeader { code: PixelCode::Rgb, width: w, height: h, quantum: 1 };
+        let images = [&left, &right].map(|px| {
+            let mut msg = BytesMut::with_capacity(HEADER_LEN + px.len());
+            header.encode(&mut msg);
+            msg.put_slice(px);
+            msg.freeze()
+        });
         while started.elapsed().as_secs_f64() < a.duration {
             let envelope = format!("{sent} {:.6}", mimic_protocol::latency::now());
-            for (p, px) in ports.iter().zip([&left, &right]) {
-                let mut msg = BytesMut::with_capacity(HEADER_LEN + px.len());
-                header.encode(&mut msg);
-                msg.put_slice(px);
-                p.write_bytes(msg.freeze(), Some(envelope.clone()));
+            for (p, image) in ports.iter().zip(&images) {
+                p.write_bytes(image.clone(), Some(envelope.clone()));
             }
             sent += 1;
             watch.tick(sent);
