@@ -200,9 +200,18 @@ impl FrameSubscriber {
     /// The newest good frame, waiting up to `timeout` for one (asleep, on the event
     /// service); `None` if none came. Older queued frames are released and counted.
     pub fn latest(&mut self, timeout: Duration) -> Result<Option<Frame>, IpcError> {
+        self.next(timeout, Duration::ZERO)
+    }
+
+    /// As [`FrameSubscriber::latest`], but frames are taken in order while the
+    /// oldest queued one is at most `lag` past its capture: a reader held up for a
+    /// moment catches up instead of losing what queued meanwhile, and one that has
+    /// fallen further behind still skips to the newest.
+    pub fn next(&mut self, timeout: Duration, lag: Duration) -> Result<Option<Frame>, IpcError> {
         let deadline = std::time::Instant::now() + timeout;
+        let lag = lag.as_nanos().min(u64::MAX as u128) as u64;
         loop {
-            if let Some(frame) = self.drain()? {
+            if let Some(frame) = self.take(lag)? {
                 return Ok(Some(frame));
             }
             let left = deadline.saturating_duration_since(std::time::Instant::now());
@@ -214,13 +223,14 @@ impl FrameSubscriber {
         }
     }
 
-    /// As [`FrameSubscriber::latest`], but spinning on the queue instead of
+    /// As [`FrameSubscriber::next`], but spinning on the queue instead of
     /// sleeping on the event service: a core kept busy for the wake-up's latency.
     /// The notifications are still taken, so that the publisher's never fill up.
-    pub fn latest_spinning(&mut self, timeout: Duration) -> Result<Option<Frame>, IpcError> {
+    pub fn next_spinning(&mut self, timeout: Duration, lag: Duration) -> Result<Option<Frame>, IpcError> {
         let deadline = std::time::Instant::now() + timeout;
+        let lag = lag.as_nanos().min(u64::MAX as u128) as u64;
         loop {
-            if let Some(frame) = self.drain()? {
+            if let Some(frame) = self.take(lag)? {
                 self.listener.try_wait_all(|_| {}).map_err(|e| IpcError::new(format!("taking the notifications: {e:?}")))?;
                 return Ok(Some(frame));
             }
@@ -231,28 +241,39 @@ impl FrameSubscriber {
         }
     }
 
-    /// Takes everything queued and keeps the newest good frame.
-    fn drain(&mut self) -> Result<Option<Frame>, IpcError> {
-        let mut newest: Option<Frame> = None;
-        while let Some(sample) = self.subscriber.receive().map_err(|e| IpcError::new(format!("receive failed: {e:?}")))? {
-            let header = *sample.user_header();
-            let format = match header.check(sample.payload().len()) {
-                Ok(f) => f,
-                Err(e) => {
-                    self.stats.malformed += 1;
-                    log_bad(&e);
-                    continue;
-                }
-            };
-            self.count(&header);
-            if newest.replace(Frame { sample, format }).is_some() {
+    /// Takes queued frames, oldest first, until one is at most `lag_ns` past its
+    /// capture or none is left: the frame it stopped at, the ones before it
+    /// released and counted.
+    fn take(&mut self, lag_ns: u64) -> Result<Option<Frame>, IpcError> {
+        let mut held: Option<Frame> = None;
+        while held.as_ref().is_none_or(|f| monotonic_ns().saturating_sub(f.header().capture_ns) > lag_ns) {
+            let Some(next) = self.receive_good()? else { break };
+            if held.replace(next).is_some() {
                 self.stats.dropped += 1;
             }
         }
-        if newest.is_some() {
+        if held.is_some() {
             self.stats.delivered += 1;
         }
-        Ok(newest)
+        Ok(held)
+    }
+
+    /// The next queued frame whose header agrees with its pixels (the others are counted).
+    fn receive_good(&mut self) -> Result<Option<Frame>, IpcError> {
+        while let Some(sample) = self.subscriber.receive().map_err(|e| IpcError::new(format!("receive failed: {e:?}")))? {
+            let header = *sample.user_header();
+            match header.check(sample.payload().len()) {
+                Ok(format) => {
+                    self.count(&header);
+                    return Ok(Some(Frame { sample, format }));
+                }
+                Err(e) => {
+                    self.stats.malformed += 1;
+                    log_bad(&e);
+                }
+            }
+        }
+        Ok(None)
     }
 
     /// Counts the frames a sequence gap says were lost. A sequence that goes back
@@ -314,6 +335,39 @@ mod tests {
         assert!(s.sequence_restarts >= 19, "{s:?}");
         // the first gaps count before the pattern is plain; the rest do not
         assert!(s.dropped < 3 * 5000, "{s:?}");
+    }
+
+    #[test]
+    fn queued_frames_are_taken_in_turn_within_the_lag_and_the_newest_past_it() {
+        let camera = format!("lag-{}", std::process::id());
+        let mut publisher = FramePublisher::open(&camera, 16).unwrap();
+        let mut sub = FrameSubscriber::open(&camera).unwrap();
+        let send = |p: &mut FramePublisher, age: Duration| {
+            let stamp = monotonic_ns() - age.as_nanos() as u64;
+            let header = FrameHeader { capture_ns: stamp, ..FrameHeader::new(4, 4, None, PixelFormat::Mono8, 0) };
+            p.publish(header, |px| px.fill(1)).unwrap()
+        };
+        let wait = Duration::from_secs(1);
+        // three fresh frames: within a second's lag, each in turn
+        let sent: Vec<u64> = (0..3).map(|_| send(&mut publisher, Duration::ZERO)).collect();
+        let got: Vec<u64> = (0..3).map(|_| sub.next(wait, wait).unwrap().unwrap().header().sequence).collect();
+        assert_eq!(got, sent);
+        assert_eq!(sub.stats().dropped, 0);
+        // three frames 50 ms old: past a 10 ms lag, only the newest
+        let sent: Vec<u64> = (0..3).map(|_| send(&mut publisher, Duration::from_millis(50))).collect();
+        assert_eq!(sub.next(wait, Duration::from_millis(10)).unwrap().unwrap().header().sequence, sent[2]);
+        assert_eq!(sub.stats().dropped, 2);
+        // two old frames and a fresh one: the old ones are passed over for it
+        send(&mut publisher, Duration::from_millis(50));
+        send(&mut publisher, Duration::from_millis(50));
+        let fresh = send(&mut publisher, Duration::ZERO);
+        assert_eq!(sub.next(wait, Duration::from_millis(10)).unwrap().unwrap().header().sequence, fresh);
+        assert_eq!(sub.stats().dropped, 4);
+        // `latest` is a lag of nothing: the newest of fresh frames
+        let sent: Vec<u64> = (0..3).map(|_| send(&mut publisher, Duration::ZERO)).collect();
+        assert_eq!(sub.latest(wait).unwrap().unwrap().header().sequence, sent[2]);
+        assert_eq!(sub.stats().dropped, 6);
+        assert!(sub.next(Duration::from_millis(20), wait).unwrap().is_none());
     }
 
     #[test]

@@ -19,8 +19,9 @@ use crate::vision::{ImageView, Layout};
 
 /// Where one camera's frames come from.
 pub enum FrameSource {
-    /// The iceoryx2 service `mimic/frames/<name>`; `spin`: wait for frames spinning.
-    Iceoryx2 { service: String, spin: bool },
+    /// The iceoryx2 service `mimic/frames/<name>`; `spin`: wait for frames spinning;
+    /// `lag`: how far behind a queued frame may be and still be tracked in turn.
+    Iceoryx2 { service: String, spin: bool, lag: Duration },
     /// What a YARP image port receives, bridged from its inbox.
     Yarp(Receiver<Incoming>),
 }
@@ -75,7 +76,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
         }
     };
     match source {
-        FrameSource::Iceoryx2 { service, spin } => {
+        FrameSource::Iceoryx2 { service, spin, lag } => {
             let mut sub = match FrameSubscriber::open(&service) {
                 Ok(s) => s,
                 Err(e) => {
@@ -86,7 +87,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
             tracing::info!("camera {}: reading {}{service}{}", cam.name, mimic_ipc::PREFIX, if spin { ", spinning" } else { "" });
             let mut lost = 0;
             while !quit.load(Ordering::Relaxed) {
-                let frame = if spin { sub.latest_spinning(WAIT) } else { sub.latest(WAIT) };
+                let frame = if spin { sub.next_spinning(WAIT, lag) } else { sub.next(WAIT, lag) };
                 match frame {
                     Ok(Some(f)) => {
                         let h = *f.header();

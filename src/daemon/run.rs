@@ -95,7 +95,9 @@ pub fn run(settings: Settings) -> Result<(), String> {
     for (index, side) in ["left", "right"].into_iter().enumerate() {
         let source = match &settings.transport {
             Transport::Tracks => break,
-            Transport::Iceoryx2 { left, right, spin } => FrameSource::Iceoryx2 { service: if index == 0 { left.clone() } else { right.clone() }, spin: *spin },
+            Transport::Iceoryx2 { left, right, spin, lag } => {
+                FrameSource::Iceoryx2 { service: if index == 0 { left.clone() } else { right.clone() }, spin: *spin, lag: *lag }
+            }
             Transport::Yarp { left, right } => {
                 let port_name = format!("{name}/cam/{side}:i");
                 let (port, inbox) = open(port_name.clone())?;

@@ -3,6 +3,7 @@
 
 use std::net::IpAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use super::config::Config;
 use super::safety::Limits;
@@ -13,11 +14,13 @@ use crate::vision::ColorClass;
 
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Transport {
-    /// `spin`: each camera thread spins on its queue instead of sleeping on the event.
+    /// `spin`: each camera thread spins on its queue instead of sleeping on the event;
+    /// `lag`: how old a queued frame may be and still be tracked in turn.
     Iceoryx2 {
         left: String,
         right: String,
         spin: bool,
+        lag: Duration,
     },
     Yarp {
         left: Option<String>,
@@ -85,7 +88,12 @@ impl Settings {
                     "no" => false,
                     other => return Err(format!("cameras.busy_wait {other:?}: yes or no")),
                 };
-                Transport::Iceoryx2 { left: c.get("cameras.left").into(), right: c.get("cameras.right").into(), spin }
+                let lag = c.number("cameras.max_lag_ms")?;
+                if !(0.0..=1000.0).contains(&lag) {
+                    return Err(format!("cameras.max_lag_ms {lag}: 0 (always the newest frame) to 1000"));
+                }
+                let lag = Duration::from_secs_f64(lag / 1000.0);
+                Transport::Iceoryx2 { left: c.get("cameras.left").into(), right: c.get("cameras.right").into(), spin, lag }
             }
             "yarp" => {
                 let source = |k: &str| Some(c.get(k).to_string()).filter(|s| !s.is_empty());

@@ -235,7 +235,7 @@ fn measure_iceoryx2(load: &Load, spin: bool) -> Result<Report, String> {
     loop {
         // The first frame may take as long as the publisher takes to start.
         let wait = if started { idle(load) } else { Duration::from_secs(20) };
-        let frame = if spin { sub.latest_spinning(wait) } else { sub.latest(wait) };
+        let frame = if spin { sub.next_spinning(wait, Duration::ZERO) } else { sub.latest(wait) };
         match frame.map_err(|e| e.to_string())? {
             Some(f) => {
                 let now = monotonic_ns();
