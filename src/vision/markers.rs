@@ -282,48 +282,81 @@ impl Tracker {
 /// coverage, which is what makes the centroid sub-pixel. Too little contrast
 /// keeps the thresholded centroid.
 fn refine(img: &ImageView, m: &mut Marker) {
-    let bpp = img.layout().bytes_per_pixel();
+    match img.layout().bytes_per_pixel() {
+        1 => refine_px::<1>(img, m),
+        _ => refine_px::<3>(img, m),
+    }
+}
+
+fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     let (w, h) = (img.width() as i64, img.height() as i64);
     let (x0, y0, x1, y1) = (i64::from(m.min.0), i64::from(m.min.1), i64::from(m.max.0), i64::from(m.max.1));
-    let inside = |x: i64, y: i64, g: i64| x >= x0 - g && x <= x1 + g && y >= y0 - g && y <= y1 + g;
-    let pixel = |x: i64, y: i64| -> [f64; 3] {
-        let p = &img.row(y as usize)[x as usize * bpp..x as usize * bpp + bpp];
-        [0, 1, 2].map(|c| f64::from(p[c.min(bpp - 1)]))
+    let pixel = |row: &[u8], x: i64| -> [u32; 3] {
+        let p = &row[x as usize * BPP..x as usize * BPP + BPP];
+        std::array::from_fn(|c| u32::from(p[c.min(BPP - 1)]))
     };
-    let mut bg = ([0.0; 3], 0.0);
-    let mut fg = ([0.0; 3], 0.0);
+    // the background: the ring two pixels out; the marker: strictly inside its box
+    let (mut bg, mut nbg) = ([0u64; 3], 0u64);
+    let (mut fg, mut nfg) = ([0u64; 3], 0u64);
+    let add = |acc: &mut [u64; 3], p: [u32; 3]| (0..3).for_each(|c| acc[c] += u64::from(p[c]));
+    let (xa, xb) = ((x0 - 2).max(0), (x1 + 2).min(w - 1));
     for y in (y0 - 2).max(0)..=(y1 + 2).min(h - 1) {
-        for x in (x0 - 2).max(0)..=(x1 + 2).min(w - 1) {
-            let p = pixel(x, y);
-            let acc = if !inside(x, y, 1) {
-                &mut bg
-            } else if x > x0 && x < x1 && y > y0 && y < y1 && inside(x, y, 0) {
-                &mut fg
-            } else {
-                continue;
-            };
-            (0..3).for_each(|c| acc.0[c] += p[c]);
-            acc.1 += 1.0;
+        let row = img.row(y as usize);
+        if y == y0 - 2 || y == y1 + 2 {
+            for x in xa..=xb {
+                add(&mut bg, pixel(row, x));
+            }
+            nbg += (xb - xa + 1) as u64;
+            continue;
+        }
+        for x in [x0 - 2, x1 + 2].into_iter().filter(|x| (0..w).contains(x)) {
+            add(&mut bg, pixel(row, x));
+            nbg += 1;
+        }
+        if y > y0 && y < y1 {
+            for x in x0 + 1..x1 {
+                add(&mut fg, pixel(row, x));
+            }
+            nfg += (x1 - x0 - 1).max(0) as u64;
         }
     }
-    if bg.1 == 0.0 || fg.1 == 0.0 {
+    if nbg == 0 || nfg == 0 {
         return;
     }
-    let (bg, fg) = (bg.0.map(|v| v / bg.1), fg.0.map(|v| v / fg.1));
+    let (bg, fg) = (bg.map(|v| v as f64 / nbg as f64), fg.map(|v| v as f64 / nfg as f64));
     let d = [0, 1, 2].map(|c| fg[c] - bg[c]);
     let dd: f64 = d.iter().map(|v| v * v).sum();
     if dd < 64.0 {
         return;
     }
+    // a pixel's weight, (p - bg).d / dd clamped to 0..1, as p.e - k
+    let e = d.map(|v| v / dd);
+    let k = bg[0] * e[0] + bg[1] * e[1] + bg[2] * e[2];
+    let weight = |p: &[u8]| (f64::from(p[0]) * e[0] + f64::from(p[1.min(BPP - 1)]) * e[1] + f64::from(p[2.min(BPP - 1)]) * e[2] - k).clamp(0.0, 1.0);
+    let (xa, xb) = ((x0 - 1).max(0) as usize, (x1 + 1).min(w - 1) as usize);
     let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
     for y in (y0 - 1).max(0)..=(y1 + 1).min(h - 1) {
-        for x in (x0 - 1).max(0)..=(x1 + 1).min(w - 1) {
-            let p = pixel(x, y);
-            let a = ((0..3).map(|c| (p[c] - bg[c]) * d[c]).sum::<f64>() / dd).clamp(0.0, 1.0);
-            sw += a;
-            sx += a * x as f64;
-            sy += a * y as f64;
+        let row = &img.row(y as usize)[xa * BPP..(xb + 1) * BPP];
+        // four pixels at a time in four sums each, which the compiler keeps in lanes
+        let (mut lw, mut lx) = ([0.0f64; 4], [0.0f64; 4]);
+        let mut quads = row.chunks_exact(4 * BPP);
+        for (q, px) in (&mut quads).enumerate() {
+            for l in 0..4 {
+                let a = weight(&px[l * BPP..]);
+                lw[l] += a;
+                lx[l] += a * (xa + 4 * q + l) as f64;
+            }
         }
+        let done = (row.len() / BPP) & !3;
+        for (i, px) in quads.remainder().chunks_exact(BPP).enumerate() {
+            let a = weight(px);
+            lw[i] += a;
+            lx[i] += a * (xa + done + i) as f64;
+        }
+        let rw = (lw[0] + lw[1]) + (lw[2] + lw[3]);
+        sw += rw;
+        sx += (lx[0] + lx[1]) + (lx[2] + lx[3]);
+        sy += rw * y as f64;
     }
     if sw > 0.0 {
         (m.x, m.y) = (sx / sw, sy / sw);
@@ -360,7 +393,10 @@ fn scan_row_boxes(lut: &Lut, boxes: &Boxes, row: &[u8], y: usize, w: Window, wor
     let n = pixels.len() / 3;
     let block = boxes.kind().block();
     words.clear();
-    boxes.row(pixels, words);
+    // a window's last part block is tested on the row's own pixels beyond it where
+    // the row has them (their bits are not looked at), not on a copy
+    let whole = (n.div_ceil(block.max(1)) * block).min(row.len() / 3 - w.x0);
+    boxes.row(&row[w.x0 * 3..(w.x0 + whole) * 3], words);
     let mut run = Runs { y: y as u16, x0: w.x0, current: 0, current_mask: 0, start: 0 };
     let mut i = 0;
     for &bits in words.iter() {
@@ -471,5 +507,91 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
         // the older run stays the root: regions then come out in scan order
         let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
         parent[hi as usize] = lo;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The refinement as first written, pixel by pixel in floating point.
+    fn reference(img: &ImageView, m: &mut Marker) {
+        let bpp = img.layout().bytes_per_pixel();
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let (x0, y0, x1, y1) = (i64::from(m.min.0), i64::from(m.min.1), i64::from(m.max.0), i64::from(m.max.1));
+        let inside = |x: i64, y: i64, g: i64| x >= x0 - g && x <= x1 + g && y >= y0 - g && y <= y1 + g;
+        let pixel = |x: i64, y: i64| -> [f64; 3] {
+            let p = &img.row(y as usize)[x as usize * bpp..x as usize * bpp + bpp];
+            [0, 1, 2].map(|c| f64::from(p[c.min(bpp - 1)]))
+        };
+        let mut bg = ([0.0; 3], 0.0);
+        let mut fg = ([0.0; 3], 0.0);
+        for y in (y0 - 2).max(0)..=(y1 + 2).min(h - 1) {
+            for x in (x0 - 2).max(0)..=(x1 + 2).min(w - 1) {
+                let p = pixel(x, y);
+                let acc = if !inside(x, y, 1) {
+                    &mut bg
+                } else if x > x0 && x < x1 && y > y0 && y < y1 && inside(x, y, 0) {
+                    &mut fg
+                } else {
+                    continue;
+                };
+                (0..3).for_each(|c| acc.0[c] += p[c]);
+                acc.1 += 1.0;
+            }
+        }
+        if bg.1 == 0.0 || fg.1 == 0.0 {
+            return;
+        }
+        let (bg, fg) = (bg.0.map(|v| v / bg.1), fg.0.map(|v| v / fg.1));
+        let d = [0, 1, 2].map(|c| fg[c] - bg[c]);
+        let dd: f64 = d.iter().map(|v| v * v).sum();
+        if dd < 64.0 {
+            return;
+        }
+        let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        for y in (y0 - 1).max(0)..=(y1 + 1).min(h - 1) {
+            for x in (x0 - 1).max(0)..=(x1 + 1).min(w - 1) {
+                let p = pixel(x, y);
+                let a = ((0..3).map(|c| (p[c] - bg[c]) * d[c]).sum::<f64>() / dd).clamp(0.0, 1.0);
+                sw += a;
+                sx += a * x as f64;
+                sy += a * y as f64;
+            }
+        }
+        if sw > 0.0 {
+            (m.x, m.y) = (sx / sw, sy / sw);
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn the_refined_centroid_is_the_plain_weighted_mean(
+            seed in any::<u64>(), mono in any::<bool>(), w in 1usize..40, h in 1usize..40,
+            bx in (0usize..40, 0usize..40), bw in (0usize..12, 0usize..12),
+        ) {
+            let layout = if mono { Layout::Mono8 } else { Layout::Rgb8 };
+            let bpp = layout.bytes_per_pixel();
+            let mut state = seed | 1;
+            let mut px = vec![0u8; w * h * bpp];
+            let (x0, y0) = (bx.0.min(w - 1), bx.1.min(h - 1));
+            let (x1, y1) = ((x0 + bw.0).min(w - 1), (y0 + bw.1).min(h - 1));
+            for (i, p) in px.iter_mut().enumerate() {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                let (x, y) = ((i / bpp) % w, i / bpp / w);
+                let inside = (x0..=x1).contains(&x) && (y0..=y1).contains(&y);
+                *p = if inside { 200 } else { 40 } + (state % 40) as u8;
+            }
+            let img = ImageView::new(&px, w, h, w * bpp, layout).unwrap();
+            let m = Marker { class: 0, x: 0.5, y: 0.5, area: 1, min: (x0 as u16, y0 as u16), max: (x1 as u16, y1 as u16) };
+            let (mut got, mut want) = (m, m);
+            refine(&img, &mut got);
+            reference(&img, &mut want);
+            // the same sums, added in another order
+            prop_assert!((got.x - want.x).abs() < 1e-9 && (got.y - want.y).abs() < 1e-9, "{:?} vs {:?}", got, want);
+        }
     }
 }
