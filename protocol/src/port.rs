@@ -292,10 +292,14 @@ impl Port {
     /// Sends a Bottle to every reader, waiting for room in each queue: nothing is
     /// dropped, and a slow reader slows the writer. For tools, not for streams.
     pub async fn write_waiting(&self, b: &Bottle) {
-        let payload = b.payload();
+        self.write_bytes_waiting(b.payload(), None).await
+    }
+
+    /// As [`Port::write_waiting`], for an already encoded payload with an envelope.
+    pub async fn write_bytes_waiting(&self, payload: Bytes, envelope: Option<String>) {
         let queues: Vec<mpsc::Sender<Message>> = self.shared.outputs.lock().map(|o| o.iter().map(|o| o.queue.clone()).collect()).unwrap_or_default();
         for q in queues {
-            let m = Message { command: Command::Data { reply: false, envelope: None }, payload: payload.clone() };
+            let m = Message { command: Command::Data { reply: false, envelope: envelope.clone() }, payload: payload.clone() };
             let _ = q.send(m).await;
         }
     }

@@ -203,8 +203,10 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         });
         while started.elapsed().as_secs_f64() < a.duration {
             let envelope = format!("{sent} {:.6}", mimic_protocol::latency::now());
+            // as a camera would: a frame waits for the one before it to be taken
+            // (flat out, the pace of the ports, not of queueing what they drop)
             for (p, image) in ports.iter().zip(&images) {
-                p.write_bytes(image.clone(), Some(envelope.clone()));
+                rt.block_on(p.write_bytes_waiting(image.clone(), Some(envelope.clone())));
             }
             sent += 1;
             watch.tick(sent);
