@@ -198,7 +198,15 @@ impl Tracker {
 
     fn search(&mut self, img: &ImageView, w: Window) {
         self.runs.clear();
+        let bpp = img.layout().bytes_per_pixel();
+        // a window's rows are far apart in memory, and a frame that just came is in
+        // no cache of this core: its rows ahead are asked for before they are read
+        // (whole rows follow one another, which the hardware sees for itself)
+        let window = w.x1 - w.x0 < img.width();
         for y in w.y0..w.y1 {
+            if window && y + PREFETCH_ROWS < w.y1 {
+                prefetch(&img.row(y + PREFETCH_ROWS)[w.x0 * bpp..w.x1 * bpp]);
+            }
             match (img.layout().bytes_per_pixel(), self.boxes.kind()) {
                 (1, _) => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
                 (_, Kind::Scalar) => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
@@ -273,6 +281,22 @@ impl Tracker {
             }
         }
     }
+}
+
+/// How many rows ahead of the one being scanned a search asks for.
+const PREFETCH_ROWS: usize = 4;
+
+/// Asks for `bytes` to be brought into the cache, a line at a time.
+#[inline(always)]
+fn prefetch(bytes: &[u8]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in bytes.chunks(64) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: SSE is part of x86_64, and a prefetch is a hint that never faults.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(line.as_ptr().cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = bytes;
 }
 
 /// Refines a marker's centroid from its thresholded pixels to the weighted mean of
