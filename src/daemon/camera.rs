@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 use mimic_ipc::frames::FrameSubscriber;
 use mimic_ipc::header::{monotonic_ns, PixelFormat};
 use mimic_protocol::bottle::{Bottle, Value};
@@ -207,12 +207,18 @@ pub fn observation_from(b: &Bottle, names: &[String], now_ns: u64) -> Result<Obs
     Ok(Observation { camera, stamp_ns, sequence: sequence as u64, tracked_ns: now_ns, points, classes: names.len().min(MAX_MARKERS) })
 }
 
-/// Bridges a port's inbox into a camera's channel without waiting: a frame the
-/// camera has not taken yet is replaced by nothing (the new one is dropped, counted).
-pub async fn bridge(mut inbox: tokio::sync::mpsc::Receiver<Incoming>, to: Sender<Incoming>, stats: Arc<CameraStats>) {
+/// Bridges a port's inbox into a camera's channel without waiting: when the
+/// camera has not taken what is queued, the oldest frame queued makes room for
+/// the new one (counted), so that a busy camera thread next tracks the newest.
+pub async fn bridge<T>(mut inbox: tokio::sync::mpsc::Receiver<T>, to: Sender<T>, queued: Receiver<T>, stats: Arc<CameraStats>) {
     while let Some(m) = inbox.recv().await {
-        if to.try_send(m).is_err() {
-            stats.dropped.fetch_add(1, Ordering::Relaxed);
+        if let Err(TrySendError::Full(m)) = to.try_send(m) {
+            if queued.try_recv().is_ok() {
+                stats.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            if to.try_send(m).is_err() {
+                stats.dropped.fetch_add(1, Ordering::Relaxed);
+            }
         }
     }
 }
@@ -221,6 +227,22 @@ pub async fn bridge(mut inbox: tokio::sync::mpsc::Receiver<Incoming>, to: Sender
 mod tests {
     use super::*;
     use bytes::{BufMut, BytesMut};
+
+    #[test]
+    fn a_busy_yarp_camera_gets_the_newest_frames() {
+        let rt = tokio::runtime::Builder::new_current_thread().build().unwrap();
+        let (tx, inbox) = tokio::sync::mpsc::channel(16);
+        let (to, rx) = crossbeam_channel::bounded(2);
+        let stats = Arc::new(CameraStats::default());
+        for n in 0..5u8 {
+            tx.try_send(n).unwrap();
+        }
+        drop(tx);
+        rt.block_on(bridge(inbox, to, rx.clone(), stats.clone()));
+        let got: Vec<u8> = rx.try_iter().collect();
+        assert_eq!(got, [3, 4], "the two newest of five, in order");
+        assert_eq!(stats.dropped.load(Ordering::Relaxed), 3);
+    }
 
     #[test]
     fn yarp_images_are_read_in_place_and_broken_ones_refused() {

@@ -102,7 +102,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
                 let port_name = format!("{name}/cam/{side}:i");
                 let (port, inbox) = open(port_name.clone())?;
                 let (tx, rx) = bounded(2);
-                rt.spawn(camera::bridge(inbox, tx, stats[index].clone()));
+                rt.spawn(camera::bridge(inbox, tx, rx.clone(), stats[index].clone()));
                 if let Some(from) = if index == 0 { left.clone() } else { right.clone() } {
                     rt.spawn(net::connect_source(ns.clone(), from, port_name, quit.clone()));
                 }

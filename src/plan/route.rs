@@ -99,7 +99,7 @@ fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [
                 least[i] = if chunk[i] < least[i] { chunk[i] } else { least[i] };
             }
         }
-        let floor = least.iter().fold(f64::INFINITY, |m, &c| if c < m { c } else { m });
+        let floor = least_of(least);
         let mut most = [0.0f64; LANES];
         for chunk in (cs..cs + clen).step_by(LANES) {
             let u = chunk_of(coords, chunk);
@@ -112,7 +112,7 @@ fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [
                 most[i] = if n > most[i] { n } else { most[i] };
             }
         }
-        let m = most.iter().fold(0.0f64, |m, &c| if c > m { c } else { m });
+        let m = -least_of(most.map(|v| -v));
         for chunk in (0..plen).step_by(LANES) {
             let v = chunk_of(coords, ps + chunk);
             let mut n = [0.0; LANES];
@@ -162,6 +162,24 @@ fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [
             back[chunk..chunk + LANES].copy_from_slice(&b);
         }
         cost[cs + cn..cs + clen].fill(f64::INFINITY);
+    }
+}
+
+/// The least lane, in a tree of three steps rather than a chain of seven: each
+/// stage waits on the least of the stage before.
+#[inline(always)]
+fn least_of(v: [f64; LANES]) -> f64 {
+    const _: () = assert!(LANES == 8);
+    let a = [lesser(v[0], v[4]), lesser(v[1], v[5]), lesser(v[2], v[6]), lesser(v[3], v[7])];
+    lesser(lesser(a[0], a[2]), lesser(a[1], a[3]))
+}
+
+#[inline(always)]
+fn lesser(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
     }
 }
 

@@ -121,7 +121,8 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
     let tracks = format!("{}/tracks:o", a.daemon);
     rt.block_on(async {
         let mut admin = RpcClient::connect(&ns, &format!("{me}/admin"), &tracks).await.map_err(|e| format!("{tracks}: {e} (is the daemon running?)"))?;
-        let said = admin.admin(&add_request(&me)).await.map_err(|e| e.to_string())?;
+        // fast_tcp: a track need not wait for the acknowledgement of the one before
+        let said = admin.admin(&add_request(&format!("fast_tcp:/{me}"))).await.map_err(|e| e.to_string())?;
         let _ = admin.close().await;
         match said.0.first().and_then(Value::as_i64) {
             Some(0) => Ok(()),
