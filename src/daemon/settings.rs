@@ -235,6 +235,7 @@ mod tests {
         assert!(s.board.is_some());
         assert_eq!(s.controller, "/icub/cartesianController/left_arm");
         assert_eq!(s.ip, IpAddr::from([127, 0, 0, 1]));
+        assert!(matches!(s.transport, Transport::Iceoryx2 { lag, .. } if lag == Duration::from_millis(5)));
         for (k, v, says) in [
             ("--safety.box", "0 0 0 1 1", "safety.box"),
             ("--safety.box", "0 0 0 -1 1 1", "empty"),
@@ -246,6 +247,9 @@ mod tests {
             ("--name", "mimic", "port prefix"),
             ("--markers.red", "300 0 0", "markers.red"),
             ("--arm.time", "0", "arm.time"),
+            ("--cameras.max_lag_ms", "-1", "cameras.max_lag_ms"),
+            ("--cameras.max_lag_ms", "nan", "cameras.max_lag_ms"),
+            ("--cameras.max_lag_ms", "1e9", "cameras.max_lag_ms"),
         ] {
             let mut c = Config::defaults();
             c.apply_args(&[k.to_string(), v.to_string()]).unwrap();
