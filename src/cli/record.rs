@@ -21,7 +21,8 @@ use crate::files::dump;
     Each message is a line: its envelope's count and time (or -1 and the time it arrived, s),\n\
     then the Bottle in YARP's text form. yarpdataplayer plays DIR back (open the folder\n\
     above it); `mimic replay DIR` feeds it to a daemon started with --cameras.transport tracks.\n\
-    Ends on Ctrl-C, SIGTERM or --duration.")]
+    The source connects over fast_tcp, so that it never waits for the recorder's\n\
+    acknowledgement of one message before sending the next. Ends on Ctrl-C, SIGTERM or --duration.")]
 pub struct RecordArgs {
     /// The folder to write; refused if it holds a recording already, unless --overwrite.
     pub dir: PathBuf,
@@ -56,7 +57,7 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
         let (port, mut inbox) = Port::open(&a.name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
         // the files only once there is something to record
         let files = async {
-            super::yarp::admin(&ns, &a.from, admin::add_request(&a.name)).await.map_err(|e| format!("cannot connect {} to {}: {e}", a.from, a.name))?;
+            super::yarp::admin(&ns, &a.from, admin::add_request(&format!("fast_tcp:/{}", port.name()))).await.map_err(|e| format!("cannot connect {} to {}: {e}", a.from, a.name))?;
             std::fs::create_dir_all(&a.dir).map_err(|e| format!("{}: {e}", a.dir.display()))?;
             let open = |name: &str| std::fs::File::create(a.dir.join(name)).map_err(|e| format!("{}: {e}", a.dir.join(name).display()));
             let mut info = open("info.log")?;
