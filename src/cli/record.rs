@@ -57,7 +57,9 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
         let (port, mut inbox) = Port::open(&a.name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
         // the files only once there is something to record
         let files = async {
-            super::yarp::admin(&ns, &a.from, admin::add_request(&format!("fast_tcp:/{}", port.name()))).await.map_err(|e| format!("cannot connect {} to {}: {e}", a.from, a.name))?;
+            super::yarp::admin(&ns, &a.from, admin::add_request(&format!("fast_tcp:/{}", port.name())))
+                .await
+                .map_err(|e| format!("cannot connect {} to {}: {e}", a.from, a.name))?;
             std::fs::create_dir_all(&a.dir).map_err(|e| format!("{}: {e}", a.dir.display()))?;
             let open = |name: &str| std::fs::File::create(a.dir.join(name)).map_err(|e| format!("{}: {e}", a.dir.join(name).display()));
             let mut info = open("info.log")?;
