@@ -39,11 +39,12 @@ impl Router {
     /// Writes the chosen candidate of every stage into `path` and returns the
     /// route's energy `sum |m'_l - m'_{l-1}|^2`.
     pub fn route<const D: usize>(&mut self, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
+        // Every entry a plan reads, `forward` writes first: grown, never cleared.
         let total = clouds.len();
-        self.cost.clear();
-        self.cost.resize(total, 0.0);
-        self.back.clear();
-        self.back.resize(total, 0);
+        if self.cost.len() < total {
+            self.cost.resize(total, 0.0);
+            self.back.resize(total, 0);
+        }
         path.clear();
         let stages = clouds.stages();
         if stages == 0 {
@@ -242,6 +243,15 @@ mod tests {
             prop_assert!((got - want).abs() <= 1e-9 * (1.0 + want), "route {got} vs brute force {want}");
             let exact: f64 = path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum();
             prop_assert!((energy - exact).abs() <= 1e-12 * (1.0 + exact));
+            // a router that planned something larger before routes the same
+            let long: Vec<Point<2>> = (0..40).map(|i| Point::<2>::new(i as f64 * 0.7, 3.0)).collect();
+            let mut big = Clouds::<2>::default();
+            big.build(&long, &long[0], &[], 1.0, 1.5).unwrap();
+            let mut used = Router::default();
+            used.route(&big, &long, &mut Vec::new());
+            let mut again = Vec::new();
+            prop_assert_eq!(used.route(&clouds, &warped, &mut again), energy);
+            prop_assert_eq!(again, path);
         }
     }
 
