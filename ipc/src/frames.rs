@@ -209,7 +209,6 @@ impl FrameSubscriber {
     /// fallen further behind still skips to the newest.
     pub fn next(&mut self, timeout: Duration, lag: Duration) -> Result<Option<Frame>, IpcError> {
         let deadline = std::time::Instant::now() + timeout;
-        let lag = lag.as_nanos().min(u64::MAX as u128) as u64;
         loop {
             if let Some(frame) = self.take(lag)? {
                 return Ok(Some(frame));
@@ -228,7 +227,6 @@ impl FrameSubscriber {
     /// The notifications are still taken, so that the publisher's never fill up.
     pub fn next_spinning(&mut self, timeout: Duration, lag: Duration) -> Result<Option<Frame>, IpcError> {
         let deadline = std::time::Instant::now() + timeout;
-        let lag = lag.as_nanos().min(u64::MAX as u128) as u64;
         loop {
             if let Some(frame) = self.take(lag)? {
                 self.listener.try_wait_all(|_| {}).map_err(|e| IpcError::new(format!("taking the notifications: {e:?}")))?;
@@ -241,10 +239,11 @@ impl FrameSubscriber {
         }
     }
 
-    /// Takes queued frames, oldest first, until one is at most `lag_ns` past its
+    /// Takes queued frames, oldest first, until one is at most `lag` past its
     /// capture or none is left: the frame it stopped at, the ones before it
     /// released and counted.
-    fn take(&mut self, lag_ns: u64) -> Result<Option<Frame>, IpcError> {
+    fn take(&mut self, lag: Duration) -> Result<Option<Frame>, IpcError> {
+        let lag_ns = lag.as_nanos().min(u64::MAX as u128) as u64;
         let mut held: Option<Frame> = None;
         while held.as_ref().is_none_or(|f| monotonic_ns().saturating_sub(f.header().capture_ns) > lag_ns) {
             let Some(next) = self.receive_good()? else { break };

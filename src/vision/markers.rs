@@ -207,7 +207,7 @@ impl Tracker {
             if window && y + PREFETCH_ROWS < w.y1 {
                 prefetch(&img.row(y + PREFETCH_ROWS)[w.x0 * bpp..w.x1 * bpp]);
             }
-            match (img.layout().bytes_per_pixel(), self.boxes.kind()) {
+            match (bpp, self.boxes.kind()) {
                 (1, _) => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
                 (_, Kind::Scalar) => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
                 _ => scan_row_boxes(&self.lut, &self.boxes, img.row(y), y, w, &mut self.words, &mut self.runs),

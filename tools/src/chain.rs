@@ -242,7 +242,6 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
     collector.abort();
     let _ = rt.block_on(reader.close());
     let (hl, hr, received, stages) = timed.lock().map(|t| (t.0.clone(), t.1.clone(), t.2, t.3.clone())).map_err(|_| "lock")?;
-    let q = |hist: &Histogram<u64>, p: f64| hist.value_at_quantile(p) as f64 / 1000.0;
     let cpu = match (before, after) {
         (Some(b), Some(a)) => format!("{:.0}", (a.0 - b.0) / elapsed * 100.0),
         _ => "-".into(),
@@ -278,52 +277,28 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         }
         for (cam, hist) in [("left", &hl), ("right", &hr)] {
             println!(
-                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\"}}",
-                a.transport, a.rate, hist.len(), q(hist, 0.5), q(hist, 0.9), q(hist, 0.99), q(hist, 0.999), hist.max() as f64 / 1000.0
+                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},{},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\"}}",
+                a.transport,
+                a.rate,
+                hist.len(),
+                json_figures(hist)
             );
         }
         for (stage, hist) in STAGES.iter().zip(&stages).filter(|(_, h)| !h.is_empty()) {
-            println!(
-                "{{\"transport\":\"{}\",\"stage\":\"{}\",\"tracks\":{},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1}}}",
-                a.transport,
-                stage.0,
-                hist.len(),
-                q(hist, 0.5),
-                q(hist, 0.9),
-                q(hist, 0.99),
-                q(hist, 0.999),
-                hist.max() as f64 / 1000.0
-            );
+            println!("{{\"transport\":\"{}\",\"stage\":\"{}\",\"tracks\":{},{}}}", a.transport, stage.0, hist.len(), json_figures(hist));
         }
     } else {
         let pace = if a.rate > 0.0 { format!("{} Hz", a.rate) } else { format!("as fast as possible ({:.0} Hz)", sent as f64 / elapsed) };
         println!("{} stereo pairs {w}x{h} over {} at {pace}; microseconds from the frame's stamp to its track on {tracks}", sent, a.transport);
         println!("{:<7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "camera", "p50", "p90", "p99", "p99.9", "max", "tracks");
         for (cam, hist) in [("left", &hl), ("right", &hr)] {
-            println!(
-                "{cam:<7} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8}",
-                q(hist, 0.5),
-                q(hist, 0.9),
-                q(hist, 0.99),
-                q(hist, 0.999),
-                hist.max() as f64 / 1000.0,
-                hist.len()
-            );
+            println!("{cam:<7} {} {:>8}", columns(hist), hist.len());
         }
         if !stages[0].is_empty() {
             println!("the way, both cameras, as the daemon timed it:");
             println!("{:<9} {:>8} {:>8} {:>8} {:>8} {:>8}", "stage", "p50", "p90", "p99", "p99.9", "max");
             for (stage, hist) in STAGES.iter().zip(&stages) {
-                println!(
-                    "{:<9} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1}  {}",
-                    stage.0,
-                    q(hist, 0.5),
-                    q(hist, 0.9),
-                    q(hist, 0.99),
-                    q(hist, 0.999),
-                    hist.max() as f64 / 1000.0,
-                    stage.1
-                );
+                println!("{:<9} {}  {}", stage.0, columns(hist), stage.1);
             }
         }
         if let Some((p50, p99, n)) = floor {
@@ -332,6 +307,22 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB (first / largest / last each second: {rss_run})");
     }
     Ok(())
+}
+
+/// p50, p90, p99, p99.9 and the largest, in microseconds.
+fn figures(hist: &Histogram<u64>) -> [f64; 5] {
+    [0.5, 0.9, 0.99, 0.999, 1.0].map(|p| if p < 1.0 { hist.value_at_quantile(p) } else { hist.max() } as f64 / 1000.0)
+}
+
+/// [`figures`] as JSON fields.
+fn json_figures(hist: &Histogram<u64>) -> String {
+    let f = figures(hist);
+    format!("\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"p999_us\":{:.1},\"max_us\":{:.1}", f[0], f[1], f[2], f[3], f[4])
+}
+
+/// [`figures`] as table columns.
+fn columns(hist: &Histogram<u64>) -> String {
+    figures(hist).map(|v| format!("{v:>8.1}")).join(" ")
 }
 
 /// Real YARP's `yarp latency-test`, server and client, on the name server `ns`:
