@@ -501,6 +501,59 @@ fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture()
 }
 
 #[test]
+fn the_latency_chain_teaches_a_template_and_times_each_do_to_its_first_waypoint_at_the_robot() {
+    let mut lab = Lab::start("chaindo");
+    // the chain's camera in place of the fake camera, on cameras of its own
+    lab.camera = None;
+    lab.pair = (format!("chaindo-cl-{}", std::process::id()), format!("chaindo-cr-{}", std::process::id()));
+    lab.start_daemon_seeing(&[], false);
+    let chain = |task: &str, learn: bool| {
+        let pair = format!("{},{}", lab.pair.0, lab.pair.1);
+        let mut c = beside_mimic("mimic-latency");
+        c.args(["chain", "--rate", "20", "--duration", "4", "--pair", &pair, "--name-server", &lab.ns(), "--json", "--do", task]);
+        c.arg("--scene").arg(lab.dir.path().join("scene.json"));
+        if learn {
+            c.arg("--learn");
+        }
+        let out = c.stdout(Stdio::piped()).stderr(Stdio::piped()).output().expect("mimic-latency chain");
+        assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stderr), lab.log());
+        let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).expect("a JSON line")).collect();
+        let summary = lines.iter().find(|l| l.get("asked").is_some()).cloned().expect("the do's summary");
+        let ways: Vec<serde_json::Value> = lines.into_iter().filter(|l| l.get("way").is_some()).collect();
+        (summary, ways)
+    };
+    let (summary, ways) = chain("circle cell 2", true);
+    assert_eq!(lab.rpc("templates"), "[ok] circle", "taught from the scene's demonstration");
+    // a do a second over 4 s, each planned and its first waypoint seen at the robot
+    let asked = summary["asked"].as_u64().unwrap_or(0);
+    assert!(asked >= 3 && summary["refused"] == 0 && summary["without_arrival"] == 0, "{summary}");
+    let names: Vec<&str> = ways.iter().map(|w| w["way"].as_str().unwrap_or("")).collect();
+    assert_eq!(names, ["do_to_robot", "in_daemon", "plan", "pair_to_robot"]);
+    assert!(ways.iter().all(|w| w["dos"].as_u64() == Some(asked)), "{ways:?}");
+    // each part lies inside the whole: the plan inside the daemon's time, that inside the way to the robot
+    for q in ["p50_us", "max_us"] {
+        let v: Vec<f64> = ways.iter().map(|w| w[q].as_f64().unwrap_or(f64::NAN)).collect();
+        assert!(0.0 < v[2] && v[2] <= v[1] && v[1] <= v[0] && v[0] < 2e6, "{q}: {v:?}");
+    }
+    // and what is left, the request's way in and the waypoint's way out, is loopback's
+    let p50: Vec<f64> = ways.iter().map(|w| w["p50_us"].as_f64().unwrap_or(f64::NAN)).collect();
+    assert!(p50[0] - p50[1] < 100_000.0, "the way in and out takes {} us", p50[0] - p50[1]);
+    // from the camera's stamp (monotonic, over iceoryx2) to the robot's (the wall clock): one clock
+    assert!(p50[3] > 0.0 && p50[3] < 2e6, "pair to robot {} us", p50[3]);
+    // the arm moved and was left stopped
+    let rows = trace(&lab.trace);
+    let moved = rows.windows(2).filter(|w| (0..3).any(|k| (w[1][k + 1] - w[0][k + 1]).abs() > 1e-6)).count();
+    assert!(moved > 20, "the hand moved in {moved} periods");
+    assert!(lab.rpc("status").contains("(state idle)"), "{}", lab.rpc("status"));
+
+    // a template that is not there: every do refused, with the reason
+    let (summary, ways) = chain("nosuch", false);
+    assert!(summary["asked"].as_u64().is_some_and(|a| a >= 3) && summary["refused"] == summary["asked"], "{summary}");
+    assert!(summary["first_refusal"].as_str().is_some_and(|r| r.contains("no template")), "{summary}");
+    assert!(ways.is_empty(), "{ways:?}");
+}
+
+#[test]
 fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_byte_for_byte() {
     let mut lab = Lab::start("replay");
     let d = lab.dir.path().to_path_buf();

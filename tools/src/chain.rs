@@ -6,18 +6,17 @@
 
 use std::time::{Duration, Instant};
 
-use bytes::{BufMut, BytesMut};
 use hdrhistogram::Histogram;
-use mimic_ipc::frames::FramePublisher;
-use mimic_ipc::header::{monotonic_ns, FrameHeader, PixelFormat};
+use mimic_ipc::header::monotonic_ns;
 use mimic_protocol::admin::add_request;
 use mimic_protocol::bottle::{Limits, Value};
-use mimic_protocol::image::{ImageHeader, PixelCode, HEADER_LEN};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Port, PortOptions, RpcClient};
 
+use crate::chain_camera::{Camera, Frames};
+use crate::chain_do;
 use crate::chain_plot::Sample;
-use crate::scene::{CORNERS, HAND};
+use crate::scene::circle_demo;
 
 /// The stages of a track's way, and what each ends with.
 const STAGES: [(&str, &str); 3] = [
@@ -35,9 +34,9 @@ pub struct ChainArgs {
     /// cameras.right); yarp: images on ports connected to <daemon>/cam/{left,right}:i.
     #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "yarp"])]
     pub transport: String,
-    /// The frame size, WxH.
-    #[arg(long, default_value = "640x480")]
-    pub size: String,
+    /// The frame size, WxH (default 640x480; with --scene, its cameras').
+    #[arg(long)]
+    pub size: Option<String>,
     /// Stereo pairs a second; 0: as fast as they can be sent.
     #[arg(long, default_value_t = 20.0)]
     pub rate: f64,
@@ -68,27 +67,39 @@ pub struct ChainArgs {
     /// for frames of this size, and print half its round trip: a frame's floor over YARP tcp.
     #[arg(long, value_name = "PREFIX")]
     pub yarp_floor: Option<std::path::PathBuf>,
+    /// Render the pairs from this scene (JSON, docs/files.md) through its stereo rig instead of
+    /// plain discs: the scene the daemon is calibrated for (mimic-fake-camera --scene FILE
+    /// --write-calibration DIR). --do needs it.
+    #[arg(long, value_name = "FILE")]
+    pub scene: Option<std::path::PathBuf>,
+    /// While the pairs run, `do TASK` (e.g. "circle cell 2") through <daemon>/rpc:i every
+    /// --do-every seconds, each timed to its first waypoint's arrival at the robot (the
+    /// motion-onset the robot writes on <controller>/events:o); a move still running at the next
+    /// is stopped, and the last at the end. It moves the arm: meant for mimic-fake-robot.
+    #[arg(long = "do", value_name = "TASK")]
+    pub do_task: Option<String>,
+    /// Seconds from one --do to the next.
+    #[arg(long, default_value_t = 1.0)]
+    pub do_every: f64,
+    /// Before the timed run, teach the template --do names from the scene's scripted
+    /// demonstration (learn NAME cell K, K the scene's demo cell).
+    #[arg(long)]
+    pub learn: bool,
+    /// The robot's Cartesian controller, whose events:o says when a waypoint arrived.
+    #[arg(long, default_value = "/icub/cartesianController/left_arm")]
+    pub controller: String,
 }
 
-/// A grey frame with the hand and the four corner markers as discs, the right
-/// camera's shifted left as by disparity.
-fn frame(w: usize, h: usize, shift: f64) -> Vec<u8> {
-    let mut px = vec![90u8; w * h * 3];
-    let mut discs = vec![(w as f64 * 0.45 - shift, h as f64 * 0.5, HAND)];
-    for (k, (_, c)) in CORNERS.iter().enumerate() {
-        let (cx, cy) = (if k == 0 || k == 3 { 0.25 } else { 0.65 }, if k < 2 { 0.3 } else { 0.7 });
-        discs.push((w as f64 * cx - shift, h as f64 * cy, *c));
+/// Has `source` connect to this tool's port `me` over fast_tcp, so that a
+/// message need not wait for the acknowledgement of the one before.
+pub(crate) async fn subscribe(ns: &NameServer, me: &str, source: &str) -> Result<(), String> {
+    let mut admin = RpcClient::connect(ns, &format!("{me}/admin"), source).await.map_err(|e| format!("{source}: {e}"))?;
+    let said = admin.admin(&add_request(&format!("fast_tcp:/{me}"))).await.map_err(|e| format!("{source}: {e}"))?;
+    let _ = admin.close().await;
+    match said.0.first().and_then(Value::as_i64) {
+        Some(0) => Ok(()),
+        _ => Err(format!("{source} would not connect to {me}")),
     }
-    for (x0, y0, c) in discs {
-        for y in 0..h {
-            for x in 0..w {
-                if (x as f64 - x0).powi(2) + (y as f64 - y0).powi(2) <= 36.0 {
-                    px[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&c);
-                }
-            }
-        }
-    }
-    px
 }
 
 fn histogram() -> Result<Histogram<u64>, String> {
@@ -106,29 +117,39 @@ fn usage(pid: u32) -> Option<(f64, u64)> {
 }
 
 pub fn run(a: &ChainArgs) -> Result<(), String> {
-    let (w, h) = a.size.split_once('x').and_then(|(w, h)| Some((w.parse::<usize>().ok()?, h.parse::<usize>().ok()?))).ok_or("--size: WxH, e.g. 640x480")?;
-    if !(a.rate >= 0.0 && a.rate.is_finite() && a.duration > 0.0 && a.duration <= 3600.0) || w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err("--rate must be 0 or more, --duration 0 to 3600 s, the size 1 to 16384 a side".into());
+    let frames = Frames::new(a.size.as_deref(), a.scene.as_deref())?;
+    let (w, h) = (frames.width, frames.height);
+    if !(a.rate >= 0.0 && a.rate.is_finite() && a.duration > 0.0 && a.duration <= 3600.0) {
+        return Err("--rate must be 0 or more, --duration 0 to 3600 s".into());
+    }
+    if a.do_task.is_some() && (a.scene.is_none() || !(a.do_every >= 0.1 && a.do_every <= 3600.0)) {
+        return Err("--do needs --scene (a scene the daemon can read its task from), and --do-every 0.1 to 3600 s".into());
+    }
+    if a.learn && a.do_task.is_none() {
+        return Err("--learn teaches the template --do names: give --do".into());
     }
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| e.to_string())?;
     let ns = NameServer::locate(a.name_server.as_deref(), None).map_err(|e| e.to_string())?;
     let yarp = a.transport == "yarp";
-    let (left, right) = (frame(w, h, 0.0), frame(w, h, 20.0));
+    let mut camera = Camera::open(&rt, yarp, &ns, &a.daemon, &a.pair, &frames)?;
+    if let (true, Some(task)) = (a.learn, &a.do_task) {
+        let name = task.split_whitespace().next().unwrap_or_default();
+        eprintln!("mimic-latency: teaching {name} from the scene's demonstration");
+        let said = chain_do::teach(&rt, &ns, &a.daemon, name, &frames, &mut camera)?;
+        eprintln!("mimic-latency: {said}");
+    }
+    // the hand at rest where a demonstration would have left it
+    let hand = frames.scene().and_then(|s| {
+        let d = s.demo.as_ref()?;
+        circle_demo(&s.board_named(d.board.as_deref())?, d.cell, 20.0, 0.0).last().map(|p| p.0)
+    });
+    let still = frames.pair(hand);
 
     // the reader of tracks:o
     let me = format!("/mimic-latency/{}/tracks", std::process::id());
     let (reader, mut inbox) = rt.block_on(Port::open(&me, ns.clone(), PortOptions { inbox: 4096, ..PortOptions::default() })).map_err(|e| e.to_string())?;
     let tracks = format!("{}/tracks:o", a.daemon);
-    rt.block_on(async {
-        let mut admin = RpcClient::connect(&ns, &format!("{me}/admin"), &tracks).await.map_err(|e| format!("{tracks}: {e} (is the daemon running?)"))?;
-        // fast_tcp: a track need not wait for the acknowledgement of the one before
-        let said = admin.admin(&add_request(&format!("fast_tcp:/{me}"))).await.map_err(|e| e.to_string())?;
-        let _ = admin.close().await;
-        match said.0.first().and_then(Value::as_i64) {
-            Some(0) => Ok(()),
-            _ => Err(format!("{tracks} would not connect to {me}")),
-        }
-    })?;
+    rt.block_on(subscribe(&ns, &me, &tracks)).map_err(|e| format!("{e} (is the daemon running?)"))?;
     let timed = std::sync::Arc::new(std::sync::Mutex::new((histogram()?, histogram()?, 0u64, [histogram()?, histogram()?, histogram()?])));
     let keep = a.csv.is_some() || a.svg.is_some();
     let samples = std::sync::Arc::new(std::sync::Mutex::new(Vec::<Sample>::new()));
@@ -183,59 +204,27 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
     let mut sent = 0u64;
     let mut watch =
         Watch { pid: a.pid, started, duration: a.duration, last: started, rss: Vec::new(), terminal: std::io::IsTerminal::is_terminal(&std::io::stderr()) };
-    if yarp {
-        let ports = rt.block_on(async {
-            let mut out = Vec::new();
-            for side in ["left", "right"] {
-                let name = format!("/mimic-latency/{}/cam/{side}", std::process::id());
-                let (p, _) = Port::open(&name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
-                p.connect(&format!("{}/cam/{side}:i", a.daemon)).await.map_err(|e| e.to_string())?;
-                out.push(p);
-            }
-            Ok::<_, String>(out)
-        })?;
-        // the images are made once: a frame's time is the sending, not its making
-        let header = ImageHeader { code: PixelCode::Rgb, width: w, height: h, quantum: 1 };
-        let images = [&left, &right].map(|px| {
-            let mut msg = BytesMut::with_capacity(HEADER_LEN + px.len());
-            header.encode(&mut msg);
-            msg.put_slice(px);
-            msg.freeze()
-        });
-        while started.elapsed().as_secs_f64() < a.duration {
-            let envelope = format!("{sent} {:.6}", mimic_protocol::latency::now());
-            // as a camera would: a frame waits for the one before it to be taken
-            // (flat out, the pace of the ports, not of queueing what they drop)
-            for (p, image) in ports.iter().zip(&images) {
-                rt.block_on(p.write_bytes_waiting(image.clone(), Some(envelope.clone())));
-            }
-            sent += 1;
-            watch.tick(sent);
-            pace(started, period, sent);
-        }
-        rt.block_on(async {
-            for p in ports {
-                let _ = p.close().await;
-            }
-        });
-    } else {
-        let (l, r) = a.pair.split_once(',').ok_or("--pair LEFT,RIGHT")?;
-        let len = w * h * 3;
-        let mut pubs = [FramePublisher::open(l, len).map_err(|e| e.to_string())?, FramePublisher::open(r, len).map_err(|e| e.to_string())?];
-        std::thread::sleep(Duration::from_millis(300));
-        let header = FrameHeader::new(w as u32, h as u32, None, PixelFormat::Rgb8, 0);
-        while started.elapsed().as_secs_f64() < a.duration {
-            let mut hd = header;
-            hd.capture_ns = monotonic_ns();
-            for (p, px) in pubs.iter_mut().zip([&left, &right]) {
-                p.publish(hd, |out| out.copy_from_slice(px)).map_err(|e| e.to_string())?;
-            }
-            sent += 1;
-            watch.tick(sent);
-            pace(started, period, sent);
-        }
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(a.duration);
+    let dos = a.do_task.clone().map(|task| {
+        let schedule = chain_do::Schedule {
+            every: Duration::from_secs_f64(a.do_every),
+            spread: period.unwrap_or_default().min(Duration::from_secs_f64(a.do_every / 2.0)),
+            until: deadline,
+        };
+        rt.spawn(chain_do::perform(ns.clone(), a.daemon.clone(), a.controller.clone(), task, schedule, yarp))
+    });
+    while started.elapsed().as_secs_f64() < a.duration {
+        camera.send(&rt, &still, sent)?;
+        sent += 1;
+        watch.tick(sent);
+        pace(started, period, sent);
     }
+    camera.close(&rt);
     watch.done();
+    let dos = match dos {
+        Some(task) => Some(rt.block_on(task).map_err(|e| e.to_string())??),
+        None => None,
+    };
     std::thread::sleep(Duration::from_millis(500));
     let elapsed = started.elapsed().as_secs_f64();
     let after = a.pid.and_then(usage);
@@ -287,6 +276,19 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         for (stage, hist) in STAGES.iter().zip(&stages).filter(|(_, h)| !h.is_empty()) {
             println!("{{\"transport\":\"{}\",\"stage\":\"{}\",\"tracks\":{},{}}}", a.transport, stage.0, hist.len(), json_figures(hist));
         }
+        if let (Some(d), Some(task)) = (&dos, &a.do_task) {
+            let refusal = d.first_refusal.as_deref().map_or("null".into(), |r| serde_json::Value::from(r).to_string());
+            println!(
+                "{{\"do\":{},\"asked\":{},\"refused\":{},\"first_refusal\":{refusal},\"without_arrival\":{}}}",
+                serde_json::Value::from(task.as_str()),
+                d.asked,
+                d.refused,
+                d.unseen
+            );
+            for (way, hist) in chain_do::WAYS.iter().zip(&d.hist).filter(|(_, h)| !h.is_empty()) {
+                println!("{{\"do\":{},\"way\":\"{}\",\"dos\":{},{}}}", serde_json::Value::from(task.as_str()), way.0, hist.len(), json_figures(hist));
+            }
+        }
     } else {
         let pace = if a.rate > 0.0 { format!("{} Hz", a.rate) } else { format!("as fast as possible ({:.0} Hz)", sent as f64 / elapsed) };
         println!("{} stereo pairs {w}x{h} over {} at {pace}; microseconds from the frame's stamp to its track on {tracks}", sent, a.transport);
@@ -305,6 +307,19 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
             println!("floor: real YARP's latency-test, {} B frames, half the round trip of {n}: p50 {p50:.1} us, p99 {p99:.1} us", w * h * 3);
         }
         println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB (first / largest / last each second: {rss_run})");
+        if let (Some(d), Some(task)) = (&dos, &a.do_task) {
+            println!(
+                "do {task}, every {} s: {} asked, {} refused, {} planned without a waypoint at the robot within 2 s; microseconds:",
+                a.do_every, d.asked, d.refused, d.unseen
+            );
+            println!("{:<13} {:>8} {:>8} {:>8} {:>8} {:>8} {:>5}", "way", "p50", "p90", "p99", "p99.9", "max", "dos");
+            for (way, hist) in chain_do::WAYS.iter().zip(&d.hist) {
+                println!("{:<13} {} {:>5}  {}", way.0, columns(hist), hist.len(), way.1);
+            }
+            if let Some(r) = &d.first_refusal {
+                println!("the first refusal: {r}");
+            }
+        }
     }
     Ok(())
 }

@@ -3,6 +3,8 @@
 
 pub mod camera_link;
 pub mod chain;
+pub mod chain_camera;
+pub mod chain_do;
 pub mod chain_plot;
 pub mod experiment_a;
 pub mod hand;

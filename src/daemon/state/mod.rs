@@ -39,12 +39,14 @@ enum Mode {
         rec: Box<Recorder>,
         reply: ReplyId,
     },
-    /// `scene_at`: when the stereo pair the task was read from arrived.
+    /// `scene_at`: when the stereo pair the task was read from arrived;
+    /// `scene_stamp`: its left frame's stamp (s, the camera's clock, as on tracks:o).
     Planning {
         job: u64,
         reply: ReplyId,
         since: f64,
         scene_at: f64,
+        scene_stamp: f64,
     },
     Moving {
         mv: Move,
@@ -199,8 +201,8 @@ impl Daemon {
                     let token = self.next_job;
                     fx.push(Effect::Plan(Box::new(PlanJob { job: token, ..job })));
                     self.watchdog.fed(Source::Planner, now);
-                    let scene_at = self.latest.map_or(now, |l| l.2);
-                    self.enter(Mode::Planning { job: token, reply: id, since: now, scene_at }, &format!("do {name}"));
+                    let (scene_at, scene_stamp) = self.latest.map_or((now, 0.0), |l| (l.2, l.0.stamp_ns as f64 * 1e-9));
+                    self.enter(Mode::Planning { job: token, reply: id, since: now, scene_at, scene_stamp }, &format!("do {name}"));
                     return;
                 }
                 Err(e) => fail(e),
@@ -277,7 +279,7 @@ impl Daemon {
     }
 
     fn planned(&mut self, job: u64, result: Result<Move, String>, now: f64, fx: &mut Vec<Effect>) {
-        let Mode::Planning { job: want, reply, since, scene_at } = self.mode else { return };
+        let Mode::Planning { job: want, reply, since, scene_at, scene_stamp } = self.mode else { return };
         if job != want {
             return;
         }
@@ -292,6 +294,8 @@ impl Daemon {
                     pair("do_to_first_waypoint_us", Value::Int32(((now - since) * 1e6).round() as i32)),
                     // from the stereo pair the scene was read from (as it reached the loop)
                     pair("pair_to_first_waypoint_us", Value::Int32(((now - scene_at) * 1e6).round() as i32)),
+                    // that pair's stamp, for a timer of the whole way from the camera
+                    pair("pair_stamp", Value::Float64(scene_stamp)),
                     pair("adjustments", Value::Int32(mv.adjustments as i32)),
                 ];
                 fx.push(Effect::Reply(reply, ok([vec![text("planned")], figures.clone()].concat())));
