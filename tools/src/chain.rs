@@ -2,7 +2,8 @@
 //! markers at known places into a running daemon, timed to the tracks the
 //! daemon writes on `<daemon>/tracks:o`. Over iceoryx2 the stamp is the
 //! frame's capture time (CLOCK_MONOTONIC, set as it is published); over YARP
-//! the envelope's time (the wall clock, as YARP stamps).
+//! the envelope's time (the wall clock, as YARP stamps). With `--do`, a
+//! template is performed while the pairs run (`chain_do`).
 
 use std::time::{Duration, Instant};
 
@@ -52,6 +53,7 @@ pub struct ChainArgs {
     /// The daemon's process, for its CPU time and resident memory.
     #[arg(long)]
     pub pid: Option<u32>,
+    /// One JSON object a line (each camera, stage, floor and way) instead of the tables.
     #[arg(long)]
     pub json: bool,
     /// Every track as a row: seconds into the run, camera, microseconds.

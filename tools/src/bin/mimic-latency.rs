@@ -34,7 +34,8 @@ enum Cmd {
     /// needs a yarpserver (found through yarp.conf, or --name-server).
     Transport(TransportArgs),
     /// Stereo frames into a running `mimic daemon`, timed to the tracks it writes on
-    /// <daemon>/tracks:o: p50/p90/p99/p99.9/max per camera, frames lost, the daemon's CPU and RSS.
+    /// <daemon>/tracks:o: p50/p90/p99/p99.9/max per camera, frames lost, the daemon's CPU and RSS;
+    /// with --do, each do to its first waypoint at the robot.
     Chain(mimic_tools::chain::ChainArgs),
     /// The publishing half (started by `transport`).
     #[command(hide = true)]
