@@ -31,11 +31,13 @@ pub struct Clouds<const D: usize> {
     starts: Vec<usize>,
     /// Real candidates of each stage (the rest of its chunk is padding).
     lens: Vec<usize>,
+    /// No less than each stage's largest `|U - w|^2`, `w` its warped point.
+    reach2: Vec<f64>,
 }
 
 impl<const D: usize> Default for Clouds<D> {
     fn default() -> Self {
-        Clouds { coords: std::array::from_fn(|_| Vec::new()), per_stage: 0, len: 0, starts: vec![0], lens: Vec::new() }
+        Clouds { coords: std::array::from_fn(|_| Vec::new()), per_stage: 0, len: 0, starts: vec![0], lens: Vec::new(), reach2: Vec::new() }
     }
 }
 
@@ -74,6 +76,7 @@ impl<const D: usize> Clouds<D> {
         self.starts.clear();
         self.starts.push(0);
         self.lens.clear();
+        self.reach2.clear();
         fill::<D>(self, warped, start, pins, lattice, radius);
         Ok(())
     }
@@ -120,6 +123,11 @@ impl<const D: usize> Clouds<D> {
         self.lens.len()
     }
 
+    /// No less than the largest `|U - w|^2` of stage `l`'s candidates `U`, `w` its warped point.
+    pub fn reach2(&self, l: usize) -> f64 {
+        self.reach2[l]
+    }
+
     /// Flat start and number of real candidates of stage `l`.
     pub fn span(&self, l: usize) -> (usize, usize) {
         (self.starts[l], self.lens[l])
@@ -163,8 +171,10 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
         let before = clouds.len;
         if l == 0 {
             clouds.push(&std::array::from_fn(|d| start[d]));
+            clouds.reach2.push((start - w).norm_squared());
         } else if let Some((_, b)) = pins.peek().filter(|p| p.0 == l) {
             clouds.push(&std::array::from_fn(|d| b[d]));
+            clouds.reach2.push((b - w).norm_squared());
         } else {
             let mut q = [0.0; D];
             let (mut n0, hi0) = span(w[0], r, inv_h);
@@ -196,7 +206,11 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
                 }
             }
             if clouds.len == before {
-                clouds.push(&std::array::from_fn(|d| (w[d] * inv_h).round() * h));
+                let nearest: [f64; D] = std::array::from_fn(|d| (w[d] * inv_h).round() * h);
+                clouds.push(&nearest);
+                clouds.reach2.push((Point::<D>::from(nearest) - w).norm_squared());
+            } else {
+                clouds.reach2.push(r2);
             }
         }
         clouds.close(before);
@@ -245,6 +259,11 @@ mod tests {
                 prop_assert_eq!(got, want);
             }
             prop_assert_eq!(c.len() % LANES, 0);
+            // the bound on |U - w|^2 the route relies on
+            for l in 0..2 {
+                let most = c.stage(l).iter().map(|p| (p - w).norm_squared()).fold(0.0, f64::max);
+                prop_assert!(c.reach2(l) >= most * (1.0 - 1e-12), "stage {l}: {} < {most}", c.reach2(l));
+            }
         }
     }
 

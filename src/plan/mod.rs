@@ -9,6 +9,8 @@ mod error;
 mod kernel;
 mod review;
 mod route;
+#[cfg(target_arch = "x86_64")]
+mod route_avx512;
 mod warp;
 
 pub use cloud::MAX_CLOUD;

@@ -24,7 +24,7 @@ pub const TIE_WEIGHT: f64 = 1e-6;
 
 /// Low mantissa bits that carry a candidate's index inside its cost.
 const INDEX_BITS: u32 = MAX_CLOUD.trailing_zeros();
-const INDEX_MASK: u64 = (1 << INDEX_BITS) - 1;
+pub(super) const INDEX_MASK: u64 = (1 << INDEX_BITS) - 1;
 const _: () = assert!(MAX_CLOUD.is_power_of_two());
 
 #[derive(Clone, Debug, Default)]
@@ -39,6 +39,15 @@ impl Router {
     /// Writes the chosen candidate of every stage into `path` and returns the
     /// route's energy `sum |m'_l - m'_{l-1}|^2`.
     pub fn route<const D: usize>(&mut self, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx512 = false;
+        self.route_by(avx512, clouds, warped, path)
+    }
+
+    /// [`Router::route`], by the AVX-512 pass (which the CPU must have) or the portable one.
+    fn route_by<const D: usize>(&mut self, avx512: bool, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
         // Every entry a plan reads, `forward` writes first: grown, never cleared.
         let total = clouds.len();
         if self.cost.len() < total {
@@ -46,13 +55,23 @@ impl Router {
             self.back.resize(total, 0);
         }
         path.clear();
-        let stages = clouds.stages();
-        if stages == 0 {
+        if clouds.stages() == 0 {
             return 0.0;
         }
-        self.scratch.resize((D + 1) * MAX_CLOUD, 0.0);
+        self.scratch.resize(2 * (D + 1) * MAX_CLOUD, 0.0);
+        #[cfg(target_arch = "x86_64")]
+        if avx512 {
+            // SAFETY: the caller has checked that the CPU has AVX-512F.
+            unsafe { super::route_avx512::forward(clouds, warped, &mut self.cost, &mut self.back, &mut self.scratch) };
+            return self.backtrack(clouds, path);
+        }
         forward(clouds, warped, &mut self.cost, &mut self.back, &mut self.scratch);
+        self.backtrack(clouds, path)
+    }
 
+    /// The cheapest candidate of the last stage, and the way back from it.
+    fn backtrack<const D: usize>(&self, clouds: &Clouds<D>, path: &mut Vec<Point<D>>) -> f64 {
+        let stages = clouds.stages();
         let (ls, ln) = clouds.span(stages - 1);
         let mut at = ls;
         for u in ls + 1..ls + ln {
@@ -223,36 +242,84 @@ mod tests {
         #[test]
         fn the_route_is_as_good_as_brute_force(
             pts in prop::collection::vec((-20.0..20.0f64, -20.0..20.0f64), 2..5),
-            r in 0.6..1.6f64,
+            r in 0.6..1.9f64,
             start in (-20.0..20.0f64, -20.0..20.0f64),
+            pin in prop::option::of((1usize..4, -20.0..20.0f64, -20.0..20.0f64)),
         ) {
             let warped: Vec<Point<2>> = pts.iter().map(|&(x, y)| Point::<2>::new(x, y)).collect();
             let start = Point::<2>::new(start.0, start.1);
+            let pins: Vec<(usize, Point<2>)> = pin.filter(|p| p.0 < warped.len()).map(|(l, x, y)| (l, Point::<2>::new(x, y))).into_iter().collect();
             let mut clouds = Clouds::<2>::default();
-            clouds.build(&warped, &start, &[], 1.0, r).unwrap();
+            clouds.build(&warped, &start, &pins, 1.0, r).unwrap();
             let stages: Vec<Vec<Point<2>>> = (0..clouds.stages()).map(|l| clouds.stage(l)).collect();
-            let mut path = Vec::new();
-            let energy = Router::default().route(&clouds, &warped, &mut path);
-            prop_assert_eq!(path.len(), warped.len());
-            prop_assert_eq!(path[0], start);
-            for (l, p) in path.iter().enumerate() {
-                prop_assert!(stages[l].contains(p));
+            for avx512 in passes() {
+                check_route(avx512, &clouds, &warped, &stages)?;
             }
-            let want = brute_force(&stages, &warped);
-            let got = objective(&path, &warped);
-            prop_assert!((got - want).abs() <= 1e-9 * (1.0 + want), "route {got} vs brute force {want}");
-            let exact: f64 = path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum();
-            prop_assert!((energy - exact).abs() <= 1e-12 * (1.0 + exact));
-            // a router that planned something larger before routes the same
-            let long: Vec<Point<2>> = (0..40).map(|i| Point::<2>::new(i as f64 * 0.7, 3.0)).collect();
-            let mut big = Clouds::<2>::default();
-            big.build(&long, &long[0], &[], 1.0, 1.5).unwrap();
-            let mut used = Router::default();
-            used.route(&big, &long, &mut Vec::new());
-            let mut again = Vec::new();
-            prop_assert_eq!(used.route(&clouds, &warped, &mut again), energy);
-            prop_assert_eq!(again, path);
         }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        #[test]
+        fn three_d_routes_are_as_good_by_either_pass(
+            pts in prop::collection::vec((-9.0..9.0f64, -9.0..9.0f64, -9.0..9.0f64), 2..40),
+            r in 0.6..2.2f64,
+        ) {
+            let warped: Vec<Point<3>> = pts.iter().map(|&(x, y, z)| Point::<3>::new(x, y, z)).collect();
+            let mut clouds = Clouds::<3>::default();
+            clouds.build(&warped, &warped[0], &[], 1.0, r).unwrap();
+            let objective = |path: &[Point<3>]| {
+                let energy: f64 = path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum();
+                energy + TIE_WEIGHT * path.iter().zip(&warped).map(|(p, w)| (p - w).norm_squared()).sum::<f64>()
+            };
+            let got: Vec<f64> = passes().into_iter().map(|avx512| {
+                let mut path = Vec::new();
+                Router::default().route_by(avx512, &clouds, &warped, &mut path);
+                objective(&path)
+            }).collect();
+            prop_assert!(got.iter().all(|g| (g - got[0]).abs() <= 1e-9 * (1.0 + got[0])), "{got:?}");
+        }
+    }
+
+    /// The passes this CPU runs: the portable one, and AVX-512 where there is one.
+    fn passes() -> Vec<bool> {
+        #[cfg(target_arch = "x86_64")]
+        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx512 = false;
+        if avx512 {
+            vec![false, true]
+        } else {
+            vec![false]
+        }
+    }
+
+    /// The route by one pass against brute force, and again by a router that
+    /// planned something larger before.
+    fn check_route(avx512: bool, clouds: &Clouds<2>, warped: &[Point<2>], stages: &[Vec<Point<2>>]) -> Result<(), TestCaseError> {
+        let start = stages[0][0];
+        let mut path = Vec::new();
+        let energy = Router::default().route_by(avx512, clouds, warped, &mut path);
+        prop_assert_eq!(path.len(), warped.len());
+        prop_assert_eq!(path[0], start);
+        for (l, p) in path.iter().enumerate() {
+            prop_assert!(stages[l].contains(p));
+        }
+        let want = brute_force(stages, warped);
+        let got = objective(&path, warped);
+        prop_assert!((got - want).abs() <= 1e-9 * (1.0 + want), "route {got} vs brute force {want}");
+        let exact: f64 = path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum();
+        prop_assert!((energy - exact).abs() <= 1e-12 * (1.0 + exact));
+        // a router that planned something larger before routes the same
+        let long: Vec<Point<2>> = (0..40).map(|i| Point::<2>::new(i as f64 * 0.7, 3.0)).collect();
+        let mut big = Clouds::<2>::default();
+        big.build(&long, &long[0], &[], 1.0, 1.5).unwrap();
+        let mut used = Router::default();
+        used.route_by(avx512, &big, &long, &mut Vec::new());
+        let mut again = Vec::new();
+        prop_assert_eq!(used.route_by(avx512, clouds, warped, &mut again), energy);
+        prop_assert_eq!(again, path);
+        Ok(())
     }
 
     #[test]
