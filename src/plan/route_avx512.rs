@@ -35,8 +35,9 @@ static INDEX: [i64; MAX_CLOUD] = {
     t
 };
 
-/// What a stage's largest `|U - w|^2` is grown by, relative to it and to the
-/// floor, so that no key rounds below zero.
+/// What a stage's largest `|U - w|^2` is grown by, relative to it (and a
+/// 1024th of that relative to the floor, far above a cost's rounding), so that
+/// no key rounds below zero.
 const HAIR: f64 = 1.0 / (1u64 << 30) as f64;
 
 /// A stage's terms that do not wait on the costs before it.
@@ -91,7 +92,7 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
             }
             let floor = _mm512_reduce_min_pd(least[$lagged % 4]);
             let m = clouds.reach2($l);
-            Terms { w, m: _mm512_set1_pd(m + m * HAIR + floor.abs() * HAIR * HAIR), floor: _mm512_set1_pd(floor) }
+            Terms { w, m: _mm512_set1_pd(m + m * HAIR + floor.abs() * (HAIR / 1024.0)), floor: _mm512_set1_pd(floor) }
         }};
     }
     // stage 1's keys, from stage 0

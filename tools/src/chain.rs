@@ -17,7 +17,6 @@ use mimic_protocol::port::{Port, PortOptions, RpcClient};
 use crate::chain_camera::{Camera, Frames};
 use crate::chain_do;
 use crate::chain_plot::Sample;
-use crate::scene::circle_demo;
 
 /// The stages of a track's way, and what each ends with.
 const STAGES: [(&str, &str); 3] = [
@@ -141,10 +140,7 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         eprintln!("mimic-latency: {said}");
     }
     // the hand at rest where a demonstration would have left it
-    let hand = frames.scene().and_then(|s| {
-        let d = s.demo.as_ref()?;
-        circle_demo(&s.board_named(d.board.as_deref())?, d.cell, 20.0, 0.0).last().map(|p| p.0)
-    });
+    let hand = frames.demonstration(20.0).and_then(|(path, _)| path.last().copied());
     let still = frames.pair(hand);
 
     // the reader of tracks:o

@@ -12,7 +12,7 @@ use mimic_protocol::port::{Port, PortOptions};
 use nalgebra::Point3;
 use tokio::runtime::Runtime;
 
-use crate::scene::{render, Ball, Rig, SceneFile, View, CORNERS, HAND};
+use crate::scene::{circle_demo, render, Ball, Rig, SceneFile, View, CORNERS, HAND};
 
 /// A stereo pair as YARP image messages (header, then rgb8 pixels); iceoryx2
 /// takes the pixels after the header. Made once, outside the timed sending.
@@ -60,6 +60,15 @@ impl Frames {
     /// The scene, when the pairs are rendered from one.
     pub fn scene(&self) -> Option<&SceneFile> {
         self.scene.as_ref().map(|(s, _)| s)
+    }
+
+    /// The scene's scripted demonstration at `rate` pairs a second: the hand's
+    /// positions, and the board cell it is drawn in.
+    pub fn demonstration(&self, rate: f64) -> Option<(Vec<Point3<f64>>, usize)> {
+        let scene = self.scene()?;
+        let demo = scene.demo.as_ref()?;
+        let board = scene.board_named(demo.board.as_deref())?;
+        Some((circle_demo(&board, demo.cell, rate, 0.001).into_iter().map(|(p, _)| p).collect(), demo.cell))
     }
 
     /// The pair with the hand at `hand` (root frame, m; scenes only). Discs: the

@@ -20,7 +20,6 @@ use tokio::time::{sleep_until, timeout, Instant};
 
 use crate::chain::subscribe;
 use crate::chain_camera::{Camera, Frames};
-use crate::scene::circle_demo;
 
 /// The figures of a `do`, and what each is.
 pub const WAYS: [(&str, &str); 4] = [
@@ -121,20 +120,25 @@ pub async fn perform(ns: NameServer, daemon: String, controller: String, task: S
             None
         })
         .await;
-        let Ok(Some(arrived)) = onset else {
-            dos.unseen += 1;
-            continue;
-        };
-        let pair_stamp = figure(&reply, "pair_stamp").map(|s| if yarp { s } else { s + mono_to_wall });
-        // microseconds each
-        let figures =
-            [Some((arrived - sent) * 1e6), figure(&reply, "do_to_first_waypoint_us"), figure(&reply, "plan_us"), pair_stamp.map(|p| (arrived - p) * 1e6)];
-        for (h, us) in dos.hist.iter_mut().zip(figures) {
-            if let Some(us) = us {
-                let _ = h.record((us * 1000.0).max(1.0) as u64);
+        match onset {
+            Ok(Some(arrived)) => {
+                let pair_stamp = figure(&reply, "pair_stamp").map(|s| if yarp { s } else { s + mono_to_wall });
+                // microseconds each
+                let figures = [
+                    Some((arrived - sent) * 1e6),
+                    figure(&reply, "do_to_first_waypoint_us"),
+                    figure(&reply, "plan_us"),
+                    pair_stamp.map(|p| (arrived - p) * 1e6),
+                ];
+                for (h, us) in dos.hist.iter_mut().zip(figures) {
+                    if let Some(us) = us {
+                        let _ = h.record((us * 1000.0).max(1.0) as u64);
+                    }
+                }
             }
+            _ => dos.unseen += 1,
         }
-        // the move runs until the next do, then halts where it is
+        // the move runs until the next do (seen at the robot or not), then halts where it is
         sleep_until(next.min(until)).await;
         ask(&mut rpc, "stop").await?;
     }
@@ -147,10 +151,7 @@ pub async fn perform(ns: NameServer, daemon: String, controller: String, task: S
 /// of the hand at rest, `learn NAME cell K`, the demonstration at 20 pairs a
 /// second, then the hand at rest until the daemon has learnt it.
 pub fn teach(rt: &Runtime, ns: &NameServer, daemon: &str, name: &str, frames: &Frames, camera: &mut Camera) -> Result<String, String> {
-    let scene = frames.scene().ok_or("--learn needs --scene")?;
-    let demo = scene.demo.as_ref().ok_or("--learn: the scene has no demo to teach from")?;
-    let board = scene.board_named(demo.board.as_deref()).ok_or("--learn: the scene's demo board is not in it")?;
-    let path: Vec<_> = circle_demo(&board, demo.cell, DEMO_RATE, 0.001).into_iter().map(|(p, _)| p).collect();
+    let (path, cell) = frames.demonstration(DEMO_RATE).ok_or("--learn needs a --scene with a demo on one of its boards")?;
     let (first, last) = (frames.pair(path.first().copied()), frames.pair(path.last().copied()));
     let period = Duration::from_secs_f64(1.0 / DEMO_RATE);
     let mut sent = 0u64;
@@ -167,7 +168,7 @@ pub fn teach(rt: &Runtime, ns: &NameServer, daemon: &str, name: &str, frames: &F
     }
     let me = format!("/mimic-latency/{}/learn", std::process::id());
     let mut rpc = rt.block_on(RpcClient::connect(ns, &me, &format!("{daemon}/rpc:i"))).map_err(|e| format!("{daemon}/rpc:i: {e}"))?;
-    let line = format!("learn {name} cell {}", demo.cell);
+    let line = format!("learn {name} cell {cell}");
     let reply = rt.spawn(async move {
         let request = from_text(&line).map_err(|e| e.to_string())?;
         let said = timeout(Duration::from_secs(60), rpc.call(&request)).await;
