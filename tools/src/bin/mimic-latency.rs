@@ -36,7 +36,7 @@ enum Cmd {
     /// Stereo frames into a running `mimic daemon`, timed to the tracks it writes on
     /// <daemon>/tracks:o: p50/p90/p99/p99.9/max per camera, frames lost, the daemon's CPU and RSS;
     /// with --do, each do to its first waypoint at the robot.
-    Chain(mimic_tools::chain::ChainArgs),
+    Chain(Box<mimic_tools::chain::ChainArgs>),
     /// The publishing half (started by `transport`).
     #[command(hide = true)]
     Publish {
