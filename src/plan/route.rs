@@ -39,11 +39,7 @@ impl Router {
     /// Writes the chosen candidate of every stage into `path` and returns the
     /// route's energy `sum |m'_l - m'_{l-1}|^2`.
     pub fn route<const D: usize>(&mut self, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
-        #[cfg(target_arch = "x86_64")]
-        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx512 = false;
-        self.route_by(avx512, clouds, warped, path)
+        self.route_by(avx512_here(), clouds, warped, path)
     }
 
     /// [`Router::route`], by the AVX-512 pass (which the CPU must have) or the portable one.
@@ -86,6 +82,14 @@ impl Router {
         }
         path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum()
     }
+}
+
+/// Whether this CPU runs the AVX-512 pass.
+fn avx512_here() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx512f");
+    #[cfg(not(target_arch = "x86_64"))]
+    return false;
 }
 
 /// `CE` and the best predecessor of every candidate, stage after stage.
@@ -283,11 +287,7 @@ mod tests {
 
     /// The passes this CPU runs: the portable one, and AVX-512 where there is one.
     fn passes() -> Vec<bool> {
-        #[cfg(target_arch = "x86_64")]
-        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx512 = false;
-        if avx512 {
+        if avx512_here() {
             vec![false, true]
         } else {
             vec![false]
