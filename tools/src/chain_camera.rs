@@ -178,3 +178,29 @@ impl Camera {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_and_scenes_that_cannot_be_sent_are_refused_with_the_reason() {
+        let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/board.scene.json");
+        for (size, why) in [("640", "WxH"), ("640xé", "WxH"), ("0x480", "1 to 16384"), ("20000x10", "1 to 16384"), ("-1x5", "WxH")] {
+            let e = Frames::new(Some(size), None).err().unwrap_or_default();
+            assert!(e.contains(why), "{size}: {e}");
+        }
+        let e = Frames::new(Some("320x240"), Some(&scene)).err().unwrap_or_default();
+        assert!(e.contains("the scene's cameras are 640x480"), "{e}");
+        let e = Frames::new(None, Some(std::path::Path::new("/nonexistent/scene.json"))).err().unwrap_or_default();
+        assert!(e.starts_with("--scene /nonexistent/scene.json"), "{e}");
+        // a scene's size, its pair rendered, and its demonstration ending where the hand rests
+        let f = Frames::new(Some("640x480"), Some(&scene)).expect("the board scene");
+        assert_eq!((f.width, f.height), (640, 480));
+        let pair = f.pair(None);
+        assert!(pair.iter().all(|img| img.len() == HEADER_LEN + 640 * 480 * 3));
+        let (path, cell) = f.demonstration(20.0).expect("the scene's demonstration");
+        assert!(cell == 4 && path.len() > 100, "{cell}, {} points", path.len());
+        assert!(Frames::new(None, None).is_ok_and(|f| f.demonstration(20.0).is_none()));
+    }
+}
