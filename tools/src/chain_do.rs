@@ -18,7 +18,7 @@ use mimic_protocol::text::{from_text, to_text};
 use tokio::runtime::Runtime;
 use tokio::time::{sleep_until, timeout, Instant};
 
-use crate::chain::subscribe;
+use crate::chain::{histogram, subscribe};
 use crate::chain_camera::{Camera, Frames};
 
 /// The figures of a `do`, and what each is.
@@ -56,9 +56,10 @@ fn figure(b: &Bottle, key: &str) -> Option<f64> {
     })
 }
 
-async fn ask(rpc: &mut RpcClient, line: &str) -> Result<Bottle, String> {
+/// `line` asked over `rpc`, answered within `limit`.
+async fn ask(rpc: &mut RpcClient, line: &str, limit: Duration) -> Result<Bottle, String> {
     let request = from_text(line).map_err(|e| format!("{line}: {e}"))?;
-    timeout(ANSWER, rpc.call(&request)).await.map_err(|_| format!("{line}: no answer within {ANSWER:?}"))?.map_err(|e| format!("{line}: {e}"))
+    timeout(limit, rpc.call(&request)).await.map_err(|_| format!("{line}: no answer within {limit:?}"))?.map_err(|e| format!("{line}: {e}"))
 }
 
 fn said_ok(b: &Bottle) -> bool {
@@ -86,8 +87,7 @@ pub async fn perform(ns: NameServer, daemon: String, controller: String, task: S
     let mut rpc = RpcClient::connect(&ns, &format!("{me}/rpc"), &format!("{daemon}/rpc:i")).await.map_err(|e| format!("{daemon}/rpc:i: {e}"))?;
     // the monotonic clock's reading in wall-clock seconds
     let mono_to_wall = wall() - mimic_ipc::header::monotonic_ns() as f64 * 1e-9;
-    let new = || Histogram::new_with_bounds(1, 100_000_000_000, 3).map_err(|e| format!("histogram: {e}"));
-    let mut dos = Dos { asked: 0, refused: 0, first_refusal: None, unseen: 0, hist: [new()?, new()?, new()?, new()?] };
+    let mut dos = Dos { asked: 0, refused: 0, first_refusal: None, unseen: 0, hist: [histogram()?, histogram()?, histogram()?, histogram()?] };
     let limits = Limits::default();
     let first = Instant::now();
     for k in 0u32.. {
@@ -99,7 +99,7 @@ pub async fn perform(ns: NameServer, daemon: String, controller: String, task: S
         sleep_until(at).await;
         while events.try_recv().is_ok() {}
         let sent = wall();
-        let reply = ask(&mut rpc, &format!("do {task}")).await?;
+        let reply = ask(&mut rpc, &format!("do {task}"), ANSWER).await?;
         dos.asked += 1;
         let planned = said_ok(&reply) && figure(&reply, "plan_us").is_some();
         if !planned {
@@ -140,7 +140,7 @@ pub async fn perform(ns: NameServer, daemon: String, controller: String, task: S
         }
         // the move runs until the next do (seen at the robot or not), then halts where it is
         sleep_until(next.min(until)).await;
-        ask(&mut rpc, "stop").await?;
+        ask(&mut rpc, "stop", ANSWER).await?;
     }
     let _ = rpc.close().await;
     let _ = events_port.close().await;
@@ -170,10 +170,9 @@ pub fn teach(rt: &Runtime, ns: &NameServer, daemon: &str, name: &str, frames: &F
     let mut rpc = rt.block_on(RpcClient::connect(ns, &me, &format!("{daemon}/rpc:i"))).map_err(|e| format!("{daemon}/rpc:i: {e}"))?;
     let line = format!("learn {name} cell {cell}");
     let reply = rt.spawn(async move {
-        let request = from_text(&line).map_err(|e| e.to_string())?;
-        let said = timeout(Duration::from_secs(60), rpc.call(&request)).await;
+        let said = ask(&mut rpc, &line, Duration::from_secs(60)).await;
         let _ = rpc.close().await;
-        said.map_err(|_| format!("{line}: no answer within 60 s"))?.map_err(|e| format!("{line}: {e}"))
+        said
     });
     for _ in 0..DEMO_RATE as usize / 2 {
         show(camera, &first)?;
