@@ -47,7 +47,7 @@ fn experiment_a_recorded_through_the_daemon_cross_validates_as_in_the_paper() {
             assert_eq!(t["waypoints"].as_array().map(Vec::len), (k == 5).then_some(1), "{}", path.display());
             // a reach, not a stub: even a loaded machine that skips frames keeps a dozen
             let points = t["path"].as_array().map_or(0, Vec::len);
-            assert!(points >= 12, "{}: {points} points", path.display());
+            assert!(points >= 12, "{}: {points} points\n{said}", path.display());
         }
     }
 

@@ -248,3 +248,37 @@ fn two_image_paths_triangulate_into_the_root_frame_and_disagreeing_ones_are_refu
     assert!(matches!(stereo.triangulate_path(&root, &left, &off, 0.5), Err(PathError::Disagree { index: 20, .. })));
     assert!(matches!(stereo.triangulate_path(&root, &left, &right[1..], 0.5), Err(PathError::Lengths { .. })));
 }
+
+#[test]
+fn a_scene_camera_held_up_goes_on_at_its_next_slot_not_with_a_burst_of_the_pairs_it_missed() {
+    use mimic_ipc::frames::FrameSubscriber;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scene = dir.path().join("scene.json");
+    std::fs::write(&scene, r#"{"version": 1, "width": 160, "height": 120}"#).expect("scene");
+    let (l, r) = (format!("held-l-{}", std::process::id()), format!("held-r-{}", std::process::id()));
+    let mut left = FrameSubscriber::open(&l).expect("subscribe");
+    let camera = Kill(beside_mimic("mimic-fake-camera").arg("--scene").arg(&scene).args(["--pair", &format!("{l},{r}"), "--rate", "20"]).spawn().expect("camera"));
+    let pid = camera.0.id().to_string();
+    let signal = |s: &str| assert!(std::process::Command::new("kill").args([s, &pid]).status().expect("kill").success());
+    // every pair's stamp in order, the camera stopped for 600 ms (12 periods) on the way
+    let (mut stamps, mut held) = (Vec::new(), false);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while stamps.len() < 40 && Instant::now() < deadline {
+        if let Some(f) = left.next(Duration::from_secs(2), Duration::from_secs(5)).expect("left") {
+            stamps.push(f.header().capture_ns);
+        }
+        if stamps.len() == 10 && !held {
+            signal("-STOP");
+            std::thread::sleep(Duration::from_millis(600));
+            signal("-CONT");
+            held = true;
+        }
+    }
+    assert!(stamps.len() >= 40, "{} pairs", stamps.len());
+    let gaps: Vec<f64> = stamps.windows(2).map(|w| (w[1] as f64 - w[0] as f64) * 1e-6).collect();
+    // 50 ms apart; a late wake-up may bring one pair closer to the next, a burst brings them all
+    let least = gaps.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(least > 15.0, "pairs {least:.1} ms apart: {gaps:.1?}");
+    assert!(gaps.iter().any(|&g| g > 500.0), "the hold shows as one long gap: {gaps:.1?}");
+}

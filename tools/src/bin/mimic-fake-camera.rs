@@ -187,10 +187,9 @@ fn scene(args: &Args) -> Result<(), String> {
     let mut view = View::default();
     let mut shown = args.show.clone();
     let start = Instant::now();
-    for n in 0.. {
-        if args.count.is_some_and(|c| n >= c) {
-            break;
-        }
+    // `n` is the frame's slot in the scene's clock (start + n periods), `sent` the pairs sent
+    let (mut n, mut sent) = (0u64, 0u64);
+    while args.count.is_none_or(|c| sent < c) {
         let (robot_hand, requests) = link.as_ref().map(|l| l.take()).unwrap_or_default();
         for r in requests {
             use mimic_tools::camera_link::SceneRequest;
@@ -276,9 +275,14 @@ fn scene(args: &Args) -> Result<(), String> {
                 link.publish(rig.width, rig.height, &lpx, &rpx, mimic_protocol::latency::now());
             }
         }
+        sent += 1;
+        n += 1;
         if !unthrottled {
-            let next = start + period.mul_f64((n + 1) as f64);
-            std::thread::sleep(next.saturating_duration_since(Instant::now()));
+            // The scene keeps to the wall clock, as a real camera does: after a pair
+            // made late comes the next slot still ahead, never a burst of the ones
+            // missed (a scripted hand would seem to jump, and a recording cut there).
+            n = n.max((start.elapsed().as_secs_f64() * rate).ceil() as u64);
+            std::thread::sleep((start + period.mul_f64(n as f64)).saturating_duration_since(Instant::now()));
         }
     }
     if let Some(link) = link {
