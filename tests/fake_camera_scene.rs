@@ -258,7 +258,8 @@ fn a_scene_camera_held_up_goes_on_at_its_next_slot_not_with_a_burst_of_the_pairs
     std::fs::write(&scene, r#"{"version": 1, "width": 160, "height": 120}"#).expect("scene");
     let (l, r) = (format!("held-l-{}", std::process::id()), format!("held-r-{}", std::process::id()));
     let mut left = FrameSubscriber::open(&l).expect("subscribe");
-    let camera = Kill(beside_mimic("mimic-fake-camera").arg("--scene").arg(&scene).args(["--pair", &format!("{l},{r}"), "--rate", "20"]).spawn().expect("camera"));
+    let camera =
+        Kill(beside_mimic("mimic-fake-camera").arg("--scene").arg(&scene).args(["--pair", &format!("{l},{r}"), "--rate", "20"]).spawn().expect("camera"));
     let pid = camera.0.id().to_string();
     let signal = |s: &str| assert!(std::process::Command::new("kill").args([s, &pid]).status().expect("kill").success());
     // every pair's stamp in order, the camera stopped for 600 ms (12 periods) on the way
