@@ -10,6 +10,8 @@ mod kernel;
 mod review;
 mod route;
 #[cfg(target_arch = "x86_64")]
+mod route_avx2;
+#[cfg(target_arch = "x86_64")]
 mod route_avx512;
 mod warp;
 

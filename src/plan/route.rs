@@ -12,7 +12,8 @@
 //! the low bits of the (non-negative) cost, so the inner loop is a plain
 //! minimum with no compare-and-select chain; the few low bits it costs are far
 //! below the tie weight, and the route's energy is recomputed exactly from the
-//! path. Compiled for AVX-512 and AVX2 besides the baseline and chosen at run time.
+//! path. Written out in AVX-512 and AVX2 lanes (`route_avx512`, `route_avx2`)
+//! besides this portable pass, and chosen at run time.
 
 use multiversion::multiversion;
 
@@ -39,11 +40,11 @@ impl Router {
     /// Writes the chosen candidate of every stage into `path` and returns the
     /// route's energy `sum |m'_l - m'_{l-1}|^2`.
     pub fn route<const D: usize>(&mut self, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
-        self.route_by(avx512_here(), clouds, warped, path)
+        self.route_by(Pass::best_here(), clouds, warped, path)
     }
 
-    /// [`Router::route`], by the AVX-512 pass (which the CPU must have) or the portable one.
-    fn route_by<const D: usize>(&mut self, avx512: bool, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
+    /// [`Router::route`] by one pass (which the CPU must run).
+    fn route_by<const D: usize>(&mut self, pass: Pass, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
         // Every entry a plan reads, `forward` writes first: grown, never cleared.
         let total = clouds.len();
         if self.cost.len() < total {
@@ -55,13 +56,15 @@ impl Router {
             return 0.0;
         }
         self.scratch.resize(2 * (D + 1) * MAX_CLOUD, 0.0);
-        #[cfg(target_arch = "x86_64")]
-        if avx512 {
-            // SAFETY: the caller has checked that the CPU has AVX-512F.
-            unsafe { super::route_avx512::forward(clouds, warped, &mut self.cost, &mut self.back, &mut self.scratch) };
-            return self.backtrack(clouds, path);
+        let (cost, back, scratch) = (&mut self.cost, &mut self.back, &mut self.scratch);
+        match pass {
+            // SAFETY: `Pass::best_here` and the tests' `Pass::here` choose only what the CPU has.
+            #[cfg(target_arch = "x86_64")]
+            Pass::Avx512 => unsafe { super::route_avx512::forward(clouds, warped, cost, back, scratch) },
+            #[cfg(target_arch = "x86_64")]
+            Pass::Avx2 => unsafe { super::route_avx2::forward(clouds, warped, cost, back, scratch) },
+            Pass::Portable => forward(clouds, warped, cost, back, scratch),
         }
-        forward(clouds, warped, &mut self.cost, &mut self.back, &mut self.scratch);
         self.backtrack(clouds, path)
     }
 
@@ -84,12 +87,39 @@ impl Router {
     }
 }
 
-/// Whether this CPU runs the AVX-512 pass.
-fn avx512_here() -> bool {
+/// The forward passes: written out in AVX-512 or AVX2 lanes, or portable code
+/// (which the compiler vectorises on its own).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Pass {
+    Portable,
     #[cfg(target_arch = "x86_64")]
-    return std::arch::is_x86_feature_detected!("avx512f");
-    #[cfg(not(target_arch = "x86_64"))]
-    return false;
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Pass {
+    /// The passes this CPU runs, fastest last.
+    fn here() -> Vec<Pass> {
+        #[allow(unused_mut)] // on other architectures only the portable pass
+        let mut passes = vec![Pass::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                passes.push(Pass::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                passes.push(Pass::Avx512);
+            }
+        }
+        passes
+    }
+
+    /// The fastest pass this CPU runs, found once.
+    fn best_here() -> Pass {
+        static BEST: std::sync::OnceLock<Pass> = std::sync::OnceLock::new();
+        *BEST.get_or_init(|| Pass::here().last().copied().unwrap_or(Pass::Portable))
+    }
 }
 
 /// `CE` and the best predecessor of every candidate, stage after stage.
@@ -256,8 +286,8 @@ mod tests {
             let mut clouds = Clouds::<2>::default();
             clouds.build(&warped, &start, &pins, 1.0, r).unwrap();
             let stages: Vec<Vec<Point<2>>> = (0..clouds.stages()).map(|l| clouds.stage(l)).collect();
-            for avx512 in passes() {
-                check_route(avx512, &clouds, &warped, &stages)?;
+            for pass in Pass::here() {
+                check_route(pass, &clouds, &warped, &stages)?;
             }
         }
     }
@@ -276,30 +306,21 @@ mod tests {
                 let energy: f64 = path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum();
                 energy + TIE_WEIGHT * path.iter().zip(&warped).map(|(p, w)| (p - w).norm_squared()).sum::<f64>()
             };
-            let got: Vec<f64> = passes().into_iter().map(|avx512| {
+            let got: Vec<f64> = Pass::here().into_iter().map(|pass| {
                 let mut path = Vec::new();
-                Router::default().route_by(avx512, &clouds, &warped, &mut path);
+                Router::default().route_by(pass, &clouds, &warped, &mut path);
                 objective(&path)
             }).collect();
             prop_assert!(got.iter().all(|g| (g - got[0]).abs() <= 1e-9 * (1.0 + got[0])), "{got:?}");
         }
     }
 
-    /// The passes this CPU runs: the portable one, and AVX-512 where there is one.
-    fn passes() -> Vec<bool> {
-        if avx512_here() {
-            vec![false, true]
-        } else {
-            vec![false]
-        }
-    }
-
     /// The route by one pass against brute force, and again by a router that
     /// planned something larger before.
-    fn check_route(avx512: bool, clouds: &Clouds<2>, warped: &[Point<2>], stages: &[Vec<Point<2>>]) -> Result<(), TestCaseError> {
+    fn check_route(pass: Pass, clouds: &Clouds<2>, warped: &[Point<2>], stages: &[Vec<Point<2>>]) -> Result<(), TestCaseError> {
         let start = stages[0][0];
         let mut path = Vec::new();
-        let energy = Router::default().route_by(avx512, clouds, warped, &mut path);
+        let energy = Router::default().route_by(pass, clouds, warped, &mut path);
         prop_assert_eq!(path.len(), warped.len());
         prop_assert_eq!(path[0], start);
         for (l, p) in path.iter().enumerate() {
@@ -315,9 +336,9 @@ mod tests {
         let mut big = Clouds::<2>::default();
         big.build(&long, &long[0], &[], 1.0, 1.5).unwrap();
         let mut used = Router::default();
-        used.route_by(avx512, &big, &long, &mut Vec::new());
+        used.route_by(pass, &big, &long, &mut Vec::new());
         let mut again = Vec::new();
-        prop_assert_eq!(used.route_by(avx512, clouds, warped, &mut again), energy);
+        prop_assert_eq!(used.route_by(pass, clouds, warped, &mut again), energy);
         prop_assert_eq!(again, path);
         Ok(())
     }

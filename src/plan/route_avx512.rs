@@ -38,7 +38,7 @@ static INDEX: [i64; MAX_CLOUD] = {
 /// What a stage's largest `|U - w|^2` is grown by, relative to it (and a
 /// 1024th of that relative to the floor, far above a cost's rounding), so that
 /// no key rounds below zero.
-const HAIR: f64 = 1.0 / (1u64 << 30) as f64;
+pub(super) const HAIR: f64 = 1.0 / (1u64 << 30) as f64;
 
 /// A stage's terms that do not wait on the costs before it.
 #[derive(Clone, Copy)]
