@@ -122,6 +122,35 @@ impl Pass {
     }
 }
 
+/// A stage's terms that do not wait on the costs before it, in the vectors `V`
+/// of a pass written out in lanes (`route_avx512`, `route_avx2`).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(super) struct Terms<V, const D: usize> {
+    /// The stage's warped point, each coordinate in every lane.
+    pub w: [V; D],
+    /// The stage's largest `|U - w|^2`, grown by a hair.
+    pub m: V,
+    /// What its predecessors' costs are kept above.
+    pub floor: V,
+}
+
+/// One stage's relaxation in such a pass: its terms, the next stage's (none for
+/// the last), the keys its predecessors made (a row of keys, then `D` rows of
+/// centred coordinates, each [`MAX_CLOUD`] long) and where it makes its own.
+#[cfg(target_arch = "x86_64")]
+pub(super) struct Stage<'a, V, const D: usize> {
+    pub here: Terms<V, D>,
+    pub there: Option<Terms<V, D>>,
+    pub keys: &'a [f64],
+    pub next: &'a mut [f64],
+    pub pn: usize,
+    pub ps: usize,
+    pub cs: usize,
+    /// The stage's least cost, lane by lane (padding lanes repeat a real candidate).
+    pub least: &'a mut V,
+}
+
 /// `CE` and the best predecessor of every candidate, stage after stage.
 ///
 /// Each stage is worked in coordinates centred on its warped point `w`, where

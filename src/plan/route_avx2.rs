@@ -30,27 +30,8 @@ static INDEX: [f64; MAX_CLOUD] = {
     t
 };
 
-/// A stage's terms that do not wait on the costs before it.
-#[derive(Clone, Copy)]
-struct Terms<const D: usize> {
-    w: [__m256d; D],
-    /// The stage's largest `|U - w|^2`, grown by a hair.
-    m: __m256d,
-    /// What its predecessors' costs are kept above.
-    floor: __m256d,
-}
-
-/// One stage's relaxation, as in `route_avx512`.
-struct Stage<'a, const D: usize> {
-    here: Terms<D>,
-    there: Option<Terms<D>>,
-    keys: &'a [f64],
-    next: &'a mut [f64],
-    pn: usize,
-    ps: usize,
-    cs: usize,
-    least: &'a mut __m256d,
-}
+type Terms<const D: usize> = super::route::Terms<__m256d, D>;
+type Stage<'a, const D: usize> = super::route::Stage<'a, __m256d, D>;
 
 /// # Safety
 /// The CPU must have AVX2 and FMA.

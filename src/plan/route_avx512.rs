@@ -40,30 +40,8 @@ static INDEX: [i64; MAX_CLOUD] = {
 /// no key rounds below zero.
 pub(super) const HAIR: f64 = 1.0 / (1u64 << 30) as f64;
 
-/// A stage's terms that do not wait on the costs before it.
-#[derive(Clone, Copy)]
-struct Terms<const D: usize> {
-    w: [__m512d; D],
-    /// The stage's largest `|U - w|^2`, grown by a hair.
-    m: __m512d,
-    /// What its predecessors' costs are kept above.
-    floor: __m512d,
-}
-
-/// One stage's relaxation: its terms, the next stage's (none for the last),
-/// the keys its predecessors made (a row of keys, then `D` rows of centred
-/// coordinates, each [`MAX_CLOUD`] long) and where it makes its own.
-struct Stage<'a, const D: usize> {
-    here: Terms<D>,
-    there: Option<Terms<D>>,
-    keys: &'a [f64],
-    next: &'a mut [f64],
-    pn: usize,
-    ps: usize,
-    cs: usize,
-    /// The stage's least cost, lane by lane (padding lanes repeat a real candidate).
-    least: &'a mut __m512d,
-}
+type Terms<const D: usize> = super::route::Terms<__m512d, D>;
+type Stage<'a, const D: usize> = super::route::Stage<'a, __m512d, D>;
 
 /// # Safety
 /// The CPU must have AVX-512F.
