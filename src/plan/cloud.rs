@@ -89,6 +89,40 @@ impl<const D: usize> Clouds<D> {
         self.len += 1;
     }
 
+    /// The 2-D cloud around `w`: the same points in the same order as the loops
+    /// of [`fill`], but the columns' spans are worked out eight at a time, their
+    /// square roots in vector lanes (the loops waited on one a column).
+    #[inline(always)]
+    fn disc(&mut self, w: &Point<D>, r: f64, h: f64, inv_h: f64) {
+        const COLS: usize = 8;
+        let r2 = r * r;
+        let (xs, ys) = self.coords.split_at_mut(1);
+        let (xs, ys) = (&mut xs[0], &mut ys[0]);
+        let mut len = self.len;
+        let (mut n0, hi0) = span(w[0], r, inv_h);
+        while n0 <= hi0 {
+            let (mut x, mut lo, mut hi) = ([0.0; COLS], [0.0; COLS], [0.0; COLS]);
+            for c in 0..COLS {
+                x[c] = (n0 + c as f64) * h;
+                let left = r2 - (x[c] - w[0]) * (x[c] - w[0]);
+                let reach = left.max(0.0).sqrt();
+                lo[c] = ((w[1] - reach) * inv_h).ceil();
+                hi[c] = if left < 0.0 { f64::NEG_INFINITY } else { ((w[1] + reach) * inv_h).floor() };
+            }
+            for c in 0..((hi0 - n0 + 1.0) as usize).min(COLS) {
+                let mut n = lo[c];
+                while n <= hi[c] {
+                    xs[len] = x[c];
+                    ys[len] = n * h;
+                    len += 1;
+                    n += 1.0;
+                }
+            }
+            n0 += COLS as f64;
+        }
+        self.len = len;
+    }
+
     /// Makes room for one more stage.
     #[inline(always)]
     fn open(&mut self) {
@@ -178,7 +212,7 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
         } else {
             let mut q = [0.0; D];
             let (mut n0, hi0) = span(w[0], r, inv_h);
-            while n0 <= hi0 {
+            while D == 3 && n0 <= hi0 {
                 q[0] = n0 * h;
                 n0 += 1.0;
                 let left0 = r2 - (q[0] - w[0]) * (q[0] - w[0]);
@@ -189,10 +223,6 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
                 while n1 <= hi1 {
                     q[1] = n1 * h;
                     n1 += 1.0;
-                    if D == 2 {
-                        clouds.push(&q);
-                        continue;
-                    }
                     let left1 = left0 - (q[1] - w[1]) * (q[1] - w[1]);
                     if left1 < 0.0 {
                         continue;
@@ -204,6 +234,9 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
                         clouds.push(&q);
                     }
                 }
+            }
+            if D == 2 {
+                clouds.disc(w, r, h, inv_h);
             }
             if clouds.len == before {
                 let nearest: [f64; D] = std::array::from_fn(|d| (w[d] * inv_h).round() * h);
