@@ -465,7 +465,11 @@ fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture()
     let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("a JSON line")).collect();
     let (floor, lines): (Vec<_>, Vec<_>) = lines.into_iter().partition(|r| r.get("floor").is_some());
     // real YARP's round trip for the same frames, halved, beside the chain
-    assert!(floor.len() == 1 && floor[0]["bytes"] == 921_600 && floor[0]["p50_us"].as_f64().is_some_and(|p| p > 0.0), "{text}");
+    assert!(
+        floor.len() == 1 && floor[0]["bytes"] == 921_600 && floor[0]["p50_us"].as_f64().is_some_and(|p| p > 0.0),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let (reports, stages): (Vec<_>, Vec<_>) = lines.into_iter().partition(|r| r.get("camera").is_some());
     assert_eq!(reports.iter().map(|r| r["camera"].as_str().unwrap_or("")).collect::<Vec<_>>(), ["left", "right"], "{text}");
     // the way in stages, as the daemon timed it: together no longer than the whole

@@ -256,8 +256,10 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
     }
     let lost = (2 * sent).saturating_sub(received);
     // the chain's figures stand without it, so a floor that cannot be had is only said
-    let floor =
-        a.yarp_floor.as_ref().and_then(|prefix| yarp_floor(prefix, &ns, w * h * 3, 200).inspect_err(|e| eprintln!("mimic-latency: no YARP floor: {e}")).ok());
+    let floor = a
+        .yarp_floor
+        .as_ref()
+        .and_then(|prefix| yarp_floor(&rt, prefix, &ns, w * h * 3, 200).inspect_err(|e| eprintln!("mimic-latency: no YARP floor: {e}")).ok());
     if a.json {
         if let Some((p50, p99, n)) = floor {
             println!("{{\"floor\":\"yarp latency-test, half the round trip\",\"bytes\":{},\"frames\":{n},\"p50_us\":{p50:.1},\"p99_us\":{p99:.1}}}", w * h * 3);
@@ -340,7 +342,7 @@ fn columns(hist: &Histogram<u64>) -> String {
 
 /// Real YARP's `yarp latency-test`, server and client, on the name server `ns`:
 /// `frames` round trips of `bytes`; half of them, p50 and p99 in us, and how many.
-fn yarp_floor(prefix: &std::path::Path, ns: &NameServer, bytes: usize, frames: usize) -> Result<(f64, f64, usize), String> {
+fn yarp_floor(rt: &tokio::runtime::Runtime, prefix: &std::path::Path, ns: &NameServer, bytes: usize, frames: usize) -> Result<(f64, f64, usize), String> {
     use std::process::{Command, Stdio};
     let dir = std::env::temp_dir().join(format!("mimic-latency-floor-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -356,7 +358,17 @@ fn yarp_floor(prefix: &std::path::Path, ns: &NameServer, bytes: usize, frames: u
         c
     };
     let mut server = yarp().args(["latency-test", "--server"]).spawn().map_err(|e| format!("{}: {e}", prefix.join("bin/yarp").display()))?;
-    std::thread::sleep(Duration::from_secs(1));
+    // the client gives up at once if the server's port is not yet registered
+    let up = Instant::now() + Duration::from_secs(20);
+    while rt.block_on(ns.query("/latencyTest/server")).is_err() {
+        if Instant::now() > up {
+            let _ = server.kill();
+            let _ = server.wait();
+            let _ = std::fs::remove_dir_all(&dir);
+            return Err("real yarp latency-test --server did not register /latencyTest/server in 20 s".into());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let log = dir.join("floor_");
     // the client exits with -1 after --customtest; what it logged is what counts. It is
     // given a minute: real YARP's client has been seen not to finish with large frames.

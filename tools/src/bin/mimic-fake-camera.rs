@@ -39,7 +39,9 @@ struct Args {
     /// as at 20 Hz).
     #[arg(long)]
     rate: Option<f64>,
-    /// Frames to send, then exit (default: until killed).
+    /// Frames (with a scene, stereo pairs) to send, then exit (default: until killed). A
+    /// scene camera held up skips the slots it missed, so that this can take longer
+    /// than count / rate.
     #[arg(long)]
     count: Option<u64>,
     /// For testing subscribers: make every Nth frame's header lie (wrong length,
