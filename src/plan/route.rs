@@ -324,7 +324,7 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(32))]
         #[test]
-        fn three_d_routes_are_as_good_by_either_pass(
+        fn three_d_routes_are_as_good_by_every_pass(
             pts in prop::collection::vec((-9.0..9.0f64, -9.0..9.0f64, -9.0..9.0f64), 2..40),
             r in 0.6..2.2f64,
         ) {
