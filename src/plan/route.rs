@@ -122,6 +122,20 @@ impl Pass {
     }
 }
 
+/// What a stage's largest `|U - w|^2` is grown by, relative to it (and a
+/// 1024th of that relative to the floor, far above a cost's rounding), so that
+/// no key rounds below zero.
+#[cfg(target_arch = "x86_64")]
+const HAIR: f64 = 1.0 / (1u64 << 30) as f64;
+
+/// A stage's largest `|U - w|^2`, `m`, grown by a hair (see [`HAIR`]) against
+/// its predecessors' `floor`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(super) fn grown(m: f64, floor: f64) -> f64 {
+    m + m * HAIR + floor.abs() * (HAIR / 1024.0)
+}
+
 /// A stage's terms that do not wait on the costs before it, in the vectors `V`
 /// of a pass written out in lanes (`route_avx512`, `route_avx2`).
 #[cfg(target_arch = "x86_64")]
@@ -151,6 +165,15 @@ pub(super) struct Stage<'a, V, const D: usize> {
     pub least: &'a mut V,
 }
 
+/// Stage 0's chunk, for every pass: its one candidate, the start, at its tie
+/// cost; the padding at +inf.
+#[inline(always)]
+pub(super) fn seed<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64]) {
+    let (s0, _) = clouds.span(0);
+    cost[s0..s0 + LANES].fill(f64::INFINITY);
+    cost[s0] = TIE_WEIGHT * (clouds.point(s0) - warped[0]).norm_squared();
+}
+
 /// `CE` and the best predecessor of every candidate, stage after stage.
 ///
 /// Each stage is worked in coordinates centred on its warped point `w`, where
@@ -163,9 +186,7 @@ pub(super) struct Stage<'a, V, const D: usize> {
 #[allow(clippy::needless_range_loop)] // lanes index several arrays together
 fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64], back: &mut [u32], scratch: &mut [f64]) {
     let coords = &clouds.coords();
-    let (s0, _) = clouds.span(0);
-    cost[s0..s0 + LANES].fill(f64::INFINITY);
-    cost[s0] = TIE_WEIGHT * (clouds.point(s0) - warped[0]).norm_squared();
+    seed(clouds, warped, cost);
     let (q, centred) = scratch.split_at_mut(MAX_CLOUD);
     for l in 1..clouds.stages() {
         let (ps, pn) = clouds.span(l - 1);

@@ -10,8 +10,7 @@
 use std::arch::x86_64::*;
 
 use super::cloud::{Clouds, LANES, MAX_CLOUD};
-use super::route::{INDEX_MASK, TIE_WEIGHT};
-use super::route_avx512::HAIR;
+use super::route::{grown, seed, INDEX_MASK, TIE_WEIGHT};
 use super::warp::Point;
 
 /// Lanes a vector.
@@ -40,8 +39,7 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
     let coords = clouds.coords();
     let stages = clouds.stages();
     let (s0, _) = clouds.span(0);
-    cost[s0..s0 + LANES].fill(f64::INFINITY);
-    cost[s0] = TIE_WEIGHT * (clouds.point(s0) - warped[0]).norm_squared();
+    seed(clouds, warped, cost);
     if stages < 2 {
         return;
     }
@@ -56,7 +54,7 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
             }
             let floor = least_of(least[$lagged % 4]);
             let m = clouds.reach2($l);
-            Terms { w, m: _mm256_set1_pd(m + m * HAIR + floor.abs() * (HAIR / 1024.0)), floor: _mm256_set1_pd(floor) }
+            Terms { w, m: _mm256_set1_pd(grown(m, floor)), floor: _mm256_set1_pd(floor) }
         }};
     }
     // stage 1's keys, from stage 0's chunk

@@ -21,7 +21,7 @@
 use std::arch::x86_64::*;
 
 use super::cloud::{Clouds, LANES, MAX_CLOUD};
-use super::route::{INDEX_MASK, TIE_WEIGHT};
+use super::route::{grown, seed, INDEX_MASK, TIE_WEIGHT};
 use super::warp::Point;
 
 /// Every candidate index, to broadcast from.
@@ -35,11 +35,6 @@ static INDEX: [i64; MAX_CLOUD] = {
     t
 };
 
-/// What a stage's largest `|U - w|^2` is grown by, relative to it (and a
-/// 1024th of that relative to the floor, far above a cost's rounding), so that
-/// no key rounds below zero.
-pub(super) const HAIR: f64 = 1.0 / (1u64 << 30) as f64;
-
 type Terms<const D: usize> = super::route::Terms<__m512d, D>;
 type Stage<'a, const D: usize> = super::route::Stage<'a, __m512d, D>;
 
@@ -50,8 +45,7 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
     let coords = clouds.coords();
     let stages = clouds.stages();
     let (s0, _) = clouds.span(0);
-    cost[s0..s0 + LANES].fill(f64::INFINITY);
-    cost[s0] = TIE_WEIGHT * (clouds.point(s0) - warped[0]).norm_squared();
+    seed(clouds, warped, cost);
     if stages < 2 {
         return;
     }
@@ -70,7 +64,7 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
             }
             let floor = _mm512_reduce_min_pd(least[$lagged % 4]);
             let m = clouds.reach2($l);
-            Terms { w, m: _mm512_set1_pd(m + m * HAIR + floor.abs() * (HAIR / 1024.0)), floor: _mm512_set1_pd(floor) }
+            Terms { w, m: _mm512_set1_pd(grown(m, floor)), floor: _mm512_set1_pd(floor) }
         }};
     }
     // stage 1's keys, from stage 0
