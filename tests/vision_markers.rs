@@ -283,7 +283,7 @@ proptest::proptest! {
         }
         let img = ImageView::new(&bytes, width, height, stride, layout).expect("view");
         let mut table = Tracker::with_kind(&classes, layout, Kind::Scalar).expect("tracker");
-        for kind in [Kind::Avx2, Kind::Avx512].into_iter().filter(|k| k.runs_here()) {
+        for kind in Kind::ALL.into_iter().filter(|&k| k != Kind::Scalar && k.runs_here()) {
             let mut simd = Tracker::with_kind(&classes, layout, kind).expect("tracker");
             proptest::prop_assert_eq!(simd.kind(), kind);
             proptest::prop_assert_eq!(simd.find(&img).expect("find"), table.find(&img).expect("find"));

@@ -7,36 +7,52 @@
 //! A byte `v` lies in `lo..=hi` exactly when `v - lo` (wrapping) is at most
 //! `hi - lo`: one subtraction and one unsigned compare a byte. The three bytes
 //! of a pixel are then joined on the bit masks: a pixel is in a box when the bits
-//! of its three bytes are all set.
+//! of its three bytes are all set, and every third bit gathered: by `pext`
+//! where it is fast, by shifts and masks on AMD's Zen 1 and 2, which run `pext`
+//! in microcode (there it made the whole-frame search three times slower).
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
     Scalar,
+    /// AVX2, the bits gathered by shifts and masks.
     Avx2,
+    /// AVX2, the bits gathered by `pext`.
+    Avx2Pext,
     Avx512,
 }
 
 impl Kind {
+    pub const ALL: [Kind; 4] = [Kind::Scalar, Kind::Avx2, Kind::Avx2Pext, Kind::Avx512];
+
     /// The best this CPU runs.
     pub fn detect() -> Kind {
         #[cfg(target_arch = "x86_64")]
         {
-            if is_x86_feature_detected!("avx512bw") && is_x86_feature_detected!("bmi2") {
+            let fast = !pext_in_microcode();
+            if Kind::Avx512.runs_here() && fast {
                 return Kind::Avx512;
             }
-            if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("bmi2") {
-                return Kind::Avx2;
+            if Kind::Avx2.runs_here() {
+                return if fast { Kind::Avx2Pext } else { Kind::Avx2 };
             }
         }
         Kind::Scalar
     }
 
-    /// Whether this CPU can run `self`.
+    /// Whether this CPU can run `self` (fast or not).
     pub fn runs_here(self) -> bool {
-        match self {
-            Kind::Scalar => true,
-            Kind::Avx2 => Kind::detect() != Kind::Scalar,
-            Kind::Avx512 => Kind::detect() == Kind::Avx512,
+        #[cfg(target_arch = "x86_64")]
+        {
+            let bmi2 = is_x86_feature_detected!("bmi2");
+            match self {
+                Kind::Scalar => true,
+                Kind::Avx2 | Kind::Avx2Pext => is_x86_feature_detected!("avx2") && bmi2,
+                Kind::Avx512 => is_x86_feature_detected!("avx512bw") && bmi2,
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            self == Kind::Scalar
         }
     }
 
@@ -44,10 +60,29 @@ impl Kind {
     pub fn block(self) -> usize {
         match self {
             Kind::Scalar => 0,
-            Kind::Avx2 => 32,
+            Kind::Avx2 | Kind::Avx2Pext => 32,
             Kind::Avx512 => 64,
         }
     }
+}
+
+/// Whether this CPU runs `pext` in microcode.
+#[cfg(target_arch = "x86_64")]
+fn pext_in_microcode() -> bool {
+    use std::arch::x86_64::__cpuid;
+    let (vendor, id) = (__cpuid(0), __cpuid(1));
+    let vendor: Vec<u8> = [vendor.ebx, vendor.edx, vendor.ecx].iter().flat_map(|r| r.to_le_bytes()).collect();
+    microcoded_pext(&vendor, id.eax)
+}
+
+/// AMD's Zen 1 and 2 (family 17h, and Hygon's 18h) run `pext` in microcode, at
+/// tens of cycles a word; later AMD parts and Intel's, in one. `signature` is
+/// CPUID leaf 1's EAX.
+#[cfg(any(test, target_arch = "x86_64"))]
+fn microcoded_pext(vendor: &[u8], signature: u32) -> bool {
+    let base = (signature >> 8) & 0xf;
+    let family = if base == 0xf { base + ((signature >> 20) & 0xff) } else { base };
+    matches!(vendor, b"AuthenticAMD" | b"HygonGenuine") && family < 0x19
 }
 
 /// One class's box, as byte patterns for each of the three phases a vector
@@ -109,7 +144,9 @@ impl Boxes {
             #[cfg(target_arch = "x86_64")]
             Kind::Avx512 => unsafe { x86::row64(px, &self.patterns, out) },
             #[cfg(target_arch = "x86_64")]
-            Kind::Avx2 => unsafe { x86::row32(px, &self.patterns, out) },
+            Kind::Avx2 => unsafe { x86::row32::<false>(px, &self.patterns, out) },
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx2Pext => unsafe { x86::row32::<true>(px, &self.patterns, out) },
             _ => {}
         }
     }
@@ -126,9 +163,23 @@ const fn every_third(from: u32, count: u32) -> u64 {
     m
 }
 
+/// Bits `from, from + 3, ...` of `x`, `count` of them (at most 21), packed
+/// low: what `pext` takes with [`every_third`], in shifts and masks (the steps
+/// that undo a 3-D Morton code's spread).
+#[inline(always)]
+fn third_bits(x: u64, from: u32, count: u32) -> u64 {
+    let mut x = (x >> from) & 0x1249_2492_4924_9249;
+    x = (x ^ (x >> 2)) & 0x10c3_0c30_c30c_30c3;
+    x = (x ^ (x >> 4)) & 0x100f_00f0_0f00_f00f;
+    x = (x ^ (x >> 8)) & 0x001f_0000_ff00_00ff;
+    x = (x ^ (x >> 16)) & 0x001f_0000_0000_ffff;
+    x = (x ^ (x >> 32)) & 0x001f_ffff;
+    x & ((1 << count) - 1)
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{every_third, Pattern};
+    use super::{every_third, third_bits, Pattern};
     use std::arch::x86_64::*;
 
     #[target_feature(enable = "avx512bw,bmi2")]
@@ -138,10 +189,12 @@ mod x86 {
         }
     }
 
+    /// # Safety
+    /// The CPU must have AVX2 and BMI2.
     #[target_feature(enable = "avx2,bmi2")]
-    pub unsafe fn row32(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
+    pub unsafe fn row32<const PEXT: bool>(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
         for b in px.chunks_exact(96) {
-            out.push(unsafe { bits32(b, patterns) });
+            out.push(unsafe { bits32::<PEXT>(b, patterns) });
         }
     }
 
@@ -169,9 +222,11 @@ mod x86 {
     /// 32 pixels: three 32-byte loads starting at channels 0, 2 and 1.
     #[inline]
     #[target_feature(enable = "avx2,bmi2")]
-    unsafe fn bits32(px: &[u8], patterns: &[Pattern]) -> u64 {
+    unsafe fn bits32<const PEXT: bool>(px: &[u8], patterns: &[Pattern]) -> u64 {
         let v: [__m256i; 3] = std::array::from_fn(|l| unsafe { _mm256_loadu_si256(px.as_ptr().add(32 * l).cast()) });
-        let mut any = 0u128;
+        let mut any = [0u64; 2];
+        // pixel 21's bytes are 63..66, across the words: its bit apart
+        let mut across = 0u64;
         for p in patterns {
             let m: [u32; 3] = std::array::from_fn(|l| unsafe {
                 let phase = (32 * l) % 3;
@@ -180,11 +235,19 @@ mod x86 {
                 let d = _mm256_sub_epi8(v[l], lo);
                 _mm256_movemask_epi8(_mm256_cmpeq_epi8(_mm256_min_epu8(d, span), d)) as u32
             });
-            let m = u128::from(m[0]) | u128::from(m[1]) << 32 | u128::from(m[2]) << 64;
-            any |= m & (m >> 1) & (m >> 2);
+            // in words, not one u128: its shifts are `shld`, which Zen 1 runs slowly
+            let (low, high) = (u64::from(m[0]) | u64::from(m[1]) << 32, u64::from(m[2]));
+            any[0] |= low & (low >> 1) & (low >> 2);
+            any[1] |= high & (high >> 1) & (high >> 2);
+            across |= low >> 63 & high & high >> 1;
         }
-        // pixels 0..22 start in the low word, 22..32 in the high one
-        _pext_u64(any as u64, every_third(0, 22)) | _pext_u64((any >> 64) as u64, every_third(2, 10)) << 22
+        // pixels 0..21 start in the low word, 22..32 in the high one
+        let (first, last) = if PEXT {
+            (_pext_u64(any[0], every_third(0, 21)), _pext_u64(any[1], every_third(2, 10)))
+        } else {
+            (third_bits(any[0], 0, 21), third_bits(any[1], 2, 10))
+        };
+        first | (across & 1) << 21 | last << 22
     }
 }
 
@@ -215,10 +278,7 @@ mod tests {
                 let c = b % 3;
                 match next() % 5 { 0 => lo[c], 1 => hi[c], 2 => lo[c].wrapping_sub(1), 3 => hi[c].wrapping_add(1), _ => next() as u8 }
             }).collect();
-            for kind in [Kind::Avx2, Kind::Avx512] {
-                if !kind.runs_here() {
-                    continue;
-                }
+            for kind in Kind::ALL.into_iter().filter(|k| k.block() > 0 && k.runs_here()) {
                 let b = Boxes::new(&boxes, kind);
                 let n = 3 * kind.block();
                 // whole blocks and a part one
@@ -234,6 +294,24 @@ mod tests {
         }
     }
 
+    proptest! {
+        #[test]
+        fn third_bits_gathers_every_third_bit(x in any::<u64>(), from in 0u32..3, count in 0u32..=21) {
+            let want = (0..count).filter(|i| x >> (from + 3 * i) & 1 == 1).fold(0u64, |m, i| m | 1 << i);
+            prop_assert_eq!(third_bits(x, from, count), want);
+        }
+    }
+
+    #[test]
+    fn pext_is_taken_as_slow_only_on_zen_1_and_2() {
+        // CPUID signatures: EPYC 7001 (Zen 1), 7002 (Zen 2), 7003 (Zen 3), 9004 (Zen 4), Xeon Skylake-SP
+        assert!(microcoded_pext(b"AuthenticAMD", 0x0080_0f12));
+        assert!(microcoded_pext(b"AuthenticAMD", 0x0083_0f10));
+        assert!(!microcoded_pext(b"AuthenticAMD", 0x00a0_0f11));
+        assert!(!microcoded_pext(b"AuthenticAMD", 0x00a1_0f11));
+        assert!(!microcoded_pext(b"GenuineIntel", 0x0005_0654));
+    }
+
     #[test]
     fn a_box_of_every_colour_takes_every_pixel_and_an_empty_one_none() {
         let bits = |b: Boxes, px: &[u8]| {
@@ -241,7 +319,7 @@ mod tests {
             b.row(px, &mut w);
             w[0]
         };
-        for kind in [Kind::Avx2, Kind::Avx512].into_iter().filter(|k| k.runs_here()) {
+        for kind in Kind::ALL.into_iter().filter(|k| k.block() > 0 && k.runs_here()) {
             let n = kind.block();
             let all = if n == 64 { u64::MAX } else { (1 << n) - 1 };
             let px = vec![7u8; 3 * n];
