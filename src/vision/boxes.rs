@@ -5,54 +5,41 @@
 //! kind is chosen at run time; without AVX2 the tracker keeps its table scan.
 //!
 //! A byte `v` lies in `lo..=hi` exactly when `v - lo` (wrapping) is at most
-//! `hi - lo`: one subtraction and one unsigned compare a byte. The three bytes
-//! of a pixel are then joined on the bit masks: a pixel is in a box when the bits
-//! of its three bytes are all set, and every third bit gathered: by `pext`
-//! where it is fast, by shifts and masks on AMD's Zen 1 and 2, which run `pext`
-//! in microcode (there it made the whole-frame search three times slower).
+//! `hi - lo`: one subtraction and one unsigned compare a byte.
+//!
+//! - AVX-512: each load is tested as it lies, on patterns phased to its first
+//!   channel; the three bytes of a pixel are then joined on the bit masks, and
+//!   every third bit gathered by `pext`.
+//! - AVX2: the 32 pixels are first taken apart into their channels by byte
+//!   shuffles, so that the bits come out of one mask in pixel order. On AMD's
+//!   Zen 1, which runs `pext` in microcode, a whole-frame search took 4.5x as
+//!   long the first way.
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
     Scalar,
-    /// AVX2, the bits gathered by shifts and masks.
     Avx2,
-    /// AVX2, the bits gathered by `pext`.
-    Avx2Pext,
     Avx512,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 4] = [Kind::Scalar, Kind::Avx2, Kind::Avx2Pext, Kind::Avx512];
+    pub const ALL: [Kind; 3] = [Kind::Scalar, Kind::Avx2, Kind::Avx512];
 
     /// The best this CPU runs.
     pub fn detect() -> Kind {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let fast = !pext_in_microcode();
-            if Kind::Avx512.runs_here() && fast {
-                return Kind::Avx512;
-            }
-            if Kind::Avx2.runs_here() {
-                return if fast { Kind::Avx2Pext } else { Kind::Avx2 };
-            }
-        }
-        Kind::Scalar
+        [Kind::Avx512, Kind::Avx2].into_iter().find(|k| k.runs_here()).unwrap_or(Kind::Scalar)
     }
 
-    /// Whether this CPU can run `self` (fast or not).
+    /// Whether this CPU can run `self`.
     pub fn runs_here(self) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let bmi2 = is_x86_feature_detected!("bmi2");
-            match self {
-                Kind::Scalar => true,
-                Kind::Avx2 | Kind::Avx2Pext => is_x86_feature_detected!("avx2") && bmi2,
-                Kind::Avx512 => is_x86_feature_detected!("avx512bw") && bmi2,
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            self == Kind::Scalar
+        match self {
+            Kind::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx2 => is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx512 => is_x86_feature_detected!("avx512bw") && is_x86_feature_detected!("bmi2"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
         }
     }
 
@@ -60,37 +47,22 @@ impl Kind {
     pub fn block(self) -> usize {
         match self {
             Kind::Scalar => 0,
-            Kind::Avx2 | Kind::Avx2Pext => 32,
+            Kind::Avx2 => 32,
             Kind::Avx512 => 64,
         }
     }
 }
 
-/// Whether this CPU runs `pext` in microcode.
-#[cfg(target_arch = "x86_64")]
-fn pext_in_microcode() -> bool {
-    use std::arch::x86_64::__cpuid;
-    let (vendor, id) = (__cpuid(0), __cpuid(1));
-    let vendor: Vec<u8> = [vendor.ebx, vendor.edx, vendor.ecx].iter().flat_map(|r| r.to_le_bytes()).collect();
-    microcoded_pext(&vendor, id.eax)
-}
-
-/// AMD's Zen 1 and 2 (family 17h, and Hygon's 18h) run `pext` in microcode, at
-/// tens of cycles a word; later AMD parts and Intel's, in one. `signature` is
-/// CPUID leaf 1's EAX.
-#[cfg(any(test, target_arch = "x86_64"))]
-fn microcoded_pext(vendor: &[u8], signature: u32) -> bool {
-    let base = (signature >> 8) & 0xf;
-    let family = if base == 0xf { base + ((signature >> 20) & 0xff) } else { base };
-    matches!(vendor, b"AuthenticAMD" | b"HygonGenuine") && family < 0x19
-}
-
-/// One class's box, as byte patterns for each of the three phases a vector
-/// load can start at (`phase` = the channel of its first byte).
+/// One class's box: as byte patterns for each of the three phases a vector
+/// load can start at (`phase` = the channel of its first byte), and channel by
+/// channel.
 #[derive(Clone, Debug)]
 struct Pattern {
     lo: [[u8; 64]; 3],
     span: [[u8; 64]; 3],
+    /// Channel `c`'s lowest byte and span in every byte of `[c]`.
+    planar_lo: [[u8; 32]; 3],
+    planar_span: [[u8; 32]; 3],
 }
 
 #[derive(Clone, Debug)]
@@ -107,7 +79,8 @@ impl Boxes {
             .iter()
             .map(|(lo, hi)| {
                 let phase = |v: [u8; 3]| std::array::from_fn(|p| std::array::from_fn(|b| v[(p + b) % 3]));
-                Pattern { lo: phase(*lo), span: phase(std::array::from_fn(|c| hi[c].wrapping_sub(lo[c]))) }
+                let span = std::array::from_fn(|c| hi[c].wrapping_sub(lo[c]));
+                Pattern { lo: phase(*lo), span: phase(span), planar_lo: lo.map(|v| [v; 32]), planar_span: span.map(|v| [v; 32]) }
             })
             .collect();
         Boxes { kind, patterns }
@@ -144,9 +117,7 @@ impl Boxes {
             #[cfg(target_arch = "x86_64")]
             Kind::Avx512 => unsafe { x86::row64(px, &self.patterns, out) },
             #[cfg(target_arch = "x86_64")]
-            Kind::Avx2 => unsafe { x86::row32::<false>(px, &self.patterns, out) },
-            #[cfg(target_arch = "x86_64")]
-            Kind::Avx2Pext => unsafe { x86::row32::<true>(px, &self.patterns, out) },
+            Kind::Avx2 => unsafe { x86::row32(px, &self.patterns, out) },
             _ => {}
         }
     }
@@ -163,23 +134,9 @@ const fn every_third(from: u32, count: u32) -> u64 {
     m
 }
 
-/// Bits `from, from + 3, ...` of `x`, `count` of them (at most 21), packed
-/// low: what `pext` takes with [`every_third`], in shifts and masks (the steps
-/// that undo a 3-D Morton code's spread).
-#[inline(always)]
-fn third_bits(x: u64, from: u32, count: u32) -> u64 {
-    let mut x = (x >> from) & 0x1249_2492_4924_9249;
-    x = (x ^ (x >> 2)) & 0x10c3_0c30_c30c_30c3;
-    x = (x ^ (x >> 4)) & 0x100f_00f0_0f00_f00f;
-    x = (x ^ (x >> 8)) & 0x001f_0000_ff00_00ff;
-    x = (x ^ (x >> 16)) & 0x001f_0000_0000_ffff;
-    x = (x ^ (x >> 32)) & 0x001f_ffff;
-    x & ((1 << count) - 1)
-}
-
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{every_third, third_bits, Pattern};
+    use super::{every_third, Pattern};
     use std::arch::x86_64::*;
 
     #[target_feature(enable = "avx512bw,bmi2")]
@@ -190,11 +147,11 @@ mod x86 {
     }
 
     /// # Safety
-    /// The CPU must have AVX2 and BMI2.
-    #[target_feature(enable = "avx2,bmi2")]
-    pub unsafe fn row32<const PEXT: bool>(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn row32(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
         for b in px.chunks_exact(96) {
-            out.push(unsafe { bits32::<PEXT>(b, patterns) });
+            out.push(unsafe { bits32(b, patterns) });
         }
     }
 
@@ -219,35 +176,53 @@ mod x86 {
         _pext_u64(any[0], every_third(0, 22)) | _pext_u64(any[1], every_third(2, 21)) << 22 | _pext_u64(any[2], every_third(1, 21)) << 43
     }
 
-    /// 32 pixels: three 32-byte loads starting at channels 0, 2 and 1.
-    #[inline]
-    #[target_feature(enable = "avx2,bmi2")]
-    unsafe fn bits32<const PEXT: bool>(px: &[u8], patterns: &[Pattern]) -> u64 {
-        let v: [__m256i; 3] = std::array::from_fn(|l| unsafe { _mm256_loadu_si256(px.as_ptr().add(32 * l).cast()) });
-        let mut any = [0u64; 2];
-        // pixel 21's bytes are 63..66, across the words: its bit apart
-        let mut across = 0u64;
-        for p in patterns {
-            let m: [u32; 3] = std::array::from_fn(|l| unsafe {
-                let phase = (32 * l) % 3;
-                let lo = _mm256_loadu_si256(p.lo[phase].as_ptr().cast());
-                let span = _mm256_loadu_si256(p.span[phase].as_ptr().cast());
-                let d = _mm256_sub_epi8(v[l], lo);
-                _mm256_movemask_epi8(_mm256_cmpeq_epi8(_mm256_min_epu8(d, span), d)) as u32
-            });
-            // in words, not one u128: its shifts are `shld`, which Zen 1 runs slowly
-            let (low, high) = (u64::from(m[0]) | u64::from(m[1]) << 32, u64::from(m[2]));
-            any[0] |= low & (low >> 1) & (low >> 2);
-            any[1] |= high & (high >> 1) & (high >> 2);
-            across |= low >> 63 & high & high >> 1;
+    /// Byte `j` of channel `c`'s half from 16-byte load `k`: where pixel `j`'s
+    /// channel `c` lies in that load, or none (0x80).
+    const GATHER: [[[u8; 32]; 3]; 3] = {
+        let mut t = [[[0x80u8; 32]; 3]; 3];
+        let mut c = 0;
+        while c < 3 {
+            let mut k = 0;
+            while k < 3 {
+                let mut j = 0;
+                while j < 16 {
+                    let at = 3 * j + c;
+                    if at >= 16 * k && at < 16 * k + 16 {
+                        t[c][k][j] = (at - 16 * k) as u8;
+                        t[c][k][j + 16] = (at - 16 * k) as u8;
+                    }
+                    j += 1;
+                }
+                k += 1;
+            }
+            c += 1;
         }
-        // pixels 0..21 start in the low word, 22..32 in the high one
-        let (first, last) = if PEXT {
-            (_pext_u64(any[0], every_third(0, 21)), _pext_u64(any[1], every_third(2, 10)))
-        } else {
-            (third_bits(any[0], 0, 21), third_bits(any[1], 2, 10))
-        };
-        first | (across & 1) << 21 | last << 22
+        t
+    };
+
+    /// 32 pixels taken apart into their channels first (pixels 0..16 in each
+    /// vector's low half, 16..32 in its high one), so that a class costs byte
+    /// operations only and the bits come out in pixel order.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn bits32(px: &[u8], patterns: &[Pattern]) -> u64 {
+        let p = px.as_ptr();
+        let x: [__m256i; 3] = std::array::from_fn(|k| unsafe { _mm256_loadu2_m128i(p.add(48 + 16 * k).cast(), p.add(16 * k).cast()) });
+        let ch: [__m256i; 3] = std::array::from_fn(|c| unsafe {
+            let g = |k: usize| _mm256_shuffle_epi8(x[k], _mm256_loadu_si256(GATHER[c][k].as_ptr().cast()));
+            _mm256_or_si256(_mm256_or_si256(g(0), g(1)), g(2))
+        });
+        // 0 where a pixel is in some box: the least over the classes of its bytes' distances out of the box
+        let mut out = _mm256_set1_epi8(-1);
+        for pat in patterns {
+            let mut t = _mm256_setzero_si256();
+            for (c, v) in ch.iter().enumerate() {
+                let (lo, span) = unsafe { (_mm256_loadu_si256(pat.planar_lo[c].as_ptr().cast()), _mm256_loadu_si256(pat.planar_span[c].as_ptr().cast())) };
+                t = _mm256_or_si256(t, _mm256_subs_epu8(_mm256_sub_epi8(*v, lo), span));
+            }
+            out = _mm256_min_epu8(out, t);
+        }
+        _mm256_movemask_epi8(_mm256_cmpeq_epi8(out, _mm256_setzero_si256())) as u32 as u64
     }
 }
 
@@ -292,24 +267,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    proptest! {
-        #[test]
-        fn third_bits_gathers_every_third_bit(x in any::<u64>(), from in 0u32..3, count in 0u32..=21) {
-            let want = (0..count).filter(|i| x >> (from + 3 * i) & 1 == 1).fold(0u64, |m, i| m | 1 << i);
-            prop_assert_eq!(third_bits(x, from, count), want);
-        }
-    }
-
-    #[test]
-    fn pext_is_taken_as_slow_only_on_zen_1_and_2() {
-        // CPUID signatures: EPYC 7001 (Zen 1), 7002 (Zen 2), 7003 (Zen 3), 9004 (Zen 4), Xeon Skylake-SP
-        assert!(microcoded_pext(b"AuthenticAMD", 0x0080_0f12));
-        assert!(microcoded_pext(b"AuthenticAMD", 0x0083_0f10));
-        assert!(!microcoded_pext(b"AuthenticAMD", 0x00a0_0f11));
-        assert!(!microcoded_pext(b"AuthenticAMD", 0x00a1_0f11));
-        assert!(!microcoded_pext(b"GenuineIntel", 0x0005_0654));
     }
 
     #[test]
