@@ -150,8 +150,10 @@ mod x86 {
     /// The CPU must have AVX2.
     #[target_feature(enable = "avx2")]
     pub unsafe fn row32(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
-        for b in px.chunks_exact(96) {
-            out.push(unsafe { bits32(b, patterns) });
+        let from = out.len();
+        out.resize(from + px.len() / 96, 0);
+        for (w, b) in out[from..].iter_mut().zip(px.chunks_exact(96)) {
+            *w = unsafe { bits32(b, patterns) };
         }
     }
 

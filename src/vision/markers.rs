@@ -422,15 +422,18 @@ fn scan_row_boxes(lut: &Lut, boxes: &Boxes, row: &[u8], y: usize, w: Window, wor
     let whole = (n.div_ceil(block.max(1)) * block).min(row.len() / 3 - w.x0);
     boxes.row(&row[w.x0 * 3..(w.x0 + whole) * 3], words);
     let mut run = Runs { y: y as u16, x0: w.x0, current: 0, current_mask: 0, start: 0 };
-    let mut i = 0;
-    for &bits in words.iter() {
-        let len = block.min(n - i);
+    let mut k = 0;
+    while k < words.len() {
+        let (bits, i) = (words[k], k * block);
         if bits == 0 {
-            // a block of background, the commonest case by far
+            // background, the commonest case by far: to the next block that is not,
+            // in a loop of its own (in this one's, its counters lived on the stack)
             run.pixel(runs, 0, i);
-            i += len;
+            k += words[k..].iter().position(|&b| b != 0).unwrap_or(words.len() - k);
             continue;
         }
+        k += 1;
+        let len = block.min(n - i);
         let mut j = 0;
         while j < len {
             let rest = bits >> j;
@@ -446,7 +449,6 @@ fn scan_row_boxes(lut: &Lut, boxes: &Boxes, row: &[u8], y: usize, w: Window, wor
             run.pixel(runs, lut.mask(&pixels[at..at + 3]), i + j);
             j += 1;
         }
-        i += len;
     }
     run.end(runs, n);
 }
