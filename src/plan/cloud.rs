@@ -89,36 +89,30 @@ impl<const D: usize> Clouds<D> {
         self.len += 1;
     }
 
-    /// The 2-D cloud around `w`: the same points in the same order as the loops
-    /// of [`fill`], but the columns' spans are worked out eight at a time, their
-    /// square roots in vector lanes (the loops waited on one a column).
+    /// The 2-D cloud around `w`, in the order of the loops of [`fill`]: every
+    /// lattice point of the box around the disc is tested, written, and kept
+    /// when it is in (no branch waits on a column's length or a square root).
     #[inline(always)]
     fn disc(&mut self, w: &Point<D>, r: f64, h: f64, inv_h: f64) {
-        const COLS: usize = 8;
         let r2 = r * r;
         let (xs, ys) = self.coords.split_at_mut(1);
-        let (xs, ys) = (&mut xs[0], &mut ys[0]);
+        // slices, not the vectors: a store through a vector's pointer made its length be read again
+        let (xs, ys) = (&mut xs[0][..], &mut ys[0][..]);
         let mut len = self.len;
-        let (mut n0, hi0) = span(w[0], r, inv_h);
-        while n0 <= hi0 {
-            let (mut x, mut lo, mut hi) = ([0.0; COLS], [0.0; COLS], [0.0; COLS]);
-            for c in 0..COLS {
-                x[c] = (n0 + c as f64) * h;
-                let left = r2 - (x[c] - w[0]) * (x[c] - w[0]);
-                let reach = left.max(0.0).sqrt();
-                lo[c] = ((w[1] - reach) * inv_h).ceil();
-                hi[c] = if left < 0.0 { f64::NEG_INFINITY } else { ((w[1] + reach) * inv_h).floor() };
+        let (mut n, hi0) = span(w[0], r, inv_h);
+        let (m0, hi1) = span(w[1], r, inv_h);
+        while n <= hi0 {
+            let x = n * h;
+            let dx2 = (x - w[0]) * (x - w[0]);
+            let mut m = m0;
+            while m <= hi1 {
+                let y = m * h;
+                xs[len] = x;
+                ys[len] = y;
+                len += usize::from(dx2 + (y - w[1]) * (y - w[1]) <= r2);
+                m += 1.0;
             }
-            for c in 0..((hi0 - n0 + 1.0) as usize).min(COLS) {
-                let mut n = lo[c];
-                while n <= hi[c] {
-                    xs[len] = x[c];
-                    ys[len] = n * h;
-                    len += 1;
-                    n += 1.0;
-                }
-            }
-            n0 += COLS as f64;
+            n += 1.0;
         }
         self.len = len;
     }
@@ -297,6 +291,19 @@ mod tests {
                 let most = c.stage(l).iter().map(|p| (p - w).norm_squared()).fold(0.0, f64::max);
                 prop_assert!(c.reach2(l) >= most * (1.0 - 1e-12), "stage {l}: {} < {most}", c.reach2(l));
             }
+        }
+    }
+
+    #[test]
+    fn lattice_points_on_the_circle_are_in() {
+        // a radius of whole steps from a lattice point: (±2, 0), (0, ±2) lie on it exactly,
+        // and (±1, ±2), (±2, ±1) on a radius of sqrt(5)
+        for (h, r, want) in [(1.0, 2.0, 13), (0.5, 1.0, 13), (1.0, 5f64.sqrt(), 21), (0.25, 0.75, 29)] {
+            let w = Point::<2>::new(3.0 * h, -7.0 * h);
+            let mut c = Clouds::<2>::default();
+            c.build(&[w, w], &w, &[], h, r).unwrap();
+            assert_eq!(c.stage(1).len(), want, "h {h}, r {r}");
+            assert_eq!(c.stage(1).len(), brute(&w, h, r).len(), "h {h}, r {r}");
         }
     }
 
