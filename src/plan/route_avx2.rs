@@ -76,9 +76,14 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
         least[l % 4] = _mm256_set1_pd(f64::INFINITY);
         let mut stage = Stage { here, there, keys, next, pn, ps, cs, least: &mut least[l % 4] };
         // a chunk (two vectors) at a time: four were no faster in 2-D, and in 3-D
-        // their factors and minima would not fit in the sixteen registers
+        // their factors and minima would not fit in the sixteen registers; a last
+        // chunk of four candidates or fewer, one vector (its other lanes are padding)
         for k in (cs..end).step_by(LANES) {
-            relax::<D>(&mut stage, &coords, k, cost, back);
+            if cs + cn - k <= W {
+                relax::<D, 1>(&mut stage, &coords, k, cost, back);
+            } else {
+                relax::<D, G>(&mut stage, &coords, k, cost, back);
+            }
         }
         cost[cs + cn..end].fill(f64::INFINITY);
         let Some(there) = there else { break };
@@ -87,20 +92,20 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
     }
 }
 
-/// The least cost and best predecessor of the chunk of candidates at `at`,
-/// and their keys for the next stage.
+/// The least cost and best predecessor of the `V` vectors of candidates at
+/// `at`, and their keys for the next stage.
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-fn relax<const D: usize>(s: &mut Stage<'_, D>, coords: &[&[f64]; D], at: usize, cost: &mut [f64], back: &mut [u32]) {
+fn relax<const D: usize, const V: usize>(s: &mut Stage<'_, D>, coords: &[&[f64]; D], at: usize, cost: &mut [f64], back: &mut [u32]) {
     let h = s.here;
-    let mut a = [[_mm256_setzero_pd(); D]; G];
-    for g in 0..G {
+    let mut a = [[_mm256_setzero_pd(); D]; V];
+    for g in 0..V {
         for d in 0..D {
             a[g][d] = _mm256_mul_pd(_mm256_set1_pd(-2.0), _mm256_sub_pd(load(coords[d], at + g * W), h.w[d]));
         }
     }
     let keep = _mm256_castsi256_pd(_mm256_set1_epi64x(!INDEX_MASK as i64));
-    let mut best = [_mm256_set1_pd(f64::INFINITY); G];
+    let mut best = [_mm256_set1_pd(f64::INFINITY); V];
     let n = s.pn;
     let q = &s.keys[..n];
     let mut vc: [&[f64]; D] = [&[]; D];
@@ -114,7 +119,7 @@ fn relax<const D: usize>(s: &mut Stage<'_, D>, coords: &[&[f64]; D], at: usize, 
             p[d] = _mm256_broadcast_sd(&vc[d][v]);
         }
         let index = _mm256_broadcast_sd(&INDEX[v]);
-        for g in 0..G {
+        for g in 0..V {
             let mut e = qv;
             for d in 0..D {
                 e = _mm256_fmadd_pd(a[g][d], p[d], e);
@@ -126,7 +131,7 @@ fn relax<const D: usize>(s: &mut Stage<'_, D>, coords: &[&[f64]; D], at: usize, 
     let mask = _mm256_set1_epi64x(INDEX_MASK as i64);
     let base = _mm256_set1_epi64x(s.ps as i64);
     let low = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
-    for g in 0..G {
+    for g in 0..V {
         let mut n = _mm256_setzero_pd();
         for d in 0..D {
             n = _mm256_fmadd_pd(a[g][d], a[g][d], n);
