@@ -117,10 +117,10 @@ impl<const D: usize> Clouds<D> {
         self.len = len;
     }
 
-    /// Makes room for one more stage.
+    /// Makes room for one more stage, and a chunk of padding beyond it.
     #[inline(always)]
     fn open(&mut self) {
-        let need = self.len + self.per_stage;
+        let need = self.len + self.per_stage + LANES;
         if self.coords[0].len() < need {
             let grown = need.max(2 * self.coords[0].len());
             for c in &mut self.coords {
@@ -129,13 +129,15 @@ impl<const D: usize> Clouds<D> {
         }
     }
 
-    /// Closes the stage that began at `before`: pads it to whole chunks.
+    /// Closes the stage that began at `before`: pads it to whole chunks (a
+    /// whole chunk of padding is written, which needs no branch on its length).
+    #[inline(always)]
     fn close(&mut self, before: usize) {
         let len = self.len - before;
         let padded = before + len.div_ceil(LANES) * LANES;
         for c in &mut self.coords {
             let pad = c[before];
-            c[before + len..padded].fill(pad);
+            c[before + len..before + len + LANES].fill(pad);
         }
         self.len = padded;
         self.lens.push(len);
