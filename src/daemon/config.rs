@@ -39,7 +39,7 @@ pub const KEYS: &[Key] = &[
     key("CAMERAS", "yarp_left", "/icub/cam/left", "yarp: the port connected to <name>/cam/left:i; empty: connect it yourself"),
     key("CAMERAS", "yarp_right", "/icub/cam/right", "yarp: the port connected to <name>/cam/right:i"),
     key("CAMERAS", "pair_tolerance_ms", "5", "largest difference of capture times in one stereo pair"),
-    key("CAMERAS", "max_lag_ms", "5", "iceoryx2: frames queued while a camera thread was held up are tracked in turn while at most this old (ms); older ones are passed over for the newest; 0: always the newest"),
+    key("CAMERAS", "max_lag_ms", "20", "iceoryx2: frames queued while a camera thread was held up (16 at most) are tracked in turn while at most this old (ms); older ones are passed over for the newest; 0: always the newest"),
     key("CAMERAS", "busy_wait", "no", "iceoryx2: yes spins on each camera's queue instead of sleeping: a whole core each, worth it only with cores to spare"),
     key("MARKERS", "hand", "220 40 220", "the hand marker's colour (R G B); any other key here is a scene marker of that name"),
     key("MARKERS", "red", "220 40 40", "a board corner"),

@@ -240,6 +240,11 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         (Some(&f), Some(&m), Some(&l)) => format!("{:.1} / {:.1} / {:.1}", mb(f), mb(m), mb(l)),
         _ => "-".into(),
     };
+    // and at the start, a quarter, half and three quarters of the run, and its end: how it grew
+    let rss_quarters = match watch.rss.len() {
+        0 => "-".into(),
+        n => (0..5).map(|q| format!("{:.1}", mb(watch.rss[(q * (n - 1)) / 4]))).collect::<Vec<_>>().join(" / "),
+    };
     let samples = samples.lock().map(|mut s| std::mem::take(&mut *s)).map_err(|_| "lock")?;
     if let Some(path) = &a.csv {
         let mut text = String::with_capacity(samples.len() * 24 + 32);
@@ -266,7 +271,7 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         }
         for (cam, hist) in [("left", &hl), ("right", &hr)] {
             println!(
-                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},{},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\"}}",
+                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},{},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\",\"daemon_rss_quarters_mb\":\"{rss_quarters}\"}}",
                 a.transport,
                 a.rate,
                 hist.len(),
@@ -306,7 +311,10 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         if let Some((p50, p99, n)) = floor {
             println!("floor: real YARP's latency-test, {} B frames, half the round trip of {n}: p50 {p50:.1} us, p99 {p99:.1} us", w * h * 3);
         }
-        println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB (first / largest / last each second: {rss_run})");
+        println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB after the run");
+        println!(
+            "daemon RSS each second, MB: first / largest / last {rss_run}; at the start, a quarter, half, three quarters and the end of the run {rss_quarters}"
+        );
         if let (Some(d), Some(task)) = (&dos, &a.do_task) {
             println!(
                 "do {task}, every {} s: {} asked, {} refused, {} planned without a waypoint at the robot within 2 s; microseconds:",
