@@ -235,7 +235,7 @@ mod tests {
         assert!(s.board.is_some());
         assert_eq!(s.controller, "/icub/cartesianController/left_arm");
         assert_eq!(s.ip, IpAddr::from([127, 0, 0, 1]));
-        assert!(matches!(s.transport, Transport::Iceoryx2 { lag, .. } if lag == Duration::from_millis(5)));
+        assert!(matches!(s.transport, Transport::Iceoryx2 { lag, .. } if lag == Duration::from_millis(20)));
         for (k, v, says) in [
             ("--safety.box", "0 0 0 1 1", "safety.box"),
             ("--safety.box", "0 0 0 -1 1 1", "empty"),

@@ -365,38 +365,46 @@ fn yarp_floor(rt: &tokio::runtime::Runtime, prefix: &std::path::Path, ns: &NameS
         c.stdout(Stdio::null()).stderr(Stdio::null());
         c
     };
-    let mut server = yarp().args(["latency-test", "--server"]).spawn().map_err(|e| format!("{}: {e}", prefix.join("bin/yarp").display()))?;
-    // the client gives up at once if the server's port is not yet registered
-    let up = Instant::now() + Duration::from_secs(20);
-    while rt.block_on(ns.query("/latencyTest/server")).is_err() {
-        if Instant::now() > up {
-            let _ = server.kill();
-            let _ = server.wait();
-            let _ = std::fs::remove_dir_all(&dir);
-            return Err("real yarp latency-test --server did not register /latencyTest/server in 20 s".into());
+    // Real YARP's client now and then never finishes (seen with large frames on a
+    // busy machine), where it otherwise takes about a second: each try is bounded,
+    // and a fresh server and client try again.
+    const TRIES: usize = 3;
+    let mut finished = false;
+    for attempt in 1..=TRIES {
+        let mut server = yarp().args(["latency-test", "--server"]).spawn().map_err(|e| format!("{}: {e}", prefix.join("bin/yarp").display()))?;
+        // the client gives up at once if the server's port is not yet registered
+        let up = Instant::now() + Duration::from_secs(20);
+        while rt.block_on(ns.query("/latencyTest/server")).is_err() && Instant::now() < up {
+            std::thread::sleep(Duration::from_millis(50));
         }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let log = dir.join("floor_");
-    // the client exits with -1 after --customtest; what it logged is what counts. It is
-    // given a minute: real YARP's client has been seen not to finish with large frames.
-    let mut client = yarp()
-        .args(["latency-test", "--client", "--nframes", &frames.to_string(), "--customtest", &format!("({bytes})"), "--logfile"])
-        .arg(&log)
-        .spawn()
-        .map_err(|e| format!("yarp latency-test --client: {e}"))?;
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while client.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let finished = client.try_wait().ok().flatten().is_some();
-    for p in [&mut client, &mut server] {
-        let _ = p.kill();
-        let _ = p.wait();
+        // the client exits with -1 after --customtest; what it logged is what counts
+        let client = yarp()
+            .args(["latency-test", "--client", "--nframes", &frames.to_string(), "--customtest", &format!("({bytes})"), "--logfile"])
+            .arg(dir.join("floor_"))
+            .spawn();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        if let Ok(mut client) = client {
+            while client.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            finished = client.try_wait().ok().flatten().is_some();
+            let _ = client.kill();
+            let _ = client.wait();
+        }
+        let _ = server.kill();
+        let _ = server.wait();
+        if finished {
+            break;
+        }
+        // killed, they left their names behind: the next client must not find the old server's
+        for name in ["/latencyTest/server", "/latencyTest/client"] {
+            let _ = rt.block_on(ns.unregister(name));
+        }
+        eprintln!("mimic-latency: real yarp latency-test did not finish {frames} round trips of {bytes} B in 20 s (try {attempt} of {TRIES})");
     }
     if !finished {
         let _ = std::fs::remove_dir_all(&dir);
-        return Err(format!("real yarp latency-test did not finish {frames} round trips of {bytes} B in 60 s"));
+        return Err(format!("real yarp latency-test did not finish {frames} round trips of {bytes} B in {TRIES} tries of 20 s"));
     }
     let file = dir.join(format!("floor_{bytes}.txt"));
     let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e} (did real yarp latency-test run?)", file.display()))?;
