@@ -482,12 +482,10 @@ fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture()
         assert!(r["tracks"].as_u64().is_some_and(|t| t >= 60), "{r}");
         assert!(r["p50_us"].as_f64().is_some_and(|p| p > 0.0), "{r}");
         assert!(r["daemon_rss_first_max_last_mb"].as_str().is_some_and(|s| s.split(" / ").count() == 3), "RSS over the run: {r}");
-        assert!(
-            r["daemon_rss_quarters_mb"]
-                .as_str()
-                .is_some_and(|s| s.split(" / ").all(|v| v.parse::<f64>().is_ok_and(|mb| mb > 1.0)) && s.split(" / ").count() == 5),
-            "RSS by quarters: {r}"
-        );
+        for key in ["daemon_rss_quarters_mb", "daemon_own_quarters_mb"] {
+            let five = r[key].as_str().is_some_and(|s| s.split(" / ").filter(|v| v.parse::<f64>().is_ok_and(|mb| mb > 0.1)).count() == 5);
+            assert!(five, "{key}: {r}");
+        }
         tracks += r["tracks"].as_u64().unwrap_or(0);
     }
     // a row a track, under a header of names

@@ -107,14 +107,23 @@ pub(crate) fn histogram() -> Result<Histogram<u64>, String> {
     Histogram::new_with_bounds(1, 100_000_000_000, 3).map_err(|e| format!("histogram: {e}"))
 }
 
-/// Utime + stime (s) and VmRSS (kB) of a process.
-fn usage(pid: u32) -> Option<(f64, u64)> {
+/// Utime + stime (s), VmRSS and RssAnon (kB) of a process. VmRSS also counts
+/// the shared frame buffers the process has read, RssAnon only its own memory.
+fn usage(pid: u32) -> Option<(f64, u64, u64)> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
     let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let rss = status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()?;
-    Some((ticks / 100.0, rss))
+    let kb = |key: &str| status.lines().find(|l| l.starts_with(key))?.split_whitespace().nth(1)?.parse().ok();
+    Some((ticks / 100.0, kb("VmRSS:")?, kb("RssAnon:")?))
+}
+
+/// Samples at the start, a quarter, half and three quarters of the run and its end, MB.
+fn quarters(kb: &[u64]) -> String {
+    match kb.len() {
+        0 => "-".into(),
+        n => (0..5).map(|q| format!("{:.1}", kb[(q * (n - 1)) / 4] as f64 / 1024.0)).collect::<Vec<_>>().join(" / "),
+    }
 }
 
 pub fn run(a: &ChainArgs) -> Result<(), String> {
@@ -200,8 +209,15 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
     let started = Instant::now();
     let period = (a.rate > 0.0).then(|| Duration::from_secs_f64(1.0 / a.rate));
     let mut sent = 0u64;
-    let mut watch =
-        Watch { pid: a.pid, started, duration: a.duration, last: started, rss: Vec::new(), terminal: std::io::IsTerminal::is_terminal(&std::io::stderr()) };
+    let mut watch = Watch {
+        pid: a.pid,
+        started,
+        duration: a.duration,
+        last: started,
+        rss: Vec::new(),
+        anon: Vec::new(),
+        terminal: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    };
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(a.duration);
     let dos = a.do_task.clone().map(|task| {
         let schedule = chain_do::Schedule {
@@ -240,11 +256,8 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         (Some(&f), Some(&m), Some(&l)) => format!("{:.1} / {:.1} / {:.1}", mb(f), mb(m), mb(l)),
         _ => "-".into(),
     };
-    // and at the start, a quarter, half and three quarters of the run, and its end: how it grew
-    let rss_quarters = match watch.rss.len() {
-        0 => "-".into(),
-        n => (0..5).map(|q| format!("{:.1}", mb(watch.rss[(q * (n - 1)) / 4]))).collect::<Vec<_>>().join(" / "),
-    };
+    // and by quarters of the run: how it grew, and how much of that was the daemon's own
+    let (rss_quarters, anon_quarters) = (quarters(&watch.rss), quarters(&watch.anon));
     let samples = samples.lock().map(|mut s| std::mem::take(&mut *s)).map_err(|_| "lock")?;
     if let Some(path) = &a.csv {
         let mut text = String::with_capacity(samples.len() * 24 + 32);
@@ -271,7 +284,7 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         }
         for (cam, hist) in [("left", &hl), ("right", &hr)] {
             println!(
-                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},{},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\",\"daemon_rss_quarters_mb\":\"{rss_quarters}\"}}",
+                "{{\"transport\":\"{}\",\"camera\":\"{cam}\",\"size\":\"{w}x{h}\",\"rate\":{},\"pairs_sent\":{sent},\"tracks\":{},{},\"daemon_cpu_percent\":\"{cpu}\",\"daemon_rss_mb\":\"{rss}\",\"daemon_rss_first_max_last_mb\":\"{rss_run}\",\"daemon_rss_quarters_mb\":\"{rss_quarters}\",\"daemon_own_quarters_mb\":\"{anon_quarters}\"}}",
                 a.transport,
                 a.rate,
                 hist.len(),
@@ -313,7 +326,7 @@ pub fn run(a: &ChainArgs) -> Result<(), String> {
         }
         println!("frames without a track (dropped on the way or skipped for a newer one): {lost}; daemon CPU {cpu}%, RSS {rss} MB after the run");
         println!(
-            "daemon RSS each second, MB: first / largest / last {rss_run}; at the start, a quarter, half, three quarters and the end of the run {rss_quarters}"
+            "daemon RSS each second, MB: first / largest / last {rss_run}; at the start, a quarter, half, three quarters and the end of the run {rss_quarters} (its own memory, RssAnon, without the shared frames it has read: {anon_quarters})"
         );
         if let (Some(d), Some(task)) = (&dos, &a.do_task) {
             println!(
@@ -424,8 +437,9 @@ struct Watch {
     started: Instant,
     duration: f64,
     last: Instant,
-    /// kB, a sample a second
+    /// kB, a sample a second: VmRSS, and RssAnon
     rss: Vec<u64>,
+    anon: Vec<u64>,
     terminal: bool,
 }
 
@@ -435,8 +449,9 @@ impl Watch {
             return;
         }
         self.last = Instant::now();
-        if let Some((_, rss)) = self.pid.and_then(usage) {
+        if let Some((_, rss, anon)) = self.pid.and_then(usage) {
             self.rss.push(rss);
+            self.anon.push(anon);
         }
         if self.terminal {
             let t = self.started.elapsed().as_secs_f64();
