@@ -3,16 +3,21 @@
 //! `#[global_allocator] static GLOBAL: support::alloc::Counting = support::alloc::Counting;`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::cell::Cell;
 
 pub struct Counting;
 
-/// Allocations made so far, by every thread of the test binary.
-pub static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    /// Allocations made so far by this thread. Only this thread's: the test
+    /// harness's own thread allocates now and then while a test runs (a loaded
+    /// machine's run counted 4 in a tracking loop that made none).
+    static MINE: Cell<u64> = const { Cell::new(0) };
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // a constant thread-local without a destructor: reading it allocates nothing
+        let _ = MINE.try_with(|n| n.set(n.get() + 1));
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -23,6 +28,7 @@ unsafe impl GlobalAlloc for Counting {
     }
 }
 
+/// Allocations this thread has made so far.
 pub fn allocations() -> u64 {
-    ALLOCATIONS.load(Ordering::Relaxed)
+    MINE.with(Cell::get)
 }
