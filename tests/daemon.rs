@@ -575,7 +575,8 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
     // room, in the replay, to learn before the hand moves
     std::thread::sleep(Duration::from_secs(2));
     assert!(lab.learn("circle", 4).starts_with("[ok]"));
-    assert!(lab.rpc("do circle cell 2").starts_with("[ok] planned"));
+    let live_do = lab.rpc("do circle cell 2");
+    assert!(live_do.starts_with("[ok] planned"));
     assert!(lab.rpc("wait").starts_with("[ok] done"));
     assert!(lab.rpc("status").contains("(dropped_tracks 0)"), "the recorder missed tracks: {}", lab.rpc("status"));
     let said = stop(recorder);
@@ -609,7 +610,7 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
         assert!(!a.is_empty());
         assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>(), "{file}");
         for ((name, x), (_, y)) in a.iter().zip(&b) {
-            assert!(x == y, "{file}/{name} differs:\n{}\n---\n{}", String::from_utf8_lossy(x), String::from_utf8_lossy(y));
+            assert!(x == y, "{file}/{name} differs (live {live_do}, replayed {planned}):\n{}\n---\n{}", String::from_utf8_lossy(x), String::from_utf8_lossy(y));
         }
     }
 }

@@ -1,26 +1,29 @@
 #!/usr/bin/env bash
 # Round-trip latency of YARP's tcp carrier, all four pairings of client and server
 # (real YARP or mimic, each speaking `yarp latency-test`'s protocol), in one run, inside a
-# loopback-only network namespace. Prints p50/p99 in microseconds per payload size.
+# loopback-only network namespace, beside the floor measured in the same run: a bare
+# loopback TCP round trip between two processes (`mimic-latency round-trip`). Prints p50/p99
+# in microseconds per payload size, and each pairing's figures as multiples of the floor.
 #
 #   tools/yarp-latency-pairs.sh [FRAMES] [SIZES]      # defaults: 1000 "1000 230400 921600"
 #
 # Each client run (one size, one pairing) is bounded to LIMIT seconds (default 60), so that a
 # client that hangs costs that size of that pairing ("missing" in the table), not the run.
 #
-# Needs root (or user namespaces), YARP built by .ci/yarp.sh and `cargo build --release`.
+# Needs root (or user namespaces), YARP built by .ci/yarp.sh and `cargo build --release --workspace`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 frames=${1:-1000}
 sizes=${2:-"1000 230400 921600"}
 prefix=${MIMIC_YARP_PREFIX:-$(bash .ci/yarp.sh | tail -n 1)}
 mimic=$PWD/target/release/mimic
-[ -x "$mimic" ] || { echo "build mimic first: cargo build --release" >&2; exit 1; }
+latency=$PWD/target/release/mimic-latency
+[ -x "$mimic" ] && [ -x "$latency" ] || { echo "build mimic first: cargo build --release --workspace" >&2; exit 1; }
 out=$(mktemp -d)
 
 isolate=(unshare --net)
 [ "$(id -u)" -eq 0 ] || isolate=(unshare --net --map-root-user)
-"${isolate[@]}" env TRACE="${TRACE:-}" LIMIT="${LIMIT:-60}" PREFIX="$prefix" MIMIC="$mimic" OUT="$out" FRAMES="$frames" SIZES="$sizes" bash -c '
+"${isolate[@]}" env TRACE="${TRACE:-}" LIMIT="${LIMIT:-60}" PREFIX="$prefix" MIMIC="$mimic" LATENCY="$latency" OUT="$out" FRAMES="$frames" SIZES="$sizes" bash -c '
   set -euo pipefail
   [ -n "${TRACE:-}" ] && set -x
   ip link set lo up
@@ -45,22 +48,40 @@ isolate=(unshare --net)
     done
   done
   kill $ns
+  sizes=$(echo $SIZES | tr " " ,)
+  timeout -k 5 "$LIMIT" "$LATENCY" round-trip --frames "$FRAMES" --size "$sizes" --json >"$OUT/floor.json" || true
 '
 python3 - "$out" "$sizes" <<'PY'
-import sys, os
+import sys, os, json, math
 out, sizes = sys.argv[1], sys.argv[2].split()
 def pct(v, p):
-    v = sorted(v); return v[max(0, int(-(-p * len(v) // 1)) - 1)]
-print(f"{'client -> server':<18}" + "".join(f"{s + ' B p50/p99 us':>28}" for s in sizes))
+    v = sorted(v); return v[max(0, math.ceil(p * len(v)) - 1)]
+figures = {}
 for pair in ["yarp-yarp", "mimic-yarp", "yarp-mimic", "mimic-mimic"]:
-    row = f"{pair.replace('-', ' -> '):<18}"
     for s in sizes:
-        f = os.path.join(out, f"{pair}_{s}.txt")
         try:
-            ms = [float(l.split()[0]) for l in open(f) if l.strip()]
-            row += f"{pct(ms, .5) * 1000:>17.0f} /{pct(ms, .99) * 1000:>8.0f}"
-        except OSError:
-            row += f"{'missing':>28}"
-    print(row)
+            ms = [float(l.split()[0]) for l in open(os.path.join(out, f"{pair}_{s}.txt")) if l.strip()]
+            figures[pair, s] = (pct(ms, .5) * 1000, pct(ms, .99) * 1000)
+        except (OSError, ValueError, IndexError):
+            pass
+try:
+    for l in open(os.path.join(out, "floor.json")):
+        f = json.loads(l)
+        figures["floor", str(f["size"])] = (f["p50_us"], f["p99_us"])
+except (OSError, ValueError, KeyError):
+    pass
+def table(title, cell):
+    print(f"{title:<18}" + "".join(f"{s + ' B p50 / p99':>24}" for s in sizes))
+    for pair in ["floor", "yarp-yarp", "mimic-yarp", "yarp-mimic", "mimic-mimic"]:
+        name = "bare tcp (floor)" if pair == "floor" else pair.replace("-", " -> ")
+        print(f"{name:<18}" + "".join(f"{cell(pair, s):>24}" for s in sizes))
+table("us", lambda p, s: f"{figures[p, s][0]:.0f} / {figures[p, s][1]:.0f}" if (p, s) in figures else "missing")
+print()
+def ratio(p, s, base):
+    a, b = figures.get((p, s)), figures.get((base, s))
+    return f"{a[0] / b[0]:.2f} / {a[1] / b[1]:.2f}" if a and b else "missing"
+table("x floor", lambda p, s: ratio(p, s, "floor"))
+print()
+print(f"{'mimic -> mimic':<18}" + "".join(f"{ratio('mimic-mimic', s, 'yarp-yarp'):>24}" for s in sizes) + "   x yarp -> yarp")
 PY
 rm -rf "$out"

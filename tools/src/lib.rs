@@ -9,6 +9,7 @@ pub mod chain_plot;
 pub mod experiment_a;
 pub mod hand;
 pub mod pattern;
+pub mod round_trip;
 pub mod scene;
 
 /// Log lines on stderr, `info` and up unless `MIMIC_LOG` says otherwise (as `mimic`'s own).

@@ -18,6 +18,7 @@ use mimic_ipc::header::{monotonic_ns, FrameHeader, PixelFormat, MAX_SIDE};
 use mimic_protocol::bottle::{encode_item, encode_mixed_head, skim, tag, Limits, Value};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Port, PortOptions};
+use mimic_tools::round_trip;
 
 #[derive(Parser, Debug)]
 #[command(name = "mimic-latency", version, about = "Measures frame latency between two processes on this host.")]
@@ -37,6 +38,24 @@ enum Cmd {
     /// <daemon>/tracks:o: p50/p90/p99/p99.9/max per camera, frames lost, the daemon's CPU and RSS;
     /// with --do, each do to its first waypoint at the robot.
     Chain(Box<mimic_tools::chain::ChainArgs>),
+    /// The floor under a YARP tcp round trip: 16 bytes asked and SIZE bytes answered over a
+    /// bare loopback TCP connection between this process and a copy of it; prints
+    /// p50/p90/p99/max in microseconds per size (`tools/yarp-latency-pairs.sh` puts it
+    /// beside real YARP and mimic).
+    RoundTrip {
+        /// Answer sizes in bytes.
+        #[arg(long, value_delimiter = ',', default_value = "1000,230400,921600")]
+        size: Vec<usize>,
+        /// Round trips a size.
+        #[arg(long, default_value_t = 1000)]
+        frames: usize,
+        /// One JSON object per size instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The answering half of `round-trip`.
+    #[command(hide = true)]
+    Echo,
     /// The publishing half (started by `transport`).
     #[command(hide = true)]
     Publish {
@@ -110,6 +129,8 @@ fn main() {
     let result = match cli.command {
         Cmd::Transport(args) => transport(&args),
         Cmd::Chain(args) => mimic_tools::chain::run(&args),
+        Cmd::RoundTrip { size, frames, json } => round_trip(&size, frames, json),
+        Cmd::Echo => round_trip::serve(),
         Cmd::Publish { transport, target, load, name_server } => match transport {
             Transport::Wakeup => publish_wakeup(&target, &load),
             Transport::Iceoryx2 | Transport::Iceoryx2Spin => publish_iceoryx2(&target, &load),
@@ -194,6 +215,36 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
                 r.lost,
                 ratio
             );
+        }
+    }
+    Ok(())
+}
+
+fn round_trip(sizes: &[usize], frames: usize, json: bool) -> Result<(), String> {
+    if frames == 0 {
+        return Err("--frames must be positive".into());
+    }
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut server = Command::new(exe);
+    server.arg("echo");
+    let all = round_trip::measure(&mut server, sizes, frames)?;
+    if !json {
+        println!("{frames} round trips a size over bare loopback tcp, microseconds");
+        println!("{:>10} {:>8} {:>8} {:>8} {:>8}", "size B", "p50", "p90", "p99", "max");
+    }
+    for (size, mut t) in sizes.iter().zip(all) {
+        t.sort_by(f64::total_cmp);
+        let q = |p: f64| round_trip::quantile(&t, p);
+        if json {
+            println!(
+                "{{\"size\":{size},\"frames\":{frames},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"max_us\":{:.1}}}",
+                q(0.5),
+                q(0.9),
+                q(0.99),
+                q(1.0)
+            );
+        } else {
+            println!("{size:>10} {:>8.1} {:>8.1} {:>8.1} {:>8.1}", q(0.5), q(0.9), q(0.99), q(1.0));
         }
     }
     Ok(())

@@ -1,0 +1,76 @@
+//! The floor under a YARP tcp round trip: two processes on one blocking loopback
+//! TCP connection (Nagle off), the client sending 16 bytes (a size and a counter)
+//! and the server answering with that many bytes, as `yarp latency-test` asks a
+//! frame and gets it back with its payload. No encoding, no port, no runtime:
+//! what no YARP implementation between two processes can beat.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+/// The most the floor will answer with: YARP's own latency test goes to 1 MB frames.
+pub const MAX_SIZE: usize = 16 << 20;
+
+/// Round trips, in microseconds, of `frames` requests answered with `size` bytes each,
+/// one list a size, against a server in a child process started as `server`.
+pub fn measure(server: &mut Command, sizes: &[usize], frames: usize) -> Result<Vec<Vec<f64>>, String> {
+    if let Some(s) = sizes.iter().find(|&&s| s == 0 || s > MAX_SIZE) {
+        return Err(format!("size {s}: give 1 to {MAX_SIZE} bytes"));
+    }
+    let mut child = server.stdout(Stdio::piped()).spawn().map_err(|e| format!("cannot start the echo server: {e}"))?;
+    let result = (|| {
+        let mut line = String::new();
+        let out = child.stdout.take().ok_or("the echo server has no stdout")?;
+        BufReader::new(out).read_line(&mut line).map_err(|e| format!("the echo server: {e}"))?;
+        let addr = line.trim();
+        let mut s = TcpStream::connect(addr).map_err(|e| format!("the echo server at {addr:?}: {e}"))?;
+        s.set_nodelay(true).map_err(|e| e.to_string())?;
+        let mut buf = vec![0u8; sizes.iter().copied().max().unwrap_or(0)];
+        let mut all = Vec::with_capacity(sizes.len());
+        for &size in sizes {
+            let mut times = Vec::with_capacity(frames);
+            for n in 0..frames as u64 {
+                let mut ask = [0u8; 16];
+                ask[..8].copy_from_slice(&(size as u64).to_le_bytes());
+                ask[8..].copy_from_slice(&n.to_le_bytes());
+                let t = Instant::now();
+                s.write_all(&ask).map_err(|e| e.to_string())?;
+                s.read_exact(&mut buf[..size]).map_err(|e| format!("the echo server's answer: {e}"))?;
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+            all.push(times);
+        }
+        Ok(all)
+    })();
+    let _ = child.kill();
+    let _ = child.wait();
+    result
+}
+
+/// The server: prints the address it listens on, then answers one client until it goes.
+pub fn serve() -> Result<(), String> {
+    let listener = TcpListener::bind("127.0.0.1:0").map_err(|e| format!("cannot listen on loopback: {e}"))?;
+    println!("{}", listener.local_addr().map_err(|e| e.to_string())?);
+    std::io::stdout().flush().map_err(|e| e.to_string())?;
+    let (mut s, _) = listener.accept().map_err(|e| e.to_string())?;
+    s.set_nodelay(true).map_err(|e| e.to_string())?;
+    let mut answer = Vec::new();
+    let mut ask = [0u8; 16];
+    while s.read_exact(&mut ask).is_ok() {
+        let size = u64::from_le_bytes(ask[..8].try_into().unwrap_or_default());
+        // a size past the bound ends the connection: nothing is allocated for it
+        let Some(size) = usize::try_from(size).ok().filter(|&n| n <= MAX_SIZE) else { break };
+        answer.resize(size, 0x70);
+        if s.write_all(&answer).is_err() {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// `q` of sorted `v` (0 to 1), the value at or above that share of the samples.
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let k = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len().max(1)) - 1;
+    sorted.get(k).copied().unwrap_or(f64::NAN)
+}
