@@ -579,6 +579,7 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
     assert!(live_do.starts_with("[ok] planned"));
     assert!(lab.rpc("wait").starts_with("[ok] done"));
     assert!(lab.rpc("status").contains("(dropped_tracks 0)"), "the recorder missed tracks: {}", lab.rpc("status"));
+    let live_log = lab.log();
     let said = stop(recorder);
     assert!(said.contains("messages kept, 0 not Bottles, from /mimic/tracks:o"), "{said}");
     let info = std::fs::read_to_string(recording.join("info.log")).expect("info.log");
@@ -610,7 +611,7 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
         assert!(!a.is_empty());
         assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>(), "{file}");
         for ((name, x), (_, y)) in a.iter().zip(&b) {
-            assert!(x == y, "{file}/{name} differs (live {live_do}, replayed {planned}):\n{}\n---\n{}", String::from_utf8_lossy(x), String::from_utf8_lossy(y));
+            assert!(x == y, "{file}/{name} differs (live {live_do}, replayed {planned}):\n{}\n---\n{}\n{live_log}\n---\n{}", String::from_utf8_lossy(x), String::from_utf8_lossy(y), lab.log());
         }
     }
 }

@@ -199,10 +199,14 @@ impl Daemon {
                 Ok(job) => {
                     self.next_job += 1;
                     let token = self.next_job;
-                    fx.push(Effect::Plan(Box::new(PlanJob { job: token, ..job })));
                     self.watchdog.fed(Source::Planner, now);
                     let (scene_at, scene_stamp) = self.latest.map_or((now, 0.0), |l| (l.2, l.0.stamp_ns as f64 * 1e-9));
-                    self.enter(Mode::Planning { job: token, reply: id, since: now, scene_at, scene_stamp }, &format!("do {name}"));
+                    // what the plan is made of, for a log that explains a move
+                    let frames = self.latest.map_or(String::new(), |(l, r, _)| format!("the scene of frames {}/{}, ", l.sequence, r.sequence));
+                    let [x, y, z] = job.task.start;
+                    let why = format!("do {name} ({frames}the arm at {x:.4} {y:.4} {z:.4} m)");
+                    fx.push(Effect::Plan(Box::new(PlanJob { job: token, ..job })));
+                    self.enter(Mode::Planning { job: token, reply: id, since: now, scene_at, scene_stamp }, &why);
                     return;
                 }
                 Err(e) => fail(e),
