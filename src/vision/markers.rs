@@ -327,9 +327,7 @@ fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     for y in (y0 - 2).max(0)..=(y1 + 2).min(h - 1) {
         let row = img.row(y as usize);
         if y == y0 - 2 || y == y1 + 2 {
-            for x in xa..=xb {
-                add(&mut bg, pixel(row, x));
-            }
+            add(&mut bg, channel_sums::<BPP>(&row[xa as usize * BPP..(xb as usize + 1) * BPP]));
             nbg += (xb - xa + 1) as u64;
             continue;
         }
@@ -337,11 +335,9 @@ fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
             add(&mut bg, pixel(row, x));
             nbg += 1;
         }
-        if y > y0 && y < y1 {
-            for x in x0 + 1..x1 {
-                add(&mut fg, pixel(row, x));
-            }
-            nfg += (x1 - x0 - 1).max(0) as u64;
+        if y > y0 && y < y1 && x1 > x0 + 1 {
+            add(&mut fg, channel_sums::<BPP>(&row[(x0 as usize + 1) * BPP..x1 as usize * BPP]));
+            nfg += (x1 - x0 - 1) as u64;
         }
     }
     if nbg == 0 || nfg == 0 {
@@ -385,6 +381,21 @@ fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     if sw > 0.0 {
         (m.x, m.y) = (sx / sw, sy / sw);
     }
+}
+
+/// Each channel's sum over `px` (a row's pixels), in sums the loop keeps in
+/// registers: one in memory, added to for each pixel, made refine wait on it.
+/// Mono pixels give their one channel three times. No row overflows a sum:
+/// 255 x `MAX_SIDE` < `u32::MAX`.
+#[inline(always)]
+fn channel_sums<const BPP: usize>(px: &[u8]) -> [u32; 3] {
+    let (mut a, mut b, mut c) = (0u32, 0u32, 0u32);
+    for p in px.chunks_exact(BPP) {
+        a += u32::from(p[0]);
+        b += u32::from(p[1.min(BPP - 1)]);
+        c += u32::from(p[2.min(BPP - 1)]);
+    }
+    [a, b, c]
 }
 
 /// Cuts row `y` (within the window) into runs of one class. The class is worked
