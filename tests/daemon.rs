@@ -611,7 +611,13 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
         assert!(!a.is_empty());
         assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>(), "{file}");
         for ((name, x), (_, y)) in a.iter().zip(&b) {
-            assert!(x == y, "{file}/{name} differs (live {live_do}, replayed {planned}):\n{}\n---\n{}\n{live_log}\n---\n{}", String::from_utf8_lossy(x), String::from_utf8_lossy(y), lab.log());
+            assert!(
+                x == y,
+                "{file}/{name} differs (live {live_do}, replayed {planned}):\n{}\n---\n{}\n{live_log}\n---\n{}",
+                String::from_utf8_lossy(x),
+                String::from_utf8_lossy(y),
+                lab.log()
+            );
         }
     }
 }
