@@ -357,6 +357,42 @@ fn latency_test_runs_between_mimic_and_real_yarp_both_ways() {
     assert!(rt.block_on(y.ns.query("/latencyTest/server")).is_err(), "a stopped server unregisters");
 }
 
+/// The cells of the first row named `name` in `table` (`p50 / p99` each, or `missing`).
+fn row_cells<'a>(table: &'a str, name: &str) -> Vec<&'a str> {
+    let line = table.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("no row {name:?} in:\n{table}"));
+    line[name.len()..].split("  ").map(str::trim).filter(|c| !c.is_empty()).collect()
+}
+
+#[test]
+fn the_latency_pairs_script_puts_all_four_pairings_beside_the_bare_tcp_floor() {
+    let prefix = std::env::var_os("MIMIC_YARP_PREFIX").expect("MIMIC_YARP_PREFIX (.ci/test sets it)");
+    let bin = std::path::Path::new(env!("CARGO_BIN_EXE_mimic")).parent().expect("the binaries' folder");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/yarp-latency-pairs.sh");
+    let child = std::process::Command::new("bash")
+        .args([script, "30", "1000 230400"])
+        .env("MIMIC_BIN", bin)
+        .env("MIMIC_YARP_PREFIX", prefix)
+        .env("LIMIT", "30")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("run the script");
+    let out = String::from_utf8_lossy(&wait_output(child, Duration::from_secs(300))).into_owned();
+    // microseconds first, then multiples of the floor; real YARP's own client may hang
+    // (its row is then `missing`), mimic's rows and the floor may not
+    let (us, times) = out.split_once("x floor").unwrap_or_else(|| panic!("no table of multiples:\n{out}"));
+    for name in ["bare tcp (floor)", "mimic -> mimic", "yarp -> mimic", "mimic -> yarp"] {
+        let cells = row_cells(us, name);
+        assert_eq!(cells.len(), 2, "{name}: {cells:?}\n{out}");
+        for c in &cells {
+            let q: Vec<f64> = c.split(" / ").map(|v| v.parse().unwrap_or(f64::NAN)).collect();
+            assert!(q.len() == 2 && 0.0 < q[0] && q[0] <= q[1], "{name}: {c:?}\n{out}");
+        }
+    }
+    assert_eq!(row_cells(times, "bare tcp (floor)"), ["1.00 / 1.00", "1.00 / 1.00"], "{out}");
+    assert!(row_cells(times, "mimic -> mimic").iter().all(|c| c.split(" / ").all(|v| v.parse::<f64>().is_ok_and(|r| r > 0.0))), "{out}");
+    assert!(out.lines().any(|l| l.ends_with("x yarp -> yarp")), "{out}");
+}
+
 /// `mimic record` beside real yarpdatadumper on one real `yarp write`: the same
 /// files; real yarpdataplayer plays mimic's recording, and `mimic replay` the
 /// dumper's, to a real `yarp read`.

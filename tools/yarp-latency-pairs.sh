@@ -10,14 +10,16 @@
 # Each client run (one size, one pairing) is bounded to LIMIT seconds (default 60), so that a
 # client that hangs costs that size of that pairing ("missing" in the table), not the run.
 #
-# Needs root (or user namespaces), YARP built by .ci/yarp.sh and `cargo build --release --workspace`.
+# Needs root (or user namespaces), YARP built by .ci/yarp.sh and `cargo build --release --workspace`
+# (MIMIC_BIN names another folder that holds mimic and mimic-latency).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 frames=${1:-1000}
 sizes=${2:-"1000 230400 921600"}
 prefix=${MIMIC_YARP_PREFIX:-$(bash .ci/yarp.sh | tail -n 1)}
-mimic=$PWD/target/release/mimic
-latency=$PWD/target/release/mimic-latency
+bin=${MIMIC_BIN:-$PWD/target/release}
+mimic=$bin/mimic
+latency=$bin/mimic-latency
 [ -x "$mimic" ] && [ -x "$latency" ] || { echo "build mimic first: cargo build --release --workspace" >&2; exit 1; }
 out=$(mktemp -d)
 
