@@ -575,6 +575,10 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
     // room, in the replay, to learn before the hand moves
     std::thread::sleep(Duration::from_secs(2));
     assert!(lab.learn("circle", 4).starts_with("[ok]"));
+    // the scene still for a while before the arm moves: the replay's do comes as its
+    // learn ends, a little later in the recording than this one when the machine is
+    // busy, and must not read frames where the arm passes in front of a board corner
+    std::thread::sleep(Duration::from_millis(1500));
     let live_do = lab.rpc("do circle cell 2");
     assert!(live_do.starts_with("[ok] planned"));
     assert!(lab.rpc("wait").starts_with("[ok] done"));
