@@ -12,9 +12,9 @@ use std::time::Instant;
 /// The most the floor will answer with: YARP's own latency test goes to 1 MB frames.
 pub const MAX_SIZE: usize = 16 << 20;
 
-/// Round trips, in microseconds, of `frames` requests answered with `size` bytes each,
+/// Round trips, in nanoseconds, of `frames` requests answered with `size` bytes each,
 /// one list a size, against a server in a child process started as `server`.
-pub fn measure(server: &mut Command, sizes: &[usize], frames: usize) -> Result<Vec<Vec<f64>>, String> {
+pub fn measure(server: &mut Command, sizes: &[usize], frames: usize) -> Result<Vec<Vec<u64>>, String> {
     if let Some(s) = sizes.iter().find(|&&s| s == 0 || s > MAX_SIZE) {
         return Err(format!("size {s}: give 1 to {MAX_SIZE} bytes"));
     }
@@ -37,7 +37,7 @@ pub fn measure(server: &mut Command, sizes: &[usize], frames: usize) -> Result<V
                 let t = Instant::now();
                 s.write_all(&ask).map_err(|e| e.to_string())?;
                 s.read_exact(&mut buf[..size]).map_err(|e| format!("the echo server's answer: {e}"))?;
-                times.push(t.elapsed().as_secs_f64() * 1e6);
+                times.push(t.elapsed().as_nanos() as u64);
             }
             all.push(times);
         }
@@ -67,10 +67,4 @@ pub fn serve() -> Result<(), String> {
         }
     }
     Ok(())
-}
-
-/// `q` of sorted `v` (0 to 1), the value at or above that share of the samples.
-pub fn quantile(sorted: &[f64], q: f64) -> f64 {
-    let k = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len().max(1)) - 1;
-    sorted.get(k).copied().unwrap_or(f64::NAN)
 }

@@ -232,19 +232,17 @@ fn round_trip(sizes: &[usize], frames: usize, json: bool) -> Result<(), String> 
         println!("{frames} round trips a size over bare loopback tcp, microseconds");
         println!("{:>10} {:>8} {:>8} {:>8} {:>8}", "size B", "p50", "p90", "p99", "max");
     }
-    for (size, mut t) in sizes.iter().zip(all) {
-        t.sort_by(f64::total_cmp);
-        let q = |p: f64| round_trip::quantile(&t, p);
+    for (size, times) in sizes.iter().zip(all) {
+        let mut hist = histogram()?;
+        for &t in &times {
+            let _ = hist.record(t.max(1));
+        }
+        let q = |p: f64| hist.value_at_quantile(p) as f64 / 1000.0;
+        let max = hist.max() as f64 / 1000.0;
         if json {
-            println!(
-                "{{\"size\":{size},\"frames\":{frames},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"max_us\":{:.1}}}",
-                q(0.5),
-                q(0.9),
-                q(0.99),
-                q(1.0)
-            );
+            println!("{{\"size\":{size},\"frames\":{frames},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"max_us\":{max:.1}}}", q(0.5), q(0.9), q(0.99));
         } else {
-            println!("{size:>10} {:>8.1} {:>8.1} {:>8.1} {:>8.1}", q(0.5), q(0.9), q(0.99), q(1.0));
+            println!("{size:>10} {:>8.1} {:>8.1} {:>8.1} {max:>8.1}", q(0.5), q(0.9), q(0.99));
         }
     }
     Ok(())
