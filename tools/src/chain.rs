@@ -103,7 +103,8 @@ pub(crate) async fn subscribe(ns: &NameServer, me: &str, source: &str) -> Result
     }
 }
 
-pub(crate) fn histogram() -> Result<Histogram<u64>, String> {
+/// Latencies in nanoseconds, 1 ns to 100 s, three significant digits.
+pub fn histogram() -> Result<Histogram<u64>, String> {
     Histogram::new_with_bounds(1, 100_000_000_000, 3).map_err(|e| format!("histogram: {e}"))
 }
 

@@ -18,6 +18,7 @@ use mimic_ipc::header::{monotonic_ns, FrameHeader, PixelFormat, MAX_SIDE};
 use mimic_protocol::bottle::{encode_item, encode_mixed_head, skim, tag, Limits, Value};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Port, PortOptions};
+use mimic_tools::chain::histogram;
 use mimic_tools::round_trip;
 
 #[derive(Parser, Debug)]
@@ -263,11 +264,6 @@ fn publisher(transport: Transport, target: &str, load: &Load, name_server: Optio
         c.args(["--name-server", ns]);
     }
     c.stdout(Stdio::null()).spawn().map_err(|e| format!("cannot start the publisher: {e}"))
-}
-
-fn histogram() -> Result<Histogram<u64>, String> {
-    // nanoseconds, 1 ns to 100 s, three significant digits
-    Histogram::new_with_bounds(1, 100_000_000_000, 3).map_err(|e| format!("histogram: {e}"))
 }
 
 /// How long the subscriber waits for a frame before it decides the publisher is done.
