@@ -2,7 +2,7 @@
 //! occlusion, two classes, no marker at all, strides and layouts.
 
 use mimic::vision::boxes::Kind;
-use mimic::vision::{ColorClass, ImageView, Layout, TrackError, Tracker};
+use mimic::vision::{ColorClass, ImageView, Layout, Marker, TrackError, Tracker, MIN_MARGIN};
 
 const W: usize = 640;
 const H: usize = 480;
@@ -229,6 +229,69 @@ fn roi_mode_never_reports_a_marker_clipped_by_its_window() {
     let m = tracker.track(&view(&moved, Layout::Rgb8, W * 3)).expect("track")[0].expect("seen");
     assert_near((m.x, m.y), (x, 200.0), 0.25);
     assert_eq!(tracker.full_searches, 2, "a marker at the window's edge sends the tracker to the whole frame");
+}
+
+/// Frames of a red disc at each of `xs` (y 200) beside a green one standing still.
+fn red_at(xs: &[f64]) -> Vec<Vec<u8>> {
+    xs.iter()
+        .map(|&x| {
+            let mut c = Canvas::new();
+            c.disc(x, 200.0, 6.0, RED);
+            c.disc(600.0, 440.0, 6.0, GREEN);
+            c.bytes(Layout::Rgb8, W * 3)
+        })
+        .collect()
+}
+
+/// Tracks each frame, checking the red marker where it was drawn (unseen where
+/// it is off the image; anywhere on it while the edge cuts it), and returns the
+/// whole-frame searches.
+fn follow(tracker: &mut Tracker, xs: &[f64]) -> u64 {
+    for (&x, bytes) in xs.iter().zip(red_at(xs)) {
+        let m = tracker.track(&view(&bytes, Layout::Rgb8, W * 3)).expect("track")[0];
+        match m {
+            Some(m) if x >= 7.0 => assert_near((m.x, m.y), (x, 200.0), 0.25),
+            Some(m) => assert!(x > -6.0 && m.x < 7.0, "red at {x} found at {m:?}"),
+            None => assert!(x < 7.0, "red at {x} not found"),
+        }
+    }
+    tracker.full_searches
+}
+
+#[test]
+fn a_still_marker_is_searched_in_a_window_of_the_least_margin() {
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    follow(&mut tracker, &[300.0; 4]);
+    assert_eq!(tracker.full_searches, 1);
+    let window = |m: &Option<Marker>| {
+        let m = m.expect("seen");
+        ((m.max.0 - m.min.0) as usize + 1 + 2 * MIN_MARGIN) * ((m.max.1 - m.min.1) as usize + 1 + 2 * MIN_MARGIN)
+    };
+    let frame = &red_at(&[300.0])[0];
+    let markers = tracker.track(&view(frame, Layout::Rgb8, W * 3)).expect("track").to_vec();
+    assert_eq!(tracker.searched, markers.iter().map(window).sum::<usize>() as u64, "{markers:?}");
+}
+
+#[test]
+fn a_marker_faster_than_the_margin_is_followed_by_its_last_move() {
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    let step = tracker.margin as f64 + 6.0;
+    let xs: Vec<f64> = (0..12).map(|k| 40.0 + step * k as f64).collect();
+    // the first frame and the first move are whole-frame searches; then the move is known
+    assert_eq!(follow(&mut tracker, &xs), 2);
+}
+
+#[test]
+fn a_marker_that_stops_turns_or_leaves_the_image_is_never_misplaced() {
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    // 20 px a frame, a dead stop, still, then back the other way and off the left edge
+    let mut xs: Vec<f64> = (0..6).map(|k| 200.0 + 20.0 * k as f64).collect();
+    xs.extend([300.0; 3]);
+    xs.extend((1..20).map(|k| 300.0 - 20.0 * k as f64));
+    // Whole-frame searches: the first frame, the turn (the stop is within the
+    // window, margin 24 around a box 20 px on; the turn is not), and each of the
+    // four frames with the marker off the image.
+    assert_eq!(follow(&mut tracker, &xs), 1 + 1 + 4);
 }
 
 #[test]

@@ -85,8 +85,12 @@ pub struct Tracker {
     /// A row's box-test words.
     words: Vec<u64>,
     min_area: Vec<u32>,
-    /// Pixels searched around a marker's last bounding box in [`Tracker::track`].
+    /// The most pixels [`Tracker::track`] searches around a marker's predicted
+    /// box; the margin it uses is [`MIN_MARGIN`] plus the marker's last move.
     pub margin: usize,
+    /// Each class's move between the last two frames it was tracked in (px);
+    /// `None` where that is not known.
+    motion: Vec<Option<(i64, i64)>>,
     runs: Vec<Run>,
     parent: Vec<u32>,
     region_of: Vec<u32>,
@@ -96,7 +100,13 @@ pub struct Tracker {
     found: Vec<Option<Marker>>,
     /// How many of the last [`Tracker::track`] calls searched the whole frame.
     pub full_searches: u64,
+    /// Pixels the last search read (every window of a [`Tracker::track`] call).
+    pub searched: u64,
 }
+
+/// The least margin around a marker's predicted box: room for it to speed up,
+/// stop, or grow by this many pixels from one frame to the next.
+pub const MIN_MARGIN: usize = 8;
 
 const NO_REGION: u32 = u32::MAX;
 
@@ -115,6 +125,7 @@ impl Tracker {
             lut,
             min_area: classes.iter().map(|c| c.min_area.max(1)).collect(),
             margin: 24,
+            motion: vec![None; classes.len()],
             runs: Vec::new(),
             parent: Vec::new(),
             region_of: Vec::new(),
@@ -123,26 +134,38 @@ impl Tracker {
             previous: vec![None; classes.len()],
             found: vec![None; classes.len()],
             full_searches: 0,
+            searched: 0,
         })
     }
 
     /// Every class's marker in the whole frame (`None`: not seen).
     pub fn find(&mut self, img: &ImageView) -> Result<&[Option<Marker>], TrackError> {
         self.check(img)?;
-        self.search(img, Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() });
+        // what comes before this frame is not known: the next track starts afresh
+        self.motion.iter_mut().for_each(|m| *m = None);
+        self.searched = 0;
+        self.search_all(img);
         Ok(&self.markers)
+    }
+
+    fn search_all(&mut self, img: &ImageView) {
+        self.search(img, Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() });
     }
 
     /// As [`Tracker::find`], but searching only around the markers of the last
     /// frame when every class was seen there; the whole frame again when one is lost.
+    /// Each window is centred where the marker's last move takes it, with a margin
+    /// of [`MIN_MARGIN`] plus that move (at most [`Tracker::margin`]): a marker
+    /// standing still costs a small window, one moving fast is still found in it.
     pub fn track(&mut self, img: &ImageView) -> Result<&[Option<Marker>], TrackError> {
         self.check(img)?;
-        // Each class in a window around its own last box: two markers far apart
+        // Each class in a window around its own box: two markers far apart
         // cost two small windows, not the rectangle that spans both.
         self.previous.clone_from(&self.markers);
+        self.searched = 0;
         let mut lost = false;
         for k in 0..self.previous.len() {
-            match self.previous[k].map(|m| self.window_around(img, &m)) {
+            match self.previous[k].map(|m| self.window_around(img, &m, self.motion[k])).filter(|w| w.x0 < w.x1 && w.y0 < w.y1) {
                 Some(w) => {
                     self.search(img, w);
                     self.found[k] = self.markers[k];
@@ -158,10 +181,24 @@ impl Tracker {
         }
         if lost {
             self.full_searches += 1;
-            return self.find(img);
+            self.search_all(img);
+        } else {
+            self.markers.clone_from(&self.found);
         }
-        self.markers.clone_from(&self.found);
+        self.learn_motion();
         Ok(&self.markers)
+    }
+
+    /// Each class's move from the last frame to this one, rounded to whole pixels.
+    /// (After a jump the next window is in the wrong place, and the whole frame,
+    /// searched again, gives the move its true size.)
+    fn learn_motion(&mut self) {
+        for ((motion, before), now) in self.motion.iter_mut().zip(&self.previous).zip(&self.markers) {
+            *motion = match (before, now) {
+                (Some(a), Some(b)) => Some(((b.x - a.x).round() as i64, (b.y - a.y).round() as i64)),
+                _ => None,
+            };
+        }
     }
 
     /// The box tests this tracker scans with.
@@ -186,17 +223,25 @@ impl Tracker {
         Ok(())
     }
 
-    fn window_around(&self, img: &ImageView, m: &Marker) -> Window {
-        let g = self.margin;
+    /// The window around `m`'s box moved on by `motion`; without a motion, the
+    /// box where it was with the whole margin. Empty when it falls off the image.
+    fn window_around(&self, img: &ImageView, m: &Marker, motion: Option<(i64, i64)>) -> Window {
+        let ((dx, dy), g) = match motion {
+            Some(d) => (d, (MIN_MARGIN + d.0.unsigned_abs().max(d.1.unsigned_abs()) as usize).min(self.margin)),
+            None => ((0, 0), self.margin),
+        };
+        let g = g as i64;
+        let at = |v: u16, d: i64, hi: usize| (i64::from(v) + d).clamp(0, hi as i64) as usize;
         Window {
-            x0: usize::from(m.min.0).saturating_sub(g),
-            y0: usize::from(m.min.1).saturating_sub(g),
-            x1: (usize::from(m.max.0) + 1 + g).min(img.width()),
-            y1: (usize::from(m.max.1) + 1 + g).min(img.height()),
+            x0: at(m.min.0, dx - g, img.width()),
+            y0: at(m.min.1, dy - g, img.height()),
+            x1: at(m.max.0, dx + g + 1, img.width()),
+            y1: at(m.max.1, dy + g + 1, img.height()),
         }
     }
 
     fn search(&mut self, img: &ImageView, w: Window) {
+        self.searched += ((w.x1 - w.x0) * (w.y1 - w.y0)) as u64;
         self.runs.clear();
         let bpp = img.layout().bytes_per_pixel();
         // a window's rows are far apart in memory, and a frame that just came is in

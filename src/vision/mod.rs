@@ -18,4 +18,4 @@ pub mod track;
 
 pub use classes::{ClassError, ColorClass, Lut, MAX_CLASSES};
 pub use image::{ImageError, ImageView, Layout};
-pub use markers::{Marker, Region, TrackError, Tracker};
+pub use markers::{Marker, Region, TrackError, Tracker, MIN_MARGIN};
