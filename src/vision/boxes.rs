@@ -94,30 +94,39 @@ impl Boxes {
     /// `j` of the block is in some box; a last part block is tested from a copy,
     /// its missing pixels out.
     pub fn row(&self, px: &[u8], out: &mut Vec<u64>) {
+        self.row_in(px, &self.patterns, out);
+    }
+
+    /// As [`Boxes::row`], on the box of class `k` alone.
+    pub fn row_of(&self, px: &[u8], k: usize, out: &mut Vec<u64>) {
+        self.row_in(px, &self.patterns[k..=k], out);
+    }
+
+    fn row_in(&self, px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
         let block = 3 * self.kind.block();
         if block == 0 {
             return;
         }
-        self.blocks(px, out);
+        self.blocks(px, patterns, out);
         let tail = px.chunks_exact(block).remainder();
         if !tail.is_empty() {
             let mut copy = [0u8; 192];
             copy[..tail.len()].copy_from_slice(tail);
-            self.blocks(&copy[..block], out);
+            self.blocks(&copy[..block], patterns, out);
             if let Some(last) = out.last_mut() {
                 *last &= (1u64 << (tail.len() / 3)) - 1;
             }
         }
     }
 
-    fn blocks(&self, px: &[u8], out: &mut Vec<u64>) {
+    fn blocks(&self, px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
         match self.kind {
             // SAFETY: `runs_here` checked the CPU when the kind was chosen, and
             // `chunks_exact` hands each test a whole block to load from.
             #[cfg(target_arch = "x86_64")]
-            Kind::Avx512 => unsafe { x86::row64(px, &self.patterns, out) },
+            Kind::Avx512 => unsafe { x86::row64(px, patterns, out) },
             #[cfg(target_arch = "x86_64")]
-            Kind::Avx2 => unsafe { x86::row32(px, &self.patterns, out) },
+            Kind::Avx2 => unsafe { x86::row32(px, patterns, out) },
             _ => {}
         }
     }
@@ -258,13 +267,18 @@ mod tests {
             for kind in Kind::ALL.into_iter().filter(|k| k.block() > 0 && k.runs_here()) {
                 let b = Boxes::new(&boxes, kind);
                 let n = 3 * kind.block();
-                // whole blocks and a part one
+                // whole blocks and a part one; all boxes, and each alone
                 for len in [192, 3 * (seed % 64) as usize] {
-                    let mut words = Vec::new();
-                    b.row(&px[..len], &mut words);
-                    prop_assert_eq!(words.len(), len.div_ceil(n));
-                    for (k, w) in words.iter().enumerate() {
-                        prop_assert_eq!(*w, reference(&px[k * n..((k + 1) * n).min(len)], &boxes), "{:?}", kind);
+                    for alone in std::iter::once(None).chain((0..boxes.len()).map(Some)) {
+                        let mut words = Vec::new();
+                        let want = match alone {
+                            None => { b.row(&px[..len], &mut words); &boxes[..] }
+                            Some(c) => { b.row_of(&px[..len], c, &mut words); &boxes[c..=c] }
+                        };
+                        prop_assert_eq!(words.len(), len.div_ceil(n));
+                        for (k, w) in words.iter().enumerate() {
+                            prop_assert_eq!(*w, reference(&px[k * n..((k + 1) * n).min(len)], want), "{:?} {:?}", kind, alone);
+                        }
                     }
                 }
             }

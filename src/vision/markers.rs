@@ -82,6 +82,9 @@ pub enum TrackError {
 pub struct Tracker {
     lut: Lut,
     boxes: Boxes,
+    /// Whether class `k`'s box meets no box of a class before it: its pixels are
+    /// then exactly those in its box, and a window searched for it alone tests that box alone.
+    alone: Vec<bool>,
     /// A row's box-test words.
     words: Vec<u64>,
     min_area: Vec<u32>,
@@ -119,8 +122,11 @@ impl Tracker {
     pub fn with_kind(classes: &[ColorClass], layout: Layout, kind: Kind) -> Result<Self, TrackError> {
         let lut = Lut::compile(classes, layout)?;
         let kind = if layout == Layout::Mono8 { Kind::Scalar } else { kind };
+        let meets = |a: &([u8; 3], [u8; 3]), b: &([u8; 3], [u8; 3])| (0..3).all(|c| a.0[c].max(b.0[c]) <= a.1[c].min(b.1[c]));
+        let alone = (0..lut.boxes.len()).map(|k| lut.boxes[..k].iter().all(|b| !meets(b, &lut.boxes[k]))).collect();
         Ok(Tracker {
             boxes: Boxes::new(&lut.boxes, kind),
+            alone,
             words: Vec::new(),
             lut,
             min_area: classes.iter().map(|c| c.min_area.max(1)).collect(),
@@ -149,7 +155,7 @@ impl Tracker {
     }
 
     fn search_all(&mut self, img: &ImageView) {
-        self.search(img, Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() });
+        self.search(img, Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() }, None);
     }
 
     /// As [`Tracker::find`], but searching only around the markers of the last
@@ -167,7 +173,7 @@ impl Tracker {
         for k in 0..self.previous.len() {
             match self.previous[k].map(|m| self.window_around(img, &m, self.motion[k])).filter(|w| w.x0 < w.x1 && w.y0 < w.y1) {
                 Some(w) => {
-                    self.search(img, w);
+                    self.search(img, w, Some(k));
                     self.found[k] = self.markers[k];
                     // A marker that reaches the window's edge may go on beyond it:
                     // its box and centroid would be clipped, so look at the whole frame.
@@ -211,7 +217,9 @@ impl Tracker {
         self.lut.layout
     }
 
-    /// The regions of the last search (all classes, any size).
+    /// The regions of the last search (any size): of all classes after
+    /// [`Tracker::find`]; after [`Tracker::track`], of its last window, which may
+    /// hold its own class's alone.
     pub fn regions(&self) -> &[Region] {
         &self.regions
     }
@@ -240,7 +248,9 @@ impl Tracker {
         }
     }
 
-    fn search(&mut self, img: &ImageView, w: Window) {
+    /// Finds the markers in `w`: of every class, or (where that is quicker) of class `only`
+    /// alone, whose marker is then the only one found.
+    fn search(&mut self, img: &ImageView, w: Window, only: Option<usize>) {
         self.searched += ((w.x1 - w.x0) * (w.y1 - w.y0)) as u64;
         self.runs.clear();
         let bpp = img.layout().bytes_per_pixel();
@@ -252,16 +262,20 @@ impl Tracker {
             if window && y + PREFETCH_ROWS < w.y1 {
                 prefetch(&img.row(y + PREFETCH_ROWS)[w.x0 * bpp..w.x1 * bpp]);
             }
-            match (bpp, self.boxes.kind()) {
-                (1, _) => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
-                (_, Kind::Scalar) => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
+            match (bpp, self.boxes.kind(), only.filter(|&k| self.alone[k])) {
+                (1, _, _) => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
+                (_, Kind::Scalar, _) => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
+                (_, _, Some(k)) => scan_row_class(&self.boxes, k, img.row(y), y, w, &mut self.words, &mut self.runs),
                 _ => scan_row_boxes(&self.lut, &self.boxes, img.row(y), y, w, &mut self.words, &mut self.runs),
             }
         }
         self.join();
         self.collect();
-        for m in self.markers.iter_mut().flatten() {
-            refine(img, m);
+        for (k, m) in self.markers.iter_mut().enumerate() {
+            match m {
+                Some(m) if only.is_none_or(|o| o == k) => refine(img, m),
+                _ => *m = None,
+            }
         }
     }
 
@@ -507,6 +521,46 @@ fn scan_row_boxes(lut: &Lut, boxes: &Boxes, row: &[u8], y: usize, w: Window, wor
         }
     }
     run.end(runs, n);
+}
+
+/// As [`scan_row_boxes`] for class `k` alone, whose box holds exactly its
+/// pixels: a run is a stretch of set bits of its box test, found a word at a
+/// time, and no table is looked at.
+fn scan_row_class(boxes: &Boxes, k: usize, row: &[u8], y: usize, w: Window, words: &mut Vec<u64>, runs: &mut Vec<Run>) {
+    let n = w.x1 - w.x0;
+    let block = boxes.kind().block();
+    words.clear();
+    let whole = (n.div_ceil(block) * block).min(row.len() / 3 - w.x0);
+    boxes.row_of(&row[w.x0 * 3..(w.x0 + whole) * 3], k, words);
+    let run = |from: usize, to: usize| Run { y: y as u16, x0: (w.x0 + from) as u16, x1: (w.x0 + to) as u16, class: k as u8 };
+    // where the run being cut began, if one is
+    let mut open = None;
+    for (i, &word) in words.iter().enumerate() {
+        let (at, len) = (i * block, block.min(n - i * block));
+        // bits past the window's end are not looked at
+        let bits = if len == 64 { word } else { word & ((1 << len) - 1) };
+        let mut j = 0;
+        while j < len {
+            let rest = bits >> j;
+            match open {
+                None if rest == 0 => break,
+                None => {
+                    j += rest.trailing_zeros() as usize;
+                    open = Some(at + j);
+                }
+                Some(from) => {
+                    j = (j + rest.trailing_ones() as usize).min(len);
+                    if j < len {
+                        runs.push(run(from, at + j));
+                        open = None;
+                    }
+                }
+            }
+        }
+    }
+    if let Some(from) = open {
+        runs.push(run(from, n));
+    }
 }
 
 /// The run being cut from a row: what each pixel's class mask does to it.
