@@ -371,6 +371,8 @@ fn refine(img: &ImageView, m: &mut Marker) {
     }
 }
 
+// AVX2 and FMA where the CPU has them: the weights in four lanes, not two
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
 fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     let (w, h) = (img.width() as i64, img.height() as i64);
     let (x0, y0, x1, y1) = (i64::from(m.min.0), i64::from(m.min.1), i64::from(m.max.0), i64::from(m.max.1));
