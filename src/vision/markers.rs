@@ -418,21 +418,23 @@ fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
     for y in (y0 - 1).max(0)..=(y1 + 1).min(h - 1) {
         let row = &img.row(y as usize)[xa * BPP..(xb + 1) * BPP];
-        // four pixels at a time in four sums each, which the compiler keeps in lanes
+        // four pixels at a time in four sums each, which the compiler keeps in lanes;
+        // their x carried along in floats (an integer's conversion cost more than the weight)
         let (mut lw, mut lx) = ([0.0f64; 4], [0.0f64; 4]);
+        let mut xs: [f64; 4] = std::array::from_fn(|l| (xa + l) as f64);
         let mut quads = row.chunks_exact(4 * BPP);
-        for (q, px) in (&mut quads).enumerate() {
+        for px in &mut quads {
             for l in 0..4 {
                 let a = weight(&px[l * BPP..]);
                 lw[l] += a;
-                lx[l] += a * (xa + 4 * q + l) as f64;
+                lx[l] += a * xs[l];
+                xs[l] += 4.0;
             }
         }
-        let done = (row.len() / BPP) & !3;
         for (i, px) in quads.remainder().chunks_exact(BPP).enumerate() {
             let a = weight(px);
             lw[i] += a;
-            lx[i] += a * (xa + done + i) as f64;
+            lx[i] += a * xs[i];
         }
         let rw = (lw[0] + lw[1]) + (lw[2] + lw[3]);
         sw += rw;
