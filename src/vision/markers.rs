@@ -418,6 +418,15 @@ fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
     for y in (y0 - 1).max(0)..=(y1 + 1).min(h - 1) {
         let row = &img.row(y as usize)[xa * BPP..(xb + 1) * BPP];
+        #[cfg(target_arch = "x86_64")]
+        if BPP == 3 && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX2 and FMA.
+            let (rw, rx) = unsafe { x86::row_weights(row, e, k, xa as f64) };
+            sw += rw;
+            sx += rx;
+            sy += rw * y as f64;
+            continue;
+        }
         // four pixels at a time in four sums each, which the compiler keeps in lanes;
         // their x carried along in floats (an integer's conversion cost more than the weight)
         let (mut lw, mut lx) = ([0.0f64; 4], [0.0f64; 4]);
@@ -443,6 +452,72 @@ fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     }
     if sw > 0.0 {
         (m.x, m.y) = (sx / sw, sy / sw);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    /// The bytes of channel `c` of four 3-byte pixels, each in the low byte of a
+    /// 32-bit lane (0x80: a zero byte).
+    const fn channel(c: usize) -> [u8; 16] {
+        let mut m = [0x80u8; 16];
+        let mut l = 0;
+        while l < 4 {
+            m[4 * l] = (3 * l + c) as u8;
+            l += 1;
+        }
+        m
+    }
+    const CHANNELS: [[u8; 16]; 3] = [channel(0), channel(1), channel(2)];
+
+    /// Refine's sums over one row of 3-byte pixels, the first at `x0`: of the
+    /// weights `(p.e - k)` clamped to 0..1, and of the weights times x. Four
+    /// pixels a step, each channel's four bytes made floats by one shuffle and
+    /// one conversion; the last pixels (where a 16-byte load would pass the
+    /// row's end) one by one.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn row_weights(row: &[u8], e: [f64; 3], k: f64, x0: f64) -> (f64, f64) {
+        let pick: [__m128i; 3] = CHANNELS.map(|m| unsafe { _mm_loadu_si128(m.as_ptr().cast()) });
+        let (e0, e1, e2, kk) = (_mm256_set1_pd(e[0]), _mm256_set1_pd(e[1]), _mm256_set1_pd(e[2]), _mm256_set1_pd(k));
+        let (zero, one, four) = (_mm256_setzero_pd(), _mm256_set1_pd(1.0), _mm256_set1_pd(4.0));
+        let mut xs = _mm256_setr_pd(x0, x0 + 1.0, x0 + 2.0, x0 + 3.0);
+        let (mut sw, mut sx) = (zero, zero);
+        let mut i = 0;
+        while i + 16 <= row.len() {
+            // SAFETY: bytes i..i + 16 are in the row.
+            let v = unsafe { _mm_loadu_si128(row.as_ptr().add(i).cast()) };
+            let (p0, p1, p2) = (
+                _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[0])),
+                _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[1])),
+                _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[2])),
+            );
+            let t = _mm256_sub_pd(_mm256_fmadd_pd(p2, e2, _mm256_fmadd_pd(p1, e1, _mm256_mul_pd(p0, e0))), kk);
+            let a = _mm256_min_pd(_mm256_max_pd(t, zero), one);
+            sw = _mm256_add_pd(sw, a);
+            sx = _mm256_fmadd_pd(a, xs, sx);
+            xs = _mm256_add_pd(xs, four);
+            i += 12;
+        }
+        let sum = |v: __m256d| {
+            let mut l = [0.0f64; 4];
+            // SAFETY: four lanes into four floats.
+            unsafe { _mm256_storeu_pd(l.as_mut_ptr(), v) };
+            (l[0] + l[1]) + (l[2] + l[3])
+        };
+        let (mut w, mut wx) = (sum(sw), sum(sx));
+        let mut x = x0 + (i / 3) as f64;
+        for p in row[i..].chunks_exact(3) {
+            let a = (f64::from(p[0]) * e[0] + f64::from(p[1]) * e[1] + f64::from(p[2]) * e[2] - k).clamp(0.0, 1.0);
+            w += a;
+            wx += a * x;
+            x += 1.0;
+        }
+        (w, wx)
     }
 }
 
