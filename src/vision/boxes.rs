@@ -102,6 +102,23 @@ impl Boxes {
         self.row_in(px, &self.patterns[k..=k], out);
     }
 
+    /// As [`Boxes::row_of`] on `rows` rows at once, row `r` being
+    /// `px[r * stride..][..len]` with `len` whole blocks (a row that does not hold
+    /// them is tested in part, as `row_of` tests a part block): the tests' constants
+    /// are loaded once, not once a row.
+    pub fn rows_of(&self, px: &[u8], stride: usize, rows: usize, len: usize, k: usize, out: &mut Vec<u64>) {
+        let block = 3 * self.kind.block();
+        let fits = block > 0 && len.is_multiple_of(block) && (rows == 0 || (rows - 1) * stride + len <= px.len());
+        match self.kind {
+            // SAFETY: as in `blocks`; every row's `len` bytes lie in `px`, checked above.
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx512 if fits => unsafe { x86::rows64(px, stride, rows, len, &self.patterns[k..=k], out) },
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx2 if fits => unsafe { x86::rows32(px, stride, rows, len, &self.patterns[k..=k], out) },
+            _ => (0..rows).for_each(|r| self.row_of(px.get(r * stride..).map_or(&[], |p| &p[..len.min(p.len())]), k, out)),
+        }
+    }
+
     fn row_in(&self, px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
         let block = 3 * self.kind.block();
         if block == 0 {
@@ -152,6 +169,30 @@ mod x86 {
     pub unsafe fn row64(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
         for b in px.chunks_exact(192) {
             out.push(unsafe { bits64(b, patterns) });
+        }
+    }
+
+    /// # Safety
+    /// The CPU must have AVX-512BW and BMI2.
+    #[target_feature(enable = "avx512bw,bmi2")]
+    pub unsafe fn rows64(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
+        out.reserve(rows * len / 192);
+        for r in 0..rows {
+            for b in px[r * stride..r * stride + len].chunks_exact(192) {
+                out.push(unsafe { bits64(b, patterns) });
+            }
+        }
+    }
+
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn rows32(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
+        out.reserve(rows * len / 96);
+        for r in 0..rows {
+            for b in px[r * stride..r * stride + len].chunks_exact(96) {
+                out.push(unsafe { bits32(b, patterns) });
+            }
         }
     }
 
@@ -279,6 +320,33 @@ mod tests {
                         for (k, w) in words.iter().enumerate() {
                             prop_assert_eq!(*w, reference(&px[k * n..((k + 1) * n).min(len)], want), "{:?} {:?}", kind, alone);
                         }
+                    }
+                }
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn rows_at_once_are_tested_as_row_after_row(
+            px in prop::collection::vec(any::<u8>(), 600..1200),
+            rows in 0usize..5,
+            len in 0usize..80,
+            pad in 0usize..40,
+        ) {
+            let boxes = [([10, 20, 30], [200, 210, 220]), ([0, 0, 0], [90, 255, 90])];
+            for kind in Kind::ALL.into_iter().filter(|k| k.block() > 0 && k.runs_here()) {
+                let b = Boxes::new(&boxes, kind);
+                // whole blocks or not, rows in the slice or not
+                for len in [3 * kind.block(), 3 * len] {
+                    let stride = len + pad;
+                    for k in 0..boxes.len() {
+                        let (mut at_once, mut each) = (Vec::new(), Vec::new());
+                        b.rows_of(&px, stride, rows, len, k, &mut at_once);
+                        for r in 0..rows {
+                            b.row_of(px.get(r * stride..).map_or(&[], |p| &p[..len.min(p.len())]), k, &mut each);
+                        }
+                        prop_assert_eq!(&at_once, &each, "{:?}, {} rows of {} bytes, stride {}", kind, rows, len, stride);
                     }
                 }
             }

@@ -74,4 +74,15 @@ impl<'a> ImageView<'a> {
         let start = y * self.stride;
         &self.data[start..start + self.width * self.layout.bytes_per_pixel()]
     }
+
+    /// Pixels `x0..x1` of rows `y0..y1` (none empty) as one slice, from the first
+    /// row's `x0` to the last row's `x1`: row `y0 + r` starts at `r * stride()`.
+    pub fn rows(&self, x0: usize, x1: usize, y0: usize, y1: usize) -> &'a [u8] {
+        let bpp = self.layout.bytes_per_pixel();
+        &self.data[y0 * self.stride + x0 * bpp..(y1 - 1) * self.stride + x1 * bpp]
+    }
+
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
 }

@@ -258,15 +258,20 @@ impl Tracker {
         // no cache of this core: its rows ahead are asked for before they are read
         // (whole rows follow one another, which the hardware sees for itself)
         let window = w.x1 - w.x0 < img.width();
-        for y in w.y0..w.y1 {
-            if window && y + PREFETCH_ROWS < w.y1 {
-                prefetch(&img.row(y + PREFETCH_ROWS)[w.x0 * bpp..w.x1 * bpp]);
-            }
-            match (bpp, self.boxes.kind(), only.filter(|&k| self.alone[k])) {
-                (1, _, _) => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
-                (_, Kind::Scalar, _) => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
-                (_, _, Some(k)) => scan_row_class(&self.boxes, k, img.row(y), y, w, &mut self.words, &mut self.runs),
-                _ => scan_row_boxes(&self.lut, &self.boxes, img.row(y), y, w, &mut self.words, &mut self.runs),
+        let kind = self.boxes.kind();
+        match only.filter(|&k| self.alone[k] && bpp == 3 && kind != Kind::Scalar) {
+            Some(k) => scan_class(img, &self.boxes, k, w, &mut self.words, &mut self.runs),
+            None => {
+                for y in w.y0..w.y1 {
+                    if window && y + PREFETCH_ROWS < w.y1 {
+                        prefetch(&img.row(y + PREFETCH_ROWS)[w.x0 * bpp..w.x1 * bpp]);
+                    }
+                    match (bpp, kind) {
+                        (1, _) => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
+                        (_, Kind::Scalar) => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
+                        _ => scan_row_boxes(&self.lut, &self.boxes, img.row(y), y, w, &mut self.words, &mut self.runs),
+                    }
+                }
             }
         }
         self.join();
@@ -602,15 +607,34 @@ fn scan_row_boxes(lut: &Lut, boxes: &Boxes, row: &[u8], y: usize, w: Window, wor
     run.end(runs, n);
 }
 
-/// As [`scan_row_boxes`] for class `k` alone, whose box holds exactly its
-/// pixels: a run is a stretch of set bits of its box test, found a word at a
-/// time, and no table is looked at.
-fn scan_row_class(boxes: &Boxes, k: usize, row: &[u8], y: usize, w: Window, words: &mut Vec<u64>, runs: &mut Vec<Run>) {
-    let n = w.x1 - w.x0;
+/// The runs of class `k` alone in window `w` of a 3-byte image, where its box holds
+/// exactly its pixels: the window's rows are box-tested a few at a time (the next
+/// few asked for from memory meanwhile), and a run is a stretch of set bits, found
+/// a word at a time; no table is looked at.
+fn scan_class(img: &ImageView, boxes: &Boxes, k: usize, w: Window, words: &mut Vec<u64>, runs: &mut Vec<Run>) {
     let block = boxes.kind().block();
-    words.clear();
-    let whole = (n.div_ceil(block) * block).min(row.len() / 3 - w.x0);
-    boxes.row_of(&row[w.x0 * 3..(w.x0 + whole) * 3], k, words);
+    // whole blocks, on the row's own pixels past the window where it has them
+    // (their bits are not looked at); at the image's right edge a part block
+    let whole = ((w.x1 - w.x0).div_ceil(block) * block).min(img.width() - w.x0);
+    let per_row = whole.div_ceil(block);
+    let mut y = w.y0;
+    while y < w.y1 {
+        let to = (y + PREFETCH_ROWS).min(w.y1);
+        for ahead in to..(to + PREFETCH_ROWS).min(w.y1) {
+            prefetch(&img.row(ahead)[w.x0 * 3..w.x1 * 3]);
+        }
+        words.clear();
+        boxes.rows_of(img.rows(w.x0, w.x0 + whole, y, to), img.stride(), to - y, whole * 3, k, words);
+        for (r, row) in words.chunks(per_row).enumerate() {
+            cut_runs(row, block, y + r, w, k, runs);
+        }
+        y = to;
+    }
+}
+
+/// Class `k`'s runs in row `y` of window `w`, from its box test's words.
+fn cut_runs(words: &[u64], block: usize, y: usize, w: Window, k: usize, runs: &mut Vec<Run>) {
+    let n = w.x1 - w.x0;
     let run = |from: usize, to: usize| Run { y: y as u16, x0: (w.x0 + from) as u16, x1: (w.x0 + to) as u16, class: k as u8 };
     // where the run being cut began, if one is
     let mut open = None;
