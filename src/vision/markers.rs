@@ -376,7 +376,8 @@ fn refine(img: &ImageView, m: &mut Marker) {
     }
 }
 
-// AVX2 and FMA where the CPU has them: the weights in four lanes, not two
+// compiled for AVX2 and FMA too, where the CPU has them: the sums, and mono pixels'
+// weights, in four lanes rather than two (3-byte pixels' weights are `x86::row_weights`)
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
 fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     let (w, h) = (img.width() as i64, img.height() as i64);
