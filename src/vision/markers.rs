@@ -482,7 +482,7 @@ mod x86 {
     /// weights `(p.e - k)` clamped to 0..1, and of the weights times x. Four
     /// pixels a step, each channel's four bytes made floats by one shuffle and
     /// one conversion; the last pixels (where a 16-byte load would pass the
-    /// row's end) one by one.
+    /// row's end) from a copy, the lanes beyond the row left out.
     ///
     /// # Safety
     /// The CPU must have AVX2 and FMA.
@@ -493,21 +493,31 @@ mod x86 {
         let (zero, one, four) = (_mm256_setzero_pd(), _mm256_set1_pd(1.0), _mm256_set1_pd(4.0));
         let mut xs = _mm256_setr_pd(x0, x0 + 1.0, x0 + 2.0, x0 + 3.0);
         let (mut sw, mut sx) = (zero, zero);
-        let mut i = 0;
-        while i + 16 <= row.len() {
-            // SAFETY: bytes i..i + 16 are in the row.
-            let v = unsafe { _mm_loadu_si128(row.as_ptr().add(i).cast()) };
+        // the row's last pixels (under 16 bytes) from a copy, their lanes past its end masked out
+        let mut tail = [0u8; 32];
+        let whole = row.len().saturating_sub(4) / 12 * 12;
+        let rest = row.len() - whole;
+        tail[..rest].copy_from_slice(&row[whole..]);
+        let lanes = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
+        let mut quad = |v: __m128i, have: f64| {
             let (p0, p1, p2) = (
                 _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[0])),
                 _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[1])),
                 _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[2])),
             );
             let t = _mm256_sub_pd(_mm256_fmadd_pd(p2, e2, _mm256_fmadd_pd(p1, e1, _mm256_mul_pd(p0, e0))), kk);
-            let a = _mm256_min_pd(_mm256_max_pd(t, zero), one);
+            let a = _mm256_and_pd(_mm256_min_pd(_mm256_max_pd(t, zero), one), _mm256_cmp_pd::<_CMP_LT_OQ>(lanes, _mm256_set1_pd(have)));
             sw = _mm256_add_pd(sw, a);
             sx = _mm256_fmadd_pd(a, xs, sx);
             xs = _mm256_add_pd(xs, four);
-            i += 12;
+        };
+        for at in (0..whole).step_by(12) {
+            // SAFETY: bytes at..at + 16 are in the row (`whole` leaves 4 or more after the last quad).
+            quad(unsafe { _mm_loadu_si128(row.as_ptr().add(at).cast()) }, 4.0);
+        }
+        for at in (0..rest).step_by(12) {
+            // SAFETY: `tail` holds 32 bytes, and `at` is at most 12.
+            quad(unsafe { _mm_loadu_si128(tail.as_ptr().add(at).cast()) }, ((rest - at) / 3) as f64);
         }
         let sum = |v: __m256d| {
             let mut l = [0.0f64; 4];
@@ -515,15 +525,7 @@ mod x86 {
             unsafe { _mm256_storeu_pd(l.as_mut_ptr(), v) };
             (l[0] + l[1]) + (l[2] + l[3])
         };
-        let (mut w, mut wx) = (sum(sw), sum(sx));
-        let mut x = x0 + (i / 3) as f64;
-        for p in row[i..].chunks_exact(3) {
-            let a = (f64::from(p[0]) * e[0] + f64::from(p[1]) * e[1] + f64::from(p[2]) * e[2] - k).clamp(0.0, 1.0);
-            w += a;
-            wx += a * x;
-            x += 1.0;
-        }
-        (w, wx)
+        (sum(sw), sum(sx))
     }
 }
 
@@ -808,7 +810,7 @@ mod tests {
     proptest! {
         #[test]
         fn the_refined_centroid_is_the_plain_weighted_mean(
-            seed in any::<u64>(), mono in any::<bool>(), w in 1usize..40, h in 1usize..40,
+            seed in any::<u64>(), mono in any::<bool>(), dark in any::<bool>(), w in 1usize..40, h in 1usize..40,
             bx in (0usize..40, 0usize..40), bw in (0usize..12, 0usize..12),
         ) {
             let layout = if mono { Layout::Mono8 } else { Layout::Rgb8 };
@@ -823,7 +825,8 @@ mod tests {
                 state ^= state << 17;
                 let (x, y) = ((i / bpp) % w, i / bpp / w);
                 let inside = (x0..=x1).contains(&x) && (y0..=y1).contains(&y);
-                *p = if inside { 200 } else { 40 } + (state % 40) as u8;
+                // a bright marker on a dark ground, or a dark one on a bright ground
+                *p = if inside != dark { 200 } else { 40 } + (state % 40) as u8;
             }
             let img = ImageView::new(&px, w, h, w * bpp, layout).unwrap();
             let m = Marker { class: 0, x: 0.5, y: 0.5, area: 1, min: (x0 as u16, y0 as u16), max: (x1 as u16, y1 as u16) };
