@@ -512,7 +512,7 @@ mod x86 {
             xs = _mm256_add_pd(xs, four);
         };
         for at in (0..whole).step_by(12) {
-            // SAFETY: bytes at..at + 16 are in the row (`whole` leaves 4 or more after the last quad).
+            // SAFETY: bytes at..at + 16 are in the row (`whole` stops 4 or more bytes short of its end).
             quad(unsafe { _mm_loadu_si128(row.as_ptr().add(at).cast()) }, 4.0);
         }
         for at in (0..rest).step_by(12) {
