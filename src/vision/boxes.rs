@@ -176,11 +176,8 @@ mod x86 {
     /// The CPU must have AVX-512BW and BMI2.
     #[target_feature(enable = "avx512bw,bmi2")]
     pub unsafe fn rows64(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
-        out.reserve(rows * len / 192);
         for r in 0..rows {
-            for b in px[r * stride..r * stride + len].chunks_exact(192) {
-                out.push(unsafe { bits64(b, patterns) });
-            }
+            unsafe { row64(&px[r * stride..r * stride + len], patterns, out) };
         }
     }
 
@@ -188,11 +185,9 @@ mod x86 {
     /// The CPU must have AVX2.
     #[target_feature(enable = "avx2")]
     pub unsafe fn rows32(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
-        out.reserve(rows * len / 96);
+        // row32 is inlined here, under the same features: its constants are loaded once
         for r in 0..rows {
-            for b in px[r * stride..r * stride + len].chunks_exact(96) {
-                out.push(unsafe { bits32(b, patterns) });
-            }
+            unsafe { row32(&px[r * stride..r * stride + len], patterns, out) };
         }
     }
 
