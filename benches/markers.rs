@@ -1,9 +1,13 @@
 //! The marker tracker on a 640x480 rgb8 frame with two markers and noise: the
 //! whole frame, ROI tracking, and the floor (one pass that only reads every byte).
+//! ROI tracking also on a frame in no cache (flushed before each track, untimed),
+//! as a frame just written by another process is, beside its floor: one read of
+//! every cache line of the windows, in the same state.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use mimic::vision::{ColorClass, ImageView, Layout, Tracker};
+use mimic::vision::{ColorClass, ImageView, Layout, Marker, Tracker, MIN_MARGIN};
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 
 const W: usize = 640;
 const H: usize = 480;
@@ -54,9 +58,56 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("full frame", |b| b.iter(|| tracker.find(black_box(&img)).map(|m| m[0])));
     g.bench_function("roi", |b| b.iter(|| tracker.track(black_box(&img)).map(|m| m[0])));
+    #[cfg(target_arch = "x86_64")]
+    {
+        let markers: Vec<Marker> = tracker.track(&img).expect("track").iter().flatten().copied().collect();
+        g.bench_function("roi, frame in no cache", |b| b.iter_custom(|n| cold(n, &bytes, || drop(black_box(tracker.track(&img).map(|m| m[0]))))));
+        g.bench_function("roi, frame in no cache: read the windows' lines (floor)", |b| {
+            b.iter_custom(|n| {
+                cold(n, &bytes, || {
+                    black_box(read_windows(&bytes, &markers));
+                })
+            })
+        });
+    }
     #[cfg(feature = "opencv")]
     opencv_baseline(&mut g, &bytes, &classes());
     g.finish();
+}
+
+/// `n` runs of `work`, timed, each on `bytes` flushed from every cache first.
+#[cfg(target_arch = "x86_64")]
+fn cold(n: u64, bytes: &[u8], mut work: impl FnMut()) -> Duration {
+    use std::arch::x86_64::{_mm_clflush, _mm_mfence};
+    let mut took = Duration::ZERO;
+    for _ in 0..n {
+        for line in bytes.chunks(64) {
+            // SAFETY: SSE2 is part of x86_64; the line is in `bytes`.
+            unsafe { _mm_clflush(line.as_ptr()) };
+        }
+        // SAFETY: as above.
+        unsafe { _mm_mfence() };
+        let t = Instant::now();
+        work();
+        took += t.elapsed();
+    }
+    took
+}
+
+#[cfg(target_arch = "x86_64")]
+/// One byte of every cache line of each marker's box with [`MIN_MARGIN`] around
+/// it (the windows of a marker standing still), read in turn.
+fn read_windows(bytes: &[u8], markers: &[Marker]) -> u64 {
+    let mut sum = 0u64;
+    for m in markers {
+        let (x0, x1) = (usize::from(m.min.0).saturating_sub(MIN_MARGIN), (usize::from(m.max.0) + MIN_MARGIN + 1).min(W));
+        for y in usize::from(m.min.1).saturating_sub(MIN_MARGIN)..(usize::from(m.max.1) + MIN_MARGIN + 1).min(H) {
+            let row = &bytes[y * W * 3..(y + 1) * W * 3];
+            let first = x0 * 3 / 64 * 64;
+            sum += (first..x1 * 3).step_by(64).map(|at| u64::from(row[at])).sum::<u64>();
+        }
+    }
+    sum
 }
 
 /// The same work in OpenCV: per class, `inRange` and `connectedComponentsWithStats`.
