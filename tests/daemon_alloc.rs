@@ -41,7 +41,7 @@ fn a_frame_through_the_daemon_allocates_nothing_once_warmed_up() {
         .collect();
     let mut stages = [0, 1].map(|k| TrackStage::new(k, &settings.classes).expect("stage"));
     let (tx, rx) = crossbeam_channel::bounded::<Observation>(64);
-    let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns);
+    let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns, settings.pair_hold_ns());
     let mut daemon = Daemon::new(settings, Arc::new(calib), vec![]);
     let mut fx = Vec::with_capacity(64);
     let mut frame = |i: usize, fx: &mut Vec<_>| {

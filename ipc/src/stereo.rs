@@ -14,18 +14,22 @@ impl Stamped for crate::frames::Frame {
     }
 }
 
-/// Frames one side may hold while its partners are awaited.
-pub const HELD: usize = 8;
+/// Most frames one side holds while their partners are awaited, whatever the
+/// rate and the hold (memory for them is taken once, when the pairer is made).
+pub const MOST_HELD: usize = 256;
 
-/// Holds a few frames per side (each side's come in capture order). A new
+/// Holds each side's frames (each side's come in capture order) while a partner
+/// may still come: until the side's newest frame is `hold_ns` past them. A new
 /// frame pairs with the other side's held frame nearest it in capture time,
 /// within the tolerance; a frame that can only meet frames further than that
-/// from here on is dropped and counted. Holding more than one frame a side
-/// keeps a side that runs a frame ahead from pairing its frames with their
-/// partners' successors when the tolerance spans more than a frame period
-/// (5 ms at 1 kHz).
+/// from here on is dropped and counted. A side held up for less than the hold
+/// (its camera thread stalled) loses no pair when it catches up; holding more
+/// than one frame also keeps a side that runs a frame ahead from pairing its
+/// frames with their partners' successors when the tolerance spans more than a
+/// frame period (5 ms at 1 kHz).
 pub struct StereoPairer<T> {
     tolerance_ns: u64,
+    hold_ns: u64,
     /// Left, right; oldest first.
     held: [VecDeque<T>; 2],
     /// Frames dropped without a partner.
@@ -39,8 +43,10 @@ pub enum Side {
 }
 
 impl<T: Stamped> StereoPairer<T> {
-    pub fn new(tolerance_ns: u64) -> Self {
-        StereoPairer { tolerance_ns, held: std::array::from_fn(|_| VecDeque::with_capacity(HELD + 1)), unmatched: 0 }
+    /// `hold_ns` is raised to the tolerance where it is less.
+    pub fn new(tolerance_ns: u64, hold_ns: u64) -> Self {
+        let held = std::array::from_fn(|_| VecDeque::with_capacity(MOST_HELD + 1));
+        StereoPairer { tolerance_ns, hold_ns: hold_ns.max(tolerance_ns), held, unmatched: 0 }
     }
 
     /// Offers one frame; returns `(left, right)` when it completes a pair.
@@ -65,7 +71,7 @@ impl<T: Stamped> StereoPairer<T> {
                 return None;
             }
             mine.push_back(frame);
-            if mine.len() > HELD {
+            while mine.len() > MOST_HELD || mine.front().is_some_and(|f| f.stamp_ns().saturating_add(self.hold_ns) < t) {
                 mine.pop_front();
                 self.unmatched += 1;
             }
@@ -95,7 +101,7 @@ mod tests {
 
     #[test]
     fn frames_pair_within_the_tolerance_and_strays_are_counted() {
-        let mut p = StereoPairer::new(5);
+        let mut p = StereoPairer::new(5, 0);
         assert_eq!(p.push(Side::Left, 100), None);
         assert_eq!(p.push(Side::Right, 103), Some((100, 103)));
         // a right frame with no left partner in time, then a left that is too late for it
@@ -114,7 +120,7 @@ mod tests {
     fn a_side_a_frame_ahead_pairs_each_frame_with_its_own_partner() {
         // 1 kHz, a tolerance of 5 ms: the left side runs two frames ahead of the right
         let ms = 1_000_000;
-        let mut p = StereoPairer::new(5 * ms);
+        let mut p = StereoPairer::new(5 * ms, 0);
         assert_eq!(p.push(Side::Left, ms), None);
         assert_eq!(p.push(Side::Left, 2 * ms), None);
         assert_eq!(p.push(Side::Left, 3 * ms), None);
@@ -131,17 +137,48 @@ mod tests {
     }
 
     #[test]
-    fn a_side_held_up_longer_than_its_room_loses_its_oldest_frames() {
-        let mut p = StereoPairer::new(0);
-        for k in 0..HELD as u64 + 3 {
+    fn a_side_held_up_for_less_than_the_hold_loses_no_pair() {
+        // 1 kHz, a 5 ms tolerance, a 25 ms hold: the right camera stalls for 20 frames, then catches up
+        let ms = 1_000_000;
+        let mut p = StereoPairer::new(5 * ms, 25 * ms);
+        for k in 0..20 {
+            assert_eq!(p.push(Side::Left, k * ms), None);
+        }
+        for k in 0..20 {
+            assert_eq!(p.push(Side::Right, k * ms), Some((k * ms, k * ms)), "frame {k}");
+        }
+        assert_eq!(p.unmatched, 0);
+    }
+
+    #[test]
+    fn frames_past_the_hold_are_let_go_and_counted() {
+        let ms = 1_000_000;
+        let mut p = StereoPairer::new(0, 10 * ms);
+        for k in 0..=30 {
+            assert_eq!(p.push(Side::Right, k * ms), None);
+        }
+        // 0..=19 ms are more than 10 ms behind the newest, 30 ms
+        assert_eq!(p.unmatched, 20);
+        // a left older than every right held is dropped, the rest pair
+        assert_eq!(p.push(Side::Left, 15 * ms), None);
+        assert_eq!(p.unmatched, 21);
+        assert_eq!(p.push(Side::Left, 20 * ms), Some((20 * ms, 20 * ms)));
+        assert_eq!(p.push(Side::Left, 21 * ms), Some((21 * ms, 21 * ms)));
+        assert_eq!(p.unmatched, 21);
+    }
+
+    #[test]
+    fn a_side_holds_at_most_its_room_whatever_the_hold() {
+        let mut p = StereoPairer::new(0, u64::MAX);
+        let room = p.held[1].capacity();
+        let n = MOST_HELD as u64 + 3;
+        for k in 0..n {
             assert_eq!(p.push(Side::Right, k), None);
         }
         assert_eq!(p.unmatched, 3);
-        // the three oldest rights are gone; a left older than every right held is dropped, the rest pair
-        assert_eq!(p.push(Side::Left, 1), None);
-        assert_eq!(p.unmatched, 4);
+        assert_eq!(p.held[1].len(), MOST_HELD);
+        assert_eq!(p.push(Side::Left, 2), None, "the three oldest are gone");
         assert_eq!(p.push(Side::Left, 3), Some((3, 3)));
-        assert_eq!(p.push(Side::Left, 4), Some((4, 4)));
-        assert_eq!(p.unmatched, 4);
+        assert_eq!(p.held[1].capacity(), room, "no more memory than was taken at first");
     }
 }

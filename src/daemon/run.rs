@@ -140,7 +140,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let mut daemon = Daemon::new(settings.clone(), calib.clone(), templates);
     daemon.io.cameras = ["left", "right"].iter().map(|n| (n.to_string(), 0.0, 0, 0.0)).collect();
     let reader = SceneReader { classes: &settings.classes, board: settings.board, stereo: &calib.stereo, root: &calib.root };
-    let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns);
+    let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns, settings.pair_hold_ns());
     let started = Instant::now();
     let now = || started.elapsed().as_secs_f64();
     let ticker = crossbeam_channel::tick(Duration::from_millis(10));

@@ -12,6 +12,9 @@ use crate::vision::demo::DemoParams;
 use crate::vision::segment::SegmentParams;
 use crate::vision::ColorClass;
 
+/// See [`Settings::pair_hold_ns`].
+pub const PAIR_SLACK: Duration = Duration::from_millis(100);
+
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Transport {
     /// `spin`: each camera thread spins on its queue instead of sleeping on the event;
@@ -172,6 +175,19 @@ impl Settings {
         Ok(s)
     }
 
+    /// How long the stereo pairer holds a camera's tracks for their partners
+    /// (capture time behind the camera's newest): as long as the lag a queued
+    /// frame may have and still be tracked, plus the pair tolerance, plus
+    /// [`PAIR_SLACK`] for a camera thread held up between taking a frame and
+    /// handing on its track.
+    pub fn pair_hold_ns(&self) -> u64 {
+        let lag = match &self.transport {
+            Transport::Iceoryx2 { lag, .. } => *lag,
+            _ => Duration::ZERO,
+        };
+        (lag + PAIR_SLACK).as_nanos() as u64 + self.pair_tolerance_ns
+    }
+
     /// The planner's settings for paths in `units` (pixels, or metres in 3-D).
     pub fn params(&self, units: Units) -> Params {
         let (relax_radius, lattice) = match units {
@@ -256,5 +272,15 @@ mod tests {
             let e = Settings::from_config(&c).unwrap_err();
             assert!(e.contains(says), "{k} {v}: {e}");
         }
+    }
+
+    #[test]
+    fn a_track_waits_for_its_partner_as_long_as_the_partner_may_still_come() {
+        let ms = 1_000_000;
+        let s = Settings::from_config(&Config::defaults()).unwrap();
+        assert_eq!(s.pair_hold_ns(), (20 + 100 + 5) * ms, "max_lag_ms + slack + pair_tolerance_ms");
+        let mut c = Config::defaults();
+        c.apply_args(&["--cameras.max_lag_ms".into(), "0".into(), "--cameras.pair_tolerance_ms".into(), "2".into()]).unwrap();
+        assert_eq!(Settings::from_config(&c).unwrap().pair_hold_ns(), 102 * ms);
     }
 }
