@@ -288,10 +288,20 @@ fn a_marker_that_stops_turns_or_leaves_the_image_is_never_misplaced() {
     let mut xs: Vec<f64> = (0..6).map(|k| 200.0 + 20.0 * k as f64).collect();
     xs.extend([300.0; 3]);
     xs.extend((1..20).map(|k| 300.0 - 20.0 * k as f64));
-    // Whole-frame searches: the first frame, the turn (the stop is within the
-    // window, margin 24 around a box 20 px on; the turn is not), and each of the
-    // four frames with the marker off the image.
-    assert_eq!(follow(&mut tracker, &xs), 1 + 1 + 4);
+    // Whole-frame searches: the first frame and each of the four frames with the
+    // marker off the image. The stop is within the window (margin 24 around a box
+    // 20 px on); the setting off back the other way, past the still marker's least
+    // margin, is within the whole margin around the same place.
+    assert_eq!(follow(&mut tracker, &xs), 1 + 4);
+}
+
+#[test]
+fn a_marker_that_sets_off_past_its_least_margin_is_found_within_the_whole_margin() {
+    let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
+    // still for three frames, then 16 px a frame: past MIN_MARGIN, within the margin
+    let mut xs = vec![100.0; 3];
+    xs.extend((1..10).map(|k| 100.0 + 16.0 * k as f64));
+    assert_eq!(follow(&mut tracker, &xs), 1, "the first frame alone is a whole-frame search");
 }
 
 #[test]

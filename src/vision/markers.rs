@@ -163,6 +163,9 @@ impl Tracker {
     /// Each window is centred where the marker's last move takes it, with a margin
     /// of [`MIN_MARGIN`] plus that move (at most [`Tracker::margin`]): a marker
     /// standing still costs a small window, one moving fast is still found in it.
+    /// A marker not wholly in its window (one that sets off, turns or speeds up
+    /// past its margin) is looked for with the whole margin around the same centre
+    /// before the whole frame is searched.
     pub fn track(&mut self, img: &ImageView) -> Result<&[Option<Marker>], TrackError> {
         self.check(img)?;
         // Each class in a window around its own box: two markers far apart
@@ -171,16 +174,7 @@ impl Tracker {
         self.searched = 0;
         let mut lost = false;
         for k in 0..self.previous.len() {
-            match self.previous[k].map(|m| self.window_around(img, &m, self.motion[k])).filter(|w| w.x0 < w.x1 && w.y0 < w.y1) {
-                Some(w) => {
-                    self.search(img, w, Some(k));
-                    self.found[k] = self.markers[k];
-                    // A marker that reaches the window's edge may go on beyond it:
-                    // its box and centroid would be clipped, so look at the whole frame.
-                    lost |= self.found[k].is_none_or(|m| w.clips(&m, img));
-                }
-                None => lost = true,
-            }
+            lost = !self.previous[k].is_some_and(|m| self.search_around(img, &m, k));
             if lost {
                 break;
             }
@@ -193,6 +187,32 @@ impl Tracker {
         }
         self.learn_motion();
         Ok(&self.markers)
+    }
+
+    /// Looks for class `k` around its last marker `m`: in the window its last move
+    /// predicts, then with the whole margin. Whether it was found wholly inside one
+    /// (into `found`).
+    fn search_around(&mut self, img: &ImageView, m: &Marker, k: usize) -> bool {
+        let (shift, least) = match self.motion[k] {
+            Some(d) => (d, (MIN_MARGIN + d.0.unsigned_abs().max(d.1.unsigned_abs()) as usize).min(self.margin)),
+            None => ((0, 0), self.margin),
+        };
+        for margin in [least, self.margin] {
+            let w = self.window_around(img, m, shift, margin);
+            if w.x0 < w.x1 && w.y0 < w.y1 {
+                self.search(img, w, Some(k));
+                self.found[k] = self.markers[k];
+                // A marker that reaches the window's edge may go on beyond it:
+                // its box and centroid would be clipped.
+                if self.found[k].is_some_and(|f| !w.clips(&f, img)) {
+                    return true;
+                }
+            }
+            if margin == self.margin {
+                break;
+            }
+        }
+        false
     }
 
     /// Each class's move from the last frame to this one, rounded to whole pixels.
@@ -231,14 +251,10 @@ impl Tracker {
         Ok(())
     }
 
-    /// The window around `m`'s box moved on by `motion`; without a motion, the
-    /// box where it was with the whole margin. Empty when it falls off the image.
-    fn window_around(&self, img: &ImageView, m: &Marker, motion: Option<(i64, i64)>) -> Window {
-        let ((dx, dy), g) = match motion {
-            Some(d) => (d, (MIN_MARGIN + d.0.unsigned_abs().max(d.1.unsigned_abs()) as usize).min(self.margin)),
-            None => ((0, 0), self.margin),
-        };
-        let g = g as i64;
+    /// The window around `m`'s box moved on by `shift`, `margin` wider on every
+    /// side. Empty when it falls off the image.
+    fn window_around(&self, img: &ImageView, m: &Marker, (dx, dy): (i64, i64), margin: usize) -> Window {
+        let g = margin as i64;
         let at = |v: u16, d: i64, hi: usize| (i64::from(v) + d).clamp(0, hi as i64) as usize;
         Window {
             x0: at(m.min.0, dx - g, img.width()),
