@@ -7,8 +7,9 @@
 #
 #   tools/yarp-latency-pairs.sh [FRAMES] [SIZES]      # defaults: 1000 "1000 230400 921600"
 #
-# Each client run (one size, one pairing) is bounded to LIMIT seconds (default 60), so that a
-# client that hangs costs that size of that pairing ("missing" in the table), not the run.
+# Each client run (one size, one pairing) has a server started for it alone and is bounded
+# to LIMIT seconds (default 60), so that a client that hangs costs that size of that pairing
+# ("missing" in the table), not the run, and leaves nothing behind for the next size.
 #
 # Needs root (or user namespaces), YARP built by .ci/yarp.sh and `cargo build --release --workspace`
 # (MIMIC_BIN names another folder that holds mimic and mimic-latency).
@@ -36,17 +37,19 @@ isolate=(unshare --net)
   sleep 1.5
   for server in yarp mimic; do
     for client in yarp mimic; do
-      if [ $server = yarp ]; then yarp latency-test --server >/dev/null 2>&1 & else "$MIMIC" yarp latency-test --server >/dev/null 2>&1 & fi
-      srv=$!
-      sleep 1
       for size in $SIZES; do
+        # a server of its own for each size: a real YARP server left by a client that hung
+        # mid-test goes on answering the next client with the payload of the old test
+        if [ $server = yarp ]; then yarp latency-test --server >/dev/null 2>&1 & else "$MIMIC" yarp latency-test --server >/dev/null 2>&1 & fi
+        srv=$!
+        sleep 1
         if [ $client = yarp ]; then run=(yarp); else run=("$MIMIC" yarp); fi
         # yarp exits -1 after --customtest; a run past LIMIT is killed and its size left missing
         timeout -k 5 "$LIMIT" "${run[@]}" latency-test --client --nframes "$FRAMES" --customtest "($size)" --logfile "$OUT/${client}-${server}_" \
           >>"$OUT/${client}-${server}.log" 2>&1 || true
+        kill $srv 2>/dev/null || true; wait $srv 2>/dev/null || true
+        sleep 0.5
       done
-      kill $srv 2>/dev/null || true; wait $srv 2>/dev/null || true  # a client that timed out leaves its sizes "missing"
-      sleep 0.5
     done
   done
   kill $ns
