@@ -94,9 +94,9 @@ fn cold(n: u64, bytes: &[u8], mut work: impl FnMut()) -> Duration {
     took
 }
 
-#[cfg(target_arch = "x86_64")]
 /// One byte of every cache line of each marker's box with [`MIN_MARGIN`] around
 /// it (the windows of a marker standing still), read in turn.
+#[cfg(target_arch = "x86_64")]
 fn read_windows(bytes: &[u8], markers: &[Marker]) -> u64 {
     let mut sum = 0u64;
     for m in markers {

@@ -197,7 +197,8 @@ impl Tracker {
             Some(d) => (d, (MIN_MARGIN + d.0.unsigned_abs().max(d.1.unsigned_abs()) as usize).min(self.margin)),
             None => ((0, 0), self.margin),
         };
-        for margin in [least, self.margin] {
+        let wide = (least < self.margin).then_some(self.margin);
+        for margin in std::iter::once(least).chain(wide) {
             let w = self.window_around(img, m, shift, margin);
             if w.x0 < w.x1 && w.y0 < w.y1 {
                 self.search(img, w, Some(k));
@@ -207,9 +208,6 @@ impl Tracker {
                 if self.found[k].is_some_and(|f| !w.clips(&f, img)) {
                     return true;
                 }
-            }
-            if margin == self.margin {
-                break;
             }
         }
         false
