@@ -391,7 +391,7 @@ fn refine(img: &ImageView, m: &mut Marker) {
 }
 
 // compiled for AVX2 and FMA too, where the CPU has them: the sums, and mono pixels'
-// weights, in four lanes rather than two (3-byte pixels' weights are `x86::row_weights`)
+// weights, in four lanes rather than two (3-byte pixels' weights are `x86::box_weights`)
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
 fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     let (w, h) = (img.width() as i64, img.height() as i64);
@@ -435,18 +435,21 @@ fn refine_px<const BPP: usize>(img: &ImageView, m: &mut Marker) {
     let k = bg[0] * e[0] + bg[1] * e[1] + bg[2] * e[2];
     let weight = |p: &[u8]| (f64::from(p[0]) * e[0] + f64::from(p[1.min(BPP - 1)]) * e[1] + f64::from(p[2.min(BPP - 1)]) * e[2] - k).clamp(0.0, 1.0);
     let (xa, xb) = ((x0 - 1).max(0) as usize, (x1 + 1).min(w - 1) as usize);
-    let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
-    for y in (y0 - 1).max(0)..=(y1 + 1).min(h - 1) {
-        let row = &img.row(y as usize)[xa * BPP..(xb + 1) * BPP];
-        #[cfg(target_arch = "x86_64")]
-        if BPP == 3 && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU has AVX2 and FMA.
-            let (rw, rx) = unsafe { x86::row_weights(row, e, k, xa as f64) };
-            sw += rw;
-            sx += rx;
-            sy += rw * y as f64;
-            continue;
+    let (ya, yb) = ((y0 - 1).max(0) as usize, (y1 + 1).min(h - 1) as usize);
+    #[cfg(target_arch = "x86_64")]
+    if BPP == 3 && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // each row on to the image's right edge: its pixels past the box are read, not weighed
+        let rows = (ya..=yb).map(|y| &img.row(y)[xa * BPP..]);
+        // SAFETY: the CPU has AVX2 and FMA.
+        let (sw, sx, sy) = unsafe { x86::box_weights(rows, (xb + 1 - xa) * BPP, ya as f64, e, k) };
+        if sw > 0.0 {
+            (m.x, m.y) = (xa as f64 + sx / sw, sy / sw);
         }
+        return;
+    }
+    let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+    for y in ya..=yb {
+        let row = &img.row(y)[xa * BPP..(xb + 1) * BPP];
         // four pixels at a time in four sums each, which the compiler keeps in lanes;
         // their x carried along in floats (an integer's conversion cost more than the weight)
         let (mut lw, mut lx) = ([0.0f64; 4], [0.0f64; 4]);
@@ -492,46 +495,64 @@ mod x86 {
     }
     const CHANNELS: [[u8; 16]; 3] = [channel(0), channel(1), channel(2)];
 
-    /// Refine's sums over one row of 3-byte pixels, the first at `x0`: of the
-    /// weights `(p.e - k)` clamped to 0..1, and of the weights times x. Four
-    /// pixels a step, each channel's four bytes made floats by one shuffle and
-    /// one conversion; the last pixels (where a 16-byte load would pass the
-    /// row's end) from a copy, the lanes beyond the row left out.
+    /// Refine's sums over a box of 3-byte pixels (the first `len` bytes of each of
+    /// `rows`, the first row at `y0`):
+    /// of the weights `(p.e - k)` clamped to 0..1, of the weights times x counted
+    /// from the rows' first pixel, and of the weights times y. Eight pixels a step
+    /// in single-precision lanes, each channel's bytes made floats by one shuffle
+    /// and one conversion; a row's lanes (a few hundred at most, far inside their
+    /// precision) are then added into double ones, and those summed once, at the
+    /// end. A step that passes the box's end reads on in its row, its lanes past
+    /// the box left out; only where the row itself ends does it read from a copy
+    /// (a load from bytes just copied waits for the copy to be written).
     ///
     /// # Safety
     /// The CPU must have AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub unsafe fn row_weights(row: &[u8], e: [f64; 3], k: f64, x0: f64) -> (f64, f64) {
-        let pick: [__m128i; 3] = CHANNELS.map(|m| unsafe { _mm_loadu_si128(m.as_ptr().cast()) });
-        let (e0, e1, e2, kk) = (_mm256_set1_pd(e[0]), _mm256_set1_pd(e[1]), _mm256_set1_pd(e[2]), _mm256_set1_pd(k));
-        let (zero, one, four) = (_mm256_setzero_pd(), _mm256_set1_pd(1.0), _mm256_set1_pd(4.0));
-        let mut xs = _mm256_setr_pd(x0, x0 + 1.0, x0 + 2.0, x0 + 3.0);
-        let (mut sw, mut sx) = (zero, zero);
-        // the row's last pixels (under 16 bytes) from a copy, their lanes past its end masked out
-        let mut tail = [0u8; 32];
-        let whole = row.len().saturating_sub(4) / 12 * 12;
-        let rest = row.len() - whole;
-        tail[..rest].copy_from_slice(&row[whole..]);
-        let lanes = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
-        let mut quad = |v: __m128i, have: f64| {
-            let (p0, p1, p2) = (
-                _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[0])),
-                _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[1])),
-                _mm256_cvtepi32_pd(_mm_shuffle_epi8(v, pick[2])),
-            );
-            let t = _mm256_sub_pd(_mm256_fmadd_pd(p2, e2, _mm256_fmadd_pd(p1, e1, _mm256_mul_pd(p0, e0))), kk);
-            let a = _mm256_and_pd(_mm256_min_pd(_mm256_max_pd(t, zero), one), _mm256_cmp_pd::<_CMP_LT_OQ>(lanes, _mm256_set1_pd(have)));
-            sw = _mm256_add_pd(sw, a);
-            sx = _mm256_fmadd_pd(a, xs, sx);
-            xs = _mm256_add_pd(xs, four);
-        };
-        for at in (0..whole).step_by(12) {
-            // SAFETY: bytes at..at + 16 are in the row (`whole` stops 4 or more bytes short of its end).
-            quad(unsafe { _mm_loadu_si128(row.as_ptr().add(at).cast()) }, 4.0);
-        }
-        for at in (0..rest).step_by(12) {
-            // SAFETY: `tail` holds 32 bytes, and `at` is at most 12.
-            quad(unsafe { _mm_loadu_si128(tail.as_ptr().add(at).cast()) }, ((rest - at) / 3) as f64);
+    pub unsafe fn box_weights<'a>(rows: impl Iterator<Item = &'a [u8]>, len: usize, y0: f64, e: [f64; 3], k: f64) -> (f64, f64, f64) {
+        let pick: [__m256i; 3] = CHANNELS.map(|m| unsafe { _mm256_loadu2_m128i(m.as_ptr().cast(), m.as_ptr().cast()) });
+        let [e0, e1, e2] = e.map(|v| _mm256_set1_ps(v as f32));
+        let kk = _mm256_set1_ps(k as f32);
+        let (zero, one, eight) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0), _mm256_set1_ps(8.0));
+        let lanes = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+        let (mut sw, mut sx, mut sy) = (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
+        let mut y = _mm256_set1_pd(y0);
+        let mut tail = [0u8; 56];
+        for row in rows {
+            let (mut rw, mut rx, mut xs) = (zero, zero, lanes);
+            // eight pixels from `p`: four from its first 16 bytes, four from 12 bytes on
+            let mut step = |p: *const u8, have: f32| {
+                // SAFETY: the callers hand a pointer with 28 bytes behind it.
+                let v = unsafe { _mm256_loadu2_m128i(p.add(12).cast(), p.cast()) };
+                let [p0, p1, p2] = pick.map(|m| _mm256_cvtepi32_ps(_mm256_shuffle_epi8(v, m)));
+                let t = _mm256_fmadd_ps(p2, e2, _mm256_fmadd_ps(p1, e1, _mm256_fmsub_ps(p0, e0, kk)));
+                let mut a = _mm256_min_ps(_mm256_max_ps(t, zero), one);
+                if have < 8.0 {
+                    a = _mm256_and_ps(a, _mm256_cmp_ps::<_CMP_LT_OQ>(lanes, _mm256_set1_ps(have)));
+                }
+                rw = _mm256_add_ps(rw, a);
+                rx = _mm256_fmadd_ps(a, xs, rx);
+                xs = _mm256_add_ps(xs, eight);
+            };
+            // in the row while 28 bytes are left in it; the rest (under 28 bytes) from a copy
+            let len = len.min(row.len());
+            let direct = len.min(row.len().saturating_sub(27).next_multiple_of(24));
+            for at in (0..direct).step_by(24) {
+                step(row[at..].as_ptr(), ((len - at) / 3).min(8) as f32);
+            }
+            let rest = len - direct;
+            if rest > 0 {
+                tail[..rest].copy_from_slice(&row[direct..len]);
+                for at in (0..rest).step_by(24) {
+                    step(tail[at..].as_ptr(), ((rest - at) / 3) as f32);
+                }
+            }
+            let wide = |v: __m256| _mm256_add_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(v)), _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)));
+            let w = wide(rw);
+            sw = _mm256_add_pd(sw, w);
+            sx = _mm256_add_pd(sx, wide(rx));
+            sy = _mm256_fmadd_pd(w, y, sy);
+            y = _mm256_add_pd(y, _mm256_set1_pd(1.0));
         }
         let sum = |v: __m256d| {
             let mut l = [0.0f64; 4];
@@ -539,7 +560,7 @@ mod x86 {
             unsafe { _mm256_storeu_pd(l.as_mut_ptr(), v) };
             (l[0] + l[1]) + (l[2] + l[3])
         };
-        (sum(sw), sum(sx))
+        (sum(sw), sum(sx), sum(sy))
     }
 }
 
@@ -847,8 +868,9 @@ mod tests {
             let (mut got, mut want) = (m, m);
             refine(&img, &mut got);
             reference(&img, &mut want);
-            // the same sums, added in another order
-            prop_assert!((got.x - want.x).abs() < 1e-9 && (got.y - want.y).abs() < 1e-9, "{:?} vs {:?}", got, want);
+            // the same sums, added in another order, a row's in single precision
+            // (where the CPU has AVX2); a lane left unmasked or channels swapped are far past 1e-5
+            prop_assert!((got.x - want.x).abs() < 1e-5 && (got.y - want.y).abs() < 1e-5, "{:?} vs {:?}", got, want);
         }
     }
 }
