@@ -2,7 +2,8 @@
 //! whole frame, ROI tracking, and the floor (one pass that only reads every byte).
 //! ROI tracking also on a frame in no cache (flushed before each track, untimed),
 //! as a frame just written by another process is, beside its floor: one read of
-//! every cache line of the windows, in the same state.
+//! every cache line of the windows, in the same state. And ROI tracking with
+//! one of the two markers out of view (the frame drawn without the green one).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use mimic::vision::{ColorClass, ImageView, Layout, Marker, Tracker, MIN_MARGIN};
@@ -12,7 +13,7 @@ use std::time::{Duration, Instant};
 const W: usize = 640;
 const H: usize = 480;
 
-fn frame() -> Vec<u8> {
+fn frame(green: bool) -> Vec<u8> {
     let mut state = 0x2545_f491_4f6c_dd1du64;
     let mut bytes = Vec::with_capacity(W * H * 3);
     for y in 0..H {
@@ -20,7 +21,7 @@ fn frame() -> Vec<u8> {
             let d = |cx: f64, cy: f64| ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
             let base = if d(200.0, 150.0) < 10.0 {
                 [220, 40, 40]
-            } else if d(450.0, 330.0) < 8.0 {
+            } else if green && d(450.0, 330.0) < 8.0 {
                 [40, 200, 60]
             } else {
                 // a textured background: a gradient plus noise
@@ -45,7 +46,7 @@ fn classes() -> Vec<ColorClass> {
 }
 
 fn bench(c: &mut Criterion) {
-    let bytes = frame();
+    let bytes = frame(true);
     let img = ImageView::new(&bytes, W, H, W * 3, Layout::Rgb8).expect("view");
     let mut tracker = Tracker::new(&classes(), Layout::Rgb8).expect("tracker");
     assert!(tracker.find(&img).expect("find").iter().all(Option::is_some), "both markers in the frame");
@@ -70,6 +71,10 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    let red_only = frame(false);
+    let img_red = ImageView::new(&red_only, W, H, W * 3, Layout::Rgb8).expect("view");
+    assert!(tracker.track(&img_red).expect("track")[1].is_none(), "the green marker out of view");
+    g.bench_function("roi, one marker out of view", |b| b.iter(|| tracker.track(black_box(&img_red)).map(|m| m[0])));
     #[cfg(feature = "opencv")]
     opencv_baseline(&mut g, &bytes, &classes());
     g.finish();

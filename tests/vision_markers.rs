@@ -305,6 +305,46 @@ fn a_marker_that_sets_off_past_its_least_margin_is_found_within_the_whole_margin
 }
 
 #[test]
+fn a_marker_out_of_view_costs_a_whole_frame_search_of_its_class_alone() {
+    let frame = |red: bool, green: bool| {
+        let mut c = Canvas::new();
+        if red {
+            c.disc(300.0, 200.0, 6.0, RED);
+        }
+        if green {
+            c.disc(600.0, 440.0, 6.0, GREEN);
+        }
+        c.bytes(Layout::Rgb8, W * 3)
+    };
+    let (both, red_gone, none) = (frame(true, true), frame(false, true), frame(false, false));
+    for kind in Kind::ALL.into_iter().filter(|k| k.runs_here()) {
+        let mut tracker = Tracker::with_kind(&classes(), Layout::Rgb8, kind).expect("tracker");
+        for _ in 0..3 {
+            tracker.track(&view(&both, Layout::Rgb8, W * 3)).expect("track");
+        }
+        let green = tracker.track(&view(&both, Layout::Rgb8, W * 3)).expect("track")[1].expect("green");
+        // green's window with a margin (the disc is clear of the image's edges)
+        let window = |g: usize| (((green.max.0 - green.min.0) as usize + 1 + 2 * g) * ((green.max.1 - green.min.1) as usize + 1 + 2 * g)) as u64;
+        let frame = (W * H) as u64;
+        for _ in 0..2 {
+            let m = tracker.track(&view(&red_gone, Layout::Rgb8, W * 3)).expect("track").to_vec();
+            assert!(m[0].is_none(), "{kind:?}: {m:?}");
+            assert_near((m[1].expect("green").x, m[1].expect("green").y), (600.0, 440.0), 0.25);
+        }
+        assert_eq!(tracker.full_searches, 3, "{kind:?}");
+        // Red gone for a frame already: green in its window, and the whole frame
+        // for red alone where the box tests run; the table scan searches the
+        // whole frame for every class (and so needs no window first).
+        let alone = kind != Kind::Scalar;
+        assert_eq!(tracker.searched, frame + if alone { window(MIN_MARGIN) } else { 0 }, "{kind:?}");
+        // both gone: one search of the whole frame for both, not one for each
+        let m = tracker.track(&view(&none, Layout::Rgb8, W * 3)).expect("track").to_vec();
+        assert_eq!(m, [None, None], "{kind:?}");
+        assert_eq!(tracker.searched, frame + if alone { window(MIN_MARGIN) + window(tracker.margin) } else { 0 }, "{kind:?}");
+    }
+}
+
+#[test]
 fn bad_images_and_classes_are_errors() {
     let bytes = vec![0u8; 100];
     assert!(ImageView::new(&bytes, 10, 10, 30, Layout::Rgb8).is_err(), "too short");

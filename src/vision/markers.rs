@@ -159,34 +159,57 @@ impl Tracker {
     }
 
     /// As [`Tracker::find`], but searching only around the markers of the last
-    /// frame when every class was seen there; the whole frame again when one is lost.
+    /// frame, and the whole frame only for the classes not found there.
     /// Each window is centred where the marker's last move takes it, with a margin
     /// of [`MIN_MARGIN`] plus that move (at most [`Tracker::margin`]): a marker
     /// standing still costs a small window, one moving fast is still found in it.
     /// A marker not wholly in its window (one that sets off, turns or speeds up
     /// past its margin) is looked for with the whole margin around the same centre
-    /// before the whole frame is searched.
+    /// before the whole frame is searched. When at most half the classes are not
+    /// found, and each one's box meets no box of a class before it, they are
+    /// looked for in the whole frame one by one, each its own box test alone (a
+    /// marker out of view costs a search for its class, not for every class);
+    /// otherwise the whole frame is searched for every class.
     pub fn track(&mut self, img: &ImageView) -> Result<&[Option<Marker>], TrackError> {
         self.check(img)?;
         // Each class in a window around its own box: two markers far apart
         // cost two small windows, not the rectangle that spans both.
         self.previous.clone_from(&self.markers);
         self.searched = 0;
-        let mut lost = false;
+        let (mut lost, mut all) = (0u32, false);
         for k in 0..self.previous.len() {
-            lost = !self.previous[k].is_some_and(|m| self.search_around(img, &m, k));
-            if lost {
+            if self.previous[k].is_some_and(|m| self.search_around(img, &m, k)) {
+                continue;
+            }
+            lost |= 1 << k;
+            if !self.searched_alone(img, k) {
+                all = true;
                 break;
             }
         }
-        if lost {
+        if lost != 0 {
             self.full_searches += 1;
+        }
+        // a class's box test alone costs more than half of every class's (the
+        // channels are taken apart for each search): past half, one search for all
+        if all || 2 * lost.count_ones() as usize > self.previous.len() {
             self.search_all(img);
         } else {
+            let whole = Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() };
+            for k in (0..self.previous.len()).filter(|k| lost & 1 << k != 0) {
+                self.search(img, whole, Some(k));
+                self.found[k] = self.markers[k];
+            }
             self.markers.clone_from(&self.found);
         }
         self.learn_motion();
         Ok(&self.markers)
+    }
+
+    /// Whether a search for class `k` alone tests its box alone: where the box
+    /// meets no box of a class before it, and the box tests run on this image.
+    fn searched_alone(&self, img: &ImageView, k: usize) -> bool {
+        self.alone[k] && img.layout().bytes_per_pixel() == 3 && self.boxes.kind() != Kind::Scalar
     }
 
     /// Looks for class `k` around its last marker `m`: in the window its last move
@@ -273,7 +296,7 @@ impl Tracker {
         // (whole rows follow one another, which the hardware sees for itself)
         let window = w.x1 - w.x0 < img.width();
         let kind = self.boxes.kind();
-        match only.filter(|&k| self.alone[k] && bpp == 3 && kind != Kind::Scalar) {
+        match only.filter(|&k| self.searched_alone(img, k)) {
             Some(k) => scan_class(img, &self.boxes, k, w, &mut self.words, &mut self.runs),
             None => {
                 for y in w.y0..w.y1 {
@@ -655,10 +678,12 @@ fn scan_class(img: &ImageView, boxes: &Boxes, k: usize, w: Window, words: &mut V
     // (their bits are not looked at); at the image's right edge a part block
     let whole = ((w.x1 - w.x0).div_ceil(block) * block).min(img.width() - w.x0);
     let per_row = whole.div_ceil(block);
+    // whole rows follow one another, which the hardware sees for itself
+    let window = w.x1 - w.x0 < img.width();
     let mut y = w.y0;
     while y < w.y1 {
         let to = (y + PREFETCH_ROWS).min(w.y1);
-        for ahead in to..(to + PREFETCH_ROWS).min(w.y1) {
+        for ahead in (to..(to + PREFETCH_ROWS).min(w.y1)).filter(|_| window) {
             prefetch(&img.row(ahead)[w.x0 * 3..w.x1 * 3]);
         }
         words.clear();
@@ -672,6 +697,11 @@ fn scan_class(img: &ImageView, boxes: &Boxes, k: usize, w: Window, words: &mut V
 
 /// Class `k`'s runs in row `y` of window `w`, from its box test's words.
 fn cut_runs(words: &[u64], block: usize, y: usize, w: Window, k: usize, runs: &mut Vec<Run>) {
+    // a row of background, the commonest by far in a whole frame: in one test
+    // (its bits past the window's end, set or not, make no run)
+    if words.iter().fold(0, |a, &w| a | w) == 0 {
+        return;
+    }
     let n = w.x1 - w.x0;
     let run = |from: usize, to: usize| Run { y: y as u16, x0: (w.x0 + from) as u16, x1: (w.x0 + to) as u16, class: k as u8 };
     // where the run being cut began, if one is
