@@ -649,3 +649,62 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     out.sort();
     out
 }
+
+#[test]
+fn the_camera_threads_run_at_the_nice_asked_and_say_so() {
+    let y = Yarp::start_mimic();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let d = dir.path();
+    std::fs::write(d.join("scene.json"), SCENE).expect("scene");
+    assert!(beside_mimic("mimic-fake-camera")
+        .arg("--scene")
+        .arg(d.join("scene.json"))
+        .arg("--write-calibration")
+        .arg(d)
+        .status()
+        .expect("calibration")
+        .success());
+    let id = std::process::id();
+    let daemon = daemon_command(&y.ns.addr.to_string(), d, &(format!("nice-l-{id}"), format!("nice-r-{id}")))
+        .args(["--cameras.nice", "7"])
+        .env("MIMIC_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("mimic daemon");
+    let pid = daemon.id();
+    let daemon = Kill(daemon);
+    y.wait_for("/mimic/tracks:o");
+    // each thread's name and nice, from /proc (the nice is the 19th field of stat, the 17th after the name)
+    let threads = || -> Vec<(String, i64)> {
+        let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).map(|d| d.filter_map(|e| e.ok()).collect::<Vec<_>>()).unwrap_or_default();
+        tasks
+            .iter()
+            .filter_map(|t| {
+                let stat = std::fs::read_to_string(t.path().join("stat")).ok()?;
+                let (name, rest) = stat.split_once(" (")?.1.rsplit_once(") ")?;
+                Some((name.to_string(), rest.split_whitespace().nth(16)?.parse().ok()?))
+            })
+            .collect()
+    };
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let cameras = loop {
+        let t = threads();
+        let cameras: Vec<i64> = t.iter().filter(|(n, _)| n.starts_with("camera-")).map(|(_, nice)| *nice).collect();
+        if cameras == [7, 7] || Instant::now() > deadline {
+            break t;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(cameras.iter().filter(|(n, nice)| n.starts_with("camera-") && *nice == 7).count(), 2, "{cameras:?}");
+    // the rest of the daemon as it was started
+    assert!(cameras.iter().filter(|(n, _)| !n.starts_with("camera-")).all(|(_, nice)| *nice == 0), "{cameras:?}");
+    let log = stop(daemon);
+    assert!(log.contains("camera left: thread at nice 7") && log.contains("camera right: thread at nice 7"), "{log}");
+    // and a nice out of range is refused before anything starts
+    let out = daemon_command(&y.ns.addr.to_string(), d, &(format!("nice-l-{id}"), format!("nice-r-{id}")))
+        .args(["--cameras.nice", "-25"])
+        .output()
+        .expect("mimic daemon");
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("cameras.nice \"-25\": a whole number from -20 to 19"), "{out:?}");
+}

@@ -42,12 +42,17 @@ pub struct Camera {
     pub name: String,
     pub stage: TrackStage,
     pub names: Vec<String>,
+    /// The thread's nice value (`cameras.nice`; 0: left as it is).
+    pub nice: i32,
 }
 
 const WAIT: Duration = Duration::from_millis(100);
 
 /// Runs one camera until `quit`.
 pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, tracks: Arc<Port>, stats: Arc<CameraStats>, quit: Arc<AtomicBool>) {
+    if cam.nice != 0 {
+        set_nice(&cam.name, cam.nice);
+    }
     let mut times = [0u64; 64];
     let mut n = 0usize;
     let mut handle = |img: &ImageView, stamp_ns: u64, sequence: u64| {
@@ -140,6 +145,22 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
         }
     }
     tracing::info!("camera {}: stopped", cam.name);
+}
+
+/// Sets the calling thread's nice value (Linux keeps one a thread). Refused
+/// (below 0 without the right to it), the thread goes on as it was, and says so.
+fn set_nice(camera: &str, nice: i32) {
+    // SAFETY: gettid and setpriority take and give plain integers; a thread id is
+    // a process id to setpriority.
+    let done = unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, nice) } == 0;
+    if done {
+        tracing::info!("camera {camera}: thread at nice {nice}");
+    } else {
+        tracing::warn!(
+            "camera {camera}: cameras.nice {nice} refused ({}): below 0 needs root, CAP_SYS_NICE or a nice limit (ulimit -e); the thread goes on at the nice it had",
+            std::io::Error::last_os_error()
+        );
+    }
 }
 
 /// A YARP image's pixels as a view, when the header and the length agree.

@@ -111,7 +111,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
             }
         };
         let stage = TrackStage::new(index, &settings.classes)?;
-        let cam = Camera { name: side.to_string(), stage, names: names.clone() };
+        let cam = Camera { name: side.to_string(), stage, names: names.clone(), nice: settings.camera_nice };
         let (out, tracks, st, quit) = (obs_tx.clone(), tracks.clone(), stats[index].clone(), quit.clone());
         threads.push(
             std::thread::Builder::new()

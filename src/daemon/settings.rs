@@ -53,6 +53,8 @@ pub struct Settings {
     pub camera_to_root: PathBuf,
     pub transport: Transport,
     pub pair_tolerance_ns: u64,
+    /// The camera threads' nice value (0: left as it is).
+    pub camera_nice: i32,
     /// The colour classes, the hand's first.
     pub classes: Vec<ColorClass>,
     /// The board's corner classes (indices into `classes`), when there is a board.
@@ -147,6 +149,10 @@ impl Settings {
             camera_to_root: c.path("camera_to_root"),
             transport,
             pair_tolerance_ns: (c.number("cameras.pair_tolerance_ms")?.max(0.0) * 1e6) as u64,
+            camera_nice: match c.get("cameras.nice").parse::<i32>() {
+                Ok(n) if (-20..=19).contains(&n) => n,
+                _ => return Err(format!("cameras.nice {:?}: a whole number from -20 to 19", c.get("cameras.nice"))),
+            },
             classes,
             board,
             demo,
@@ -252,6 +258,7 @@ mod tests {
         assert_eq!(s.controller, "/icub/cartesianController/left_arm");
         assert_eq!(s.ip, IpAddr::from([127, 0, 0, 1]));
         assert!(matches!(s.transport, Transport::Iceoryx2 { lag, .. } if lag == Duration::from_millis(20)));
+        assert_eq!(s.camera_nice, 0, "the camera threads left as they are");
         for (k, v, says) in [
             ("--safety.box", "0 0 0 1 1", "safety.box"),
             ("--safety.box", "0 0 0 -1 1 1", "empty"),
@@ -266,6 +273,10 @@ mod tests {
             ("--cameras.max_lag_ms", "-1", "cameras.max_lag_ms"),
             ("--cameras.max_lag_ms", "nan", "cameras.max_lag_ms"),
             ("--cameras.max_lag_ms", "1e9", "cameras.max_lag_ms"),
+            ("--cameras.nice", "-21", "-20 to 19"),
+            ("--cameras.nice", "20", "-20 to 19"),
+            ("--cameras.nice", "1.5", "cameras.nice"),
+            ("--cameras.nice", "five", "cameras.nice"),
         ] {
             let mut c = Config::defaults();
             c.apply_args(&[k.to_string(), v.to_string()]).unwrap();
