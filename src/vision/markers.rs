@@ -519,13 +519,12 @@ mod x86 {
     const CHANNELS: [[u8; 16]; 3] = [channel(0), channel(1), channel(2)];
 
     /// Refine's sums over a box of 3-byte pixels (the first `len` bytes of each of
-    /// `rows`, the first row at `y0`):
-    /// of the weights `(p.e - k)` clamped to 0..1, of the weights times x counted
-    /// from the rows' first pixel, and of the weights times y. Eight pixels a step
-    /// in single-precision lanes, each channel's bytes made floats by one shuffle
-    /// and one conversion; a row's lanes (a few hundred at most, far inside their
-    /// precision) are then added into double ones, and those summed once, at the
-    /// end. A step that passes the box's end reads on in its row, its lanes past
+    /// `rows`, the first row at `y0`): of the weights `(p.e - k)` clamped to 0..1,
+    /// of the weights times x counted from the rows' first pixel, and of the
+    /// weights times y. Eight pixels a step in single-precision lanes, each
+    /// channel's bytes made floats by one shuffle and one conversion; a row's
+    /// lanes (rounded to about 1e-7 of their sums) are then added into double
+    /// ones, and those summed once, at the end. A step that passes the box's end reads on in its row, its lanes past
     /// the box left out; only where the row itself ends does it read from a copy
     /// (a load from bytes just copied waits for the copy to be written).
     ///
