@@ -195,11 +195,8 @@ mod x86 {
     /// The CPU must have AVX2.
     #[target_feature(enable = "avx2")]
     pub unsafe fn row32(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
-        let from = out.len();
-        out.resize(from + px.len() / 96, 0);
-        for (w, b) in out[from..].iter_mut().zip(px.chunks_exact(96)) {
-            *w = unsafe { bits32(b, patterns) };
-        }
+        // grown by the exact count, with no zeroing first
+        out.extend(px.chunks_exact(96).map(|b| unsafe { bits32(b, patterns) }));
     }
 
     /// 64 pixels: three 64-byte loads starting at channels 0, 1 and 2.
