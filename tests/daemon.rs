@@ -506,6 +506,12 @@ fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture()
         .expect("python3");
     assert!(check.status.success(), "not XML: {}", String::from_utf8_lossy(&check.stderr));
     assert!(String::from_utf8_lossy(&check.stdout).trim().parse::<u64>().is_ok_and(|n| n == tracks), "a dot a track");
+    // every marker stood in view and still: each camera searched its first frame whole, then windows
+    let status = rpc(&y, "status");
+    for cam in ["left", "right"] {
+        let figures = status.split(&format!("(camera_{cam} ")).nth(1).unwrap_or_default();
+        assert_eq!(support_figure(figures, "whole_frame"), 1, "{cam}: {status}");
+    }
 }
 
 #[test]

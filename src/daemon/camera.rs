@@ -36,6 +36,8 @@ pub struct CameraStats {
     pub malformed: AtomicU64,
     /// Median tracking time of the last 64 frames, ns.
     pub track_p50_ns: AtomicU64,
+    /// Frames the tracker searched the whole of.
+    pub whole_frame: AtomicU64,
 }
 
 pub struct Camera {
@@ -73,6 +75,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
             stats.track_p50_ns.store(sorted[32], Ordering::Relaxed);
         }
         stats.frames.fetch_add(1, Ordering::Relaxed);
+        stats.whole_frame.store(cam.stage.whole_frame, Ordering::Relaxed);
         if out.try_send(obs).is_err() {
             stats.dropped.fetch_add(1, Ordering::Relaxed);
         }

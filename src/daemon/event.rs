@@ -67,11 +67,22 @@ pub struct PlanJob {
     pub calib: Arc<Calibration>,
 }
 
+/// A camera's figures in `status`.
+#[derive(Clone, Debug, Default)]
+pub struct CameraFigures {
+    pub name: String,
+    /// Frames a second over the last second.
+    pub fps: f64,
+    pub dropped: u64,
+    pub track_p50_us: f64,
+    /// Frames searched whole (a marker out of its window or out of view).
+    pub whole_frame: u64,
+}
+
 /// What the threads around the heart count, for `status`.
 #[derive(Clone, Debug, Default)]
 pub struct IoStats {
-    /// Per camera: frames a second over the last second, frames dropped, tracking p50 (us).
-    pub cameras: Vec<(String, f64, u64, f64)>,
+    pub cameras: Vec<CameraFigures>,
     pub pairs: u64,
     pub unpaired: u64,
     pub dropped_events: u64,
@@ -86,12 +97,13 @@ impl IoStats {
         let mut v: Vec<Value> = self
             .cameras
             .iter()
-            .map(|(name, fps, dropped, p50)| {
+            .map(|c| {
                 Value::List(vec![
-                    Value::String(format!("camera_{name}")),
-                    pair("fps", Value::Int32(fps.round() as i32)),
-                    pair("dropped", Value::Int64(*dropped as i64)),
-                    pair("track_p50_us", Value::Int32(p50.round() as i32)),
+                    Value::String(format!("camera_{}", c.name)),
+                    pair("fps", Value::Int32(c.fps.round() as i32)),
+                    pair("dropped", Value::Int64(c.dropped as i64)),
+                    pair("track_p50_us", Value::Int32(c.track_p50_us.round() as i32)),
+                    pair("whole_frame", Value::Int64(c.whole_frame as i64)),
                 ])
             })
             .collect();

@@ -20,7 +20,7 @@ use tokio::sync::oneshot;
 
 use super::arm::Arm;
 use super::camera::{self, Camera, CameraStats, FrameSource};
-use super::event::{Effect, Event, PlanJob, ReplyId};
+use super::event::{CameraFigures, Effect, Event, PlanJob, ReplyId};
 use super::net;
 use super::planning::plan_move;
 use super::replayed;
@@ -138,7 +138,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     tracing::info!("{name}: ready (rpc {name}/rpc:i, events {name}/events:o, tracks {name}/tracks:o; arm {})", settings.controller);
 
     let mut daemon = Daemon::new(settings.clone(), calib.clone(), templates);
-    daemon.io.cameras = ["left", "right"].iter().map(|n| (n.to_string(), 0.0, 0, 0.0)).collect();
+    daemon.io.cameras = ["left", "right"].iter().map(|n| CameraFigures { name: n.to_string(), ..Default::default() }).collect();
     let reader = SceneReader { classes: &settings.classes, board: settings.board, stereo: &calib.stereo, root: &calib.root };
     let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns, settings.pair_hold_ns());
     let started = Instant::now();
@@ -215,7 +215,13 @@ pub fn run(settings: Settings) -> Result<(), String> {
                         let frames = s.frames.load(Ordering::Relaxed);
                         let fps = (frames - counted.1[i]) as f64 / dt;
                         counted.1[i] = frames;
-                        (n.to_string(), fps, s.dropped.load(Ordering::Relaxed) + s.malformed.load(Ordering::Relaxed), s.track_p50_ns.load(Ordering::Relaxed) as f64 / 1000.0)
+                        CameraFigures {
+                            name: n.to_string(),
+                            fps,
+                            dropped: s.dropped.load(Ordering::Relaxed) + s.malformed.load(Ordering::Relaxed),
+                            track_p50_us: s.track_p50_ns.load(Ordering::Relaxed) as f64 / 1000.0,
+                            whole_frame: s.whole_frame.load(Ordering::Relaxed),
+                        }
                     }).collect();
                     counted.0 = Instant::now();
                     daemon.io.unpaired = pairer.unmatched;

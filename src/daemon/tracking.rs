@@ -40,6 +40,9 @@ pub struct TrackStage {
     tracker: Tracker,
     /// Frames the tracker refused (a size or layout it cannot read).
     pub refused: u64,
+    /// Frames the tracker searched the whole of (a marker not in its window:
+    /// out of view, or the first frame).
+    pub whole_frame: u64,
 }
 
 impl TrackStage {
@@ -48,7 +51,7 @@ impl TrackStage {
             return Err(format!("{} colour classes; the daemon tracks at most {MAX_MARKERS}", classes.len()));
         }
         let tracker = Tracker::new(classes, Layout::Rgb8).map_err(|e| e.to_string())?;
-        Ok(TrackStage { camera, classes: classes.to_vec(), tracker, refused: 0 })
+        Ok(TrackStage { camera, classes: classes.to_vec(), tracker, refused: 0, whole_frame: 0 })
     }
 
     pub fn process(&mut self, img: &ImageView, stamp_ns: u64, sequence: u64, now_ns: impl FnOnce() -> u64) -> Result<Observation, TrackError> {
@@ -57,11 +60,13 @@ impl TrackStage {
             tracing::info!("camera {}: {:?} frames: the tracker follows", self.camera, img.layout());
             self.tracker = Tracker::new(&self.classes, img.layout())?;
         }
+        let before = self.tracker.full_searches;
         let markers = self.tracker.track(img).inspect_err(|_| self.refused += 1)?;
         let mut points = [None; MAX_MARKERS];
         for (p, m) in points.iter_mut().zip(markers) {
             *p = m.map(|m| [m.x, m.y]);
         }
+        self.whole_frame += self.tracker.full_searches - before;
         Ok(Observation { camera: self.camera, stamp_ns, sequence, tracked_ns: now_ns(), points, classes: self.classes.len() })
     }
 }
