@@ -36,12 +36,9 @@ impl Lab {
 
     fn start_with(tag: &str, camera_args: &[&str]) -> Lab {
         let y = Yarp::start_mimic();
-        let dir = tempfile::tempdir().expect("temp dir");
+        let dir = calibrated();
         let id = std::process::id();
         let pair = (format!("{tag}-l-{id}"), format!("{tag}-r-{id}"));
-        std::fs::write(dir.path().join("scene.json"), SCENE).expect("scene");
-        let status = beside_mimic("mimic-fake-camera").arg("--scene").arg(dir.path().join("scene.json")).arg("--write-calibration").arg(dir.path()).status();
-        assert!(status.expect("run the fake camera").success(), "the calibration is written");
         let trace = dir.path().join("trace.csv");
         let camera_args = camera_args.iter().map(|s| s.to_string()).collect();
         let mut lab = Lab { y, dir, pair, robot: None, camera: None, camera_args, daemon: None, trace, events: None };
@@ -153,6 +150,16 @@ impl Lab {
             learning.join().expect("learn")
         })
     }
+}
+
+/// A folder with the board scene and the fake camera's calibration of it.
+fn calibrated() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let d = dir.path();
+    std::fs::write(d.join("scene.json"), SCENE).expect("scene");
+    let status = beside_mimic("mimic-fake-camera").arg("--scene").arg(d.join("scene.json")).arg("--write-calibration").arg(d).status();
+    assert!(status.expect("run the fake camera").success(), "the calibration is written");
+    dir
 }
 
 /// `mimic daemon` on name server `ns`, its calibration and templates in `d`, reading
@@ -425,17 +432,8 @@ fn a_restarted_name_server_gets_every_port_back_and_the_work_goes_on() {
 #[test]
 fn the_latency_chain_times_frames_to_tracks_and_writes_its_samples_and_picture() {
     let y = Yarp::start_mimic();
-    let dir = tempfile::tempdir().expect("temp dir");
+    let dir = calibrated();
     let d = dir.path();
-    std::fs::write(d.join("scene.json"), SCENE).expect("scene");
-    assert!(beside_mimic("mimic-fake-camera")
-        .arg("--scene")
-        .arg(d.join("scene.json"))
-        .arg("--write-calibration")
-        .arg(d)
-        .status()
-        .expect("calibration")
-        .success());
     let id = std::process::id();
     let (l, r) = (format!("chain-l-{id}"), format!("chain-r-{id}"));
     let daemon = daemon_command(&y.ns.addr.to_string(), d, &(l.clone(), r.clone()))
@@ -659,17 +657,8 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 #[test]
 fn the_camera_threads_run_at_the_nice_asked_and_say_so() {
     let y = Yarp::start_mimic();
-    let dir = tempfile::tempdir().expect("temp dir");
+    let dir = calibrated();
     let d = dir.path();
-    std::fs::write(d.join("scene.json"), SCENE).expect("scene");
-    assert!(beside_mimic("mimic-fake-camera")
-        .arg("--scene")
-        .arg(d.join("scene.json"))
-        .arg("--write-calibration")
-        .arg(d)
-        .status()
-        .expect("calibration")
-        .success());
     let id = std::process::id();
     let daemon = daemon_command(&y.ns.addr.to_string(), d, &(format!("nice-l-{id}"), format!("nice-r-{id}")))
         .args(["--cameras.nice", "7"])
