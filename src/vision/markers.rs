@@ -61,6 +61,10 @@ struct Window {
 }
 
 impl Window {
+    fn whole(img: &ImageView) -> Window {
+        Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() }
+    }
+
     /// Whether `m` touches an edge of this window that is not an edge of the image.
     fn clips(&self, m: &Marker, img: &ImageView) -> bool {
         let (x0, y0, x1, y1) = (usize::from(m.min.0), usize::from(m.min.1), usize::from(m.max.0) + 1, usize::from(m.max.1) + 1);
@@ -155,7 +159,7 @@ impl Tracker {
     }
 
     fn search_all(&mut self, img: &ImageView) {
-        self.search(img, Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() }, None);
+        self.search(img, Window::whole(img), None);
     }
 
     /// As [`Tracker::find`], but searching only around the markers of the last
@@ -195,9 +199,8 @@ impl Tracker {
         if all || 2 * lost.count_ones() as usize > self.previous.len() {
             self.search_all(img);
         } else {
-            let whole = Window { x0: 0, y0: 0, x1: img.width(), y1: img.height() };
             for k in (0..self.previous.len()).filter(|k| lost & 1 << k != 0) {
-                self.search(img, whole, Some(k));
+                self.search(img, Window::whole(img), Some(k));
                 self.found[k] = self.markers[k];
             }
             self.markers.clone_from(&self.found);
@@ -524,9 +527,10 @@ mod x86 {
     /// weights times y. Eight pixels a step in single-precision lanes, each
     /// channel's bytes made floats by one shuffle and one conversion; a row's
     /// lanes (rounded to about 1e-7 of their sums) are then added into double
-    /// ones, and those summed once, at the end. A step that passes the box's end reads on in its row, its lanes past
-    /// the box left out; only where the row itself ends does it read from a copy
-    /// (a load from bytes just copied waits for the copy to be written).
+    /// ones, and those summed once, at the end. A step that passes the box's end
+    /// reads on in its row, its lanes past the box left out; only where the row
+    /// itself ends does it read from a copy (a load from bytes just copied waits
+    /// for the copy to be written).
     ///
     /// # Safety
     /// The CPU must have AVX2 and FMA.
