@@ -655,51 +655,76 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 }
 
 #[test]
-fn the_camera_threads_run_at_the_nice_asked_and_say_so() {
+fn the_camera_threads_run_at_the_nice_and_realtime_priority_asked_and_say_so() {
     let y = Yarp::start_mimic();
     let dir = calibrated();
     let d = dir.path();
     let id = std::process::id();
-    let daemon = daemon_command(&y.ns.addr.to_string(), d, &(format!("nice-l-{id}"), format!("nice-r-{id}")))
-        .args(["--cameras.nice", "7"])
-        .env("MIMIC_LOG", "info")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("mimic daemon");
-    let pid = daemon.id();
-    let daemon = Kill(daemon);
-    y.wait_for("/mimic/tracks:o");
-    // each thread's name and nice, from /proc (the nice is the 19th field of stat, the 17th after the name)
-    let threads = || -> Vec<(String, i64)> {
+    let pair = (format!("nice-l-{id}"), format!("nice-r-{id}"));
+    // each thread's name, nice, realtime priority and policy from /proc (fields 19, 40
+    // and 41 of stat: after the name, the 17th, 38th and 39th)
+    let threads = |pid: u32| -> Vec<(String, [i64; 3])> {
         let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).map(|d| d.filter_map(|e| e.ok()).collect::<Vec<_>>()).unwrap_or_default();
         tasks
             .iter()
             .filter_map(|t| {
                 let stat = std::fs::read_to_string(t.path().join("stat")).ok()?;
                 let (name, rest) = stat.split_once(" (")?.1.rsplit_once(") ")?;
-                Some((name.to_string(), rest.split_whitespace().nth(16)?.parse().ok()?))
+                let f: Vec<&str> = rest.split_whitespace().collect();
+                let field = |i: usize| f.get(i)?.parse().ok();
+                Some((name.to_string(), [field(16)?, field(37)?, field(38)?]))
             })
             .collect()
     };
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let cameras = loop {
-        let t = threads();
-        let cameras: Vec<i64> = t.iter().filter(|(n, _)| n.starts_with("camera-")).map(|(_, nice)| *nice).collect();
-        if cameras == [7, 7] || Instant::now() > deadline {
-            break t;
+    // Runs a daemon with `args`, through `wrap` (a command and its arguments before the
+    // daemon's), until both camera threads are at `want` and its log holds each of
+    // `says`: every thread's scheduling, the log, and whether the daemon still ran then.
+    let run = |wrap: &[&str], args: &[&str], want: [i64; 3], says: &[String]| -> (Vec<(String, [i64; 3])>, String, bool) {
+        let daemon = daemon_command(&y.ns.addr.to_string(), d, &pair);
+        let mut c = match wrap.split_first() {
+            Some((first, rest)) => {
+                let mut c = std::process::Command::new(first);
+                c.args(rest).arg(daemon.get_program()).args(daemon.get_args());
+                c
+            }
+            None => daemon,
+        };
+        let log_file = d.join("daemon.log");
+        let err = std::fs::File::create(&log_file).expect("log file");
+        let mut daemon = Kill(c.args(args).env("MIMIC_LOG", "info").stdout(Stdio::null()).stderr(err).spawn().expect("mimic daemon"));
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let (t, log) = (threads(daemon.0.id()), std::fs::read_to_string(&log_file).unwrap_or_default());
+            let cameras: Vec<[i64; 3]> = t.iter().filter(|(n, _)| n.starts_with("camera-")).map(|(_, s)| *s).collect();
+            if (cameras == [want, want] && says.iter().all(|l| log.contains(l.as_str()))) || Instant::now() > deadline {
+                return (t, log, matches!(daemon.0.try_wait(), Ok(None)));
+            }
+            std::thread::sleep(Duration::from_millis(100));
         }
-        std::thread::sleep(Duration::from_millis(100));
     };
-    assert_eq!(cameras.iter().filter(|(n, nice)| n.starts_with("camera-") && *nice == 7).count(), 2, "{cameras:?}");
+    let each_side = |f: &dyn Fn(&str) -> String| -> Vec<String> { ["left", "right"].iter().map(|side| f(side)).collect() };
+    const FIFO: i64 = 1; // SCHED_FIFO; 0 is SCHED_OTHER
+    let said =
+        [each_side(&|side| format!("camera {side}: thread at nice 7")), each_side(&|side| format!("camera {side}: thread at SCHED_FIFO priority 5"))].concat();
+    let (seen, log, _) = run(&[], &["--cameras.nice", "7", "--cameras.realtime", "5"], [7, 5, FIFO], &said);
+    assert_eq!(seen.iter().filter(|(n, s)| n.starts_with("camera-") && *s == [7, 5, FIFO]).count(), 2, "{seen:?}");
     // the rest of the daemon as it was started
-    assert!(cameras.iter().filter(|(n, _)| !n.starts_with("camera-")).all(|(_, nice)| *nice == 0), "{cameras:?}");
-    let log = stop(daemon);
-    assert!(log.contains("camera left: thread at nice 7") && log.contains("camera right: thread at nice 7"), "{log}");
-    // and a nice out of range is refused before anything starts
-    let out = daemon_command(&y.ns.addr.to_string(), d, &(format!("nice-l-{id}"), format!("nice-r-{id}")))
-        .args(["--cameras.nice", "-25"])
-        .output()
-        .expect("mimic daemon");
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("cameras.nice \"-25\": a whole number from -20 to 19"), "{out:?}");
+    assert!(seen.iter().filter(|(n, _)| !n.starts_with("camera-")).all(|(_, s)| *s == [0, 0, 0]), "{seen:?}");
+    assert!(said.iter().all(|l| log.contains(l.as_str())), "{log}");
+    // without the right to them (CAP_SYS_NICE taken away), both are refused, said, and the
+    // daemon runs on with its threads as they were
+    let refused =
+        [each_side(&|side| format!("camera {side}: cameras.nice -5 refused")), each_side(&|side| format!("camera {side}: cameras.realtime 5 refused"))]
+            .concat();
+    let (seen, log, running) = run(&["setpriv", "--bounding-set", "-sys_nice"], &["--cameras.nice", "-5", "--cameras.realtime", "5"], [0, 0, 0], &refused);
+    assert!(seen.iter().all(|(_, s)| *s == [0, 0, 0]) && seen.iter().filter(|(n, _)| n.starts_with("camera-")).count() == 2, "{seen:?}");
+    assert!(refused.iter().all(|l| log.contains(l.as_str())) && running, "running: {running}\n{log}");
+    // and values out of range are refused before anything starts
+    for (key, value, says) in [
+        ("--cameras.nice", "-25", "cameras.nice \"-25\": a whole number from -20 to 19"),
+        ("--cameras.realtime", "100", "cameras.realtime \"100\": a whole number from 0 to 99"),
+    ] {
+        let out = daemon_command(&y.ns.addr.to_string(), d, &pair).args([key, value]).output().expect("mimic daemon");
+        assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains(says), "{out:?}");
+    }
 }

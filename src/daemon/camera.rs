@@ -46,15 +46,15 @@ pub struct Camera {
     pub names: Vec<String>,
     /// The thread's nice value (`cameras.nice`; 0: left as it is).
     pub nice: i32,
+    /// Its SCHED_FIFO priority (`cameras.realtime`; 0: not realtime).
+    pub realtime: i32,
 }
 
 const WAIT: Duration = Duration::from_millis(100);
 
 /// Runs one camera until `quit`.
 pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, tracks: Arc<Port>, stats: Arc<CameraStats>, quit: Arc<AtomicBool>) {
-    if cam.nice != 0 {
-        set_nice(&cam.name, cam.nice);
-    }
+    schedule(&cam.name, cam.nice, cam.realtime);
     let mut times = [0u64; 64];
     let mut n = 0usize;
     let mut handle = |img: &ImageView, stamp_ns: u64, sequence: u64| {
@@ -150,19 +150,38 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
     tracing::info!("camera {}: stopped", cam.name);
 }
 
-/// Sets the calling thread's nice value (Linux keeps one a thread). Refused
-/// (below 0 without the right to it), the thread goes on as it was, and says so.
-fn set_nice(camera: &str, nice: i32) {
-    // SAFETY: gettid and setpriority take and give plain integers; a thread id is
-    // a process id to setpriority.
-    let done = unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, nice) } == 0;
-    if done {
-        tracing::info!("camera {camera}: thread at nice {nice}");
-    } else {
-        tracing::warn!(
-            "camera {camera}: cameras.nice {nice} refused ({}): below 0 needs root, CAP_SYS_NICE or a nice limit (ulimit -e); the thread goes on at the nice it had",
-            std::io::Error::last_os_error()
+/// Sets the calling thread's nice value and, past 0, its SCHED_FIFO priority
+/// (Linux keeps both a thread). Each refused (without the right to it), the thread
+/// goes on as it was, and says so.
+fn schedule(camera: &str, nice: i32, realtime: i32) {
+    if nice != 0 {
+        // SAFETY: gettid and setpriority take and give plain integers; a thread id is
+        // a process id to setpriority.
+        let done = unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, nice) } == 0;
+        said(camera, done, ("cameras.nice", nice), &format!("nice {nice}"), "below 0 needs root, CAP_SYS_NICE or a nice limit (ulimit -e)");
+    }
+    if realtime != 0 {
+        let param = libc::sched_param { sched_priority: realtime };
+        // SAFETY: pid 0 is the calling thread; `param` outlives the call.
+        let done = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
+        said(
+            camera,
+            done,
+            ("cameras.realtime", realtime),
+            &format!("SCHED_FIFO priority {realtime}"),
+            "it needs root, CAP_SYS_NICE or a realtime limit (ulimit -r)",
         );
+    }
+}
+
+/// Logs what the scheduling call for setting `key` did: `done`, or refused (the
+/// OS error is the last one).
+fn said(camera: &str, done: bool, (key, value): (&str, i32), now: &str, needs: &str) {
+    if done {
+        tracing::info!("camera {camera}: thread at {now}");
+    } else {
+        let why = std::io::Error::last_os_error();
+        tracing::warn!("camera {camera}: {key} {value} refused ({why}): {needs}; the thread goes on as it was");
     }
 }
 

@@ -41,6 +41,7 @@ pub const KEYS: &[Key] = &[
     key("CAMERAS", "pair_tolerance_ms", "5", "largest difference of capture times in one stereo pair; a frame pairs with the other camera's nearest in time; a camera's frames wait for their partners for cameras.max_lag_ms plus this plus 100 ms (256 at most)"),
     key("CAMERAS", "max_lag_ms", "20", "iceoryx2: frames queued while a camera thread was held up (16 at most) are tracked in turn while at most this old (ms); older ones are passed over for the newest; 0: always the newest"),
     key("CAMERAS", "nice", "0", "the camera threads' nice value, -20 to 19: below 0 (root or CAP_SYS_NICE) other programs on the machine hold a frame's tracking up less often; refused by the system, the daemon says so and the threads go on as they were"),
+    key("CAMERAS", "realtime", "0", "1 to 99: the camera threads run first-in-first-out (SCHED_FIFO) at that priority, ahead of every ordinary thread on the machine, so that none holds a frame's tracking up (root, CAP_SYS_NICE or a realtime limit, ulimit -r); 0: off. Refused by the system, the daemon says so and the threads go on as they were"),
     key("CAMERAS", "busy_wait", "no", "iceoryx2: yes spins on each camera's queue instead of sleeping: a whole core each, worth it only with cores to spare"),
     key("MARKERS", "hand", "220 40 220", "the hand marker's colour (R G B); any other key here is a scene marker of that name"),
     key("MARKERS", "red", "220 40 40", "a board corner"),

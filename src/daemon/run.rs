@@ -56,6 +56,9 @@ const ARM_SILENT_S: f64 = 1.0;
 
 pub fn run(settings: Settings) -> Result<(), String> {
     let calib = Arc::new(load_calibration(&settings)?);
+    for w in settings.overlapping_markers() {
+        tracing::warn!("{w}");
+    }
     let store = Store::open(&settings.templates)?;
     let (templates, broken) = store.load();
     for b in &broken {
@@ -111,7 +114,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
             }
         };
         let stage = TrackStage::new(index, &settings.classes)?;
-        let cam = Camera { name: side.to_string(), stage, names: names.clone(), nice: settings.camera_nice };
+        let cam = Camera { name: side.to_string(), stage, names: names.clone(), nice: settings.camera_nice, realtime: settings.camera_realtime };
         let (out, tracks, st, quit) = (obs_tx.clone(), tracks.clone(), stats[index].clone(), quit.clone());
         threads.push(
             std::thread::Builder::new()

@@ -55,6 +55,8 @@ pub struct Settings {
     pub pair_tolerance_ns: u64,
     /// The camera threads' nice value (0: left as it is).
     pub camera_nice: i32,
+    /// The camera threads' SCHED_FIFO priority (0: not realtime).
+    pub camera_realtime: i32,
     /// The colour classes, the hand's first.
     pub classes: Vec<ColorClass>,
     /// The board's corner classes (indices into `classes`), when there is a board.
@@ -149,10 +151,8 @@ impl Settings {
             camera_to_root: c.path("camera_to_root"),
             transport,
             pair_tolerance_ns: (c.number("cameras.pair_tolerance_ms")?.max(0.0) * 1e6) as u64,
-            camera_nice: match c.get("cameras.nice").parse::<i32>() {
-                Ok(n) if (-20..=19).contains(&n) => n,
-                _ => return Err(format!("cameras.nice {:?}: a whole number from -20 to 19", c.get("cameras.nice"))),
-            },
+            camera_nice: whole(c, "cameras.nice", -20..=19)?,
+            camera_realtime: whole(c, "cameras.realtime", 0..=99)?,
             classes,
             board,
             demo,
@@ -194,6 +194,25 @@ impl Settings {
         (lag + PAIR_SLACK).as_nanos() as u64 + self.pair_tolerance_ns
     }
 
+    /// A warning for each two markers whose colours overlap within
+    /// `tracking.tolerance`: a pixel both admit counts as the first (the hand, then the
+    /// other `[MARKERS]` by name), and while the second is out of view its search
+    /// cannot test its own colour alone, so each frame is searched whole for every marker.
+    pub fn overlapping_markers(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for (j, b) in self.classes.iter().enumerate() {
+            for a in &self.classes[..j] {
+                if let Some((lo, hi)) = a.shared(b) {
+                    out.push(format!(
+                        "markers.{} and markers.{} overlap within tracking.tolerance: a pixel of R {}-{} G {}-{} B {}-{} counts as {}, and while {} is out of view every frame is searched whole for every marker; move the colours apart or lower tracking.tolerance",
+                        a.name, b.name, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2], a.name, b.name
+                    ));
+                }
+            }
+        }
+        out
+    }
+
     /// The planner's settings for paths in `units` (pixels, or metres in 3-D).
     pub fn params(&self, units: Units) -> Params {
         let (relax_radius, lattice) = match units {
@@ -202,6 +221,14 @@ impl Settings {
             Units::Mm => (self.metric_cloud.0 * 1000.0, self.metric_cloud.1 * 1000.0),
         };
         Params { relax_radius, lattice, lambda: self.lambda, waypoint_tolerance: None }
+    }
+}
+
+/// Key `key` as a whole number within `range`.
+fn whole(c: &Config, key: &str, range: std::ops::RangeInclusive<i32>) -> Result<i32, String> {
+    match c.get(key).parse::<i32>() {
+        Ok(n) if range.contains(&n) => Ok(n),
+        _ => Err(format!("{key} {:?}: a whole number from {} to {}", c.get(key), range.start(), range.end())),
     }
 }
 
@@ -258,7 +285,7 @@ mod tests {
         assert_eq!(s.controller, "/icub/cartesianController/left_arm");
         assert_eq!(s.ip, IpAddr::from([127, 0, 0, 1]));
         assert!(matches!(s.transport, Transport::Iceoryx2 { lag, .. } if lag == Duration::from_millis(20)));
-        assert_eq!(s.camera_nice, 0, "the camera threads left as they are");
+        assert_eq!((s.camera_nice, s.camera_realtime), (0, 0), "the camera threads left as they are");
         for (k, v, says) in [
             ("--safety.box", "0 0 0 1 1", "safety.box"),
             ("--safety.box", "0 0 0 -1 1 1", "empty"),
@@ -277,12 +304,31 @@ mod tests {
             ("--cameras.nice", "20", "-20 to 19"),
             ("--cameras.nice", "1.5", "cameras.nice"),
             ("--cameras.nice", "five", "cameras.nice"),
+            ("--cameras.realtime", "-1", "0 to 99"),
+            ("--cameras.realtime", "100", "0 to 99"),
+            ("--cameras.realtime", "ten", "cameras.realtime"),
         ] {
             let mut c = Config::defaults();
             c.apply_args(&[k.to_string(), v.to_string()]).unwrap();
             let e = Settings::from_config(&c).unwrap_err();
             assert!(e.contains(says), "{k} {v}: {e}");
         }
+    }
+
+    #[test]
+    fn markers_whose_colours_overlap_are_named_with_the_colours_they_share() {
+        assert_eq!(Settings::from_config(&Config::defaults()).unwrap().overlapping_markers(), Vec::<String>::new(), "the default colours are apart");
+        let mut c = Config::defaults();
+        // red is 220 40 40: within 35 of it, orange shares R 185-255, G 45-75, B 5-75
+        c.apply_args(&["--markers.orange".into(), "220 80 40".into()]).unwrap();
+        let warnings = Settings::from_config(&c).unwrap().overlapping_markers();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        // markers after the hand go by name: orange before red
+        assert!(warnings[0].starts_with("markers.orange and markers.red overlap"), "{}", warnings[0]);
+        assert!(warnings[0].contains("R 185-255 G 45-75 B 5-75 counts as orange, and while red is out of view"), "{}", warnings[0]);
+        // 71 apart on one channel is more than twice the tolerance
+        c.apply_args(&["--markers.orange".into(), "220 111 40".into()]).unwrap();
+        assert_eq!(Settings::from_config(&c).unwrap().overlapping_markers(), Vec::<String>::new());
     }
 
     #[test]

@@ -17,6 +17,16 @@ pub struct ColorClass {
     pub min_area: u32,
 }
 
+impl ColorClass {
+    /// The colours both `self` and `other` admit, lowest and highest a channel, if
+    /// any: a pixel there counts as whichever of the two classes comes first.
+    pub fn shared(&self, other: &ColorClass) -> Option<([u8; 3], [u8; 3])> {
+        let lo: [u8; 3] = std::array::from_fn(|c| self.min[c].max(other.min[c]));
+        let hi: [u8; 3] = std::array::from_fn(|c| self.max[c].min(other.max[c]));
+        (0..3).all(|c| lo[c] <= hi[c]).then_some((lo, hi))
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum ClassError {
     #[error("{0} colour classes; at most {MAX_CLASSES} fit one pass")]

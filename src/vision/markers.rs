@@ -126,8 +126,7 @@ impl Tracker {
     pub fn with_kind(classes: &[ColorClass], layout: Layout, kind: Kind) -> Result<Self, TrackError> {
         let lut = Lut::compile(classes, layout)?;
         let kind = if layout == Layout::Mono8 { Kind::Scalar } else { kind };
-        let meets = |a: &([u8; 3], [u8; 3]), b: &([u8; 3], [u8; 3])| (0..3).all(|c| a.0[c].max(b.0[c]) <= a.1[c].min(b.1[c]));
-        let alone = (0..lut.boxes.len()).map(|k| lut.boxes[..k].iter().all(|b| !meets(b, &lut.boxes[k]))).collect();
+        let alone = (0..classes.len()).map(|k| classes[..k].iter().all(|c| c.shared(&classes[k]).is_none())).collect();
         Ok(Tracker {
             boxes: Boxes::new(&lut.boxes, kind),
             alone,
