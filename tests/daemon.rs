@@ -704,10 +704,13 @@ fn the_camera_threads_run_at_the_nice_and_realtime_priority_asked_and_say_so() {
     };
     let each_side = |f: &dyn Fn(&str) -> String| -> Vec<String> { ["left", "right"].iter().map(|side| f(side)).collect() };
     const FIFO: i64 = 1; // SCHED_FIFO; 0 is SCHED_OTHER
-    let said =
-        [each_side(&|side| format!("camera {side}: thread at nice 7")), each_side(&|side| format!("camera {side}: thread at SCHED_FIFO priority 5"))].concat();
-    let (seen, log, _) = run(&[], &["--cameras.nice", "7", "--cameras.realtime", "5"], [7, 5, FIFO], &said);
-    assert_eq!(seen.iter().filter(|(n, s)| n.starts_with("camera-") && *s == [7, 5, FIFO]).count(), 2, "{seen:?}");
+                         // SCHED_FIFO needs CAP_SYS_NICE: root has it (as CI runs), a user namespace's root does not
+    let may = std::process::Command::new("chrt").args(["-f", "5", "true"]).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+    let (want, fifo) = if may { ([7, 5, FIFO], "thread at SCHED_FIFO priority 5") } else { ([7, 0, 0], "cameras.realtime 5 refused") };
+    eprintln!("SCHED_FIFO allowed here: {may}");
+    let said = [each_side(&|side| format!("camera {side}: thread at nice 7")), each_side(&|side| format!("camera {side}: {fifo}"))].concat();
+    let (seen, log, _) = run(&[], &["--cameras.nice", "7", "--cameras.realtime", "5"], want, &said);
+    assert_eq!(seen.iter().filter(|(n, s)| n.starts_with("camera-") && *s == want).count(), 2, "{seen:?}");
     // the rest of the daemon as it was started
     assert!(seen.iter().filter(|(n, _)| !n.starts_with("camera-")).all(|(_, s)| *s == [0, 0, 0]), "{seen:?}");
     assert!(said.iter().all(|l| log.contains(l.as_str())), "{log}");

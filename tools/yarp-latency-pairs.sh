@@ -2,8 +2,9 @@
 # Round-trip latency of YARP's tcp carrier, all four pairings of client and server
 # (real YARP or mimic, each speaking `yarp latency-test`'s protocol), in one run, inside a
 # loopback-only network namespace, beside the floor measured in the same run: a bare
-# loopback TCP round trip between two processes (`mimic-latency round-trip`). Prints p50/p99
-# in microseconds per payload size, and each pairing's figures as multiples of the floor.
+# loopback TCP round trip between two processes (`mimic-latency round-trip`), and the same on
+# one-thread tokio runtimes (`--wait tokio`), the async runtime mimic's ports run on. Prints
+# p50/p99 in microseconds per payload size, and each pairing's figures as multiples of the floor.
 #
 #   tools/yarp-latency-pairs.sh [FRAMES] [SIZES]      # defaults: 1000 "1000 230400 921600"
 #
@@ -55,6 +56,7 @@ isolate=(unshare --net)
   kill $ns
   sizes=$(echo $SIZES | tr " " ,)
   timeout -k 5 "$LIMIT" "$LATENCY" round-trip --frames "$FRAMES" --size "$sizes" --json >"$OUT/floor.json" || true
+  timeout -k 5 "$LIMIT" "$LATENCY" round-trip --wait tokio --frames "$FRAMES" --size "$sizes" --json >"$OUT/floor-tokio.json" || true
 '
 python3 - "$out" "$sizes" <<'PY'
 import sys, os, json, math
@@ -69,16 +71,17 @@ for pair in ["yarp-yarp", "mimic-yarp", "yarp-mimic", "mimic-mimic"]:
             figures[pair, s] = (pct(ms, .5) * 1000, pct(ms, .99) * 1000)
         except (OSError, ValueError, IndexError):
             pass
-try:
-    for l in open(os.path.join(out, "floor.json")):
-        f = json.loads(l)
-        figures["floor", str(f["size"])] = (f["p50_us"], f["p99_us"])
-except (OSError, ValueError, KeyError):
-    pass
+for floor, name in [("floor", "floor.json"), ("tokio", "floor-tokio.json")]:
+    try:
+        for l in open(os.path.join(out, name)):
+            f = json.loads(l)
+            figures[floor, str(f["size"])] = (f["p50_us"], f["p99_us"])
+    except (OSError, ValueError, KeyError):
+        pass
 def table(title, cell):
     print(f"{title:<18}" + "".join(f"{s + ' B p50 / p99':>24}" for s in sizes))
-    for pair in ["floor", "yarp-yarp", "mimic-yarp", "yarp-mimic", "mimic-mimic"]:
-        name = "bare tcp (floor)" if pair == "floor" else pair.replace("-", " -> ")
+    for pair in ["floor", "tokio", "yarp-yarp", "mimic-yarp", "yarp-mimic", "mimic-mimic"]:
+        name = {"floor": "bare tcp (floor)", "tokio": "tokio tcp"}.get(pair, pair.replace("-", " -> "))
         print(f"{name:<18}" + "".join(f"{cell(pair, s):>24}" for s in sizes))
 table("us", lambda p, s: f"{figures[p, s][0]:.0f} / {figures[p, s][1]:.0f}" if (p, s) in figures else "missing")
 print()
@@ -88,5 +91,6 @@ def ratio(p, s, base):
 table("x floor", lambda p, s: ratio(p, s, "floor"))
 print()
 print(f"{'mimic -> mimic':<18}" + "".join(f"{ratio('mimic-mimic', s, 'yarp-yarp'):>24}" for s in sizes) + "   x yarp -> yarp")
+print(f"{'mimic -> mimic':<18}" + "".join(f"{ratio('mimic-mimic', s, 'tokio'):>24}" for s in sizes) + "   x tokio tcp")
 PY
 rm -rf "$out"

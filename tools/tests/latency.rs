@@ -73,15 +73,19 @@ fn tempfile_dir() -> std::path::PathBuf {
 #[test]
 fn the_round_trip_floor_answers_each_size_in_full_and_refuses_what_makes_no_sense() {
     let run = |args: &[&str]| std::process::Command::new(env!("CARGO_BIN_EXE_mimic-latency")).arg("round-trip").args(args).output().expect("run mimic-latency");
-    let out = run(&["--frames", "50", "--size", "1000,300000", "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let text = String::from_utf8_lossy(&out.stdout);
-    let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 2, "{text}");
-    for (line, size) in lines.iter().zip([1000.0, 300000.0]) {
-        assert_eq!(field(line, "size"), Some(size), "{line}");
-        let q: Vec<f64> = ["p50_us", "p99_us", "max_us"].iter().map(|k| field(line, k).unwrap_or(f64::NAN)).collect();
-        assert!(0.0 < q[0] && q[0] <= q[1] && q[1] <= q[2], "{line}");
+    // the bare floor, and the same on tokio runtimes
+    for wait in ["blocking", "tokio"] {
+        let out = run(&["--wait", wait, "--frames", "50", "--size", "1000,300000", "--json"]);
+        assert!(out.status.success(), "{wait}: {}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8_lossy(&out.stdout);
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 2, "{text}");
+        for (line, size) in lines.iter().zip([1000.0, 300000.0]) {
+            assert!(line.contains(&format!("\"wait\":\"{wait}\"")), "{line}");
+            assert_eq!(field(line, "size"), Some(size), "{line}");
+            let q: Vec<f64> = ["p50_us", "p99_us", "max_us"].iter().map(|k| field(line, k).unwrap_or(f64::NAN)).collect();
+            assert!(0.0 < q[0] && q[0] <= q[1] && q[1] <= q[2], "{line}");
+        }
     }
     for (args, says) in [(&["--size", "0"][..], "size 0"), (&["--size", "99999999"], "size 99999999"), (&["--frames", "0"], "must be positive")] {
         let out = run(args);
@@ -93,23 +97,25 @@ fn the_round_trip_floor_answers_each_size_in_full_and_refuses_what_makes_no_sens
 #[test]
 fn the_echo_server_closes_on_a_size_past_its_bound_without_answering() {
     use std::io::{BufRead, Read, Write};
-    let mut echo = std::process::Command::new(env!("CARGO_BIN_EXE_mimic-latency"))
-        .arg("echo")
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("run mimic-latency echo");
-    let mut addr = String::new();
-    std::io::BufReader::new(echo.stdout.take().expect("stdout")).read_line(&mut addr).expect("address");
-    let mut s = std::net::TcpStream::connect(addr.trim()).expect("connect");
-    let mut ask = [0u8; 16];
-    ask[..8].copy_from_slice(&8u64.to_le_bytes());
-    s.write_all(&ask).expect("ask");
-    let mut answer = [0u8; 8];
-    s.read_exact(&mut answer).expect("8 bytes back");
-    // a terabyte asked: the connection ends, nothing comes back
-    ask[..8].copy_from_slice(&(1u64 << 40).to_le_bytes());
-    s.write_all(&ask).expect("ask");
-    let mut rest = Vec::new();
-    assert_eq!(s.read_to_end(&mut rest).expect("closed"), 0);
-    assert!(echo.wait().expect("echo").success());
+    for wait in ["blocking", "tokio"] {
+        let mut echo = std::process::Command::new(env!("CARGO_BIN_EXE_mimic-latency"))
+            .args(["echo", "--wait", wait])
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("run mimic-latency echo");
+        let mut addr = String::new();
+        std::io::BufReader::new(echo.stdout.take().expect("stdout")).read_line(&mut addr).expect("address");
+        let mut s = std::net::TcpStream::connect(addr.trim()).expect("connect");
+        let mut ask = [0u8; 16];
+        ask[..8].copy_from_slice(&8u64.to_le_bytes());
+        s.write_all(&ask).expect("ask");
+        let mut answer = [0u8; 8];
+        s.read_exact(&mut answer).expect("8 bytes back");
+        // a terabyte asked: the connection ends, nothing comes back
+        ask[..8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        s.write_all(&ask).expect("ask");
+        let mut rest = Vec::new();
+        assert_eq!(s.read_to_end(&mut rest).expect("closed"), 0, "{wait}");
+        assert!(echo.wait().expect("echo").success(), "{wait}");
+    }
 }

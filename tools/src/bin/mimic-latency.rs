@@ -44,6 +44,10 @@ enum Cmd {
     /// p50/p90/p99/max in microseconds per size (`tools/yarp-latency-pairs.sh` puts it
     /// beside real YARP and mimic).
     RoundTrip {
+        /// blocking: both processes block on the socket (the bare floor); tokio: both
+        /// await it on a one-thread tokio runtime, the runtime mimic's ports run on.
+        #[arg(long, value_enum, default_value = "blocking")]
+        wait: round_trip::Wait,
         /// Answer sizes in bytes.
         #[arg(long, value_delimiter = ',', default_value = "1000,230400,921600")]
         size: Vec<usize>,
@@ -56,7 +60,10 @@ enum Cmd {
     },
     /// The answering half of `round-trip`.
     #[command(hide = true)]
-    Echo,
+    Echo {
+        #[arg(long, value_enum, default_value = "blocking")]
+        wait: round_trip::Wait,
+    },
     /// The publishing half (started by `transport`).
     #[command(hide = true)]
     Publish {
@@ -130,8 +137,8 @@ fn main() {
     let result = match cli.command {
         Cmd::Transport(args) => transport(&args),
         Cmd::Chain(args) => mimic_tools::chain::run(&args),
-        Cmd::RoundTrip { size, frames, json } => round_trip(&size, frames, json),
-        Cmd::Echo => round_trip::serve(),
+        Cmd::RoundTrip { wait, size, frames, json } => round_trip(wait, &size, frames, json),
+        Cmd::Echo { wait } => round_trip::serve(wait),
         Cmd::Publish { transport, target, load, name_server } => match transport {
             Transport::Wakeup => publish_wakeup(&target, &load),
             Transport::Iceoryx2 | Transport::Iceoryx2Spin => publish_iceoryx2(&target, &load),
@@ -221,16 +228,16 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn round_trip(sizes: &[usize], frames: usize, json: bool) -> Result<(), String> {
+fn round_trip(wait: round_trip::Wait, sizes: &[usize], frames: usize, json: bool) -> Result<(), String> {
     if frames == 0 {
         return Err("--frames must be positive".into());
     }
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut server = Command::new(exe);
-    server.arg("echo");
-    let all = round_trip::measure(&mut server, sizes, frames)?;
+    server.args(["echo", "--wait", wait.name()]);
+    let all = round_trip::measure(&mut server, sizes, frames, wait)?;
     if !json {
-        println!("{frames} round trips a size over bare loopback tcp, microseconds");
+        println!("{frames} round trips a size over bare loopback tcp ({}), microseconds", wait.name());
         println!("{:>10} {:>8} {:>8} {:>8} {:>8}", "size B", "p50", "p90", "p99", "max");
     }
     for (size, times) in sizes.iter().zip(all) {
@@ -241,7 +248,13 @@ fn round_trip(sizes: &[usize], frames: usize, json: bool) -> Result<(), String> 
         let q = |p: f64| hist.value_at_quantile(p) as f64 / 1000.0;
         let max = hist.max() as f64 / 1000.0;
         if json {
-            println!("{{\"size\":{size},\"frames\":{frames},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"max_us\":{max:.1}}}", q(0.5), q(0.9), q(0.99));
+            println!(
+                "{{\"wait\":\"{}\",\"size\":{size},\"frames\":{frames},\"p50_us\":{:.1},\"p90_us\":{:.1},\"p99_us\":{:.1},\"max_us\":{max:.1}}}",
+                wait.name(),
+                q(0.5),
+                q(0.9),
+                q(0.99)
+            );
         } else {
             println!("{size:>10} {:>8.1} {:>8.1} {:>8.1} {max:>8.1}", q(0.5), q(0.9), q(0.99));
         }
