@@ -703,8 +703,9 @@ fn the_camera_threads_run_at_the_nice_and_realtime_priority_asked_and_say_so() {
         }
     };
     let each_side = |f: &dyn Fn(&str) -> String| -> Vec<String> { ["left", "right"].iter().map(|side| f(side)).collect() };
-    const FIFO: i64 = 1; // SCHED_FIFO; 0 is SCHED_OTHER
-                         // SCHED_FIFO needs CAP_SYS_NICE: root has it (as CI runs), a user namespace's root does not
+    // SCHED_FIFO (policy 1; 0 is SCHED_OTHER) needs CAP_SYS_NICE: root has it (as CI
+    // runs), a user namespace's root does not
+    const FIFO: i64 = 1;
     let may = std::process::Command::new("chrt").args(["-f", "5", "true"]).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
     let (want, fifo) = if may { ([7, 5, FIFO], "thread at SCHED_FIFO priority 5") } else { ([7, 0, 0], "cameras.realtime 5 refused") };
     eprintln!("SCHED_FIFO allowed here: {may}");
