@@ -157,31 +157,33 @@ fn schedule(camera: &str, nice: i32, realtime: i32) {
     if nice != 0 {
         // SAFETY: gettid and setpriority take and give plain integers; a thread id is
         // a process id to setpriority.
-        let done = unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, nice) } == 0;
-        said(camera, done, ("cameras.nice", nice), &format!("nice {nice}"), "below 0 needs root, CAP_SYS_NICE or a nice limit (ulimit -e)");
+        let done = unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, nice) };
+        said(camera, outcome(done), "cameras.nice", nice, &format!("nice {nice}"), "below 0 needs root, CAP_SYS_NICE or a nice limit (ulimit -e)");
     }
     if realtime != 0 {
         let param = libc::sched_param { sched_priority: realtime };
         // SAFETY: pid 0 is the calling thread; `param` outlives the call.
-        let done = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
-        said(
-            camera,
-            done,
-            ("cameras.realtime", realtime),
-            &format!("SCHED_FIFO priority {realtime}"),
-            "it needs root, CAP_SYS_NICE or a realtime limit (ulimit -r)",
-        );
+        let done = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        let now = format!("SCHED_FIFO priority {realtime}");
+        said(camera, outcome(done), "cameras.realtime", realtime, &now, "it needs root, CAP_SYS_NICE or a realtime limit (ulimit -r)");
     }
 }
 
-/// Logs what the scheduling call for setting `key` did: `done`, or refused (the
-/// OS error is the last one).
-fn said(camera: &str, done: bool, (key, value): (&str, i32), now: &str, needs: &str) {
-    if done {
-        tracing::info!("camera {camera}: thread at {now}");
+/// A libc call's return as a result, its error read at once (before anything
+/// else, an allocation even, can change it).
+fn outcome(ret: libc::c_int) -> std::io::Result<()> {
+    if ret == 0 {
+        Ok(())
     } else {
-        let why = std::io::Error::last_os_error();
-        tracing::warn!("camera {camera}: {key} {value} refused ({why}): {needs}; the thread goes on as it was");
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// Logs what the scheduling call for setting `key` (`value`) did.
+fn said(camera: &str, done: std::io::Result<()>, key: &str, value: i32, now: &str, needs: &str) {
+    match done {
+        Ok(()) => tracing::info!("camera {camera}: thread at {now}"),
+        Err(why) => tracing::warn!("camera {camera}: {key} {value} refused ({why}): {needs}; the thread goes on as it was"),
     }
 }
 
