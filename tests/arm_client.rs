@@ -53,7 +53,13 @@ fn the_arm_client_drives_the_fake_robot_as_the_real_client_would() {
     }
     assert!((now[0] + 0.25).abs() < 1e-6, "the hand reached the last target: {now:?}");
     assert!(arm.state().expect("state").at.elapsed() < Duration::from_millis(200), "state:i is fresh");
-    let kinds: Vec<String> = arm.events().into_iter().map(|e| e.0).collect();
+    // events:o and state:o are two connections: the done may land after the pose
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut kinds: Vec<String> = Vec::new();
+    while kinds.last().map(String::as_str) != Some("motion-done") && Instant::now() < deadline {
+        kinds.extend(arm.events().into_iter().map(|e| e.0));
+        std::thread::sleep(Duration::from_millis(20));
+    }
     assert!(kinds.contains(&"motion-onset".to_string()) && kinds.last().map(String::as_str) == Some("motion-done"), "{kinds:?}");
     // a non-finite target is never sent
     assert!(!arm.go([f64::NAN, 0.0, 0.0], 0.2));
