@@ -32,7 +32,7 @@ pub fn service_name(camera: &str) -> Result<ServiceName, IpcError> {
 
 /// A node that cleans up after dead nodes first, and leaves signals to its owner.
 pub fn node() -> Result<Node<ipc::Service>, IpcError> {
-    crate::inspect::remove_dead_nodes();
+    crate::inspect::remove_dead_nodes()?;
     NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()

@@ -1,24 +1,68 @@
 //! What is on the host's iceoryx2 system: services, their ports, dead nodes.
 
-use iceoryx2::node::NodeCleanupFailure;
+use std::path::{Path, PathBuf};
+
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::{NodeCleanupFailure, NodeView};
 use iceoryx2::prelude::*;
 use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Pattern;
 
+use crate::leftovers::{remove_spent_tags, remove_unsized_shared_memory, TagNames, ABANDONED_AFTER, SHARED_MEMORY};
 use crate::IpcError;
 
 /// Removes what nodes of crashed processes left behind (their ports' slots and
-/// memory); returns how many such nodes were cleaned up.
-pub fn remove_dead_nodes() -> usize {
+/// memory); returns how many such nodes were cleaned up. An error when an empty
+/// shared memory object (see [`remove_unsized_shared_memory`]) cannot be
+/// removed: iceoryx2 would hang on it.
+pub fn remove_dead_nodes() -> Result<usize, IpcError> {
     // iceoryx2's own log: errors only, unless IOX2_LOG_LEVEL says otherwise.
     set_log_level_from_env_or(LogLevel::Error);
-    let mut removed = 0;
-    let listed = Node::<ipc::Service>::list(Config::global_config(), |state| {
+    let config = Config::global_config();
+    let prefix = config.global.prefix.to_string();
+    // first, or the cleanup below would wait on them for ever
+    remove_unsized_shared_memory(Path::new(SHARED_MEMORY), &prefix, ABANDONED_AFTER)?;
+    let (mut removed, mut failed) = clean_up_dead_nodes(config);
+    // a second try for the nodes whose only leftovers were spent tags
+    if !failed.is_empty() && remove_tags_left(config, &failed) > 0 {
+        let (again, still) = clean_up_dead_nodes(config);
+        removed += again;
+        failed = still;
+    }
+    for (dir, id, e) in failed {
+        tracing::warn!("cannot clean up after the dead iceoryx2 node of process {} ({}): {e:?}", id.pid().value(), dir.display());
+    }
+    if removed > 0 {
+        tracing::info!("cleaned up after {removed} dead iceoryx2 node(s)");
+    }
+    Ok(removed)
+}
+
+/// Removes the spent tags (see [`remove_spent_tags`]) of the `failed` nodes that
+/// no service lists; returns of how many nodes. A node a service still lists, or
+/// every node when the services cannot be listed, keeps its tags.
+fn remove_tags_left(config: &Config, failed: &[(PathBuf, UniqueNodeId, NodeCleanupFailure)]) -> usize {
+    let root = PathBuf::from(config.global.root_path().to_string());
+    let places = [Path::new(SHARED_MEMORY), root.as_path()];
+    let (prefix, port, service) =
+        (config.global.prefix.to_string(), config.global.node.port_tag_suffix.to_string(), config.global.node.service_tag_suffix.to_string());
+    let names = TagNames { prefix: &prefix, port: &port, service: &service };
+    let Some(listed) = nodes_listed_by_services(config) else { return 0 };
+    failed.iter().filter(|(dir, id, _)| !listed.contains(id) && remove_spent_tags(dir, &places, &names)).count()
+}
+
+/// One pass of iceoryx2's own cleanup: how many dead nodes it removed, and the
+/// directory, id and failure of each it could not.
+fn clean_up_dead_nodes(config: &Config) -> (usize, Vec<(PathBuf, UniqueNodeId, NodeCleanupFailure)>) {
+    let nodes = PathBuf::from(config.global.node_dir().to_string());
+    let (mut removed, mut failed) = (0, Vec::new());
+    let listed = Node::<ipc::Service>::list(config, |state| {
         if let NodeState::Dead(view) = state {
+            let (dir, id) = (nodes.join(view.id().value().to_string()), *view.id());
             match view.try_remove_stale_resources() {
                 Ok(_) => removed += 1,
                 // another process (a camera starting beside a subscriber) is at it already
                 Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => {}
-                Err(e) => tracing::warn!("cannot clean up after a dead iceoryx2 node: {e:?}"),
+                Err(e) => failed.push((dir, id, e)),
             }
         }
         CallbackProgression::Continue
@@ -26,10 +70,23 @@ pub fn remove_dead_nodes() -> usize {
     if let Err(e) = listed {
         tracing::warn!("cannot list iceoryx2 nodes: {e:?}");
     }
-    if removed > 0 {
-        tracing::info!("cleaned up after {removed} dead iceoryx2 node(s)");
-    }
-    removed
+    (removed, failed)
+}
+
+/// Every node some service on the host lists, alive or dead; `None` when the
+/// services cannot be listed.
+fn nodes_listed_by_services(config: &Config) -> Option<Vec<UniqueNodeId>> {
+    let mut ids = Vec::new();
+    let listed = ipc::Service::list(config, |s| {
+        let nodes = s.dynamic_details.as_ref().map(|d| d.nodes.as_slice()).unwrap_or_default();
+        ids.extend(nodes.iter().map(|n| match n {
+            NodeState::Alive(v) => *v.id(),
+            NodeState::Dead(v) => *v.id(),
+            NodeState::Inaccessible(id) | NodeState::Undefined(id) => *id,
+        }));
+        CallbackProgression::Continue
+    });
+    listed.ok().map(|()| ids)
 }
 
 /// One service as `mimic frames list` shows it.

@@ -8,6 +8,7 @@
 pub mod frames;
 pub mod header;
 pub mod inspect;
+pub mod leftovers;
 pub mod stereo;
 
 /// Where frame services live in iceoryx2's name space.
