@@ -64,9 +64,9 @@ pub struct TagNames<'a> {
     pub service: &'a str,
 }
 
-/// Removes the tags in the directory `dir` of a dead node that no service lists
-/// any more, when tags are all it holds and nothing in `places` is named for any
-/// of their ports; returns whether it did.
+/// Removes the tags in a dead node's directory `dir` when tags are all it holds
+/// and nothing in `places` is named for any of their ports; returns whether it
+/// did. The caller makes sure that no service lists the node any more.
 ///
 /// iceoryx2 0.9.3 removes a dead port's memory and sockets but may leave its tag,
 /// and skips a service tag its process was killed before finishing; a node
