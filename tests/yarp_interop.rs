@@ -437,8 +437,11 @@ fn mimic_record_writes_what_yarpdatadumper_writes_and_replays_what_it_wrote() {
         assert!(std::time::Instant::now() < deadline, "mimic record never connected");
         std::thread::sleep(Duration::from_millis(100));
     }
+    // 30 ms apart: yarpdataplayer below keeps these times, and `yarp read` (a port
+    // that is not strict) drops a message that comes before it took the one before
     for l in &sent {
         writeln!(input, "{l}").expect("yarp write");
+        std::thread::sleep(Duration::from_millis(30));
     }
     let lines_in = |p: &std::path::Path| std::fs::read_to_string(p.join("data.log")).map(|t| t.lines().count()).unwrap_or(0);
     let theirs = dir.path().join("dumper");
