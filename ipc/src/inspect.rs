@@ -74,19 +74,21 @@ fn clean_up_dead_nodes(config: &Config) -> (usize, Vec<(PathBuf, UniqueNodeId, N
 }
 
 /// Every node some service on the host lists, alive or dead; `None` when the
-/// services cannot be listed.
+/// services, or one service's nodes, cannot be read.
 fn nodes_listed_by_services(config: &Config) -> Option<Vec<UniqueNodeId>> {
-    let mut ids = Vec::new();
+    let (mut ids, mut unread) = (Vec::new(), false);
     let listed = ipc::Service::list(config, |s| {
-        let nodes = s.dynamic_details.as_ref().map(|d| d.nodes.as_slice()).unwrap_or_default();
-        ids.extend(nodes.iter().map(|n| match n {
-            NodeState::Alive(v) => *v.id(),
-            NodeState::Dead(v) => *v.id(),
-            NodeState::Inaccessible(id) | NodeState::Undefined(id) => *id,
-        }));
+        match &s.dynamic_details {
+            Some(d) => ids.extend(d.nodes.iter().map(|n| match n {
+                NodeState::Alive(v) => *v.id(),
+                NodeState::Dead(v) => *v.id(),
+                NodeState::Inaccessible(id) | NodeState::Undefined(id) => *id,
+            })),
+            None => unread = true,
+        }
         CallbackProgression::Continue
     });
-    listed.ok().map(|()| ids)
+    listed.ok().filter(|()| !unread).map(|()| ids)
 }
 
 /// One service as `mimic frames list` shows it.
