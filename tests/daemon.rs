@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
+use mimic_ipc::frames::{FrameSubscriber, MAX_SUBSCRIBERS};
 use mimic_tools::scene::SceneFile;
 use support::{beside_mimic, lines, Kill, Yarp};
 
@@ -320,6 +321,21 @@ fn the_robot_or_the_cameras_going_silent_mid_move_stop_the_stream() {
     let (stopped, at) = lab.event("stopped", Duration::from_secs(5));
     eprintln!("camera killed: {stopped} after {} ms", (at - killed).as_millis());
     assert!(stopped.contains("cameras"), "{stopped}");
+}
+
+#[test]
+fn a_camera_whose_frames_cannot_be_subscribed_to_yet_is_tried_again_until_they_can() {
+    let mut lab = Lab::start("retry");
+    // every subscriber slot of the left camera's frames taken
+    let taken: Vec<_> = (0..MAX_SUBSCRIBERS).map(|_| FrameSubscriber::open(&lab.pair.0).expect("a subscriber")).collect();
+    lab.start_daemon_seeing(&[], false);
+    let refused = format!("camera left: {}: cannot create a subscriber", lab.pair.0);
+    lab.until("the daemon says it tries again", Duration::from_secs(20), |lab| lab.log().contains(&refused));
+    assert!(lab.log().contains("trying again every 1 s"), "{}", lab.log());
+    assert!(lab.rpc("status").contains("(pair_age_ms never)"), "no pair while the left camera is refused");
+    drop(taken);
+    lab.until("the cameras pair", Duration::from_secs(30), |lab| !lab.rpc("status").contains("(pair_age_ms never)"));
+    assert_eq!(lab.log().matches(&refused).count(), 1, "the same refusal logged once:\n{}", lab.log());
 }
 
 #[test]

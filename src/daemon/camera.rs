@@ -52,6 +52,33 @@ pub struct Camera {
 
 const WAIT: Duration = Duration::from_millis(100);
 
+/// How often a camera whose frames cannot be subscribed to is tried again.
+const RETRY: Duration = Duration::from_secs(1);
+
+/// The subscriber of `service`, tried again every [`RETRY`] while it cannot be
+/// made (every slot taken, another user's leftovers in the way), each new reason
+/// logged once; `None` once `quit` is set.
+fn open(camera: &str, service: &str, quit: &AtomicBool) -> Option<FrameSubscriber> {
+    let mut said = String::new();
+    while !quit.load(Ordering::Relaxed) {
+        match FrameSubscriber::open(service) {
+            Ok(s) => return Some(s),
+            Err(e) if e.to_string() != said => {
+                said = e.to_string();
+                tracing::error!("camera {camera}: {said}; trying again every {} s", RETRY.as_secs());
+            }
+            Err(_) => {}
+        }
+        for _ in 0..RETRY.as_millis() / WAIT.as_millis() {
+            if quit.load(Ordering::Relaxed) {
+                return None;
+            }
+            std::thread::sleep(WAIT);
+        }
+    }
+    None
+}
+
 /// Runs one camera until `quit`.
 pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, tracks: Arc<Port>, stats: Arc<CameraStats>, quit: Arc<AtomicBool>) {
     schedule(&cam.name, cam.nice, cam.realtime);
@@ -85,13 +112,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
     };
     match source {
         FrameSource::Iceoryx2 { service, spin, lag } => {
-            let mut sub = match FrameSubscriber::open(&service) {
-                Ok(s) => s,
-                Err(e) => {
-                    tracing::error!("camera {}: {e}", cam.name);
-                    return;
-                }
-            };
+            let Some(mut sub) = open(&cam.name, &service, &quit) else { return };
             tracing::info!("camera {}: reading {}{service}{}", cam.name, mimic_ipc::PREFIX, if spin { ", spinning" } else { "" });
             let mut lost = 0;
             while !quit.load(Ordering::Relaxed) {
