@@ -11,10 +11,10 @@ use crate::leftovers::{remove_spent_tags, remove_unsized_shared_memory, TagNames
 use crate::IpcError;
 
 /// Removes what nodes of crashed processes left behind (their ports' slots and
-/// memory); returns how many such nodes were cleaned up. An error when an empty
+/// memory), and logs how many nodes it cleaned up after. An error when an empty
 /// shared memory object (see [`remove_unsized_shared_memory`]) cannot be
 /// removed: iceoryx2 would hang on it.
-pub fn remove_dead_nodes() -> Result<usize, IpcError> {
+pub fn remove_dead_nodes() -> Result<(), IpcError> {
     // iceoryx2's own log: errors only, unless IOX2_LOG_LEVEL says otherwise.
     set_log_level_from_env_or(LogLevel::Error);
     let config = Config::global_config();
@@ -34,7 +34,7 @@ pub fn remove_dead_nodes() -> Result<usize, IpcError> {
     if removed > 0 {
         tracing::info!("cleaned up after {removed} dead iceoryx2 node(s)");
     }
-    Ok(removed)
+    Ok(())
 }
 
 /// Removes the spent tags (see [`remove_spent_tags`]) of the `failed` nodes that
@@ -109,8 +109,9 @@ pub struct ServiceInfo {
 
 /// Every iceoryx2 service on this host.
 pub fn services() -> Result<Vec<ServiceInfo>, IpcError> {
+    // made first: it cleans up after dead nodes, so that the list is of what is there
+    let node = crate::frames::node()?;
     let mut out = Vec::new();
-    let mut node = None;
     ipc::Service::list(Config::global_config(), |s| {
         let pattern = match s.static_details.messaging_pattern() {
             Pattern::PublishSubscribe(_) => "publish_subscribe",
@@ -125,11 +126,7 @@ pub fn services() -> Result<Vec<ServiceInfo>, IpcError> {
     })
     .map_err(|e| IpcError::new(format!("cannot list iceoryx2 services: {e:?}")))?;
     for s in out.iter_mut().filter(|s| s.name.starts_with(crate::PREFIX)) {
-        if node.is_none() {
-            node = Some(crate::frames::node()?);
-        }
-        let Some(node) = &node else { continue };
-        let Ok((frames, events)) = crate::frames::open_services(node, &s.name[crate::PREFIX.len()..]) else { continue };
+        let Ok((frames, events)) = crate::frames::open_services(&node, &s.name[crate::PREFIX.len()..]) else { continue };
         let counts = match s.pattern {
             "publish_subscribe" => (frames.dynamic_config().number_of_publishers(), frames.dynamic_config().number_of_subscribers()),
             _ => (events.dynamic_config().number_of_notifiers(), events.dynamic_config().number_of_listeners()),

@@ -39,8 +39,7 @@ pub fn run(args: FramesArgs) -> Result<(), String> {
 }
 
 fn list() -> Result<(), String> {
-    // logs what it cleaned up, once
-    mimic_ipc::inspect::remove_dead_nodes().map_err(|e| e.to_string())?;
+    // cleans up after dead nodes first, and logs what it did
     let services = mimic_ipc::inspect::services().map_err(|e| e.to_string())?;
     if services.is_empty() {
         println!("no services: no camera or other iceoryx2 program is running on this host");
