@@ -6,6 +6,7 @@
 
 use super::error::PlanError;
 use multiversion::multiversion;
+use multiversion::target::match_target;
 
 use super::warp::Point;
 
@@ -33,11 +34,25 @@ pub struct Clouds<const D: usize> {
     lens: Vec<usize>,
     /// No less than each stage's largest `|U - w|^2`, `w` its warped point.
     reach2: Vec<f64>,
+    /// Lattice points along an axis of a 2-D cloud's box, at most.
+    side: usize,
+    /// The box's offsets in steps, `x` then `y`, in the order `disc` makes
+    /// points, padded to whole chunks with +inf (2-D only).
+    offsets: [Vec<f64>; 2],
 }
 
 impl<const D: usize> Default for Clouds<D> {
     fn default() -> Self {
-        Clouds { coords: std::array::from_fn(|_| Vec::new()), per_stage: 0, len: 0, starts: vec![0], lens: Vec::new(), reach2: Vec::new() }
+        Clouds {
+            coords: std::array::from_fn(|_| Vec::new()),
+            per_stage: 0,
+            len: 0,
+            starts: vec![0],
+            lens: Vec::new(),
+            reach2: Vec::new(),
+            side: 0,
+            offsets: [Vec::new(), Vec::new()],
+        }
     }
 }
 
@@ -77,8 +92,34 @@ impl<const D: usize> Clouds<D> {
         self.starts.push(0);
         self.lens.clear();
         self.reach2.clear();
+        if D == 2 {
+            self.box_offsets(radius, lattice);
+        }
         fill::<D>(self, warped, start, pins, lattice, radius);
         Ok(())
+    }
+
+    /// The table of a 2-D box's offsets for `disc_avx512`: `side` steps an
+    /// axis, as many as a span of `2 r` holds (a span that rounding makes a
+    /// step longer is left to `disc`).
+    fn box_offsets(&mut self, r: f64, h: f64) {
+        let side = ((2.0 * r / h).floor() + 1.0) as usize;
+        if side == self.side {
+            return;
+        }
+        self.side = side;
+        let [ix, iy] = &mut self.offsets;
+        ix.clear();
+        iy.clear();
+        for i in 0..side {
+            for j in 0..side {
+                ix.push(i as f64);
+                iy.push(j as f64);
+            }
+        }
+        let padded = ix.len().div_ceil(LANES) * LANES;
+        ix.resize(padded, f64::INFINITY);
+        iy.resize(padded, f64::INFINITY);
     }
 
     #[inline(always)]
@@ -113,6 +154,55 @@ impl<const D: usize> Clouds<D> {
                 m += 1.0;
             }
             n += 1.0;
+        }
+        self.len = len;
+    }
+
+    /// [`Clouds::disc`] in AVX-512 lanes, the same points in the same order:
+    /// every lattice point of the box is tested, eight at a time, from a table
+    /// of the box's offsets, and the ones in are packed to the front of the
+    /// lanes (`vcompresspd`), so no store waits on the test of the point
+    /// before, only on a count of the ones in. A box wider than the table
+    /// (by rounding) is left to `disc`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,popcnt")]
+    #[inline]
+    fn disc_avx512(&mut self, w: &Point<D>, r: f64, h: f64, inv_h: f64) {
+        use std::arch::x86_64::*;
+        let (n0, hi0) = span(w[0], r, inv_h);
+        let (m0, hi1) = span(w[1], r, inv_h);
+        let side = self.side as f64;
+        if hi0 - n0 >= side || hi1 - m0 >= side {
+            return self.disc(w, r, h, inv_h);
+        }
+        let load = |s: &[f64], at: usize| {
+            let s = &s[at..at + LANES];
+            // SAFETY: `s` holds the 8 values read.
+            unsafe { _mm512_loadu_pd(s.as_ptr()) }
+        };
+        let put = |s: &mut [f64], at: usize, v: __m512d| {
+            let s = &mut s[at..at + LANES];
+            // SAFETY: `s` holds the 8 values written.
+            unsafe { _mm512_storeu_pd(s.as_mut_ptr(), v) }
+        };
+        let [ix, iy] = &self.offsets;
+        let (xs, ys) = self.coords.split_at_mut(1);
+        let (xs, ys) = (&mut xs[0][..], &mut ys[0][..]);
+        let mut len = self.len;
+        let (last0, last1) = (_mm512_set1_pd(hi0 - n0), _mm512_set1_pd(hi1 - m0));
+        let (r2, h) = (_mm512_set1_pd(r * r), _mm512_set1_pd(h));
+        for at in (0..ix.len()).step_by(LANES) {
+            let (i, j) = (load(ix, at), load(iy, at));
+            let real = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(i, last0) & _mm512_cmp_pd_mask::<_CMP_LE_OQ>(j, last1);
+            // the lattice indices, then coordinates and distance, exactly as `disc` makes them
+            let x = _mm512_mul_pd(_mm512_add_pd(_mm512_set1_pd(n0), i), h);
+            let y = _mm512_mul_pd(_mm512_add_pd(_mm512_set1_pd(m0), j), h);
+            let (dx, dy) = (_mm512_sub_pd(x, _mm512_set1_pd(w[0])), _mm512_sub_pd(y, _mm512_set1_pd(w[1])));
+            let d2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
+            let k = _mm512_mask_cmp_pd_mask::<_CMP_LE_OQ>(real, d2, r2);
+            put(xs, len, _mm512_maskz_compress_pd(k, x));
+            put(ys, len, _mm512_maskz_compress_pd(k, y));
+            len += k.count_ones() as usize;
         }
         self.len = len;
     }
@@ -188,7 +278,7 @@ fn span(c: f64, reach: f64, inv_h: f64) -> (f64, f64) {
 /// The clouds of all stages: lattice points `h n` with `|h n - w| <= r`, each
 /// axis's range following from the radius the axes before it leave, so that no
 /// point is made and then rejected; the nearest lattice point when none is in.
-#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+popcnt", "x86_64+avx2+fma"))]
 fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], h: f64, r: f64) {
     let r2 = r * r;
     let inv_h = 1.0 / h;
@@ -232,7 +322,11 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
                 }
             }
             if D == 2 {
-                clouds.disc(w, r, h, inv_h);
+                match_target! {
+                    // SAFETY: this clone of `fill` runs only on a CPU with AVX-512F and POPCNT.
+                    "x86_64+avx512f+popcnt" => unsafe { clouds.disc_avx512(w, r, h, inv_h) },
+                    _ => clouds.disc(w, r, h, inv_h),
+                }
             }
             if clouds.len == before {
                 let nearest: [f64; D] = std::array::from_fn(|d| (w[d] * inv_h).round() * h);
@@ -294,6 +388,59 @@ mod tests {
                 prop_assert!(c.reach2(l) >= most * (1.0 - 1e-12), "stage {l}: {} < {most}", c.reach2(l));
             }
         }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    proptest! {
+        #[test]
+        fn the_avx512_disc_makes_the_same_points_in_the_same_order(
+            x in -500.0..500.0f64, y in -500.0..500.0f64, h in 0.25..3.0f64, r in 0.1..6.0f64,
+        ) {
+            // where the CPU has no AVX-512 there is nothing to hold to the scalar disc
+            if !(std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")) {
+                return Ok(());
+            }
+            let w = Point::<2>::new(x, y);
+            let made = |lanes: bool| {
+                let mut c = Clouds::<2> { per_stage: check_size::<2>(r, h, 1).unwrap(), ..Clouds::default() };
+                c.box_offsets(r, h);
+                c.open();
+                if lanes {
+                    // SAFETY: the CPU has AVX-512F and POPCNT (above).
+                    unsafe { c.disc_avx512(&w, r, h, 1.0 / h) }
+                } else {
+                    c.disc(&w, r, h, 1.0 / h)
+                }
+                c.coords().map(|s| s.to_vec())
+            };
+            prop_assert_eq!(made(true), made(false));
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn a_box_that_rounding_widens_is_made_as_the_scalar_disc_makes_it() {
+        if !(std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")) {
+            return;
+        }
+        // 1.3e15 steps out, 7 lattice points along x are within r of w, one more than 2 r / h holds
+        let (w, h, r) = (Point::<2>::new(125890575555691.61, 0.0), 0.1, 0.3);
+        let (lo, hi) = span(w.x, r, 1.0 / h);
+        assert_eq!(hi - lo + 1.0, 7.0);
+        let made = |lanes: bool| {
+            let mut c = Clouds::<2> { per_stage: check_size::<2>(r, h, 1).unwrap(), ..Clouds::default() };
+            c.box_offsets(r, h);
+            assert_eq!(c.side, 6);
+            c.open();
+            if lanes {
+                // SAFETY: the CPU has AVX-512F and POPCNT (above).
+                unsafe { c.disc_avx512(&w, r, h, 1.0 / h) }
+            } else {
+                c.disc(&w, r, h, 1.0 / h)
+            }
+            c.coords().map(|s| s.to_vec())
+        };
+        assert_eq!(made(true), made(false));
     }
 
     #[test]
