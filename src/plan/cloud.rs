@@ -88,10 +88,10 @@ impl<const D: usize> Clouds<D> {
             return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice });
         }
         self.len = 0;
-        self.starts.clear();
-        self.starts.push(0);
-        self.lens.clear();
-        self.reach2.clear();
+        // written stage by stage (every entry): sized here, not pushed
+        self.starts.resize(warped.len() + 1, 0);
+        self.lens.resize(warped.len(), 0);
+        self.reach2.resize(warped.len(), 0.0);
         if D == 2 {
             self.box_offsets(radius, lattice);
         }
@@ -222,7 +222,7 @@ impl<const D: usize> Clouds<D> {
     /// Closes the stage that began at `before`: pads it to whole chunks (a
     /// whole chunk of padding is written, which needs no branch on its length).
     #[inline(always)]
-    fn close(&mut self, before: usize) {
+    fn close(&mut self, l: usize, before: usize, reach2: f64) {
         let len = self.len - before;
         let padded = before + len.div_ceil(LANES) * LANES;
         for c in &mut self.coords {
@@ -230,8 +230,9 @@ impl<const D: usize> Clouds<D> {
             c[before + len..before + len + LANES].fill(pad);
         }
         self.len = padded;
-        self.lens.push(len);
-        self.starts.push(padded);
+        self.lens[l] = len;
+        self.starts[l + 1] = padded;
+        self.reach2[l] = reach2;
     }
 
     /// Candidates in all stages, padding included.
@@ -289,12 +290,12 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
         }
         clouds.open();
         let before = clouds.len;
-        if l == 0 {
+        let reach2 = if l == 0 {
             clouds.push(&std::array::from_fn(|d| start[d]));
-            clouds.reach2.push((start - w).norm_squared());
+            (start - w).norm_squared()
         } else if let Some((_, b)) = pins.peek().filter(|p| p.0 == l) {
             clouds.push(&std::array::from_fn(|d| b[d]));
-            clouds.reach2.push((b - w).norm_squared());
+            (b - w).norm_squared()
         } else {
             let mut q = [0.0; D];
             let (mut n0, hi0) = span(w[0], r, inv_h);
@@ -331,12 +332,12 @@ fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Poi
             if clouds.len == before {
                 let nearest: [f64; D] = std::array::from_fn(|d| (w[d] * inv_h).round() * h);
                 clouds.push(&nearest);
-                clouds.reach2.push((Point::<D>::from(nearest) - w).norm_squared());
+                (Point::<D>::from(nearest) - w).norm_squared()
             } else {
-                clouds.reach2.push(r2);
+                r2
             }
-        }
-        clouds.close(before);
+        };
+        clouds.close(l, before, reach2);
     }
 }
 

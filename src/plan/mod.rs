@@ -411,10 +411,11 @@ impl<const D: usize> Planner<D> {
     fn free_stage_nearest(&self, template: &[Point<D>], path: &[Point<D>], b: &Point<D>, within: std::ops::Range<usize>) -> Option<usize> {
         // At least the tolerance the warp will apply once this pair joins the controls.
         let scene = self.controls.iter().flat_map(|c| [&c.from, &c.to]).chain(template).chain([b]);
-        let tol = warp::coincidence_tolerance(scene);
+        // squared: no square root for every control at every stage
+        let tol2 = warp::coincidence_tolerance(scene).powi(2);
         (within.start.max(1)..within.end.min(path.len()))
             .filter(|&l| self.pins.iter().all(|p| p.0 != l))
-            .filter(|&l| self.controls.iter().all(|c| (c.from - template[l]).norm() > tol))
+            .filter(|&l| self.controls.iter().all(|c| (c.from - template[l]).norm_squared() > tol2))
             .min_by(|&a, &b2| (path[a] - b).norm_squared().total_cmp(&(path[b2] - b).norm_squared()))
     }
 }
