@@ -413,10 +413,16 @@ impl<const D: usize> Planner<D> {
         let scene = self.controls.iter().flat_map(|c| [&c.from, &c.to]).chain(template).chain([b]);
         // squared: no square root for every control at every stage
         let tol2 = warp::coincidence_tolerance(scene).powi(2);
-        (within.start.max(1)..within.end.min(path.len()))
-            .filter(|&l| self.pins.iter().all(|p| p.0 != l))
-            .filter(|&l| self.controls.iter().all(|c| (c.from - template[l]).norm_squared() > tol2))
-            .min_by(|&a, &b2| (path[a] - b).norm_squared().total_cmp(&(path[b2] - b).norm_squared()))
+        let mut nearest: Option<(usize, f64)> = None;
+        for l in within.start.max(1)..within.end.min(path.len()) {
+            // each stage's distance once (a `min_by` worked out both sides of every comparison)
+            let d = (path[l] - b).norm_squared();
+            let better = nearest.is_none_or(|(_, e)| d.total_cmp(&e).is_lt());
+            if better && self.pins.iter().all(|p| p.0 != l) && self.controls.iter().all(|c| (c.from - template[l]).norm_squared() > tol2) {
+                nearest = Some((l, d));
+            }
+        }
+        nearest.map(|(l, _)| l)
     }
 }
 
@@ -437,10 +443,11 @@ impl<const D: usize> Planner<D> {
 
 /// The smallest box holding `points`: its lowest and highest corner.
 pub(crate) fn bounds<'a, const D: usize>(points: impl Iterator<Item = &'a Point<D>>) -> ([f64; D], [f64; D]) {
+    // compares, not `f64::min`: NaN is skipped either way, and these run in lanes
     points.fold(([f64::INFINITY; D], [f64::NEG_INFINITY; D]), |(mut lo, mut hi), p| {
         for d in 0..D {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
+            lo[d] = if p[d] < lo[d] { p[d] } else { lo[d] };
+            hi[d] = if p[d] > hi[d] { p[d] } else { hi[d] };
         }
         (lo, hi)
     })
