@@ -6,6 +6,7 @@
 //! one of the two markers out of view (the frame drawn without the green one).
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use mimic::vision::boxes::Kind;
 use mimic::vision::{ColorClass, ImageView, Layout, Marker, Tracker, MIN_MARGIN};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -58,6 +59,11 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.bench_function("full frame", |b| b.iter(|| tracker.find(black_box(&img)).map(|m| m[0])));
+    // the test the CPUs with AVX-512 but no VBMI run, beside it in the same run
+    if tracker.kind() == Kind::Avx512Vbmi {
+        let mut plain = Tracker::with_kind(&classes(), Layout::Rgb8, Kind::Avx512).expect("tracker");
+        g.bench_function("full frame, AVX-512 without VBMI", |b| b.iter(|| plain.find(black_box(&img)).map(|m| m[0])));
+    }
     g.bench_function("roi", |b| b.iter(|| tracker.track(black_box(&img)).map(|m| m[0])));
     #[cfg(target_arch = "x86_64")]
     {

@@ -10,6 +10,9 @@
 //! - AVX-512: each load is tested as it lies, on patterns phased to its first
 //!   channel; the three bytes of a pixel are then joined on the bit masks, and
 //!   every third bit gathered by `pext`.
+//! - AVX-512 with VBMI: the 64 pixels are first taken apart into their
+//!   channels by two-source byte permutes, so that a class is three compares
+//!   chained on one mask, in pixel order.
 //! - AVX2: the 32 pixels are first taken apart into their channels by byte
 //!   shuffles, so that the bits come out of one mask in pixel order. On AMD's
 //!   Zen 1, which runs `pext` in microcode, a whole-frame search took 4.5x as
@@ -20,14 +23,16 @@ pub enum Kind {
     Scalar,
     Avx2,
     Avx512,
+    /// AVX-512 with VBMI's byte permutes, which take the pixels apart first.
+    Avx512Vbmi,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 3] = [Kind::Scalar, Kind::Avx2, Kind::Avx512];
+    pub const ALL: [Kind; 4] = [Kind::Scalar, Kind::Avx2, Kind::Avx512, Kind::Avx512Vbmi];
 
     /// The best this CPU runs.
     pub fn detect() -> Kind {
-        [Kind::Avx512, Kind::Avx2].into_iter().find(|k| k.runs_here()).unwrap_or(Kind::Scalar)
+        [Kind::Avx512Vbmi, Kind::Avx512, Kind::Avx2].into_iter().find(|k| k.runs_here()).unwrap_or(Kind::Scalar)
     }
 
     /// Whether this CPU can run `self`.
@@ -38,6 +43,8 @@ impl Kind {
             Kind::Avx2 => is_x86_feature_detected!("avx2"),
             #[cfg(target_arch = "x86_64")]
             Kind::Avx512 => is_x86_feature_detected!("avx512bw") && is_x86_feature_detected!("bmi2"),
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx512Vbmi => is_x86_feature_detected!("avx512bw") && is_x86_feature_detected!("avx512vbmi"),
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
         }
@@ -48,7 +55,7 @@ impl Kind {
         match self {
             Kind::Scalar => 0,
             Kind::Avx2 => 32,
-            Kind::Avx512 => 64,
+            Kind::Avx512 | Kind::Avx512Vbmi => 64,
         }
     }
 }
@@ -114,6 +121,8 @@ impl Boxes {
             #[cfg(target_arch = "x86_64")]
             Kind::Avx512 if fits => unsafe { x86::rows64(px, stride, rows, len, &self.patterns[k..=k], out) },
             #[cfg(target_arch = "x86_64")]
+            Kind::Avx512Vbmi if fits => unsafe { x86::rows64_vbmi(px, stride, rows, len, &self.patterns[k..=k], out) },
+            #[cfg(target_arch = "x86_64")]
             Kind::Avx2 if fits => unsafe { x86::rows32(px, stride, rows, len, &self.patterns[k..=k], out) },
             _ => (0..rows).for_each(|r| self.row_of(px.get(r * stride..).map_or(&[], |p| &p[..len.min(p.len())]), k, out)),
         }
@@ -142,6 +151,8 @@ impl Boxes {
             // `chunks_exact` hands each test a whole block to load from.
             #[cfg(target_arch = "x86_64")]
             Kind::Avx512 => unsafe { x86::row64(px, patterns, out) },
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx512Vbmi => unsafe { x86::row64_vbmi(px, patterns, out) },
             #[cfg(target_arch = "x86_64")]
             Kind::Avx2 => unsafe { x86::row32(px, patterns, out) },
             _ => {}
@@ -179,6 +190,92 @@ mod x86 {
         for r in 0..rows {
             unsafe { row64(&px[r * stride..r * stride + len], patterns, out) };
         }
+    }
+
+    /// # Safety
+    /// The CPU must have AVX-512BW and VBMI.
+    #[target_feature(enable = "avx512bw,avx512vbmi")]
+    pub unsafe fn row64_vbmi(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
+        for b in px.chunks_exact(192) {
+            out.push(unsafe { bits64_vbmi(b, patterns) });
+        }
+    }
+
+    /// # Safety
+    /// The CPU must have AVX-512BW and VBMI.
+    #[target_feature(enable = "avx512bw,avx512vbmi")]
+    pub unsafe fn rows64_vbmi(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
+        for r in 0..rows {
+            unsafe { row64_vbmi(&px[r * stride..r * stride + len], patterns, out) };
+        }
+    }
+
+    /// Channel `c` of pixel `j` is byte `3 j + c` of a block: `[c]` picks it from
+    /// the first two loads (a 7-bit index), `FROM_THIRD[c]` marks the pixels
+    /// whose byte lies in the third, and `THIRD[c]` indexes it there.
+    const FIRST_TWO: [[u8; 64]; 3] = {
+        let mut t = [[0u8; 64]; 3];
+        let mut c = 0;
+        while c < 3 {
+            let mut j = 0;
+            while j < 64 {
+                t[c][j] = ((3 * j + c) % 128) as u8;
+                j += 1;
+            }
+            c += 1;
+        }
+        t
+    };
+    const THIRD: [[u8; 64]; 3] = {
+        let mut t = [[0u8; 64]; 3];
+        let mut c = 0;
+        while c < 3 {
+            let mut j = 0;
+            while j < 64 {
+                t[c][j] = ((3 * j + c) % 64) as u8;
+                j += 1;
+            }
+            c += 1;
+        }
+        t
+    };
+    const FROM_THIRD: [u64; 3] = {
+        let mut m = [0u64; 3];
+        let mut c = 0;
+        while c < 3 {
+            let mut j = 0;
+            while j < 64 {
+                if 3 * j + c >= 128 {
+                    m[c] |= 1 << j;
+                }
+                j += 1;
+            }
+            c += 1;
+        }
+        m
+    };
+
+    /// 64 pixels taken apart into their channels (two permutes a channel), then
+    /// each class's three byte tests chained on one mask.
+    #[inline]
+    #[target_feature(enable = "avx512bw,avx512vbmi")]
+    unsafe fn bits64_vbmi(px: &[u8], patterns: &[Pattern]) -> u64 {
+        let v: [__m512i; 3] = std::array::from_fn(|l| unsafe { _mm512_loadu_si512(px.as_ptr().add(64 * l).cast()) });
+        let ch: [__m512i; 3] = std::array::from_fn(|c| unsafe {
+            let first = _mm512_permutex2var_epi8(v[0], _mm512_loadu_si512(FIRST_TWO[c].as_ptr().cast()), v[1]);
+            _mm512_mask_permutexvar_epi8(first, FROM_THIRD[c], _mm512_loadu_si512(THIRD[c].as_ptr().cast()), v[2])
+        });
+        let mut any = 0u64;
+        for p in patterns {
+            // three masks made side by side, then joined: chained, each compare waited on the one before
+            let m: [u64; 3] = std::array::from_fn(|c| unsafe {
+                let lo = _mm512_broadcast_i64x4(_mm256_loadu_si256(p.planar_lo[c].as_ptr().cast()));
+                let span = _mm512_broadcast_i64x4(_mm256_loadu_si256(p.planar_span[c].as_ptr().cast()));
+                _mm512_cmple_epu8_mask(_mm512_sub_epi8(ch[c], lo), span)
+            });
+            any |= m[0] & m[1] & m[2];
+        }
+        any
     }
 
     /// # Safety
