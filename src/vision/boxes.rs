@@ -12,7 +12,7 @@
 //!   every third bit gathered by `pext`.
 //! - AVX-512 with VBMI: the 64 pixels are first taken apart into their
 //!   channels by two-source byte permutes, so that a class is three compares
-//!   chained on one mask, in pixel order.
+//!   whose masks are joined by `&`, in pixel order.
 //! - AVX2: the 32 pixels are first taken apart into their channels by byte
 //!   shuffles, so that the bits come out of one mask in pixel order. On AMD's
 //!   Zen 1, which runs `pext` in microcode, a whole-frame search took 4.5x as
@@ -210,35 +210,27 @@ mod x86 {
         }
     }
 
-    /// Channel `c` of pixel `j` is byte `3 j + c` of a block: `[c]` picks it from
-    /// the first two loads (a 7-bit index), `FROM_THIRD[c]` marks the pixels
-    /// whose byte lies in the third, and `THIRD[c]` indexes it there.
-    const FIRST_TWO: [[u8; 64]; 3] = {
+    /// Channel `c` of pixel `j` is byte `3 j + c` of a block: `FIRST_TWO[c]`
+    /// picks it from the first two loads (a 7-bit index), `FROM_THIRD[c]` marks
+    /// the pixels whose byte lies in the third, and `THIRD[c]` indexes it there.
+    const FIRST_TWO: [[u8; 64]; 3] = channel_bytes(128);
+    const THIRD: [[u8; 64]; 3] = channel_bytes(64);
+
+    /// Byte `3 j + c` modulo `wrap`, for each channel `c` and pixel `j`.
+    const fn channel_bytes(wrap: usize) -> [[u8; 64]; 3] {
         let mut t = [[0u8; 64]; 3];
         let mut c = 0;
         while c < 3 {
             let mut j = 0;
             while j < 64 {
-                t[c][j] = ((3 * j + c) % 128) as u8;
+                t[c][j] = ((3 * j + c) % wrap) as u8;
                 j += 1;
             }
             c += 1;
         }
         t
-    };
-    const THIRD: [[u8; 64]; 3] = {
-        let mut t = [[0u8; 64]; 3];
-        let mut c = 0;
-        while c < 3 {
-            let mut j = 0;
-            while j < 64 {
-                t[c][j] = ((3 * j + c) % 64) as u8;
-                j += 1;
-            }
-            c += 1;
-        }
-        t
-    };
+    }
+
     const FROM_THIRD: [u64; 3] = {
         let mut m = [0u64; 3];
         let mut c = 0;
@@ -256,7 +248,7 @@ mod x86 {
     };
 
     /// 64 pixels taken apart into their channels (two permutes a channel), then
-    /// each class's three byte tests chained on one mask.
+    /// each class's three byte tests, their masks joined.
     #[inline]
     #[target_feature(enable = "avx512bw,avx512vbmi")]
     unsafe fn bits64_vbmi(px: &[u8], patterns: &[Pattern]) -> u64 {
@@ -267,7 +259,7 @@ mod x86 {
         });
         let mut any = 0u64;
         for p in patterns {
-            // three masks made side by side, then joined: chained, each compare waited on the one before
+            // made side by side, then joined: chained through a write mask, each compare waited on the one before
             let m: [u64; 3] = std::array::from_fn(|c| unsafe {
                 let lo = _mm512_broadcast_i64x4(_mm256_loadu_si256(p.planar_lo[c].as_ptr().cast()));
                 let span = _mm512_broadcast_i64x4(_mm256_loadu_si256(p.planar_span[c].as_ptr().cast()));
