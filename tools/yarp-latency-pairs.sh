@@ -8,6 +8,11 @@
 #
 #   tools/yarp-latency-pairs.sh [FRAMES] [SIZES]      # defaults: 1000 "1000 230400 921600"
 #
+# CPUS="C S" holds every client to CPU C and every server to CPU S (taskset; the floors'
+# two processes likewise): "0 0" one core, "0 1" two. Unset, the scheduler places them, and
+# on a VM, where a wake-up from another vCPU can cost tens of microseconds, the placement can
+# decide the small sizes' figures from one run to the next.
+#
 # Each client run (one size, one pairing) has a server started for it alone and is bounded
 # to LIMIT seconds (default 60), so that a client that hangs costs that size of that pairing
 # ("missing" in the table), not the run, and leaves nothing behind for the next size.
@@ -27,13 +32,21 @@ out=$(mktemp -d)
 
 isolate=(unshare --net)
 [ "$(id -u)" -eq 0 ] || isolate=(unshare --net --map-root-user)
-"${isolate[@]}" env TRACE="${TRACE:-}" LIMIT="${LIMIT:-60}" PREFIX="$prefix" MIMIC="$mimic" LATENCY="$latency" OUT="$out" FRAMES="$frames" SIZES="$sizes" bash -c '
+cpus=${CPUS:-}
+if [ -n "$cpus" ]; then
+  read -r cpu_c cpu_s extra <<<"$cpus"
+  [[ "$cpu_c" =~ ^[0-9]+$ && "$cpu_s" =~ ^[0-9]+$ && -z "${extra:-}" ]] || { echo "CPUS=\"$cpus\": want two CPU numbers, client then server (CPUS=\"0 1\")" >&2; exit 1; }
+  echo "clients on CPU $cpu_c, servers on CPU $cpu_s"
+fi
+"${isolate[@]}" env TRACE="${TRACE:-}" CPU_C="${cpu_c:-}" CPU_S="${cpu_s:-}" LIMIT="${LIMIT:-60}" PREFIX="$prefix" MIMIC="$mimic" LATENCY="$latency" OUT="$out" FRAMES="$frames" SIZES="$sizes" bash -c '
   set -euo pipefail
   [ -n "${TRACE:-}" ] && set -x
   ip link set lo up
   export LD_LIBRARY_PATH=$PREFIX/lib YARP_DATA_DIRS=$PREFIX/share/yarp YARP_CONFIG_HOME=$OUT/conf
   mkdir -p "$YARP_CONFIG_HOME"
   export PATH=$PREFIX/bin:$PATH
+  pin_c=() pin_s=() floor_cpus=()
+  if [ -n "$CPU_C" ]; then pin_c=(taskset -c "$CPU_C") pin_s=(taskset -c "$CPU_S") floor_cpus=(--cpus "$CPU_C,$CPU_S"); fi
   yarpserver --write >/dev/null 2>&1 & ns=$!
   sleep 1.5
   for server in yarp mimic; do
@@ -41,10 +54,10 @@ isolate=(unshare --net)
       for size in $SIZES; do
         # a server of its own for each size: a real YARP server left by a client that hung
         # mid-test goes on answering the next client with the payload of the old test
-        if [ $server = yarp ]; then yarp latency-test --server >/dev/null 2>&1 & else "$MIMIC" yarp latency-test --server >/dev/null 2>&1 & fi
+        if [ $server = yarp ]; then "${pin_s[@]}" yarp latency-test --server >/dev/null 2>&1 & else "${pin_s[@]}" "$MIMIC" yarp latency-test --server >/dev/null 2>&1 & fi
         srv=$!
         sleep 1
-        if [ $client = yarp ]; then run=(yarp); else run=("$MIMIC" yarp); fi
+        if [ $client = yarp ]; then run=("${pin_c[@]}" yarp); else run=("${pin_c[@]}" "$MIMIC" yarp); fi
         # yarp exits -1 after --customtest; a run past LIMIT is killed and its size left missing
         timeout -k 5 "$LIMIT" "${run[@]}" latency-test --client --nframes "$FRAMES" --customtest "($size)" --logfile "$OUT/${client}-${server}_" \
           >>"$OUT/${client}-${server}.log" 2>&1 || true
@@ -55,8 +68,8 @@ isolate=(unshare --net)
   done
   kill $ns
   sizes=$(echo $SIZES | tr " " ,)
-  timeout -k 5 "$LIMIT" "$LATENCY" round-trip --frames "$FRAMES" --size "$sizes" --json >"$OUT/floor.json" || true
-  timeout -k 5 "$LIMIT" "$LATENCY" round-trip --wait tokio --frames "$FRAMES" --size "$sizes" --json >"$OUT/floor-tokio.json" || true
+  timeout -k 5 "$LIMIT" "$LATENCY" round-trip "${floor_cpus[@]}" --frames "$FRAMES" --size "$sizes" --json >"$OUT/floor.json" || true
+  timeout -k 5 "$LIMIT" "$LATENCY" round-trip "${floor_cpus[@]}" --wait tokio --frames "$FRAMES" --size "$sizes" --json >"$OUT/floor-tokio.json" || true
 '
 python3 - "$out" "$sizes" <<'PY'
 import sys, os, json, math

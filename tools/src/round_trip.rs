@@ -66,6 +66,9 @@ pub fn measure(server: &mut Command, sizes: &[usize], frames: usize, wait: Wait)
         let out = child.stdout.take().ok_or("the echo server has no stdout")?;
         BufReader::new(out).read_line(&mut line).map_err(|e| format!("the echo server: {e}"))?;
         let addr = line.trim();
+        if addr.is_empty() {
+            return Err("the echo server ended before it listened (its error is above)".to_string());
+        }
         let s = TcpStream::connect(addr).map_err(|e| format!("the echo server at {addr:?}: {e}"))?;
         s.set_nodelay(true).map_err(|e| e.to_string())?;
         let mut buf = vec![0u8; sizes.iter().copied().max().unwrap_or(0)];
@@ -106,6 +109,24 @@ pub fn measure(server: &mut Command, sizes: &[usize], frames: usize, wait: Wait)
     let _ = child.kill();
     let _ = child.wait();
     result
+}
+
+/// Holds this process's thread, and the threads it starts after, to one CPU.
+pub fn pin_to(cpu: usize) -> Result<(), String> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(format!("CPU {cpu}: past the {} CPUs a CPU set holds", libc::CPU_SETSIZE));
+    }
+    // SAFETY: a zeroed cpu_set_t is the empty set, and CPU_SET and
+    // sched_setaffinity read and write only that set, whose size is given.
+    let pinned = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if pinned != 0 {
+        return Err(format!("cannot hold this process to CPU {cpu}: {}", std::io::Error::last_os_error()));
+    }
+    Ok(())
 }
 
 /// The server: prints the address it listens on, then answers one client until it

@@ -95,6 +95,32 @@ fn the_round_trip_floor_answers_each_size_in_full_and_refuses_what_makes_no_sens
 }
 
 #[test]
+fn the_round_trip_floor_is_held_to_the_cpus_it_is_given() {
+    let run = |cpus: &str| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_mimic-latency"))
+            .args(["round-trip", "--frames", "20", "--size", "1000", "--json", "--cpus", cpus])
+            .output()
+            .expect("run mimic-latency");
+        (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (code, out, err) = run("0,0");
+    assert_eq!(code, Some(0), "{err}");
+    assert!(field(&out, "p50_us").is_some_and(|v| v > 0.0), "{out}");
+    // CPU 1023 is on no machine this runs on: each side's refusal shows it really asked for its CPU
+    let (code, _, err) = run("0,1023");
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("cannot hold this process to CPU 1023") && err.contains("the echo server ended before it listened"), "{err}");
+    let (code, _, err) = run("1023,0");
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("cannot hold this process to CPU 1023"), "{err}");
+    for bad in ["0", "0,x", "0,1,2", "1,-1", "\u{663},0", "0,5000"] {
+        let (code, _, err) = run(bad);
+        assert_ne!(code, Some(0), "{bad}: {err}");
+        assert!(err.contains("want two CPU numbers") || err.contains("past the 1024 CPUs"), "{bad}: {err}");
+    }
+}
+
+#[test]
 fn the_echo_server_closes_on_a_size_past_its_bound_without_answering() {
     use std::io::{BufRead, Read, Write};
     for wait in ["blocking", "tokio"] {

@@ -57,12 +57,20 @@ enum Cmd {
         /// One JSON object per size instead of a table.
         #[arg(long)]
         json: bool,
+        /// Hold the asking process to CPU C and the answering one to S (0,0: one
+        /// core; 0,1: two). Unset, the scheduler places them; on a VM a wake-up
+        /// from another vCPU can cost tens of microseconds, so the placement can
+        /// decide the figure.
+        #[arg(long, value_name = "C,S", value_parser = cpu_pair)]
+        cpus: Option<(usize, usize)>,
     },
     /// The answering half of `round-trip`.
     #[command(hide = true)]
     Echo {
         #[arg(long, value_enum, default_value = "blocking")]
         wait: round_trip::Wait,
+        #[arg(long)]
+        cpu: Option<usize>,
     },
     /// The publishing half (started by `transport`).
     #[command(hide = true)]
@@ -137,8 +145,8 @@ fn main() {
     let result = match cli.command {
         Cmd::Transport(args) => transport(&args),
         Cmd::Chain(args) => mimic_tools::chain::run(&args),
-        Cmd::RoundTrip { wait, size, frames, json } => round_trip(wait, &size, frames, json),
-        Cmd::Echo { wait } => round_trip::serve(wait),
+        Cmd::RoundTrip { wait, size, frames, json, cpus } => round_trip(wait, &size, frames, json, cpus),
+        Cmd::Echo { wait, cpu } => cpu.map_or(Ok(()), round_trip::pin_to).and_then(|()| round_trip::serve(wait)),
         Cmd::Publish { transport, target, load, name_server } => match transport {
             Transport::Wakeup => publish_wakeup(&target, &load),
             Transport::Iceoryx2 | Transport::Iceoryx2Spin => publish_iceoryx2(&target, &load),
@@ -228,13 +236,24 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn round_trip(wait: round_trip::Wait, sizes: &[usize], frames: usize, json: bool) -> Result<(), String> {
+/// `C,S`: two CPU numbers.
+fn cpu_pair(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("{s:?}: want two CPU numbers, C,S (e.g. 0,1)");
+    let (c, rest) = s.split_once(',').ok_or_else(bad)?;
+    Ok((c.trim().parse().map_err(|_| bad())?, rest.trim().parse().map_err(|_| bad())?))
+}
+
+fn round_trip(wait: round_trip::Wait, sizes: &[usize], frames: usize, json: bool, cpus: Option<(usize, usize)>) -> Result<(), String> {
     if frames == 0 {
         return Err("--frames must be positive".into());
     }
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut server = Command::new(exe);
     server.args(["echo", "--wait", wait.name()]);
+    if let Some((c, s)) = cpus {
+        round_trip::pin_to(c)?;
+        server.args(["--cpu", &s.to_string()]);
+    }
     let all = round_trip::measure(&mut server, sizes, frames, wait)?;
     if !json {
         println!("{frames} round trips a size over bare loopback tcp ({}), microseconds", wait.name());
