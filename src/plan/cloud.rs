@@ -391,6 +391,28 @@ mod tests {
         }
     }
 
+    /// Whether this CPU runs `disc_avx512`.
+    #[cfg(target_arch = "x86_64")]
+    fn lanes_here() -> bool {
+        std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")
+    }
+
+    /// One 2-D cloud around `w`, by the AVX-512 disc or the scalar one, as its coordinates.
+    #[cfg(target_arch = "x86_64")]
+    fn disc_by(lanes: bool, w: &Point<2>, r: f64, h: f64) -> [Vec<f64>; 2] {
+        let mut c = Clouds::<2> { per_stage: check_size::<2>(r, h, 1).unwrap(), ..Clouds::default() };
+        c.box_offsets(r, h);
+        c.open();
+        if lanes {
+            assert!(lanes_here());
+            // SAFETY: the CPU has AVX-512F and POPCNT (asserted).
+            unsafe { c.disc_avx512(w, r, h, 1.0 / h) }
+        } else {
+            c.disc(w, r, h, 1.0 / h)
+        }
+        c.coords().map(|s| s.to_vec())
+    }
+
     #[cfg(target_arch = "x86_64")]
     proptest! {
         #[test]
@@ -398,50 +420,28 @@ mod tests {
             x in -500.0..500.0f64, y in -500.0..500.0f64, h in 0.25..3.0f64, r in 0.1..6.0f64,
         ) {
             // where the CPU has no AVX-512 there is nothing to hold to the scalar disc
-            if !(std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")) {
+            if !lanes_here() {
                 return Ok(());
             }
             let w = Point::<2>::new(x, y);
-            let made = |lanes: bool| {
-                let mut c = Clouds::<2> { per_stage: check_size::<2>(r, h, 1).unwrap(), ..Clouds::default() };
-                c.box_offsets(r, h);
-                c.open();
-                if lanes {
-                    // SAFETY: the CPU has AVX-512F and POPCNT (above).
-                    unsafe { c.disc_avx512(&w, r, h, 1.0 / h) }
-                } else {
-                    c.disc(&w, r, h, 1.0 / h)
-                }
-                c.coords().map(|s| s.to_vec())
-            };
-            prop_assert_eq!(made(true), made(false));
+            prop_assert_eq!(disc_by(true, &w, r, h), disc_by(false, &w, r, h));
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn a_box_that_rounding_widens_is_made_as_the_scalar_disc_makes_it() {
-        if !(std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")) {
+        if !lanes_here() {
             return;
         }
-        // 1.3e15 steps out, 7 lattice points along x are within r of w, one more than 2 r / h holds
+        // 1.3e15 steps out, 7 lattice points along x are within r of w, one more than the table's 6 (2 r / h)
         let (w, h, r) = (Point::<2>::new(125890575555691.61, 0.0), 0.1, 0.3);
         let (lo, hi) = span(w.x, r, 1.0 / h);
         assert_eq!(hi - lo + 1.0, 7.0);
-        let made = |lanes: bool| {
-            let mut c = Clouds::<2> { per_stage: check_size::<2>(r, h, 1).unwrap(), ..Clouds::default() };
-            c.box_offsets(r, h);
-            assert_eq!(c.side, 6);
-            c.open();
-            if lanes {
-                // SAFETY: the CPU has AVX-512F and POPCNT (above).
-                unsafe { c.disc_avx512(&w, r, h, 1.0 / h) }
-            } else {
-                c.disc(&w, r, h, 1.0 / h)
-            }
-            c.coords().map(|s| s.to_vec())
-        };
-        assert_eq!(made(true), made(false));
+        let mut c = Clouds::<2>::default();
+        c.box_offsets(r, h);
+        assert_eq!(c.side, 6);
+        assert_eq!(disc_by(true, &w, r, h), disc_by(false, &w, r, h));
     }
 
     #[test]
