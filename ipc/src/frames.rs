@@ -220,8 +220,12 @@ impl FrameSubscriber {
             if left.is_zero() {
                 return Ok(None);
             }
-            // Wakes on any notification; the samples are looked at again either way.
-            self.listener.timed_wait_all(|_| {}, left).map_err(|e| IpcError::new(format!("waiting for a frame: {e:?}")))?;
+            // One notification a wake, not all: taking all would end each wake with a
+            // receive that finds none, after switching the socket to non-blocking and
+            // back (three system calls between the frame's arrival and its reading).
+            // A notification left over wakes the next wait at once, and the samples are
+            // looked at again either way.
+            self.listener.timed_wait_one(left).map_err(|e| IpcError::new(format!("waiting for a frame: {e:?}")))?;
         }
     }
 
@@ -370,6 +374,36 @@ mod tests {
         assert_eq!(sub.latest(wait).unwrap().unwrap().header().sequence, sent[2]);
         assert_eq!(sub.stats().dropped, 6);
         assert!(sub.next(Duration::from_millis(20), wait).unwrap().is_none());
+    }
+
+    #[test]
+    fn notifications_left_from_frames_taken_without_a_wait_neither_end_a_wait_early_nor_hide_a_frame() {
+        let camera = format!("leftover-{}", std::process::id());
+        let mut publisher = FramePublisher::open(&camera, 16).unwrap();
+        let mut sub = FrameSubscriber::open(&camera).unwrap();
+        let header = FrameHeader::new(4, 4, None, PixelFormat::Mono8, 0);
+        // a hundred frames, each with its notification, taken in one go without a wait
+        let sent: Vec<u64> = (0..100).map(|_| publisher.publish(header, |px| px.fill(1)).unwrap()).collect();
+        assert_eq!(sub.latest(Duration::from_secs(1)).unwrap().unwrap().header().sequence, sent[99]);
+        // the hundred notifications wake the wait at once, but it waits out its time
+        let wait = Duration::from_millis(300);
+        let t = std::time::Instant::now();
+        assert!(sub.next(wait, wait).unwrap().is_none());
+        assert!(t.elapsed() >= wait, "the wait ended after {:?}", t.elapsed());
+        // and a frame sent while it waits is taken (from a publisher of its own, which
+        // lives until then: one is bound to its thread, and one gone takes its frames)
+        drop(publisher);
+        let (done, finish) = std::sync::mpsc::channel::<()>();
+        let sender = std::thread::spawn(move || {
+            let mut publisher = FramePublisher::open(&format!("leftover-{}", std::process::id()), 16).unwrap();
+            std::thread::sleep(Duration::from_millis(100));
+            publisher.publish(header, |px| px.fill(2)).unwrap();
+            let _ = finish.recv();
+        });
+        let got = sub.next(Duration::from_secs(10), wait).unwrap().map(|f| f.pixels()[0]);
+        drop(done);
+        sender.join().unwrap();
+        assert_eq!(got, Some(2));
     }
 
     #[test]
