@@ -365,6 +365,36 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        /// Far from the origin, with long steps that run the costs to millions and
+        /// short ones between, where a stage's keys come near zero beside them:
+        /// every pass must still agree.
+        #[test]
+        fn long_routes_far_from_the_origin_are_as_good_by_every_pass(
+            origin in (-2e5..2e5f64, -2e5..2e5f64),
+            steps in prop::collection::vec((-1.0..1.0f64, -1.0..1.0f64, prop::bool::weighted(0.2)), 50..300),
+            r in 0.6..2.5f64,
+        ) {
+            let mut at = Point::<2>::new(origin.0, origin.1);
+            let warped: Vec<Point<2>> = steps
+                .iter()
+                .map(|&(dx, dy, long)| {
+                    at += Point::<2>::new(dx, dy) * if long { 40.0 } else { 0.3 };
+                    at
+                })
+                .collect();
+            let mut clouds = Clouds::<2>::default();
+            clouds.build(&warped, &warped[0], &[], 1.0, r).unwrap();
+            let got: Vec<f64> = Pass::here().into_iter().map(|pass| {
+                let mut path = Vec::new();
+                Router::default().route_by(pass, &clouds, &warped, &mut path);
+                objective(&path, &warped)
+            }).collect();
+            prop_assert!(got.iter().all(|g| (g - got[0]).abs() <= 1e-9 * (1.0 + got[0])), "{got:?}");
+        }
+    }
+
     /// The route by one pass against brute force, and again by a router that
     /// planned something larger before.
     fn check_route(pass: Pass, clouds: &Clouds<2>, warped: &[Point<2>], stages: &[Vec<Point<2>>]) -> Result<(), TestCaseError> {
