@@ -84,7 +84,13 @@ impl<const D: usize> Clouds<D> {
             let steps = (v.abs() + radius) / lattice;
             steps.is_nan() || steps >= LIMIT
         };
-        if let Some(index) = warped.iter().position(|w| w.iter().any(|&v| off(v))) {
+        // `off` grows with |v|: the box's farthest corner (and any NaN) tells, and
+        // the point is looked for only then (a division a coordinate took longer
+        // than the rest of the checks together)
+        let (lo, hi) = super::bounds_of(warped);
+        let nan = warped.iter().fold(false, |n, w| n | w.iter().fold(false, |n, v| n | v.is_nan()));
+        let suspect = nan || lo.iter().chain(&hi).any(|&v| off(v));
+        if let Some(index) = suspect.then(|| warped.iter().position(|w| w.iter().any(|&v| off(v)))).flatten() {
             return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice });
         }
         self.len = 0;

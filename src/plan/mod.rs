@@ -22,6 +22,7 @@ pub use review::{review, Warning};
 pub use warp::{Control, KernelCache, Point, Warp, WarpKind, CONDITION_LIMIT};
 
 use cloud::Clouds;
+use multiversion::multiversion;
 use route::Router;
 
 /// What coordinates are measured in. Each has planner defaults of its own, so
@@ -314,17 +315,20 @@ impl<const D: usize> Planner<D> {
         loop {
             let warp = Warp::fit(&self.controls, params.lambda)?;
             warp.apply_cached(template, &mut self.kernels, &mut self.warped);
-            if let Some(i) = self.warped.iter().position(|w| w.iter().any(|v| !v.is_finite())) {
+            // one pass for the checks that follow (NaN leaves no mark on a box, so it has its own)
+            let finite = self.warped.iter().fold(true, |ok, w| ok & w.iter().fold(true, |o, v| o & v.is_finite()));
+            if let Some(i) = (!finite).then(|| self.warped.iter().position(|w| w.iter().any(|v| !v.is_finite()))).flatten() {
                 return Err(PlanError::NonFinite { what: format!("warped template point {i}"), values: self.warped[i].iter().copied().collect() });
             }
-            check_scale(&self.warped, &params)?;
+            let warped_box = bounds_of(&self.warped);
+            check_scale(warped_box, &params)?;
             self.clouds.build(&self.warped, &start, &self.pins, params.lattice, params.relax_radius)?;
             let cost = self.router.route(&self.clouds, &self.warped, &mut path);
-            self.check_near_warp(&path, &start, waypoints, &params)?;
+            check_near_warp(warped_box, &path, &start, waypoints, &params)?;
 
             // the deepest point inside an obstacle is pushed out, and all is planned again
             let route = &path;
-            let deepest = (0..route.len())
+            let deepest = (0..if obstacles.is_empty() { 0 } else { route.len() })
                 .flat_map(|i| obstacles.iter().enumerate().map(move |(k, o)| (k, i, o.depth(&route[i]))))
                 .filter(|d| d.2 > 0.0)
                 .max_by(|a, b| a.2.total_cmp(&b.2));
@@ -426,19 +430,63 @@ impl<const D: usize> Planner<D> {
     }
 }
 
-impl<const D: usize> Planner<D> {
-    /// Every planned point lies within the bounding box of the warped path, the
-    /// start and the waypoints, grown by the relaxation: a candidate is never
-    /// farther from its warped point. A point outside is a fault, never a plan.
-    fn check_near_warp(&self, path: &[Point<D>], start: &Point<D>, waypoints: &[Point<D>], params: &Params) -> Result<(), PlanError> {
-        let (lo, hi) = bounds(self.warped.iter().chain([start]).chain(waypoints));
-        let margin = params.relax_radius.max(params.lattice * (D as f64).sqrt() / 2.0) * (1.0 + 1e-9) + 1e-12;
-        let outside = |p: &Point<D>| (0..D).any(|d| p[d] < lo[d] - margin || p[d] > hi[d] + margin);
-        match path.iter().position(outside) {
-            Some(index) => Err(PlanError::OutsideWarp { index, at: path[index].iter().copied().collect(), margin }),
-            None => Ok(()),
+/// Every planned point lies within the bounding box of the warped path (`warped`,
+/// its box), the start and the waypoints, grown by the relaxation: a candidate is
+/// never farther from its warped point. A point outside is a fault, never a plan.
+fn check_near_warp<const D: usize>(
+    warped: ([f64; D], [f64; D]),
+    path: &[Point<D>],
+    start: &Point<D>,
+    waypoints: &[Point<D>],
+    params: &Params,
+) -> Result<(), PlanError> {
+    let (mut lo, mut hi) = bounds([start].into_iter().chain(waypoints));
+    for d in 0..D {
+        lo[d] = lo[d].min(warped.0[d]);
+        hi[d] = hi[d].max(warped.1[d]);
+    }
+    let margin = params.relax_radius.max(params.lattice * (D as f64).sqrt() / 2.0) * (1.0 + 1e-9) + 1e-12;
+    let outside = |p: &[f64; D], q: &[f64; D]| (0..D).any(|d| p[d] < lo[d] - margin || q[d] > hi[d] + margin);
+    // the path's own box first (a pass in lanes), the point only when it is out
+    let (plo, phi) = bounds_of(path);
+    if !outside(&plo, &phi) {
+        return Ok(());
+    }
+    let point_outside = |p: &Point<D>| {
+        let p: [f64; D] = (*p).into();
+        outside(&p, &p)
+    };
+    match path.iter().position(point_outside) {
+        Some(index) => Err(PlanError::OutsideWarp { index, at: path[index].iter().copied().collect(), margin }),
+        None => Ok(()),
+    }
+}
+
+/// [`bounds`] of a slice: the same box, in four chains of compares that do not
+/// wait on each other (one chain waits a compare and a select a point).
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
+pub(crate) fn bounds_of<const D: usize>(points: &[Point<D>]) -> ([f64; D], [f64; D]) {
+    let mut lo = [[f64::INFINITY; D]; 4];
+    let mut hi = [[f64::NEG_INFINITY; D]; 4];
+    let chunks = points.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..4 {
+            for d in 0..D {
+                lo[k][d] = if c[k][d] < lo[k][d] { c[k][d] } else { lo[k][d] };
+                hi[k][d] = if c[k][d] > hi[k][d] { c[k][d] } else { hi[k][d] };
+            }
         }
     }
+    // the chains hold no NaN: their corners' box is the box of what they saw
+    let (mut l, mut h) = bounds(rest.iter());
+    for k in 0..4 {
+        for d in 0..D {
+            l[d] = if lo[k][d] < l[d] { lo[k][d] } else { l[d] };
+            h[d] = if hi[k][d] > h[d] { hi[k][d] } else { h[d] };
+        }
+    }
+    (l, h)
 }
 
 /// The smallest box holding `points`: its lowest and highest corner.
@@ -463,11 +511,12 @@ pub fn extent<'a, const D: usize>(points: impl Iterator<Item = &'a Point<D>>) ->
 pub const MAX_LATTICE_SHARE: f64 = 1.0 / 8.0;
 pub const MAX_RADIUS_SHARE: f64 = 1.0 / 4.0;
 
-/// Refuses settings coarse against the path: a lattice or radius of the path's
-/// own size snaps the plan onto a few lattice points (settings for pixels on a
-/// path in metres put it all at the origin).
-fn check_scale<const D: usize>(warped: &[Point<D>], params: &Params) -> Result<(), PlanError> {
-    let extent = extent(warped.iter());
+/// Refuses settings coarse against the path (`warped`, its box): a lattice or
+/// radius of the path's own size snaps the plan onto a few lattice points
+/// (settings for pixels on a path in metres put it all at the origin).
+fn check_scale<const D: usize>(warped: ([f64; D], [f64; D]), params: &Params) -> Result<(), PlanError> {
+    let (lo, hi) = warped;
+    let extent = (0..D).map(|d| hi[d] - lo[d]).fold(0.0, f64::max);
     if extent > 0.0 && (params.lattice > extent * MAX_LATTICE_SHARE || params.relax_radius > extent * MAX_RADIUS_SHARE) {
         return Err(PlanError::Coarse { lattice: params.lattice, radius: params.relax_radius, extent });
     }
@@ -483,5 +532,22 @@ fn check_finite<const D: usize>(what: &str, points: &[Point<D>]) -> Result<(), P
     match points.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
         Some(i) => Err(PlanError::NonFinite { what: format!("{what} {i}"), values: points[i].iter().copied().collect() }),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn the_box_of_a_slice_is_the_box_of_its_points_one_by_one(
+            pts in prop::collection::vec((prop::num::f64::ANY, prop::num::f64::ANY), 0..40),
+        ) {
+            let points: Vec<Point<2>> = pts.iter().map(|&(x, y)| Point::<2>::new(x, y)).collect();
+            // the same values (a box of zeros may have either sign), NaN skipped by both
+            prop_assert_eq!(bounds(points.iter()), bounds_of(&points));
+        }
     }
 }
