@@ -413,10 +413,13 @@ impl<const D: usize> Planner<D> {
     /// The path point nearest `b` that may still be pinned: not the start, not
     /// pinned already, and not on a template point that is already a control source.
     fn free_stage_nearest(&self, template: &[Point<D>], path: &[Point<D>], b: &Point<D>, within: std::ops::Range<usize>) -> Option<usize> {
-        // At least the tolerance the warp will apply once this pair joins the controls.
-        let scene = self.controls.iter().flat_map(|c| [&c.from, &c.to]).chain(template).chain([b]);
+        // At least the tolerance the warp will apply once this pair joins the controls:
+        // the scene's largest coordinate, the template's from its box (in lanes).
+        let (lo, hi) = bounds_of(template);
+        let reach = lo.iter().chain(&hi).fold(0.0f64, |m, v| m.max(v.abs()));
+        let tol = warp::coincidence_tolerance(self.controls.iter().flat_map(|c| [&c.from, &c.to]).chain([b])).max(warp::COINCIDENCE * reach);
         // squared: no square root for every control at every stage
-        let tol2 = warp::coincidence_tolerance(scene).powi(2);
+        let tol2 = tol.powi(2);
         let mut nearest: Option<(usize, f64)> = None;
         for l in within.start.max(1)..within.end.min(path.len()) {
             // each stage's distance once (a `min_by` worked out both sides of every comparison)
@@ -462,8 +465,9 @@ fn check_near_warp<const D: usize>(
     }
 }
 
-/// [`bounds`] of a slice: the same box, in four chains of compares that do not
-/// wait on each other (one chain waits a compare and a select a point).
+/// [`bounds`] of a slice: the same box (the sign of a zero aside), in four chains
+/// that do not wait on each other, of `min` and `max`, which skip NaN as the
+/// compares do (one chain of compares waited a compare and a select a point).
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
 pub(crate) fn bounds_of<const D: usize>(points: &[Point<D>]) -> ([f64; D], [f64; D]) {
     let mut lo = [[f64::INFINITY; D]; 4];
@@ -473,8 +477,12 @@ pub(crate) fn bounds_of<const D: usize>(points: &[Point<D>]) -> ([f64; D], [f64;
     for c in chunks {
         for k in 0..4 {
             for d in 0..D {
-                lo[k][d] = if c[k][d] < lo[k][d] { c[k][d] } else { lo[k][d] };
-                hi[k][d] = if c[k][d] > hi[k][d] { c[k][d] } else { hi[k][d] };
+                lo[k][d] = lo[k][d].min(c[k][d]);
+            }
+        }
+        for k in 0..4 {
+            for d in 0..D {
+                hi[k][d] = hi[k][d].max(c[k][d]);
             }
         }
     }

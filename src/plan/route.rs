@@ -23,6 +23,9 @@ use super::warp::Point;
 /// Weight of the distance to the warped point in a stage's cost.
 pub const TIE_WEIGHT: f64 = 1e-6;
 
+/// Stages the backtrack loads ahead of itself.
+const AHEAD: usize = 8;
+
 /// Low mantissa bits that carry a candidate's index inside its cost.
 const INDEX_BITS: u32 = MAX_CLOUD.trailing_zeros();
 pub(super) const INDEX_MASK: u64 = (1 << INDEX_BITS) - 1;
@@ -80,6 +83,12 @@ impl Router {
         }
         path.resize(stages, Point::zeros());
         for l in (0..stages).rev() {
+            // Each step waits on the load before it, from memory the forward pass
+            // left in L2 long ago; the stage some steps back is loaded now, where it
+            // lies whatever the route, so that the step that comes to it finds it near.
+            if let Some(ahead) = l.checked_sub(AHEAD) {
+                std::hint::black_box(self.back[clouds.span(ahead).0]);
+            }
             path[l] = clouds.point(at);
             at = self.back[at] as usize;
         }

@@ -338,9 +338,12 @@ fn all_finite<const D: usize>(p: &Point<D>) -> bool {
     p.iter().all(|v| v.is_finite())
 }
 
+/// Two control sources closer than this share of the scene's largest coordinate are one point.
+pub(crate) const COINCIDENCE: f64 = 1e-9;
+
 /// Two control sources closer than this are one point: a billionth of the scene's extent.
 pub(crate) fn coincidence_tolerance<'a, const D: usize>(points: impl IntoIterator<Item = &'a Point<D>>) -> f64 {
-    1e-9 * points.into_iter().flat_map(|p| p.iter()).fold(1.0f64, |m, v| m.max(v.abs()))
+    COINCIDENCE * points.into_iter().flat_map(|p| p.iter()).fold(1.0f64, |m, v| m.max(v.abs()))
 }
 
 /// Control points with duplicates removed; coincident sources with different targets are an error.
