@@ -465,9 +465,9 @@ fn check_near_warp<const D: usize>(
     }
 }
 
-/// [`bounds`] of a slice: the same box (the sign of a zero aside), in four chains
-/// that do not wait on each other, of `min` and `max`, which skip NaN as the
-/// compares do (one chain of compares waited a compare and a select a point).
+/// [`bounds`] of a slice: the same box (the sign of a zero aside), by `min` and
+/// `max`, which skip NaN as its compares do, in four chains that do not wait on
+/// each other (a single chain waits a compare and a select at every point).
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
 pub(crate) fn bounds_of<const D: usize>(points: &[Point<D>]) -> ([f64; D], [f64; D]) {
     let mut lo = [[f64::INFINITY; D]; 4];

@@ -341,7 +341,8 @@ fn all_finite<const D: usize>(p: &Point<D>) -> bool {
 /// Two control sources closer than this share of the scene's largest coordinate are one point.
 pub(crate) const COINCIDENCE: f64 = 1e-9;
 
-/// Two control sources closer than this are one point: a billionth of the scene's extent.
+/// How close two control sources of a scene of `points` may come before they are
+/// one point: [`COINCIDENCE`] of its largest coordinate, or of 1 if that is less.
 pub(crate) fn coincidence_tolerance<'a, const D: usize>(points: impl IntoIterator<Item = &'a Point<D>>) -> f64 {
     COINCIDENCE * points.into_iter().flat_map(|p| p.iter()).fold(1.0f64, |m, v| m.max(v.abs()))
 }
