@@ -89,11 +89,23 @@ impl FramePublisher {
     /// the pixels in place, stamps the sequence number (and, if `header` has no
     /// capture time, the time of sending), sends it and wakes the subscribers.
     /// Returns the sequence number.
-    pub fn publish(&mut self, mut header: FrameHeader, fill: impl FnOnce(&mut [u8])) -> Result<u64, IpcError> {
+    pub fn publish(&mut self, header: FrameHeader, fill: impl FnOnce(&mut [u8])) -> Result<u64, IpcError> {
+        self.publish_pixels(header, Pixels::Fill(fill))
+    }
+
+    /// As [`FramePublisher::publish`], with the pixels copied from `pixels`, which
+    /// must be as long as the header says: one pass over the frame where a fill
+    /// writes over one zeroed first (a frame from a driver's buffer, a capture
+    /// time in its header, is that much sooner with its subscribers).
+    pub fn publish_copy(&mut self, header: FrameHeader, pixels: &[u8]) -> Result<u64, IpcError> {
+        self.publish_pixels(header, Pixels::<fn(&mut [u8])>::Copy(pixels))
+    }
+
+    fn publish_pixels(&mut self, mut header: FrameHeader, pixels: Pixels<'_, impl FnOnce(&mut [u8])>) -> Result<u64, IpcError> {
         let len = usize::try_from(header.payload_len()).map_err(|_| IpcError::new("frame too large"))?;
         header.sequence = self.sequence;
         let stamp = header.capture_ns == 0;
-        self.send(header, len, fill, stamp)?;
+        self.send(header, len, pixels, stamp)?;
         self.sequence = self.sequence.wrapping_add(1);
         Ok(header.sequence)
     }
@@ -102,20 +114,31 @@ impl FramePublisher {
     /// says; the sequence number does not advance. For testing what subscribers do
     /// with a lying header.
     pub fn publish_raw(&mut self, header: FrameHeader, len: usize, fill: impl FnOnce(&mut [u8])) -> Result<(), IpcError> {
-        self.send(header, len, fill, false)
+        self.send(header, len, Pixels::Fill(fill), false)
     }
 
-    fn send(&mut self, header: FrameHeader, len: usize, fill: impl FnOnce(&mut [u8]), stamp: bool) -> Result<(), IpcError> {
+    fn send(&mut self, header: FrameHeader, len: usize, pixels: Pixels<'_, impl FnOnce(&mut [u8])>, stamp: bool) -> Result<(), IpcError> {
+        if let Pixels::Copy(from) = &pixels {
+            if from.len() != len {
+                return Err(IpcError::new(format!("the header says {len} bytes of pixels, {} were given", from.len())));
+            }
+        }
         let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| IpcError::new(format!("cannot loan {len} bytes: {e:?}")))?;
         *sample.user_header_mut() = header;
-        // Shared memory is zeroed by nothing: write every byte before it is read.
-        let payload = sample.payload_mut();
-        for b in payload.iter_mut() {
-            b.write(0);
-        }
-        // SAFETY: every byte was just initialised.
-        let mut sample = unsafe { sample.assume_init() };
-        fill(sample.payload_mut());
+        let mut sample = match pixels {
+            // `len` long, checked above (`write_from_slice` would panic)
+            Pixels::Copy(from) => sample.write_from_slice(from),
+            Pixels::Fill(fill) => {
+                // Shared memory is zeroed by nothing: write every byte before it is read.
+                for b in sample.payload_mut().iter_mut() {
+                    b.write(0);
+                }
+                // SAFETY: every byte was just initialised.
+                let mut sample = unsafe { sample.assume_init() };
+                fill(sample.payload_mut());
+                sample
+            }
+        };
         if stamp {
             sample.user_header_mut().capture_ns = monotonic_ns();
         }
@@ -123,6 +146,12 @@ impl FramePublisher {
         self.notifier.notify().map_err(|e| IpcError::new(format!("notify failed: {e:?}")))?;
         Ok(())
     }
+}
+
+/// Where a frame's pixels come from: written by a fill into zeroed memory, or copied.
+enum Pixels<'a, F> {
+    Fill(F),
+    Copy(&'a [u8]),
 }
 
 /// What a subscriber has seen.
@@ -404,6 +433,30 @@ mod tests {
         drop(done);
         sender.join().unwrap();
         assert_eq!(got, Some(2));
+    }
+
+    #[test]
+    fn copied_pixels_arrive_as_given_and_a_length_the_header_does_not_say_is_refused() {
+        let camera = format!("copy-{}", std::process::id());
+        let mut publisher = FramePublisher::open(&camera, 16).unwrap();
+        let mut sub = FrameSubscriber::open(&camera).unwrap();
+        let header = FrameHeader::new(4, 2, None, PixelFormat::Rgb8, 0);
+        let pixels: Vec<u8> = (0..24).collect();
+        let wait = Duration::from_secs(1);
+        let sent = publisher.publish_copy(header, &pixels).unwrap();
+        let frame = sub.next(wait, wait).unwrap().unwrap();
+        assert_eq!((frame.header().sequence, frame.pixels()), (sent, &pixels[..]));
+        assert!(frame.header().capture_ns > 0, "stamped when the header had no capture time");
+        drop(frame);
+        for wrong in [&pixels[..23], &[0u8; 25][..], &[][..]] {
+            let e = publisher.publish_copy(header, wrong).unwrap_err().to_string();
+            assert!(e.contains("the header says 24 bytes of pixels"), "{e}");
+        }
+        // nothing was sent for them, and the sequence went on from the frame before
+        assert!(sub.next(Duration::from_millis(50), wait).unwrap().is_none());
+        assert_eq!(publisher.publish_copy(header, &pixels).unwrap(), sent + 1);
+        assert_eq!(sub.next(wait, wait).unwrap().unwrap().header().sequence, sent + 1);
+        assert_eq!(sub.stats().dropped, 0);
     }
 
     #[test]

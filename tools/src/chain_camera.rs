@@ -161,7 +161,7 @@ impl Camera {
                 let mut hd = *header;
                 hd.capture_ns = monotonic_ns();
                 for (p, image) in publishers.iter_mut().zip(pair) {
-                    p.publish(hd, |out| out.copy_from_slice(&image[HEADER_LEN..])).map_err(|e| e.to_string())?;
+                    p.publish_copy(hd, &image[HEADER_LEN..]).map_err(|e| e.to_string())?;
                 }
             }
         }
