@@ -353,6 +353,14 @@ fn log_bad(e: &BadFrame) {
 mod tests {
     use super::*;
 
+    /// A camera of this test process's own, with a publisher and a subscriber on it.
+    fn camera(name: &str) -> (String, FramePublisher, FrameSubscriber) {
+        let camera = format!("{name}-{}", std::process::id());
+        let publisher = FramePublisher::open(&camera, 16).unwrap();
+        let subscriber = FrameSubscriber::open(&camera).unwrap();
+        (camera, publisher, subscriber)
+    }
+
     #[test]
     fn two_publishers_on_one_camera_are_told_apart_from_lost_frames() {
         let camera = format!("two-publishers-{}", std::process::id());
@@ -374,9 +382,7 @@ mod tests {
 
     #[test]
     fn queued_frames_are_taken_in_turn_within_the_lag_and_the_newest_past_it() {
-        let camera = format!("lag-{}", std::process::id());
-        let mut publisher = FramePublisher::open(&camera, 16).unwrap();
-        let mut sub = FrameSubscriber::open(&camera).unwrap();
+        let (_, mut publisher, mut sub) = camera("lag");
         let send = |p: &mut FramePublisher, age: Duration| {
             let stamp = monotonic_ns() - age.as_nanos() as u64;
             let header = FrameHeader { capture_ns: stamp, ..FrameHeader::new(4, 4, None, PixelFormat::Mono8, 0) };
@@ -407,9 +413,7 @@ mod tests {
 
     #[test]
     fn notifications_left_from_frames_taken_without_a_wait_neither_end_a_wait_early_nor_hide_a_frame() {
-        let camera = format!("leftover-{}", std::process::id());
-        let mut publisher = FramePublisher::open(&camera, 16).unwrap();
-        let mut sub = FrameSubscriber::open(&camera).unwrap();
+        let (camera, mut publisher, mut sub) = camera("leftover");
         let header = FrameHeader::new(4, 4, None, PixelFormat::Mono8, 0);
         // a hundred frames, each with its notification, taken in one go without a wait
         let sent: Vec<u64> = (0..100).map(|_| publisher.publish(header, |px| px.fill(1)).unwrap()).collect();
@@ -424,7 +428,7 @@ mod tests {
         drop(publisher);
         let (done, finish) = std::sync::mpsc::channel::<()>();
         let sender = std::thread::spawn(move || {
-            let mut publisher = FramePublisher::open(&format!("leftover-{}", std::process::id()), 16).unwrap();
+            let mut publisher = FramePublisher::open(&camera, 16).unwrap();
             std::thread::sleep(Duration::from_millis(100));
             publisher.publish(header, |px| px.fill(2)).unwrap();
             let _ = finish.recv();
@@ -437,9 +441,7 @@ mod tests {
 
     #[test]
     fn copied_pixels_arrive_as_given_and_a_length_the_header_does_not_say_is_refused() {
-        let camera = format!("copy-{}", std::process::id());
-        let mut publisher = FramePublisher::open(&camera, 16).unwrap();
-        let mut sub = FrameSubscriber::open(&camera).unwrap();
+        let (_, mut publisher, mut sub) = camera("copy");
         let header = FrameHeader::new(4, 2, None, PixelFormat::Rgb8, 0);
         let pixels: Vec<u8> = (0..24).collect();
         let wait = Duration::from_secs(1);
@@ -461,9 +463,7 @@ mod tests {
 
     #[test]
     fn a_full_queue_loses_its_oldest_frames_and_counts_them() {
-        let camera = format!("full-{}", std::process::id());
-        let mut publisher = FramePublisher::open(&camera, 16).unwrap();
-        let mut sub = FrameSubscriber::open(&camera).unwrap();
+        let (_, mut publisher, mut sub) = camera("full");
         let header = FrameHeader::new(4, 4, None, PixelFormat::Mono8, 0);
         let wait = Duration::from_secs(1);
         // one frame read first: the gaps after it are what count as lost
