@@ -511,7 +511,11 @@ pub(crate) fn bounds<'a, const D: usize>(points: impl Iterator<Item = &'a Point<
 
 /// The longest side of the smallest box holding `points` (0 for fewer than two).
 pub fn extent<'a, const D: usize>(points: impl Iterator<Item = &'a Point<D>>) -> f64 {
-    let (lo, hi) = bounds(points);
+    longest_side(bounds(points))
+}
+
+/// The longest side of a box (0 for an empty one).
+fn longest_side<const D: usize>((lo, hi): ([f64; D], [f64; D])) -> f64 {
     (0..D).map(|d| hi[d] - lo[d]).fold(0.0, f64::max)
 }
 
@@ -523,8 +527,7 @@ pub const MAX_RADIUS_SHARE: f64 = 1.0 / 4.0;
 /// radius of the path's own size snaps the plan onto a few lattice points
 /// (settings for pixels on a path in metres put it all at the origin).
 fn check_scale<const D: usize>(warped: ([f64; D], [f64; D]), params: &Params) -> Result<(), PlanError> {
-    let (lo, hi) = warped;
-    let extent = (0..D).map(|d| hi[d] - lo[d]).fold(0.0, f64::max);
+    let extent = longest_side(warped);
     if extent > 0.0 && (params.lattice > extent * MAX_LATTICE_SHARE || params.relax_radius > extent * MAX_RADIUS_SHARE) {
         return Err(PlanError::Coarse { lattice: params.lattice, radius: params.relax_radius, extent });
     }
