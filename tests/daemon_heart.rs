@@ -264,6 +264,48 @@ fn the_watchdog_stops_the_arm_once_when_its_state_goes_silent_for_200_ms() {
 }
 
 #[test]
+fn set_refuses_what_the_daemon_would_refuse_at_start_and_keeps_the_old_value() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
+    let mut set = |key: &str, value: &str| replies(&rpc(&mut d, Request::Set { key: key.into(), value: value.into() }, 1.0)).join(" ");
+    for (key, value, says) in [
+        ("safety.max_speed", "1e300", "at most 1 m/s"),
+        ("safety.max_speed", "-1", "not a positive number"),
+        ("arm.time", "5", "at most 1 s"),
+        ("plan.lattice_px", "nan", "not a positive number"),
+    ] {
+        let r = set(key, value);
+        assert!(r.starts_with("[fail]") && r.contains(says), "set {key} {value}: {r}");
+    }
+    assert!(set("arm.time", "0.5").starts_with("[ok]"));
+    assert!(set("safety.max_speed", "0.1").starts_with("[ok]"));
+    assert_eq!((d.settings.arm_time, d.settings.limits.max_speed), (0.5, 0.1), "the values set, none of those refused");
+}
+
+#[test]
+fn an_arm_that_does_not_follow_the_plan_is_stopped() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&["--safety.max_tracking_error", "0.02"]), rig.calib.clone(), vec![]);
+    let now = learn(&mut d, &rig, 1.0);
+    arm_at(&mut d, HOME, now);
+    start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
+    let mut stops = Vec::new();
+    for k in 1..=600 {
+        let t = now + k as f64 * 0.01;
+        let mut fx = Vec::new();
+        d.step(Event::Pair(pair(&rig, None, true, 5).0, pair(&rig, None, true, 5).1), t, &mut fx);
+        // the hand is held where it started while the plan goes on
+        d.step(Event::ArmState(HOME), t, &mut fx);
+        d.step(Event::Tick, t, &mut fx);
+        stops.extend(fx.iter().filter_map(|e| if let Effect::Stop(why) = e { Some((t - now, why.clone())) } else { None }));
+    }
+    assert_eq!(stops.len(), 1, "{stops:?}");
+    // stopped on the way, not at its end (5.5 s)
+    assert!(stops[0].0 < 3.0 && stops[0].1.contains("over safety.max_tracking_error (20.0 mm)"), "{stops:?}");
+    assert_eq!(d.mode(), "idle");
+}
+
+#[test]
 fn a_plan_that_leaves_the_box_is_refused_and_nothing_moves() {
     let rig = rig();
     // a box that ends 2 cm above the table: the demonstration's approach is higher

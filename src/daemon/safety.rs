@@ -7,6 +7,12 @@
 
 use std::fmt;
 
+/// The most any setting may allow for a step between waypoints (m) and for the
+/// speed along a path (m/s): well beyond an arm's careful motion, well short of
+/// what would let a bad plan through.
+pub const MAX_STEP: f64 = 0.2;
+pub const MAX_SPEED: f64 = 1.0;
+
 /// The limits a path to the arm must keep, in the root frame (m, m/s).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Limits {
@@ -53,8 +59,11 @@ impl Limits {
         if !(finite(&self.lo) && finite(&self.hi) && (0..3).all(|k| self.lo[k] < self.hi[k])) {
             return Err(Refusal::BadLimits(format!("the box {:?} to {:?} is empty or not finite", self.lo, self.hi)));
         }
-        if !(self.max_step > 0.0 && self.max_step.is_finite() && self.max_speed > 0.0 && self.max_speed.is_finite()) {
-            return Err(Refusal::BadLimits(format!("max_step {} and max_speed {} must be positive", self.max_step, self.max_speed)));
+        if !(self.max_step > 0.0 && self.max_step <= MAX_STEP && self.max_speed > 0.0 && self.max_speed <= MAX_SPEED) {
+            return Err(Refusal::BadLimits(format!(
+                "max_step {} must be above 0 and at most {MAX_STEP} m, max_speed {} above 0 and at most {MAX_SPEED} m/s",
+                self.max_step, self.max_speed
+            )));
         }
         Ok(())
     }
@@ -171,8 +180,16 @@ mod tests {
         assert_eq!(l.check(&HOME, &[]), Err(Refusal::Empty));
         // the first step is from where the hand is
         assert!(matches!(l.check(&[-0.44, 0.09, 0.3], &ok), Err(Refusal::StepTooLong { index: 0, .. })));
-        let bad = Limits { max_speed: 0.0, ..l };
-        assert!(matches!(bad.check(&HOME, &ok), Err(Refusal::BadLimits(_))));
+        for bad in [
+            Limits { max_speed: 0.0, ..l },
+            Limits { max_speed: MAX_SPEED * 1.01, ..l },
+            Limits { max_speed: f64::NAN, ..l },
+            Limits { max_step: MAX_STEP * 1.01, ..l },
+            Limits { max_step: f64::INFINITY, ..l },
+        ] {
+            assert!(matches!(bad.check(&HOME, &ok), Err(Refusal::BadLimits(_))), "{bad:?}");
+        }
+        assert_eq!(Limits { max_step: MAX_STEP, max_speed: MAX_SPEED, ..l }.check(&HOME, &ok), Ok(()));
         let empty = Limits { lo: [0.0; 3], hi: [0.0; 3], ..l };
         assert!(matches!(empty.check(&HOME, &ok), Err(Refusal::BadLimits(_))));
     }

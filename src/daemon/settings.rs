@@ -15,6 +15,9 @@ use crate::vision::ColorClass;
 /// See [`Settings::pair_hold_ns`].
 pub const PAIR_SLACK: Duration = Duration::from_millis(100);
 
+/// The longest trajectory time a waypoint may be streamed with (s).
+pub const MAX_ARM_TIME: f64 = 1.0;
+
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Transport {
     /// `spin`: each camera thread spins on its queue instead of sleeping on the event;
@@ -78,6 +81,8 @@ pub struct Settings {
     pub orientation: Option<[f64; 4]>,
     pub done_tolerance: f64,
     pub done_timeout_s: f64,
+    /// How far the hand may be from the waypoint due while moving (m).
+    pub max_tracking_error: f64,
 }
 
 impl Settings {
@@ -130,7 +135,6 @@ impl Settings {
         }
         let limits =
             Limits { lo: [b[0], b[1], b[2]], hi: [b[3], b[4], b[5]], max_step: c.number("safety.max_step")?, max_speed: c.number("safety.max_speed")? };
-        limits.validate().map_err(|e| format!("[SAFETY]: {e}"))?;
         let orientation = match c.numbers("arm.orientation")?.as_slice() {
             [] => None,
             [a, b, c, t] => Some([*a, *b, *c, *t]),
@@ -150,7 +154,10 @@ impl Settings {
             eyes: c.path("eyes"),
             camera_to_root: c.path("camera_to_root"),
             transport,
-            pair_tolerance_ns: (c.number("cameras.pair_tolerance_ms")?.max(0.0) * 1e6) as u64,
+            pair_tolerance_ns: match c.number("cameras.pair_tolerance_ms")? {
+                ms if (0.0..=1000.0).contains(&ms) => (ms * 1e6) as u64,
+                ms => return Err(format!("cameras.pair_tolerance_ms {ms}: 0 to 1000")),
+            },
             camera_nice: whole(c, "cameras.nice", -20..=19)?,
             camera_realtime: whole(c, "cameras.realtime", 0..=99)?,
             classes,
@@ -170,15 +177,41 @@ impl Settings {
             orientation,
             done_tolerance: c.number("arm.done_tolerance")?,
             done_timeout_s: c.number("arm.done_timeout")?,
+            max_tracking_error: c.number("safety.max_tracking_error")?,
         };
-        let positive =
-            [("safety.watchdog_ms", s.watchdog_s), ("arm.time", s.arm_time), ("arm.done_tolerance", s.done_tolerance), ("learn.max_seconds", s.max_record_s)];
-        if let Some((k, v)) = positive.iter().find(|(_, v)| v.is_nan() || *v <= 0.0) {
+        s.check()?;
+        Ok(s)
+    }
+
+    /// What every setting must keep, read from the file or changed by `set`.
+    pub fn check(&self) -> Result<(), String> {
+        let positive = [
+            ("safety.watchdog_ms", self.watchdog_s),
+            ("arm.time", self.arm_time),
+            ("arm.done_tolerance", self.done_tolerance),
+            ("arm.done_timeout", self.done_timeout_s),
+            ("learn.max_seconds", self.max_record_s),
+            ("plan.stereo_limit_px", self.stereo_limit_px),
+            ("safety.max_tracking_error", self.max_tracking_error),
+        ];
+        if let Some((k, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(format!("{k} {v}: must be positive"));
         }
-        s.params(Units::Px).validate().map_err(|e| format!("[PLAN] px: {e}"))?;
-        s.params(Units::M).validate().map_err(|e| format!("[PLAN] m: {e}"))?;
-        Ok(s)
+        if self.arm_time > MAX_ARM_TIME {
+            return Err(format!(
+                "arm.time {}: at most {MAX_ARM_TIME} s; each waypoint goes out this early, and the arm smooths the path over it",
+                self.arm_time
+            ));
+        }
+        if let Some(o) = self.orientation {
+            let axis = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
+            if !(o.iter().all(|v| v.is_finite()) && axis > 1e-9) {
+                return Err(format!("arm.orientation {o:?}: an axis ax ay az that is not zero, and an angle theta, all finite"));
+            }
+        }
+        self.limits.validate().map_err(|e| format!("[SAFETY]: {e}"))?;
+        self.params(Units::Px).validate().map_err(|e| format!("[PLAN] px: {e}"))?;
+        self.params(Units::M).validate().map_err(|e| format!("[PLAN] m: {e}"))
     }
 
     /// How long the stereo pairer holds a camera's tracks for their partners
@@ -297,6 +330,16 @@ mod tests {
             ("--name", "mimic", "port prefix"),
             ("--markers.red", "300 0 0", "markers.red"),
             ("--arm.time", "0", "arm.time"),
+            ("--arm.time", "1.5", "at most 1 s"),
+            ("--safety.max_tracking_error", "0", "safety.max_tracking_error"),
+            ("--arm.done_timeout", "-5", "arm.done_timeout"),
+            ("--arm.orientation", "0 0 0 1.5", "arm.orientation"),
+            ("--arm.orientation", "0 0 1 nan", "arm.orientation"),
+            ("--plan.stereo_limit_px", "-1", "plan.stereo_limit_px"),
+            ("--safety.max_speed", "1e300", "max_speed"),
+            ("--safety.max_step", "1e300", "max_step"),
+            ("--cameras.pair_tolerance_ms", "1e300", "cameras.pair_tolerance_ms"),
+            ("--cameras.pair_tolerance_ms", "-1", "cameras.pair_tolerance_ms"),
             ("--cameras.max_lag_ms", "-1", "cameras.max_lag_ms"),
             ("--cameras.max_lag_ms", "nan", "cameras.max_lag_ms"),
             ("--cameras.max_lag_ms", "1e9", "cameras.max_lag_ms"),

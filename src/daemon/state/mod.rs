@@ -144,11 +144,22 @@ impl Daemon {
                 self.arm = Some((xyz, now));
                 self.watchdog.fed(Source::ArmState, now);
                 // how far the hand is from where the plan says it is due now
+                let mut off = 0.0;
                 if let Mode::Moving { mv, t0, error, .. } = &mut self.mode {
                     let due = mv.times.partition_point(|t| *t0 + t <= now);
                     if due > 0 {
-                        *error = error.max(distance(&xyz, &mv.path[due - 1]));
+                        off = distance(&xyz, &mv.path[due - 1]);
+                        *error = error.max(off);
                     }
+                }
+                // an arm that does not follow (held, hitting something, cutting corners
+                // at a long arm.time) is not where the limits were checked
+                let limit = self.settings.max_tracking_error;
+                if off > limit {
+                    self.stop(
+                        &format!("the hand is {:.1} mm from where the plan has it, over safety.max_tracking_error ({:.1} mm)", off * 1000.0, limit * 1000.0),
+                        fx,
+                    );
                 }
             }
             Event::ArmUp => {

@@ -7,12 +7,12 @@ use super::{Daemon, Mode};
 use crate::daemon::rpc::{ok, pair, text};
 use crate::daemon::settings::Space;
 use crate::daemon::store::Learnt;
-use crate::plan::Units;
 
 impl Daemon {
     pub(super) fn set(&mut self, key: &str, value: &str) -> Result<(), String> {
         let number = || value.parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0).ok_or_else(|| format!("set {key}: {value:?} is not a positive number"));
-        let s = &mut self.settings;
+        // changed on a copy, kept only if every setting still holds
+        let mut s = self.settings.clone();
         match key {
             "plan.space" => {
                 s.space = match value {
@@ -31,10 +31,10 @@ impl Daemon {
             "arm.time" => s.arm_time = number()?,
             _ => return Err(format!("set: {key:?} cannot be changed while running")),
         }
-        let checked = s.params(Units::Px).validate().and(s.params(Units::M).validate());
-        if let Err(e) = checked {
+        if let Err(e) = s.check() {
             return Err(format!("set {key} {value}: {e}"));
         }
+        self.settings = s;
         tracing::info!("set {key} {value}");
         Ok(())
     }
