@@ -281,7 +281,23 @@ fn refusals_restarts_and_broken_templates() {
     lab.start_daemon(&[]);
     assert!(lab.log().contains("skipped") && lab.log().contains("broken"), "{}", lab.log());
     assert!(lab.learn("circle", 4).starts_with("[ok]"));
-    // the daemon killed and started again: the template is there
+    // a second daemon of the same name is refused while the first runs (it would take the arm's commands)
+    let mut second = daemon_command(&lab.ns(), lab.dir.path(), &lab.pair)
+        .env("MIMIC_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("second daemon");
+    let t = Instant::now();
+    while second.try_wait().expect("wait").is_none() && t.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = second.kill();
+    let out = second.wait_with_output().expect("output");
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && said.contains("/mimic/rpc:i is open already"), "{:?}: {said}", out.status);
+    assert_eq!(lab.rpc("templates"), "[ok] circle", "the first daemon goes on");
+    // the daemon killed and started again (its name left behind): the template is there
     lab.daemon = None;
     lab.events = None;
     lab.start_daemon(&["--safety.box", "-0.45 -0.35 -0.15 -0.10 0.10 0.05"]);
