@@ -817,6 +817,9 @@ pub struct RpcClient {
     sink: FramedWrite<tokio::net::tcp::OwnedWriteHalf, MessageCodec>,
     back: FramedRead<tokio::net::tcp::OwnedReadHalf, BackCodec>,
     carrier: Carrier,
+    timeout: Option<Duration>,
+    /// A wait that timed out: its reply may still come, and would answer the next call.
+    lost: bool,
 }
 
 impl RpcClient {
@@ -826,7 +829,22 @@ impl RpcClient {
         let contact = ns.query(&name).await?;
         let carrier = sending_carrier(carrier.as_deref().unwrap_or("tcp"))?;
         let (read, write) = connect_as(&contact, from, carrier).await?.into_split();
-        Ok(RpcClient { sink: FramedWrite::new(write, MessageCodec::default()), back: FramedRead::new(read, BackCodec::default()), carrier })
+        Ok(RpcClient {
+            sink: FramedWrite::new(write, MessageCodec::default()),
+            back: FramedRead::new(read, BackCodec::default()),
+            carrier,
+            timeout: None,
+            lost: false,
+        })
+    }
+
+    /// Bounds each later exchange (the message written, its reply read) to `t`.
+    /// Without a bound, a data reply is waited for as long as it takes (an owner
+    /// may answer once its work is done, as the daemon's `learn` does) and an admin
+    /// reply, which the port itself gives at once, [`HANDSHAKE_TIMEOUT`]. After a
+    /// wait that timed out, the client refuses every call: connect again.
+    pub fn set_timeout(&mut self, t: Option<Duration>) {
+        self.timeout = t;
     }
 
     /// Sends `cmd` and waits for the reply.
@@ -866,6 +884,22 @@ impl RpcClient {
     }
 
     async fn send(&mut self, cmd: &Bottle, command: Command) -> Result<Bytes, PortError> {
+        if self.lost {
+            return Err(PortError::Refused("an earlier reply never came on this connection: connect again".into()));
+        }
+        let Some(limit) = self.timeout.or((command == Command::Admin).then_some(HANDSHAKE_TIMEOUT)) else {
+            return self.exchange(cmd, command).await;
+        };
+        match tokio::time::timeout(limit, self.exchange(cmd, command)).await {
+            Ok(reply) => reply,
+            Err(_) => {
+                self.lost = true;
+                Err(PortError::Refused(format!("no reply within {:.1} s", limit.as_secs_f64())))
+            }
+        }
+    }
+
+    async fn exchange(&mut self, cmd: &Bottle, command: Command) -> Result<Bytes, PortError> {
         self.sink.send(Message { command, payload: cmd.payload() }).await?;
         self.back.decoder_mut().expect_reply = true;
         let reply = match self.back.next().await {

@@ -311,6 +311,48 @@ fn a_lying_rpc_server_is_an_error_never_a_panic() {
     }
 }
 
+/// A server on loopback that answers the connection header, then reads what
+/// comes and never answers it.
+fn silent() -> SocketAddr {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    std::thread::spawn(move || {
+        for mut s in listener.incoming().flatten() {
+            std::thread::spawn(move || {
+                let mut buf = [0u8; 512];
+                let _ = s.read(&mut buf);
+                let _ = s.write_all(&yarp_number(1));
+                while s.read(&mut buf).is_ok_and(|n| n > 0) {}
+            });
+        }
+    });
+    addr
+}
+
+#[test]
+fn a_silent_rpc_server_is_an_error_within_the_timeout_and_admin_messages_are_bounded_alone() {
+    let rt = runtime();
+    let ns = support::name_server();
+    rt.block_on(ns.register("/silent", "tcp", "127.0.0.1", silent().port())).expect("register");
+    let get = Bottle(vec![Value::String("get".into())]);
+    rt.block_on(async {
+        let mut c = RpcClient::connect(&ns, "/asker", "/silent").await.expect("connect");
+        c.set_timeout(Some(Duration::from_millis(300)));
+        let t = Instant::now();
+        let e = c.call(&get).await.expect_err("no reply");
+        assert!(e.to_string().contains("no reply within 0.3 s") && t.elapsed() < Duration::from_secs(3), "{e} after {:?}", t.elapsed());
+        // a reply that comes late would answer the next call: the client refuses it
+        let e = c.call(&get).await.expect_err("refused");
+        assert!(e.to_string().contains("connect again"), "{e}");
+        // with no bound set, an admin message (which the port answers itself) is bounded anyway
+        let mut c = RpcClient::connect(&ns, "/asker", "/silent").await.expect("connect");
+        let t = Instant::now();
+        let e = c.admin(&get).await.expect_err("no admin reply");
+        let took = t.elapsed();
+        assert!(e.to_string().contains("no reply within 10.0 s") && took < Duration::from_secs(15), "{e} after {took:?}");
+    });
+}
+
 #[test]
 fn the_name_server_drops_hostile_peers_and_serves_on() {
     let rt = runtime();
