@@ -53,14 +53,20 @@ impl Decoder for HelloCodec {
         let sender = match carrier {
             Carrier::NameSer => return Err(WireError::Malformed { what: "connection header", detail: "name server protocol sent to a port".into() }),
             Carrier::Text | Carrier::TextAck => {
-                let Some(end) = src[8..].iter().position(|&b| b == b'\n') else {
-                    if src.len() > 8 + MAX_NAME {
-                        return Err(WireError::TooLong { what: "sender name", len: src.len() as u64, limit: MAX_NAME as u64 });
+                // a name, a '\r' and the '\n': looked for no further, whatever came in one read
+                let window = &src[8..src.len().min(8 + MAX_NAME + 2)];
+                let Some(end) = window.iter().position(|&b| b == b'\n') else {
+                    if window.len() == MAX_NAME + 2 {
+                        return Err(WireError::TooLong { what: "sender name", len: src.len() as u64 - 8, limit: MAX_NAME as u64 });
                     }
                     return Ok(None);
                 };
                 let line = src.split_to(8 + end + 1);
-                text(&line[8..8 + end], "sender name")?.trim_end_matches('\r').to_string()
+                let name = text(&line[8..8 + end], "sender name")?.trim_end_matches('\r');
+                if name.len() > MAX_NAME {
+                    return Err(WireError::TooLong { what: "sender name", len: name.len() as u64, limit: MAX_NAME as u64 });
+                }
+                name.to_string()
             }
             Carrier::Tcp | Carrier::FastTcp => {
                 if src.len() < 12 {
@@ -355,6 +361,16 @@ mod tests {
         let mut line = BytesMut::from(&b"CONNECT "[..]);
         line.put_slice(&vec![b'x'; 2000]);
         assert!(HelloCodec.decode(&mut line).is_err());
+        // a name too long, its end in the same read; and one just short enough
+        for (n, end, ok) in
+            [(5000, &b"\r\n"[..], false), (MAX_NAME + 1, b"\n", false), (MAX_NAME + 1, b"\r\n", false), (MAX_NAME, b"\r\n", true), (MAX_NAME, b"\n", true)]
+        {
+            let mut line = BytesMut::from(&b"CONNECT "[..]);
+            line.put_slice(&vec![b'x'; n]);
+            line.put_slice(end);
+            let got = HelloCodec.decode(&mut line);
+            assert_eq!(got.as_ref().is_ok_and(|h| h.as_ref().is_some_and(|h| h.sender.len() == n)), ok, "{n} bytes and {end:?}: {got:?}");
+        }
     }
 
     #[test]
