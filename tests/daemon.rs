@@ -420,6 +420,12 @@ fn frames_over_yarp_image_ports_give_tracks_that_real_yarp_reads_and_a_move() {
     assert!(lab.learn("circle", 4).starts_with("[ok]"));
     assert!(lab.rpc("do circle cell 0").starts_with("[ok] planned"));
     assert!(lab.rpc("wait").starts_with("[ok] done"));
+    // the camera restarted: the daemon asks it again to send, and pairs come again
+    lab.camera = None;
+    lab.until("the pairs stop", Duration::from_secs(10), |lab| support_figure(&lab.rpc("status"), "pair_age_ms") > 1000);
+    lab.start_camera();
+    lab.until("the restarted camera's pairs", Duration::from_secs(20), |lab| support_figure(&lab.rpc("status"), "pair_age_ms") < 500);
+    assert!(lab.log().contains("no longer sends to /mimic/cam/left:i"), "{}", lab.log());
 }
 
 #[test]

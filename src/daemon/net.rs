@@ -3,13 +3,13 @@
 //! a YARP camera source). Bridges into the loop never wait on it.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Weak};
 use std::time::Duration;
 
 use crossbeam_channel::Sender;
 use mimic_protocol::bottle::{Limits as WireLimits, Value};
 use mimic_protocol::name::NameServer;
-use mimic_protocol::port::{Answer, PortOptions};
+use mimic_protocol::port::{Answer, Port, PortOptions};
 
 use super::arm::Arm;
 use super::event::{Event, ReplyId};
@@ -78,25 +78,43 @@ pub async fn open_arm(ns: NameServer, local: String, remote: String, opts: PortO
     }
 }
 
-/// Asks a YARP image source to send to our input port, every 2 s until it does.
-pub async fn connect_source(ns: NameServer, from: String, to: String, quit: Arc<AtomicBool>) {
-    let mut said = false;
+/// Keeps a YARP image source sending to our input port `to`: asks it to, and
+/// asks again every 2 s while no connection from it is in (a camera that
+/// restarts comes back), until the daemon quits or the port closes.
+pub async fn connect_source(ns: NameServer, from: String, to: Weak<Port>, quit: Arc<AtomicBool>) {
+    let source = mimic_protocol::admin::split_target(&from).1;
+    let (mut connected, mut said) = (false, false);
     while !quit.load(Ordering::Relaxed) {
-        match mimic_protocol::port::RpcClient::connect(&ns, &format!("{to}/admin"), &from).await {
-            Ok(mut admin) => {
-                let said_ok = admin.admin(&mimic_protocol::admin::add_request(&to)).await.ok().and_then(|b| b.0.first().and_then(Value::as_i64)) == Some(0);
-                let _ = admin.close().await;
-                if said_ok {
-                    tracing::info!("camera: {from} -> {to} connected");
-                    return;
+        let Some(port) = to.upgrade() else { return };
+        let (name, sending) = (port.name().to_string(), port.inputs().contains(&source));
+        drop(port);
+        if sending != connected {
+            connected = sending;
+            if sending {
+                tracing::info!("camera: {from} -> {name} connected");
+            } else {
+                tracing::warn!("camera: {from} no longer sends to {name}; asking it again every 2 s");
+            }
+        }
+        if !sending {
+            match ask_to_send(&ns, &from, &name).await {
+                Ok(true) => {}
+                Ok(false) => tracing::debug!("camera: {from} refused to send to {name}"),
+                Err(e) if !said => {
+                    tracing::warn!("camera: cannot reach {from} ({e}); trying again every 2 s");
+                    said = true;
                 }
+                Err(e) => tracing::debug!("camera: {from}: {e}"),
             }
-            Err(e) if !said => {
-                tracing::warn!("camera: cannot reach {from} ({e}); trying again every 2 s");
-                said = true;
-            }
-            Err(_) => {}
         }
         tokio::time::sleep(Duration::from_secs(2)).await;
     }
+}
+
+/// Asks `from` (an admin message, bounded in time) to connect its output to `to`.
+async fn ask_to_send(ns: &NameServer, from: &str, to: &str) -> Result<bool, mimic_protocol::port::PortError> {
+    let mut admin = mimic_protocol::port::RpcClient::connect(ns, &format!("{to}/admin"), from).await?;
+    let reply = admin.admin(&mimic_protocol::admin::add_request(to)).await?;
+    let _ = admin.close().await;
+    Ok(reply.0.first().and_then(Value::as_i64) == Some(0))
 }

@@ -96,7 +96,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     if settings.transport == Transport::Tracks {
         let (port, inbox) = open(format!("{name}/tracks:i"))?;
         rt.spawn(replayed::tracks_in(inbox, obs_tx.clone(), tracks.clone(), stats.clone(), names.clone()));
-        camera_ports.push(port);
+        camera_ports.push(Arc::new(port));
         tracing::info!("cameras: none; the tracks {name}/tracks:i takes stand in for them");
     }
     for (index, side) in ["left", "right"].into_iter().enumerate() {
@@ -108,10 +108,11 @@ pub fn run(settings: Settings) -> Result<(), String> {
             Transport::Yarp { left, right } => {
                 let port_name = format!("{name}/cam/{side}:i");
                 let (port, inbox) = open(port_name.clone())?;
+                let port = Arc::new(port);
                 let (tx, rx) = bounded(2);
                 rt.spawn(camera::bridge(inbox, tx, rx.clone(), stats[index].clone()));
                 if let Some(from) = if index == 0 { left.clone() } else { right.clone() } {
-                    rt.spawn(net::connect_source(ns.clone(), from, port_name, quit.clone()));
+                    rt.spawn(net::connect_source(ns.clone(), from, Arc::downgrade(&port), quit.clone()));
                 }
                 camera_ports.push(port);
                 FrameSource::Yarp(rx)
@@ -234,7 +235,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
                     daemon.io.unpaired = pairer.unmatched;
                     daemon.io.dropped_events = events.stats().dropped_out.load(Ordering::Relaxed);
                     daemon.io.dropped_tracks = tracks.stats().dropped_out.load(Ordering::Relaxed);
-                    let own: u64 = [&rpc_port, &events, &*tracks].into_iter().chain(&camera_ports).map(|p| super::arm::faults(p.stats())).sum();
+                    let own: u64 = [&rpc_port, &events, &*tracks].into_iter().chain(camera_ports.iter().map(|p| &**p)).map(|p| super::arm::faults(p.stats())).sum();
                     daemon.io.port_faults = own + arm.as_ref().map_or(0, |a| a.port_faults());
                 }
                 daemon.step(Event::Tick, now(), &mut fx);
@@ -256,7 +257,8 @@ pub fn run(settings: Settings) -> Result<(), String> {
             a.close().await;
         }
         let tracks = Arc::try_unwrap(tracks).ok();
-        for p in [Some(rpc_port), Some(events)].into_iter().chain([tracks]).flatten().chain(camera_ports) {
+        let cameras = camera_ports.into_iter().filter_map(|p| Arc::try_unwrap(p).ok());
+        for p in [Some(rpc_port), Some(events)].into_iter().chain([tracks]).flatten().chain(cameras) {
             let _ = tokio::time::timeout(Duration::from_secs(2), p.close()).await;
         }
     });
