@@ -415,11 +415,49 @@ struct Metered<D> {
     buffered: Arc<AtomicUsize>,
     limit: usize,
     held: usize,
+    /// When the bytes buffered last changed: how long a message begun has stalled.
+    moved: std::time::Instant,
+    seen: usize,
 }
 
 impl<D> Metered<D> {
     fn new(inner: D, shared: &Shared) -> Self {
-        Metered { inner, buffered: shared.buffered.clone(), limit: shared.opts.max_buffered, held: 0 }
+        Metered { inner, buffered: shared.buffered.clone(), limit: shared.opts.max_buffered, held: 0, moved: std::time::Instant::now(), seen: 0 }
+    }
+}
+
+/// How long a message begun may go without a byte more, and a reply or an
+/// acknowledgement take to be written, before the connection is closed: a peer
+/// that stalls holds the port's buffer budget, which honest writers need.
+pub const STALL: Duration = HANDSHAKE_TIMEOUT;
+/// As [`STALL`] for a line begun on a text connection, which a person may be typing.
+pub const TEXT_STALL: Duration = Duration::from_secs(60);
+
+/// The next item from `reader`; an error once a message has begun and no byte
+/// of it has come for `stall`. An idle connection (nothing begun) waits on.
+async fn next_moving<D: Decoder>(reader: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, Metered<D>>, stall: Duration) -> Option<Result<D::Item, PortError>>
+where
+    PortError: From<D::Error>,
+{
+    loop {
+        // a message begun waits what is left of its stall, an idle connection a whole one
+        let begun = !reader.read_buffer().is_empty();
+        let wait = if begun { stall.saturating_sub(reader.decoder().moved.elapsed()) } else { stall };
+        match tokio::time::timeout(wait, reader.next()).await {
+            Ok(item) => return item,
+            Err(_) if !reader.read_buffer().is_empty() && reader.decoder().moved.elapsed() >= stall => {
+                return Some(Err(PortError::Refused(format!("a message begun, then nothing more of it for {} s", stall.as_secs()))));
+            }
+            Err(_) => {}
+        }
+    }
+}
+
+/// [`write_pieces`], given [`STALL`] to finish.
+async fn write_all_within(write: &mut tokio::net::tcp::OwnedWriteHalf, pieces: &[&[u8]]) -> Result<(), PortError> {
+    match tokio::time::timeout(STALL, write_pieces(write, pieces)).await {
+        Ok(done) => Ok(done?),
+        Err(_) => Err(PortError::Refused(format!("the peer read nothing of a reply for {} s", STALL.as_secs()))),
     }
 }
 
@@ -431,7 +469,11 @@ where
     type Error = PortError;
 
     fn decode(&mut self, src: &mut BytesMut) -> Result<Option<D::Item>, PortError> {
+        if src.len() != self.seen {
+            self.moved = std::time::Instant::now();
+        }
         let item = self.inner.decode(src)?;
+        self.seen = src.len();
         let now = src.capacity();
         if now > self.held {
             let total = self.buffered.fetch_add(now - self.held, Ordering::Relaxed) + (now - self.held);
@@ -526,7 +568,7 @@ async fn serve_binary(
     stats: &InputStats,
 ) -> Result<(), PortError> {
     let limits = Limits { max_len: shared.opts.max_message, ..Limits::default() };
-    while let Some(m) = reader.next().await {
+    while let Some(m) = next_moving(&mut reader, STALL).await {
         let m = m?;
         let quit = m.command == Command::Quit;
         let mut answer = match m.command {
@@ -541,7 +583,7 @@ async fn serve_binary(
             answer.0.push(Bytes::from_static(&ACK));
         }
         let pieces: Vec<&[u8]> = answer.0.iter().map(|p| &p[..]).collect();
-        write_pieces(&mut write, &pieces).await?;
+        write_all_within(&mut write, &pieces).await?;
         if quit {
             break;
         }
@@ -602,7 +644,7 @@ async fn serve_text(
         if hello.carrier.acknowledges() {
             out.push_str("<ACK>\r\n");
         }
-        write.write_all(out.as_bytes()).await?;
+        write_all_within(&mut write, &[out.as_bytes()]).await?;
         if quit {
             break;
         }
@@ -611,7 +653,7 @@ async fn serve_text(
 }
 
 async fn next_line(r: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, Metered<LinesCodec>>) -> Result<Option<String>, PortError> {
-    match r.next().await {
+    match next_moving(r, TEXT_STALL).await {
         Some(Ok(line)) => Ok(Some(line.trim_end_matches('\r').to_string())),
         Some(Err(e)) => Err(e),
         None => Ok(None),

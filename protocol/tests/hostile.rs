@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use bytes::{BufMut, Bytes, BytesMut};
 use mimic_protocol::bottle::{tag, Bottle, Limits, Value};
 use mimic_protocol::codec::{Command, Hello, Message, MessageCodec};
-use mimic_protocol::port::{Incoming, Port, PortOptions, RpcClient};
+use mimic_protocol::port::{Incoming, Port, PortOptions, RpcClient, STALL};
 use mimic_protocol::wire::{yarp_number, Carrier, INDEX_MARK};
 use mimic_protocol::WireError;
 use tokio::sync::mpsc::Receiver;
@@ -213,6 +213,46 @@ fn a_peer_that_would_pass_the_buffer_budget_is_dropped_and_counted() {
     let mut good = rt.block_on(RpcClient::connect(&ns, "/good", "/budget")).expect("connect");
     rt.block_on(good.send_only(&Bottle(vec![Value::Int32(5)]))).expect("send");
     assert_eq!(recv(&rt, &mut inbox).bottle(&Limits::default()).expect("decode").0, vec![Value::Int32(5)]);
+}
+
+#[test]
+fn peers_that_stall_mid_message_are_closed_and_give_their_budget_back() {
+    let rt = runtime();
+    let ns = support::name_server();
+    let (port, mut inbox) = rt.block_on(Port::open("/stalled", ns.clone(), PortOptions { max_buffered: 6 << 20, ..opts() })).expect("open");
+    // two peers each begin a 2 MiB message, send 1.5 MiB of it and go quiet, under the budget
+    let t = Instant::now();
+    let mut quiet: Vec<TcpStream> = (0..2)
+        .map(|i| {
+            let mut s = TcpStream::connect(port.addr()).expect("connect");
+            s.write_all(&[hello(Carrier::FastTcp, &format!("/quiet{i}")), claim(2 << 20), vec![0u8; 3 << 19]].concat()).expect("write");
+            s
+        })
+        .collect();
+    wait_until(|| port.inputs().len() == 2);
+    assert_eq!(port.inputs().len(), 2, "{}", port.stats().summary());
+    // meanwhile a writer's 3 MiB does not fit beside them
+    let big = Bottle(vec![Value::String("x".repeat(3 << 20))]);
+    let mut good = rt.block_on(RpcClient::connect(&ns, "/good", "/stalled")).expect("connect");
+    let _ = rt.block_on(good.send_only(&big));
+    wait_until(|| port.stats().over_budget.load(Ordering::Relaxed) == 1);
+    assert_eq!(port.stats().over_budget.load(Ordering::Relaxed), 1, "{}", port.stats().summary());
+    // once they have been quiet for STALL, the port closes them
+    for s in &mut quiet {
+        s.set_read_timeout(Some(STALL + Duration::from_secs(10))).expect("timeout");
+        let mut b = [0u8; 64];
+        let closed = loop {
+            match s.read(&mut b) {
+                Ok(0) | Err(_) => break t.elapsed(),
+                Ok(_) => {}
+            }
+        };
+        assert!(closed >= STALL && closed < STALL + Duration::from_secs(10), "closed after {closed:?}");
+    }
+    // and the writer's message fits again
+    let mut good = rt.block_on(RpcClient::connect(&ns, "/good", "/stalled")).expect("connect");
+    rt.block_on(good.send_only(&big)).expect("send");
+    assert_eq!(recv(&rt, &mut inbox).bottle(&Limits::default()).expect("decode"), big);
 }
 
 #[test]
