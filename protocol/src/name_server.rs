@@ -26,6 +26,9 @@ pub const MAX_LINE: usize = 64 << 10;
 pub const MAX_CONNECTIONS: usize = 256;
 /// How long a connection may stay silent.
 pub const IDLE: Duration = Duration::from_secs(60);
+/// How long a reply may take to be written: a peer that asks and never reads
+/// would hold the reply's memory and a connection for good.
+pub const WRITE_LIMIT: Duration = Duration::from_secs(10);
 
 #[derive(Debug, Default)]
 pub struct ServerStats {
@@ -139,7 +142,10 @@ async fn serve(stream: TcpStream, peer: SocketAddr, registry: &Mutex<Registry>, 
             Ok(mut r) => r.handle(line, &remote, port_free),
             Err(_) => return Err("the registry is poisoned".into()),
         };
-        write.write_all(reply.as_bytes()).await.map_err(|e| e.to_string())?;
+        match tokio::time::timeout(WRITE_LIMIT, write.write_all(reply.as_bytes())).await {
+            Ok(written) => written.map_err(|e| e.to_string())?,
+            Err(_) => return Err(format!("the peer read nothing of a reply for {} s", WRITE_LIMIT.as_secs())),
+        }
     }
 }
 

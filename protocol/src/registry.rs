@@ -14,8 +14,12 @@ pub const END: &str = "*** end of message\r\n";
 
 /// Most names held at once; a `register` past it is refused (and logged).
 pub const MAX_NAMES: usize = 10_000;
-/// Most values one property may hold.
+/// Most values one property may hold, and most properties one name may have.
 pub const MAX_VALUES: usize = 64;
+pub const MAX_PROPERTIES: usize = 64;
+/// Longest name, host, carrier, property or value (bytes): a port's name is far
+/// shorter, and `list` answers with every one of them.
+pub const MAX_FIELD: usize = 1000;
 
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Entry {
@@ -102,6 +106,10 @@ impl Registry {
     /// `register NAME [CARRIER [HOST [PORT [TYPE]]]]`; `...` (or a port below 1)
     /// leaves a field for the server to choose: tcp, the asker's host, a free port.
     fn register(&mut self, name: &str, rest: &[&str], remote: &str, free: impl Fn(&str, u16) -> bool) -> String {
+        if let Some(long) = [name].iter().chain(rest.iter().take(4)).find(|w| w.len() > MAX_FIELD) {
+            tracing::warn!("name server: refused to register a name with a field of {} bytes (at most {MAX_FIELD})", long.len());
+            return END.to_string();
+        }
         let given = |i: usize| rest.get(i).copied().filter(|w| *w != "...");
         let carrier = given(0).unwrap_or("tcp").to_string();
         let host = given(1).map_or_else(|| if remote.is_empty() { "localhost".to_string() } else { remote.to_string() }, str::to_string);
@@ -166,6 +174,11 @@ impl Registry {
 
     fn set(&mut self, name: &str, key: Option<&str>, values: &[&str]) -> String {
         let (Some(e), Some(key)) = (self.entries.get_mut(name), key) else { return END.to_string() };
+        let new_key = !e.properties.contains_key(key);
+        if key.len() > MAX_FIELD || values.iter().any(|v| v.len() > MAX_FIELD) || (new_key && e.properties.len() >= MAX_PROPERTIES) {
+            tracing::warn!("name server: refused a property of {name}: at most {MAX_PROPERTIES} a name, each word {MAX_FIELD} bytes at most");
+            return END.to_string();
+        }
         let mut v: Vec<String> = values.iter().take(MAX_VALUES).map(|s| s.to_string()).collect();
         // yarpserver keeps a property's values as a set, and gives them back sorted
         v.sort();
@@ -271,6 +284,23 @@ mod tests {
         // hostile sizes: values per property and names are bounded
         let many: String = (0..1000).map(|i| format!(" v{i}")).collect();
         assert_eq!(r.handle(&format!("set /root k{many}"), "", any).split_whitespace().count(), 5 + MAX_VALUES + 4);
+        let long = "x".repeat(MAX_FIELD + 1);
+        for line in [
+            format!("register /{long}"),
+            format!("register /long tcp {long}"),
+            format!("register /long {long}"),
+            format!("set /root {long} v"),
+            format!("set /root k {long}"),
+        ] {
+            assert_eq!(r.handle(&line, "", any), END, "{}", &line[..30]);
+        }
+        assert_eq!(r.handle("query /long", "", any), END, "nothing of it registered");
+        for k in 1..MAX_PROPERTIES {
+            assert!(r.handle(&format!("set /root p{k} v"), "", any).contains(&format!("property p{k}")), "property {k}");
+        }
+        assert_eq!(r.handle("set /root one-too-many v", "", any), END);
+        assert!(r.handle("set /root p1 w", "", any).contains("= w"), "a property held may be set again");
+        assert!(r.handle(&format!("register /{}", "x".repeat(MAX_FIELD - 1)), "", any).contains("registration name"), "a name of the longest length");
         for i in 0..MAX_NAMES {
             r.handle(&format!("register /n{i} tcp 127.0.0.1 {}", 1 + i % 60000), "", any);
         }

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use bytes::{BufMut, Bytes, BytesMut};
 use mimic_protocol::bottle::{tag, Bottle, Limits, Value};
 use mimic_protocol::codec::{Command, Hello, Message, MessageCodec};
+use mimic_protocol::name_server::WRITE_LIMIT;
 use mimic_protocol::port::{Incoming, Port, PortOptions, RpcClient, STALL};
 use mimic_protocol::wire::{yarp_number, Carrier, INDEX_MARK};
 use mimic_protocol::WireError;
@@ -414,4 +415,33 @@ fn the_name_server_drops_hostile_peers_and_serves_on() {
     assert_eq!((c.name.as_str(), c.port), ("/ünï", 4321));
     assert_eq!(rt.block_on(ns.query("/ünï")).expect("query").port, 4321);
     assert_eq!(server.stats.panics.load(Ordering::Relaxed), 0);
+}
+
+#[test]
+fn a_name_server_peer_that_asks_and_never_reads_is_closed() {
+    let rt = runtime();
+    let server = rt.block_on(mimic_protocol::name_server::NameServerTask::start(SocketAddr::from(([127, 0, 0, 1], 0)))).expect("start");
+    // 2,000 names of 900 bytes: a list is 1.9 MB
+    let mut s = TcpStream::connect(server.addr).expect("connect");
+    s.set_nodelay(true).expect("nodelay");
+    let mut read = std::io::BufReader::new(s.try_clone().expect("clone"));
+    for i in 0..2000 {
+        writeln!(s, "NAME_SERVER register /{i:04}{} tcp 127.0.0.1 {}", "x".repeat(895), 10_000 + i).expect("register");
+        let mut line = String::new();
+        while !line.starts_with("*** end") {
+            line.clear();
+            std::io::BufRead::read_line(&mut read, &mut line).expect("reply");
+        }
+    }
+    // twenty lists asked for, none read
+    let mut hog = TcpStream::connect(server.addr).expect("connect");
+    hog.write_all(&b"NAME_SERVER list\n".repeat(20)).expect("ask");
+    let before = server.stats.bad_peers.load(Ordering::Relaxed);
+    let t = Instant::now();
+    while server.stats.bad_peers.load(Ordering::Relaxed) == before && t.elapsed() < WRITE_LIMIT + Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(server.stats.bad_peers.load(Ordering::Relaxed), before + 1, "the peer that reads nothing is dropped within {:?}", t.elapsed());
+    assert!(t.elapsed() >= WRITE_LIMIT - Duration::from_secs(1), "dropped after {:?}", t.elapsed());
+    drop(hog);
 }
