@@ -283,6 +283,36 @@ fn set_refuses_what_the_daemon_would_refuse_at_start_and_keeps_the_old_value() {
 }
 
 #[test]
+fn a_plan_that_arrives_after_the_arm_went_away_or_moved_sends_nothing() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
+    let mut now = learn(&mut d, &rig, 1.0);
+    let request = Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] };
+    for (what, between, says) in [
+        ("the arm went away", Event::ArmDown("its port closed".into()), "the arm went away: its port closed"),
+        ("the hand moved 10 cm", Event::ArmState([HOME[0] + 0.1, HOME[1], HOME[2]]), "the hand moved while planning"),
+    ] {
+        now += 1.0;
+        arm_at(&mut d, HOME, now);
+        let mut fx = Vec::new();
+        let (l, r) = pair(&rig, Some(Point3::from(HOME)), true, 99);
+        d.step(Event::Pair(l, r), now, &mut fx);
+        let fx = rpc(&mut d, request.clone(), now);
+        let Some(Effect::Plan(job)) = fx.into_iter().find(|e| matches!(e, Effect::Plan(_))) else { panic!("no plan job") };
+        let reader = SceneReader { classes: &[], board: None, stereo: &job.calib.stereo, root: &job.calib.root };
+        let result = plan_move(&job.template, &job.task, &reader, &job.settings);
+        assert!(result.is_ok(), "{what}: {:?}", result.err());
+        let mut fx = Vec::new();
+        d.step(between, now + 0.01, &mut fx);
+        d.step(Event::Planned { job: job.job, result }, now + 0.02, &mut fx);
+        let said = replies(&fx).join(" ");
+        assert!(said.starts_with("[fail]") && said.contains(says), "{what}: {said}");
+        assert!(!fx.iter().any(|e| matches!(e, Effect::Go { .. })), "{what}: a waypoint went out");
+        assert_eq!(d.mode(), "idle", "{what}");
+    }
+}
+
+#[test]
 fn an_arm_that_does_not_follow_the_plan_is_stopped() {
     let rig = rig();
     let mut d = Daemon::new(settings(&["--safety.max_tracking_error", "0.02"]), rig.calib.clone(), vec![]);

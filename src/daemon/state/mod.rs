@@ -172,6 +172,9 @@ impl Daemon {
                 self.watchdog.disarm(Source::ArmState);
                 if matches!(self.mode, Mode::Moving { .. } | Mode::Settling { .. }) {
                     self.end(Err(format!("the arm went away: {why}")), "stopped", fx);
+                } else if matches!(self.mode, Mode::Planning { .. }) {
+                    // the plan would start from where the arm was, with nothing to send it to
+                    self.stop(&format!("the arm went away: {why}"), fx);
                 }
             }
             Event::Planned { job, result } => self.planned(job, result, now, fx),
@@ -299,6 +302,13 @@ impl Daemon {
             return;
         }
         self.watchdog.disarm(Source::Planner);
+        // planned from where the hand was at the request: its first step is checked again from where it is now
+        let result = result.and_then(|mv| match self.arm.map(|a| a.0) {
+            Some(hand) => {
+                self.settings.limits.check(&hand, &mv.path).map(|_| mv).map_err(|e| format!("refused for safety: the hand moved while planning: {e}"))
+            }
+            None => Err("the arm's position is not known".to_string()),
+        });
         match result {
             Ok(mv) => {
                 let figures = vec![
