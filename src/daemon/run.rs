@@ -266,6 +266,13 @@ pub fn run(settings: Settings) -> Result<(), String> {
     Ok(())
 }
 
+/// Answers RPC request `id`, if its asker still waits.
+fn answer(replies: &Replies, id: ReplyId, b: &Bottle) {
+    if let Some(tx) = replies.lock().ok().and_then(|mut r| r.remove(&id)) {
+        let _ = tx.send(Answer::from(b));
+    }
+}
+
 /// Carries out the heart's effects; true when it asked to quit.
 fn apply(
     fx: &mut Vec<Effect>,
@@ -279,11 +286,7 @@ fn apply(
     let mut quit = false;
     for e in fx.drain(..) {
         match e {
-            Effect::Reply(id, b) => {
-                if let Some(tx) = replies.lock().ok().and_then(|mut r| r.remove(&id)) {
-                    let _ = tx.send(Answer::from(&b));
-                }
-            }
+            Effect::Reply(id, b) => answer(replies, id, &b),
             Effect::Go { xyz } => {
                 if let Some(a) = arm {
                     match s.orientation {
@@ -310,11 +313,18 @@ fn apply(
                     tracing::error!("the planner is busy: plan {} dropped", job.job);
                 }
             }
+            // never waited on here: a worker held up (a slow disk) must not hold up stop and the watchdog
             Effect::Save(id, t) => {
-                let _ = jobs.send(Job::Save(id, t));
+                let name = t.name.clone();
+                if jobs.try_send(Job::Save(id, t)).is_err() {
+                    tracing::error!("the worker is busy: template {name} not saved");
+                    answer(replies, id, &super::rpc::fail(format!("the worker is busy: {name} was not saved; learn it again")));
+                }
             }
             Effect::Forget(id, name) => {
-                let _ = jobs.send(Job::Forget(id, name));
+                if jobs.try_send(Job::Forget(id, name)).is_err() {
+                    answer(replies, id, &super::rpc::fail("the worker is busy: try again".to_string()));
+                }
             }
             Effect::Quit => quit = true,
         }
