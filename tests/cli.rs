@@ -394,6 +394,12 @@ fn daemon_and_demo_refuse_bad_setups_with_one_line_that_says_why() {
     assert_one_line_error(&out, &["cameras.busy_wait", "yes or no"]);
     let out = mimic(&[&arg("daemon"), &arg("--from"), &dir.path("none.ini")]);
     assert_one_line_error(&out, &["none.ini", "cannot read"]);
+    let out = mimic(&[&arg("daemon"), &arg("--arm.orientation"), &arg("0"), &arg("0"), &arg("1"), &arg("0")]);
+    assert_one_line_error(&out, &["expected --key value", "in quotes"]);
+    // --print-config after the overrides prints what is in effect
+    let out = mimic(&[&arg("daemon"), &arg("--arm.time"), &arg("0.5"), &arg("--print-config")]);
+    let printed = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && printed.lines().any(|l| l.starts_with("time") && l.contains("0.5")), "{printed}{}", String::from_utf8_lossy(&out.stderr));
     // the demo: scenes it cannot play
     let no_play = dir.file(
         "no-play.json",

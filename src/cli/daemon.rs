@@ -41,8 +41,11 @@ pub fn run(args: DaemonArgs) -> Result<(), String> {
     if let Some(path) = &args.write_conf {
         return super::write_atomic(path, &documented_file());
     }
-    let config = Config::load(args.from.as_deref(), &args.overrides)?;
-    if args.print_config {
+    // --print-config after the overrides is the flag still, not a key without its value
+    let print = args.print_config || args.overrides.iter().any(|a| a == "--print-config");
+    let overrides: Vec<String> = args.overrides.into_iter().filter(|a| a != "--print-config").collect();
+    let config = Config::load(args.from.as_deref(), &overrides)?;
+    if print {
         print!("{}", config.print());
         return Ok(());
     }

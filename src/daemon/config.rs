@@ -148,7 +148,9 @@ impl Config {
     pub fn apply_args(&mut self, args: &[String]) -> Result<(), String> {
         let mut it = args.iter();
         while let Some(flag) = it.next() {
-            let k = flag.strip_prefix("--").ok_or_else(|| format!("{flag:?}: expected --key value"))?;
+            let k = flag
+                .strip_prefix("--")
+                .ok_or_else(|| format!("{flag:?}: expected --key value (a value of several words goes in quotes: --arm.orientation \"0 0 1 0\")"))?;
             let v = it.next().ok_or_else(|| format!("--{k}: a value must follow"))?;
             let full = match k.replace("::", ".").split_once('.') {
                 Some((g, name)) => full_name(g, name),

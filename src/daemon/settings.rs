@@ -88,8 +88,8 @@ pub struct Settings {
 impl Settings {
     pub fn from_config(c: &Config) -> Result<Settings, String> {
         let name = c.get("name").to_string();
-        if !name.starts_with('/') || name.len() < 2 || name.contains(char::is_whitespace) {
-            return Err(format!("name {name:?}: a port prefix starts with / and has no spaces"));
+        if !name.starts_with('/') || name.ends_with('/') || name.contains("//") || name.contains(char::is_whitespace) {
+            return Err(format!("name {name:?}: a port prefix starts with /, does not end with one, and has no spaces"));
         }
         let ip: IpAddr = c.get("ip").parse().map_err(|_| format!("ip {:?}: not an IP address", c.get("ip")))?;
         let allow = c.get("allow").split_whitespace().map(|h| h.parse().map_err(|_| format!("allow: {h:?} is not an IP address"))).collect::<Result<_, _>>()?;
@@ -328,6 +328,9 @@ mod tests {
             ("--plan.space", "4d", "plan.space"),
             ("--ip", "localhost", "ip"),
             ("--name", "mimic", "port prefix"),
+            ("--name", "/mimic/", "port prefix"),
+            ("--name", "/", "port prefix"),
+            ("--name", "/a//b", "port prefix"),
             ("--markers.red", "300 0 0", "markers.red"),
             ("--arm.time", "0", "arm.time"),
             ("--arm.time", "1.5", "at most 1 s"),
