@@ -403,6 +403,23 @@ fn hostile_peers_on_every_daemon_port_are_dropped_and_counted() {
 }
 
 #[test]
+fn frames_the_daemon_cannot_track_are_counted_apart_and_said_once() {
+    // in place of the scene's cameras: the left in rgba8, the right with every fifth frame's header lying
+    let mut lab = Lab::start("rgba");
+    lab.camera = None;
+    let pattern = |name: &str, extra: &[&str]| Kill(beside_mimic("mimic-fake-camera").args(["--camera", name]).args(extra).spawn().expect("fake camera"));
+    let _cameras = [pattern(&lab.pair.0, &["--format", "rgba8"]), pattern(&lab.pair.1, &["--corrupt-every", "5"])];
+    lab.start_daemon_seeing(&[], false);
+    lab.until("malformed frames counted", Duration::from_secs(10), |lab| support_figure(&lab.rpc("status"), "malformed") > 20);
+    let status = lab.rpc("status");
+    assert!(status.contains("(camera_left (fps 0)"), "{status}");
+    let log = lab.log();
+    for says in ["camera left: rgba8 frames are not tracked: send rgb8, bgr8 or mono8", "camera right: frames whose header disagrees with their pixels"] {
+        assert_eq!(log.matches(says).count(), 1, "{says:?} once:\n{log}");
+    }
+}
+
+#[test]
 fn frames_over_yarp_image_ports_give_tracks_that_real_yarp_reads_and_a_move() {
     let mut lab = Lab::start_with("yarpcam", &["--transport", "yarp"]);
     lab.y.wait_for("/icub/cam/left");

@@ -110,11 +110,12 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
             tracks.write(&track_bottle(&cam.name, &obs, &cam.names, t0), None);
         }
     };
+    let mut unread = Unread::default();
     match source {
         FrameSource::Iceoryx2 { service, spin, lag } => {
             let Some(mut sub) = open(&cam.name, &service, &quit) else { return };
             tracing::info!("camera {}: reading {}{service}{}", cam.name, mimic_ipc::PREFIX, if spin { ", spinning" } else { "" });
-            let mut lost = 0;
+            let mut lost = (0, 0);
             while !quit.load(Ordering::Relaxed) {
                 let frame = if spin { sub.next_spinning(WAIT, lag) } else { sub.next(WAIT, lag) };
                 match frame {
@@ -125,15 +126,13 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                             PixelFormat::Bgr8 => Layout::Bgr8,
                             PixelFormat::Mono8 => Layout::Mono8,
                             PixelFormat::Rgba8 => {
-                                stats.malformed.fetch_add(1, Ordering::Relaxed);
+                                unread.count(&cam.name, &stats, "rgba8 frames are not tracked: send rgb8, bgr8 or mono8");
                                 continue;
                             }
                         };
                         match ImageView::new(f.pixels(), h.width as usize, h.height as usize, h.stride as usize, layout) {
                             Ok(img) => handle(&img, h.capture_ns, h.sequence),
-                            Err(_) => {
-                                stats.malformed.fetch_add(1, Ordering::Relaxed);
-                            }
+                            Err(e) => unread.count(&cam.name, &stats, &format!("a frame that cannot be read: {e}")),
                         }
                     }
                     Ok(None) => {}
@@ -142,11 +141,15 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                         std::thread::sleep(WAIT);
                     }
                 }
+                // what the subscriber passed over, and what it refused (a header that disagrees with its payload)
                 let s = sub.stats();
-                if s.dropped + s.malformed != lost {
-                    stats.dropped.fetch_add(s.dropped + s.malformed - lost, Ordering::Relaxed);
-                    lost = s.dropped + s.malformed;
+                if s.dropped != lost.0 {
+                    stats.dropped.fetch_add(s.dropped - lost.0, Ordering::Relaxed);
                 }
+                if s.malformed != lost.1 {
+                    unread.count_n(&cam.name, &stats, s.malformed - lost.1, "frames whose header disagrees with their pixels");
+                }
+                lost = (s.dropped, s.malformed);
             }
         }
         FrameSource::Yarp(inbox) => {
@@ -161,14 +164,35 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                 sequence += 1;
                 match yarp_view(&m.payload) {
                     Some(img) => handle(&img, stamp, sequence),
-                    None => {
-                        stats.malformed.fetch_add(1, Ordering::Relaxed);
-                    }
+                    None => unread.count(&cam.name, &stats, "a message that is not an image this daemon tracks (rgb8, bgr8 or mono8)"),
                 }
             }
         }
     }
     tracing::info!("camera {}: stopped", cam.name);
+}
+
+/// Frames a camera cannot track, counted as `malformed`; each reason is logged
+/// the first time it comes (a camera in the wrong format sends nothing else).
+#[derive(Default)]
+struct Unread {
+    said: Vec<String>,
+}
+
+impl Unread {
+    fn count(&mut self, camera: &str, stats: &CameraStats, why: &str) {
+        self.count_n(camera, stats, 1, why);
+    }
+
+    fn count_n(&mut self, camera: &str, stats: &CameraStats, n: u64, why: &str) {
+        stats.malformed.fetch_add(n, Ordering::Relaxed);
+        // the reason's first words: a frame's own figures in it must not make it new
+        let kind: String = why.split(':').next().unwrap_or(why).to_string();
+        if !self.said.contains(&kind) && self.said.len() < 16 {
+            tracing::warn!("camera {camera}: {why}; such frames are counted in status as malformed, and this is said once");
+            self.said.push(kind);
+        }
+    }
 }
 
 /// Sets the calling thread's nice value and, past 0, its SCHED_FIFO priority

@@ -73,7 +73,10 @@ pub struct CameraFigures {
     pub name: String,
     /// Frames a second over the last second.
     pub fps: f64,
+    /// Frames passed over (a camera thread behind, or the queue full).
     pub dropped: u64,
+    /// Frames that could not be tracked (a format not read, a header that disagrees).
+    pub malformed: u64,
     pub track_p50_us: f64,
     /// Frames searched whole (a marker out of its window or out of view).
     pub whole_frame: u64,
@@ -102,6 +105,7 @@ impl IoStats {
                     Value::String(format!("camera_{}", c.name)),
                     pair("fps", Value::Int32(c.fps.round() as i32)),
                     pair("dropped", Value::Int64(c.dropped as i64)),
+                    pair("malformed", Value::Int64(c.malformed as i64)),
                     pair("track_p50_us", Value::Int32(c.track_p50_us.round() as i32)),
                     pair("whole_frame", Value::Int64(c.whole_frame as i64)),
                 ])

@@ -226,7 +226,8 @@ pub fn run(settings: Settings) -> Result<(), String> {
                         CameraFigures {
                             name: n.to_string(),
                             fps,
-                            dropped: s.dropped.load(Ordering::Relaxed) + s.malformed.load(Ordering::Relaxed),
+                            dropped: s.dropped.load(Ordering::Relaxed),
+                            malformed: s.malformed.load(Ordering::Relaxed),
                             track_p50_us: s.track_p50_ns.load(Ordering::Relaxed) as f64 / 1000.0,
                             whole_frame: s.whole_frame.load(Ordering::Relaxed),
                         }

@@ -105,6 +105,11 @@ fn main() {
 
 fn run(args: &Args) -> Result<(), String> {
     if args.scene.is_some() || args.write_calibration.is_some() {
+        // what shapes the test pattern's frames: a scene renders rgb8 at its rig's size
+        let pattern_only = [(args.format != "rgb8", "--format"), (args.corrupt_every.is_some(), "--corrupt-every"), (args.stride.is_some(), "--stride")];
+        if let Some((_, flag)) = pattern_only.iter().find(|f| f.0) {
+            return Err(format!("{flag} shapes the test pattern's frames; a scene renders tightly packed rgb8, at 640x480"));
+        }
         return scene(args);
     }
     let format = PixelFormat::parse(&args.format).ok_or_else(|| format!("--format {}: use rgb8, bgr8, rgba8 or mono8", args.format))?;
