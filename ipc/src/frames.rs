@@ -20,6 +20,8 @@ use crate::IpcError;
 /// 7 and 1 frames of 1,200,000 in two runs to a reader held up for up to 8 ms,
 /// 16 none.
 pub const QUEUE: usize = 16;
+/// Most samples one take looks at: a queue's worth from each publisher, twice.
+const TAKE_BUDGET: usize = 2 * QUEUE * MAX_PUBLISHERS;
 /// Publishers one camera service admits (one live, plus room for a restarted one
 /// while a dead one's slot is being reclaimed).
 pub const MAX_PUBLISHERS: usize = 2;
@@ -281,8 +283,11 @@ impl FrameSubscriber {
     fn take(&mut self, lag: Duration) -> Result<Option<Frame>, IpcError> {
         let lag_ns = lag.as_nanos().min(u64::MAX as u128) as u64;
         let mut held: Option<Frame> = None;
+        // Samples looked at in one call: publishers that send faster than they are
+        // taken (or send only what is refused) cannot keep a call from returning.
+        let mut budget = TAKE_BUDGET;
         while held.as_ref().is_none_or(|f| monotonic_ns().saturating_sub(f.header().capture_ns) > lag_ns) {
-            let Some(next) = self.receive_good()? else { break };
+            let Some(next) = self.receive_good(&mut budget)? else { break };
             if held.replace(next).is_some() {
                 self.stats.dropped += 1;
             }
@@ -294,8 +299,10 @@ impl FrameSubscriber {
     }
 
     /// The next queued frame whose header agrees with its pixels (the others are counted).
-    fn receive_good(&mut self) -> Result<Option<Frame>, IpcError> {
-        while let Some(sample) = self.subscriber.receive().map_err(|e| IpcError::new(format!("receive failed: {e:?}")))? {
+    fn receive_good(&mut self, budget: &mut usize) -> Result<Option<Frame>, IpcError> {
+        while *budget > 0 {
+            *budget -= 1;
+            let Some(sample) = self.subscriber.receive().map_err(|e| IpcError::new(format!("receive failed: {e:?}")))? else { break };
             let header = *sample.user_header();
             match header.check(sample.payload().len()) {
                 Ok(format) => {
