@@ -197,6 +197,8 @@ fn do_and_learn_say_why_they_cannot_start() {
     assert!(replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: None }, 0.0))[0].contains("no scene markers"));
     assert!(replies(&rpc(&mut d, do_circle(), 0.0))[0].contains("no template"));
     let now = learn(&mut d, &rig, 1.0);
+    let no_cell = Request::Do { name: "circle".into(), cell: None, via: vec![], avoid: vec![] };
+    assert!(replies(&rpc(&mut d, no_cell, now))[0].contains("circle was learnt in board cell 4: say do circle cell K"));
     assert!(replies(&rpc(&mut d, do_circle(), now))[0].contains("not connected"));
     let mut fx = Vec::new();
     d.step(Event::ArmUp, now, &mut fx);

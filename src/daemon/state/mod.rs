@@ -275,6 +275,10 @@ impl Daemon {
             return Err(format!("busy {}: stop first", self.mode.name()));
         }
         let template = self.templates.get(name).ok_or_else(|| format!("no template {name:?}; say templates"))?;
+        // a template learnt in a board cell is matched by that cell's corners, which only a cell names
+        if let (Some(learnt), None) = (template.cell, cell) {
+            return Err(format!("{name} was learnt in board cell {learnt}: say do {name} cell K (0 to 8)"));
+        }
         if !self.arm_up {
             return Err(format!("the arm {} is not connected", self.settings.controller));
         }
