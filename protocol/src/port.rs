@@ -622,8 +622,10 @@ async fn serve_text(
                     _ => (false, None),
                 };
                 let Some(data) = next_line(&mut reader).await? else { break };
-                let bottle = from_text(&data)?;
-                if let Some(answer) = deliver(shared, stats, &hello.sender, envelope, bottle.payload(), reply).await {
+                // the parsed values go before the owner is waited on: only the payload is held
+                let payload = from_text(&data)?.payload();
+                drop(data);
+                if let Some(answer) = deliver(shared, stats, &hello.sender, envelope, payload, reply).await {
                     let bytes: Vec<u8> = answer.0.concat();
                     let answer = Bottle::decode(&bytes, &Limits { max_len: shared.opts.max_message, ..Limits::default() })?;
                     out.push_str(&to_text(&answer));

@@ -1,7 +1,7 @@
 //! The text form of Bottles, as `yarp read` prints them and `yarp write` parses
 //! them: `1 2.5 "two words" [vocab] {1 2 3} (nested list)`.
 
-use crate::bottle::{vocab, vocab_str, Bottle, Value};
+use crate::bottle::{vocab, vocab_str, Bottle, Value, EXPANSION, FLOOR};
 use crate::error::{Result, WireError};
 
 /// Deepest nesting the parser follows.
@@ -119,27 +119,47 @@ fn quote(s: &str, out: &mut String) {
     out.push('"');
 }
 
-/// Parses a line the way `yarp write` does.
+/// Parses a line the way `yarp write` does. What the values hold is charged, as
+/// [`Bottle::decode`] charges its own, against [`EXPANSION`] times the line plus
+/// [`FLOOR`]: a line of a million one-letter words is refused, not expanded.
 pub fn from_text(line: &str) -> Result<Bottle> {
-    Ok(Bottle(parse_items(line, 0)?))
+    let mut budget = Budget { left: line.len().saturating_mul(EXPANSION).saturating_add(FLOOR), line: line.len() };
+    Ok(Bottle(parse_items(line, 0, &mut budget)?))
 }
 
-fn parse_items(line: &str, depth: usize) -> Result<Vec<Value>> {
+/// What a line's values may still hold.
+struct Budget {
+    left: usize,
+    line: usize,
+}
+
+impl Budget {
+    fn charge(&mut self, bytes: usize) -> Result<()> {
+        self.left = self.left.checked_sub(bytes).ok_or_else(|| {
+            let limit = self.line.saturating_mul(EXPANSION).saturating_add(FLOOR);
+            WireError::TooLong { what: "values of a text line", len: limit.saturating_add(bytes) as u64, limit: limit as u64 }
+        })?;
+        Ok(())
+    }
+}
+
+fn parse_items(line: &str, depth: usize, budget: &mut Budget) -> Result<Vec<Value>> {
     if depth > MAX_DEPTH {
         return Err(WireError::TooDeep { limit: MAX_DEPTH });
     }
     let mut items = Vec::new();
-    let mut arg = String::new();
+    // a word is the stretch of the line from where it begins: a slice, never a copy
+    let mut start = 0;
     let (mut quoted, mut back, mut begun) = (false, false, false);
     let (mut nested, mut nested_alt) = (0i32, 0i32);
-    for ch in line.chars().chain(std::iter::once(' ')) {
+    for (at, ch) in line.char_indices().chain(std::iter::once((line.len(), ' '))) {
         if back {
-            arg.push(ch);
             back = false;
             continue;
         }
         if !begun && !matches!(ch, ' ' | '\t' | '\n' | '\r') {
             begun = true;
+            start = at;
         }
         if !begun {
             continue;
@@ -158,22 +178,19 @@ fn parse_items(line: &str, depth: usize) -> Result<Vec<Value>> {
         }
         if ch == '\\' {
             back = true;
-            arg.push(ch);
         } else if !quoted && matches!(ch, ',' | ' ' | '\t' | '\n' | '\r') && nested == 0 && nested_alt == 0 {
-            if !arg.is_empty() {
-                items.push(if arg == "null" { Value::Vocab(vocab("null")) } else { word(&arg, depth)? });
-            }
-            arg.clear();
+            let arg = &line[start..at];
+            // the value, and the room it takes in a list that doubles as it grows
+            budget.charge(2 * std::mem::size_of::<Value>())?;
+            items.push(if arg == "null" { Value::Vocab(vocab("null")) } else { word(arg, depth, budget)? });
             begun = false;
-        } else {
-            arg.push(ch);
         }
     }
     Ok(items)
 }
 
 /// One word of a line: a number, a list, a vocab, a blob or a string.
-fn word(s: &str, depth: usize) -> Result<Value> {
+fn word(s: &str, depth: usize, budget: &mut Budget) -> Result<Value> {
     let first = s.as_bytes()[0];
     if number_like(s) && (first.is_ascii_digit() || matches!(first, b'+' | b'-' | b'.' | b'i' | b'n')) && (first != b'.' || s.len() > 1) {
         if s == "inf" || s == "-inf" || s == "nan" || s.contains(['.', 'e', 'E']) && !is_hex(s) {
@@ -186,10 +203,11 @@ fn word(s: &str, depth: usize) -> Result<Value> {
         });
     }
     Ok(match first {
-        b'(' => Value::List(parse_items(inner(s), depth + 1)?),
+        b'(' => Value::List(parse_items(inner(s), depth + 1, budget)?),
         b'[' => Value::Vocab(vocab(inner(s))),
-        b'{' => Value::Blob(parse_items(inner(s), depth + 1)?.iter().map(|v| v.as_i64().unwrap_or(0) as u8).collect()),
+        b'{' => Value::Blob(parse_items(inner(s), depth + 1, budget)?.iter().map(|v| v.as_i64().unwrap_or(0) as u8).collect()),
         _ => {
+            budget.charge(s.len())?;
             let text = unquote(s);
             match (first, text.as_str()) {
                 (b'"', _) => Value::String(text),
@@ -285,15 +303,11 @@ fn parse_float(s: &str) -> f64 {
 
 /// A string word without its quotes and escapes.
 fn unquote(s: &str) -> String {
-    let quoted = s.starts_with('"');
-    let chars: Vec<char> = s.chars().collect();
-    let n = chars.len();
-    let mut out = String::with_capacity(s.len());
+    // a quoted word's first and last character are its quotes
+    let body = if s.starts_with('"') { inner(s) } else { s };
+    let mut out = String::with_capacity(body.len());
     let mut back = false;
-    for (i, &c) in chars.iter().enumerate() {
-        if quoted && (i == 0 || i == n - 1) {
-            continue;
-        }
+    for c in body.chars() {
         if c == '\\' {
             if back {
                 out.push('\\');

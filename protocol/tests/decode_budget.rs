@@ -50,8 +50,25 @@ fn specialised(unit: i32, count: usize, item: &[u8]) -> Vec<u8> {
     b.to_vec()
 }
 
+/// Text lines, as `yarp write` and a text connection send them, held to the same bound.
+fn text_lines_hold_a_small_multiple_of_their_size() {
+    let flat = "a ".repeat(1 << 19);
+    let nested = format!("{}{}", "(a ".repeat(31), ")".repeat(31)).repeat(1 << 12);
+    let quoted = format!("\"{}\"", "é".repeat(1 << 19));
+    for (what, line, parses) in [("a million one-letter words", flat, false), ("lists 31 deep", nested, true), ("a quoted word of 1 MiB", quoted, true)] {
+        let (got, peak) = peak_during(|| mimic_protocol::text::from_text(&line));
+        assert_eq!(got.is_ok(), parses, "{what}: {:?}", got.as_ref().err());
+        if let Err(e) = &got {
+            assert!(matches!(e, WireError::TooLong { .. }), "{what}: {e}");
+        }
+        assert!(peak <= EXPANSION * line.len() + FLOOR, "{what}: {peak} bytes live for a line of {}", line.len());
+        eprintln!("{what}: a line of {} bytes, {peak} bytes at the peak", line.len());
+    }
+}
+
 #[test]
 fn decoding_holds_a_small_multiple_of_the_wire_size() {
+    text_lines_hold_a_small_multiple_of_their_size();
     let limits = Limits::default();
     let strings = Bottle((0..20_000).map(|i| Value::String(format!("s{i}"))).collect()).to_bytes();
     let nested = Bottle((0..20_000).map(|_| Value::List(vec![])).collect()).to_bytes();
