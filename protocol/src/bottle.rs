@@ -66,6 +66,13 @@ impl Default for Limits {
 /// exceed it, and they are refused before the list is allocated.
 pub const EXPANSION: usize = 8;
 pub const FLOOR: usize = 64 << 10;
+/// What a heap allocation of `n` bytes takes from glibc's malloc: `n` and an
+/// 8-byte header, rounded up to 16, and 32 at least. Strings, blobs and lists
+/// are charged this, so that the bound holds in the memory the process really
+/// uses (a one-byte string takes 32), not only in the sizes it asks for.
+pub fn heap_bytes(n: usize) -> usize {
+    (n.saturating_add(8 + 15) & !15).max(32)
+}
 /// What one decoded item takes in memory.
 pub const VALUE_BYTES: usize = std::mem::size_of::<Value>();
 
@@ -215,7 +222,7 @@ pub fn skim<'a>(bytes: &'a [u8], limits: &Limits) -> Result<(Vec<RawItem<'a>>, u
     }
     let common = top & tag::UNIT_MASK;
     let n = r.len("list length", if common == 0 { 4 } else { payload_min(common) })?;
-    r.charge(n.saturating_mul(std::mem::size_of::<RawItem>()))?;
+    r.charge(heap_bytes(n.saturating_mul(std::mem::size_of::<RawItem>())))?;
     let mut items = Vec::with_capacity(n);
     for _ in 0..n {
         let t = if common == 0 { r.i32("item tag")? } else { common };
@@ -339,7 +346,7 @@ impl<'a> Reader<'a> {
         }
         let min_item = if common == 0 { 4 } else { payload_min(common) };
         let n = self.len("list length", min_item)?;
-        self.charge(n.saturating_mul(VALUE_BYTES))?;
+        self.charge(heap_bytes(n.saturating_mul(VALUE_BYTES)))?;
         let mut items = Vec::with_capacity(n);
         for _ in 0..n {
             let t = if common == 0 { self.i32("item tag")? } else { common };
@@ -385,13 +392,13 @@ impl<'a> Reader<'a> {
             tag::STRING => {
                 let n = self.len("string length", 1)?;
                 let bytes = self.take(n, "string")?;
-                self.charge(n)?;
+                self.charge(heap_bytes(n))?;
                 Value::String(std::str::from_utf8(bytes).map_err(|_| WireError::NotUtf8 { what: "string" })?.to_string())
             }
             tag::BLOB => {
                 let n = self.len("blob length", 1)?;
                 let bytes = self.take(n, "blob")?;
-                self.charge(n)?;
+                self.charge(heap_bytes(n))?;
                 Value::Blob(bytes.to_vec())
             }
             t if t & tag::LIST != 0 && t & tag::DICT == 0 => Value::List(self.list(t & tag::UNIT_MASK, depth + 1)?),

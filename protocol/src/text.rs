@@ -207,7 +207,7 @@ fn word(s: &str, depth: usize, budget: &mut Budget) -> Result<Value> {
         b'[' => Value::Vocab(vocab(inner(s))),
         b'{' => Value::Blob(parse_items(inner(s), depth + 1, budget)?.iter().map(|v| v.as_i64().unwrap_or(0) as u8).collect()),
         _ => {
-            budget.charge(s.len())?;
+            budget.charge(crate::bottle::heap_bytes(s.len()))?;
             let text = unquote(s);
             match (first, text.as_str()) {
                 (b'"', _) => Value::String(text),

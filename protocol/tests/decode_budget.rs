@@ -14,16 +14,22 @@ struct Peak;
 static LIVE: AtomicUsize = AtomicUsize::new(0);
 static PEAK: AtomicUsize = AtomicUsize::new(0);
 
+/// What an allocation of `size` bytes takes from glibc's malloc: the size and an
+/// 8-byte header rounded up to 16, 32 at least.
+fn chunk(size: usize) -> usize {
+    ((size + 8 + 15) & !15).max(32)
+}
+
 unsafe impl GlobalAlloc for Peak {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let live = LIVE.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
+        let live = LIVE.fetch_add(chunk(layout.size()), Ordering::Relaxed) + chunk(layout.size());
         PEAK.fetch_max(live, Ordering::Relaxed);
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        LIVE.fetch_sub(layout.size(), Ordering::Relaxed);
+        LIVE.fetch_sub(chunk(layout.size()), Ordering::Relaxed);
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.dealloc(ptr, layout) }
     }
@@ -78,6 +84,8 @@ fn decoding_holds_a_small_multiple_of_the_wire_size() {
         ("1 million int32", specialised(tag::INT32, 1_000_000, &[7, 0, 0, 0]), true),
         ("a Vector of 1 million float64", specialised(tag::FLOAT64, 1_000_000, &1.5f64.to_le_bytes()), true),
         ("20,000 short strings", strings, true),
+        // 5 bytes on the wire each, a 32-byte chunk of memory each besides its Value
+        ("524,000 one-byte strings", specialised(tag::STRING, 524_000, &[1, 0, 0, 0, b'a']), false),
         ("20,000 empty lists", nested, true),
         ("a 4 MB blob", Bottle(vec![Value::Blob(vec![1; 4 << 20])]).to_bytes(), true),
         ("1,000 int8", specialised(tag::INT8, 1000, &[7]), true),
