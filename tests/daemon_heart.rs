@@ -214,8 +214,11 @@ fn do_and_learn_say_why_they_cannot_start() {
     assert_eq!(d.mode(), "idle");
     // the allow-list
     let mut d = Daemon::new(settings(&["--allow", "10.0.0.2"]), rig.calib.clone(), vec![]);
-    assert!(replies(&rpc(&mut d, do_circle(), 0.0))[0].contains("127.0.0.1 is not in the allow-list"));
+    for request in [do_circle(), Request::Learn { name: "x".into(), cell: None }, Request::Forget { name: "circle".into() }, Request::Quit] {
+        assert!(replies(&rpc(&mut d, request.clone(), 0.0))[0].contains("127.0.0.1 is not in the allow-list"), "{request:?}");
+    }
     assert!(replies(&rpc(&mut d, Request::Templates, 0.0))[0].starts_with("[ok]"), "reading is for everyone");
+    assert!(replies(&rpc(&mut d, Request::Stop, 0.0))[0].starts_with("[ok]"), "and stopping");
 }
 
 #[test]

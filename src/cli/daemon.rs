@@ -13,14 +13,17 @@ use crate::daemon::settings::Settings;
     of the robot through the iCub Cartesian controller.\n\n\
     Reads stereo frames (iceoryx2 mimic/frames/left,right, or YARP ports <name>/cam/left:i,right:i), tracks \
     coloured markers on a thread per camera, and answers on <name>/rpc:i (try `yarp rpc /mimic/rpc:i` and \
-    say help): learn NAME [cell K], do NAME [cell K] [via (x y z) ...], stop, status, templates, show, forget, \
-    set, wait, quit. Streams [go] [xyz] to /<robot>/cartesianController/<part>/command:i at the demonstrated \
+    say help): learn NAME [cell K], do NAME [cell K] [via (x y z) ...] [avoid (x y z r) ...], stop, status, \
+    templates, show, forget, set, wait, quit. Streams [go] [xyz] to /<robot>/cartesianController/<part>/command:i at the demonstrated \
     pace, within the workspace box and speed limit; a plan that would leave them is refused, and a watchdog \
     sends [stop] when the cameras or the arm go silent. Events on <name>/events:o, tracks on <name>/tracks:o.\n\n\
     Configuration: ResourceFinder-style `key value` lines and [GROUP]s (--from FILE); every key is also an \
     override after the flags, --key value at the top, --group.key value in a group: \
     mimic daemon --from conf/mimic.ini --name /mimic2 --safety.max_speed 0.1. \
-    Ports listen on 127.0.0.1 unless `ip` names a lab interface. Logs: MIMIC_LOG=debug.")]
+    Needs the stereo calibration: `eyes` (icubEyes.ini) and `camera_to_root` (cameraToRoot.ini); \
+    `mimic-fake-camera --write-calibration DIR` writes the simulated rig's. \
+    Ports listen on 127.0.0.1 unless `ip` names a lab interface; `allow` names the hosts that may move the arm \
+    or change what the daemon keeps. Logs: MIMIC_LOG=debug.")]
 pub struct DaemonArgs {
     /// The configuration file (conf/mimic.ini documents every key); relative paths in it
     /// are relative to its folder.

@@ -28,7 +28,7 @@ pub const KEYS: &[Key] = &[
     key("", "part", "left_arm", "the arm to drive: left_arm or right_arm"),
     key("", "name_server", "", "the name server as HOST:PORT; empty: the one YARP's configuration names"),
     key("", "ip", "127.0.0.1", "the address the daemon's ports listen on; loopback unless a lab interface is named"),
-    key("", "allow", "", "hosts (IP addresses, space-separated) whose RPC may move the arm (do, set); empty: any host that reaches the port"),
+    key("", "allow", "", "hosts (IP addresses, space-separated) whose RPC may move the arm or change what the daemon keeps (do, set, learn, forget, quit); stop and reading are for any host; empty: any host that reaches the port"),
     key("", "templates", "templates", "the folder of learnt templates, relative to the configuration file"),
     key("", "plans", "", "a folder where every planned move is written (a template file: root frame, m, each waypoint's time); empty: none"),
     key("", "eyes", "icubEyes.ini", "the stereo calibration (icubEyes.ini format), relative to the configuration file"),

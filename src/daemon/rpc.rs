@@ -65,9 +65,11 @@ pub enum Request {
 }
 
 impl Request {
-    /// Whether the request can move the arm, and so is subject to the allow-list.
-    pub fn moves(&self) -> bool {
-        matches!(self, Request::Do { .. } | Request::Set { .. })
+    /// Whether the request moves the arm or changes what the daemon keeps (its
+    /// templates, its settings, whether it runs), and so is subject to the
+    /// allow-list. `stop` is not: anyone who can reach the port may stop the arm.
+    pub fn changes(&self) -> bool {
+        matches!(self, Request::Do { .. } | Request::Set { .. } | Request::Learn { .. } | Request::Forget { .. } | Request::Quit)
     }
 }
 

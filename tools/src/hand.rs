@@ -116,10 +116,13 @@ impl Hand {
     pub fn reachable(&self, target: [f64; 3]) -> [f64; 3] {
         let s = Vector3::from(self.limits.shoulder);
         let d = Vector3::from(target) - s;
-        if d.norm() <= self.limits.reach {
+        let far = d.norm();
+        if far <= self.limits.reach {
             return target;
         }
-        (s + d * (self.limits.reach / d.norm())).into()
+        // a target so far off that its distance overflows still has a direction
+        let towards = if far.is_finite() { d / far } else { (d / d.amax()).normalize() };
+        (s + towards * self.limits.reach).into()
     }
 
     /// Sets off for `target` (position, and orientation when given) at `now`; a
@@ -260,10 +263,13 @@ mod tests {
     #[test]
     fn out_of_reach_targets_land_on_the_sphere_and_stop_holds() {
         let mut h = Hand::new(&START, Limits::default());
-        let (to, _) = h.go(0.0, [-5.0, 0.0, 0.0], None, 0.2);
         let s = Limits::default().shoulder;
-        let r = ((to[0] - s[0]).powi(2) + (to[1] - s[1]).powi(2) + (to[2] - s[2]).powi(2)).sqrt();
-        assert!((r - Limits::default().reach).abs() < 1e-12);
+        let on_sphere = |to: [f64; 3]| ((to[0] - s[0]).powi(2) + (to[1] - s[1]).powi(2) + (to[2] - s[2]).powi(2)).sqrt();
+        // one so far that its distance overflows lands on the sphere too, towards it
+        let (to, _) = Hand::new(&START, Limits::default()).go(0.0, [-1e200, 0.0, 1e200], None, 0.2);
+        assert!((on_sphere(to) - Limits::default().reach).abs() < 1e-12 && to[0] < s[0] && to[2] > s[2], "{to:?}");
+        let (to, _) = h.go(0.0, [-5.0, 0.0, 0.0], None, 0.2);
+        assert!((on_sphere(to) - Limits::default().reach).abs() < 1e-12);
         h.step(0.1);
         let held = h.pose();
         assert_eq!(h.stop(0.1), Some(HandEvent::Done));

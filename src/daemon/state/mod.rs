@@ -185,9 +185,9 @@ impl Daemon {
 
     fn rpc(&mut self, id: ReplyId, request: Request, peer: Option<IpAddr>, now: f64, fx: &mut Vec<Effect>) {
         let allowed = self.settings.allow.is_empty() || peer.is_some_and(|p| self.settings.allow.contains(&p));
-        if request.moves() && !allowed {
+        if request.changes() && !allowed {
             let who = peer.map_or("an unknown host".to_string(), |p| p.to_string());
-            fx.push(Effect::Reply(id, fail(format!("{who} is not in the allow-list for commands that move the arm"))));
+            fx.push(Effect::Reply(id, fail(format!("{who} is not in the allow-list for commands that move the arm or change what the daemon keeps"))));
             return;
         }
         let reply = match request {
