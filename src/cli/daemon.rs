@@ -16,7 +16,7 @@ use crate::daemon::settings::Settings;
     say help): learn NAME [cell K], do NAME [cell K] [via (x y z) ...] [avoid (x y z r) ...], stop, status, \
     templates, show, forget, set, wait, quit. Streams [go] [xyz] to /<robot>/cartesianController/<part>/command:i at the demonstrated \
     pace, within the workspace box and speed limit; a plan that would leave them is refused, and a watchdog \
-    sends [stop] when the cameras or the arm go silent. Events on <name>/events:o, tracks on <name>/tracks:o.\n\n\
+    sends [stop] when the cameras or the arm go silent or the hand strays from the plan. Events on <name>/events:o, tracks on <name>/tracks:o.\n\n\
     Configuration: ResourceFinder-style `key value` lines and [GROUP]s (--from FILE); every key is also an \
     override after the flags, --key value at the top, --group.key value in a group: \
     mimic daemon --from conf/mimic.ini --name /mimic2 --safety.max_speed 0.1. \
