@@ -405,3 +405,65 @@ proptest::proptest! {
         }
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// Tracking from frame to frame finds what a search of each frame afresh
+    /// finds, by every kind of box test, while markers move, jump, leave the view
+    /// and come back: the windows and the searches of one class alone are a way
+    /// to the same markers, never other ones.
+    #[test]
+    fn tracking_finds_what_a_fresh_search_finds_as_markers_come_and_go(
+        starts in proptest::collection::vec((0usize..200, 0usize..150, 3usize..8), 4),
+        // a frame's moves: each marker steps a little, or is out of view, or jumps
+        steps in proptest::collection::vec(proptest::collection::vec((-24i64..=24, -24i64..=24, 0u8..10), 4), 2..16),
+    ) {
+        let (fw, fh) = (200usize, 150usize);
+        // the daemon's default colours, 35 either way
+        let colours = [[220u8, 40, 220], [220, 40, 40], [40, 200, 60], [40, 70, 220]];
+        let classes: Vec<ColorClass> = colours
+            .iter()
+            .enumerate()
+            .map(|(k, c)| ColorClass { name: format!("c{k}"), min: c.map(|v| v.saturating_sub(35)), max: c.map(|v| v.saturating_add(35)), min_area: 4 })
+            .collect();
+        let mut trackers: Vec<Tracker> = Kind::ALL.into_iter().filter(|k| k.runs_here()).map(|k| Tracker::with_kind(&classes, Layout::Rgb8, k).expect("tracker")).collect();
+        let mut at: Vec<(i64, i64, usize)> = starts.iter().map(|&(x, y, r)| (x as i64, y as i64, r)).collect();
+        for step in &steps {
+            let mut discs = [None; 4];
+            for (k, &(dx, dy, what)) in step.iter().enumerate() {
+                at[k] = match what {
+                    // a jump across the frame
+                    0 => ((at[k].0 + 97) % fw as i64, (at[k].1 + 61) % fh as i64, at[k].2),
+                    _ => ((at[k].0 + dx).clamp(-5, fw as i64 + 5), (at[k].1 + dy).clamp(-5, fh as i64 + 5), at[k].2),
+                };
+                // out of view for a frame (or off the image's edge)
+                if what != 1 && at[k].0 >= 0 && at[k].1 >= 0 {
+                    discs[k] = Some((at[k].0 as usize, at[k].1 as usize, at[k].2));
+                }
+            }
+            let mut bytes = vec![90u8; fw * fh * 3];
+            // one blob a class: a disc that would touch one drawn before it is left out
+            let mut drawn: Vec<(usize, usize, usize)> = Vec::new();
+            for (k, disc) in discs.iter().enumerate() {
+                let Some((cx, cy, r)) = *disc else { continue };
+                if drawn.iter().any(|&(x, y, s)| x.abs_diff(cx).pow(2) + y.abs_diff(cy).pow(2) <= (r + s + 2).pow(2)) {
+                    continue;
+                }
+                drawn.push((cx, cy, r));
+                for y in cy.saturating_sub(r)..(cy + r + 1).min(fh) {
+                    for x in cx.saturating_sub(r)..(cx + r + 1).min(fw) {
+                        if (x.abs_diff(cx).pow(2) + y.abs_diff(cy).pow(2)) <= r * r {
+                            bytes[(y * fw + x) * 3..(y * fw + x) * 3 + 3].copy_from_slice(&colours[k]);
+                        }
+                    }
+                }
+            }
+            let img = ImageView::new(&bytes, fw, fh, fw * 3, Layout::Rgb8).expect("view");
+            let fresh = Tracker::new(&classes, Layout::Rgb8).expect("tracker").find(&img).expect("find").to_vec();
+            for t in &mut trackers {
+                let kind = t.kind();
+                proptest::prop_assert_eq!(t.track(&img).expect("track"), &fresh[..], "{:?}", kind);
+            }
+        }
+    }
+}
