@@ -418,6 +418,29 @@ fn the_name_server_drops_hostile_peers_and_serves_on() {
 }
 
 #[test]
+fn a_name_server_with_every_connection_open_closes_the_next_at_once() {
+    let rt = runtime();
+    let server = rt.block_on(mimic_protocol::name_server::NameServerTask::start(SocketAddr::from(([127, 0, 0, 1], 0)))).expect("start");
+    let mut open: Vec<TcpStream> = (0..mimic_protocol::name_server::MAX_CONNECTIONS)
+        .map(|_| {
+            let mut s = TcpStream::connect(server.addr).expect("connect");
+            s.write_all(b"NAME_SERVER query /x\n").expect("ask");
+            let mut reply = [0u8; 64];
+            let _ = s.read(&mut reply).expect("the answer");
+            s
+        })
+        .collect();
+    assert!(dropped_after(server.addr, b"NAME_SERVER query /x\n", Duration::from_secs(5)), "the connection past the limit");
+    assert!(server.stats.refused_connections.load(Ordering::Relaxed) >= 1);
+    // one gone, there is room again
+    drop(open.pop());
+    std::thread::sleep(Duration::from_millis(200));
+    let ns = mimic_protocol::name::NameServer::at(server.addr);
+    let room = rt.block_on(ns.list());
+    assert!(room.is_ok(), "{room:?}");
+}
+
+#[test]
 fn a_name_server_peer_that_asks_and_never_reads_is_closed() {
     let rt = runtime();
     let server = rt.block_on(mimic_protocol::name_server::NameServerTask::start(SocketAddr::from(([127, 0, 0, 1], 0)))).expect("start");
