@@ -284,25 +284,40 @@ fn encode_payload(v: &Value, out: &mut BytesMut) {
 struct Reader<'a> {
     buf: &'a [u8],
     limits: Limits,
-    /// Bytes of decoded values still allowed (see [`EXPANSION`]).
-    budget: usize,
-    wire: usize,
+    budget: Budget,
+}
+
+/// What the values decoded from `size` bytes may still hold: [`EXPANSION`]
+/// times the size plus [`FLOOR`], charged as they are made.
+pub(crate) struct Budget {
+    left: usize,
+    size: usize,
+    what: &'static str,
+}
+
+impl Budget {
+    pub(crate) fn new(size: usize, what: &'static str) -> Self {
+        Budget { left: size.saturating_mul(EXPANSION).saturating_add(FLOOR), size, what }
+    }
+
+    pub(crate) fn charge(&mut self, bytes: usize) -> Result<()> {
+        if bytes > self.left {
+            let limit = self.size.saturating_mul(EXPANSION).saturating_add(FLOOR);
+            return Err(WireError::TooLong { what: self.what, len: (limit - self.left).saturating_add(bytes) as u64, limit: limit as u64 });
+        }
+        self.left -= bytes;
+        Ok(())
+    }
 }
 
 impl<'a> Reader<'a> {
     fn new(buf: &'a [u8], limits: &Limits) -> Self {
-        let budget = buf.len().saturating_mul(EXPANSION).saturating_add(FLOOR);
-        Reader { buf, limits: *limits, budget, wire: buf.len() }
+        Reader { buf, limits: *limits, budget: Budget::new(buf.len(), "decoded bottle") }
     }
 
     /// Takes `bytes` from the budget before they are allocated.
     fn charge(&mut self, bytes: usize) -> Result<()> {
-        if bytes > self.budget {
-            let limit = self.wire.saturating_mul(EXPANSION).saturating_add(FLOOR);
-            return Err(WireError::TooLong { what: "decoded bottle", len: (limit - self.budget).saturating_add(bytes) as u64, limit: limit as u64 });
-        }
-        self.budget -= bytes;
-        Ok(())
+        self.budget.charge(bytes)
     }
 
     fn take(&mut self, n: usize, what: &'static str) -> Result<&'a [u8]> {

@@ -1,7 +1,7 @@
 //! The text form of Bottles, as `yarp read` prints them and `yarp write` parses
 //! them: `1 2.5 "two words" [vocab] {1 2 3} (nested list)`.
 
-use crate::bottle::{vocab, vocab_str, Bottle, Value, EXPANSION, FLOOR};
+use crate::bottle::{vocab, vocab_str, Bottle, Budget, Value};
 use crate::error::{Result, WireError};
 
 /// Deepest nesting the parser follows.
@@ -120,27 +120,11 @@ fn quote(s: &str, out: &mut String) {
 }
 
 /// Parses a line the way `yarp write` does. What the values hold is charged, as
-/// [`Bottle::decode`] charges its own, against [`EXPANSION`] times the line plus
-/// [`FLOOR`]: a line of a million one-letter words is refused, not expanded.
+/// [`Bottle::decode`] charges its own, against [`EXPANSION`](crate::bottle::EXPANSION) times the line plus
+/// [`FLOOR`](crate::bottle::FLOOR): a line of a million one-letter words is refused, not expanded.
 pub fn from_text(line: &str) -> Result<Bottle> {
-    let mut budget = Budget { left: line.len().saturating_mul(EXPANSION).saturating_add(FLOOR), line: line.len() };
+    let mut budget = Budget::new(line.len(), "values of a text line");
     Ok(Bottle(parse_items(line, 0, &mut budget)?))
-}
-
-/// What a line's values may still hold.
-struct Budget {
-    left: usize,
-    line: usize,
-}
-
-impl Budget {
-    fn charge(&mut self, bytes: usize) -> Result<()> {
-        self.left = self.left.checked_sub(bytes).ok_or_else(|| {
-            let limit = self.line.saturating_mul(EXPANSION).saturating_add(FLOOR);
-            WireError::TooLong { what: "values of a text line", len: limit.saturating_add(bytes) as u64, limit: limit as u64 }
-        })?;
-        Ok(())
-    }
 }
 
 fn parse_items(line: &str, depth: usize, budget: &mut Budget) -> Result<Vec<Value>> {
