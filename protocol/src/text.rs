@@ -164,9 +164,12 @@ fn parse_items(line: &str, depth: usize, budget: &mut Budget) -> Result<Vec<Valu
             back = true;
         } else if !quoted && matches!(ch, ',' | ' ' | '\t' | '\n' | '\r') && nested == 0 && nested_alt == 0 {
             let arg = &line[start..at];
-            // the value, and the room it takes in a list that doubles as it grows
-            budget.charge(2 * std::mem::size_of::<Value>())?;
-            items.push(if arg == "null" { Value::Vocab(vocab("null")) } else { word(arg, depth, budget)? });
+            // a separator that begins a word (",," or a leading ",") gives none, as in YARP
+            if !arg.is_empty() {
+                // the value, and the room it takes in a list that doubles as it grows
+                budget.charge(2 * std::mem::size_of::<Value>())?;
+                items.push(if arg == "null" { Value::Vocab(vocab("null")) } else { word(arg, depth, budget)? });
+            }
             begun = false;
         }
     }
@@ -366,6 +369,15 @@ mod tests {
         let b = from_text("\"ünï cödé\" \"a\\nb\"").unwrap();
         assert_eq!(b.0, vec![Value::String("ünï cödé".into()), Value::String("a\nb".into())]);
         assert_eq!(from_text(&to_text(&b)).unwrap(), b);
+    }
+
+    #[test]
+    fn commas_separate_and_empty_words_are_skipped() {
+        // ",*" is the fuzzer's find: a word begun by a comma was empty, and read past its end
+        assert_eq!(from_text(",*").unwrap().0, vec![Value::String("*".into())]);
+        assert_eq!(from_text("1,,2, ,").unwrap().0, vec![Value::Int32(1), Value::Int32(2)]);
+        assert_eq!(from_text("(,) {,}").unwrap().0, vec![Value::List(vec![]), Value::Blob(vec![])]);
+        assert_eq!(from_text(",").unwrap().0, vec![]);
     }
 
     #[test]
