@@ -115,14 +115,15 @@ async fn serve(stream: TcpStream, peer: SocketAddr, registry: &Mutex<Registry>, 
         Ok(Ok(_)) => {
             return Err(format!("connection header {head:02x?} is not NAME_SER: only YARP's name server protocol is served here, not a port's"));
         }
-        Ok(Err(_)) | Err(_) => return Ok(()),
+        Ok(Err(_)) => return Ok(()),
+        Err(_) => return silent(peer),
     }
     let mut lines = FramedRead::new(read, LinesCodec::new_with_max_length(MAX_LINE));
     let remote = peer.ip().to_string();
     let mut first = true;
     loop {
         let line = match tokio::time::timeout(IDLE, lines.next()).await {
-            Err(_) => return Ok(()),
+            Err(_) => return silent(peer),
             Ok(None) => return Ok(()),
             Ok(Some(Err(e))) => return Err(format!("bad line: {e}")),
             Ok(Some(Ok(line))) if first => format!("NAME_SER{line}"),
@@ -147,6 +148,13 @@ async fn serve(stream: TcpStream, peer: SocketAddr, registry: &Mutex<Registry>, 
             Err(_) => return Err(format!("the peer read nothing of a reply for {} s", WRITE_LIMIT.as_secs())),
         }
     }
+}
+
+/// A peer silent for [`IDLE`] is closed, not counted: YARP programs open a
+/// connection a command, and one left open is more likely forgotten than hostile.
+fn silent(peer: SocketAddr) -> Result<(), String> {
+    tracing::info!("name server: closed {peer}: silent for {} s", IDLE.as_secs());
+    Ok(())
 }
 
 /// Whether nothing listens on `port` of `host`, when `host` is this machine's;

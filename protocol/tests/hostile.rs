@@ -468,3 +468,108 @@ fn a_name_server_peer_that_asks_and_never_reads_is_closed() {
     assert!(t.elapsed() >= WRITE_LIMIT - Duration::from_secs(1), "dropped after {:?}", t.elapsed());
     drop(hog);
 }
+
+#[test]
+fn a_name_server_peer_silent_for_a_minute_is_closed_and_one_that_speaks_is_not() {
+    use mimic_protocol::name_server::IDLE;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    // tokio's clock paused: it jumps to the next timer whenever nothing is ready
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().start_paused(true).build().expect("runtime");
+    rt.block_on(async {
+        let server = mimic_protocol::name_server::NameServerTask::start(SocketAddr::from(([127, 0, 0, 1], 0))).await.expect("start");
+        let mut silent = tokio::net::TcpStream::connect(server.addr).await.expect("connect");
+        let mut talker = tokio::net::TcpStream::connect(server.addr).await.expect("connect");
+        let start = tokio::time::Instant::now();
+        let mut buf = vec![0u8; 4096];
+        // a command every 59 s keeps a connection, three minutes long
+        for _ in 0..3 {
+            talker.write_all(b"NAME_SERVER query /x\n").await.expect("ask");
+            let mut reply = Vec::new();
+            while !String::from_utf8_lossy(&reply).contains("*** end of message") {
+                let n = tokio::time::timeout(Duration::from_secs(5), talker.read(&mut buf)).await.expect("an answer").expect("read");
+                assert!(n > 0, "the talker was closed after {:?}", start.elapsed());
+                reply.extend_from_slice(&buf[..n]);
+            }
+            tokio::time::sleep(IDLE - Duration::from_secs(1)).await;
+        }
+        // the silent one was closed once its minute was up (its read returns at once now)
+        let n = tokio::time::timeout(Duration::from_secs(1), silent.read(&mut buf)).await.expect("closed long ago").expect("read");
+        assert_eq!(n, 0);
+        // and not before: a new silent peer is open a second short of the minute
+        let mut late = tokio::net::TcpStream::connect(server.addr).await.expect("connect");
+        let t = tokio::time::Instant::now();
+        assert!(tokio::time::timeout(IDLE - Duration::from_secs(1), late.read(&mut buf)).await.is_err(), "closed before the minute");
+        let n = tokio::time::timeout(Duration::from_secs(5), late.read(&mut buf)).await.expect("closed at the minute").expect("read");
+        assert!(n == 0 && t.elapsed() >= IDLE, "{n} bytes after {:?}", t.elapsed());
+        // the talker, silent since its last command two minutes ago, is closed too
+        let n = tokio::time::timeout(Duration::from_secs(1), talker.read(&mut buf)).await.expect("closed").expect("read");
+        assert_eq!(n, 0);
+        assert_eq!(server.stats.bad_peers.load(Ordering::Relaxed), 0, "silence is not counted as hostile");
+    });
+}
+
+/// A server on loopback that reads what comes and never says a word.
+fn mute() -> SocketAddr {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    std::thread::spawn(move || {
+        for mut s in listener.incoming().flatten() {
+            std::thread::spawn(move || {
+                let mut buf = [0u8; 512];
+                while s.read(&mut buf).is_ok_and(|n| n > 0) {}
+            });
+        }
+    });
+    addr
+}
+
+#[test]
+fn a_name_server_that_never_answers_is_an_error_naming_it_within_the_timeout() {
+    let rt = runtime();
+    let addr = mute();
+    let ns = mimic_protocol::name::NameServer::at(addr);
+    let t = Instant::now();
+    let e = rt.block_on(ns.query("/x")).expect_err("no answer");
+    let took = t.elapsed();
+    let limit = mimic_protocol::name::TIMEOUT;
+    assert!(took >= limit - Duration::from_millis(100) && took < limit + Duration::from_secs(5), "{e} after {took:?}");
+    assert!(e.to_string().contains(&addr.to_string()) && e.to_string().contains("no answer"), "{e}");
+    // registering, which every port does as it opens, fails the same way
+    let e = rt.block_on(ns.register("/x", "tcp", "127.0.0.1", 1)).expect_err("no answer");
+    assert!(e.to_string().contains(&addr.to_string()), "{e}");
+}
+
+#[test]
+fn a_latency_test_client_asking_past_the_message_cap_is_refused_and_the_next_test_runs() {
+    use mimic_protocol::latency;
+    let rt = runtime();
+    let ns = support::name_server();
+    let opts = PortOptions { max_message: 64 << 10, ..opts() };
+    let most = latency::max_payload(&opts);
+    rt.block_on(async {
+        let mut stop = std::pin::pin!(std::future::pending::<()>());
+        // the client keeps asking, as YARP's does; the test ends with the server's refusal
+        let end = tokio::select! {
+            end = serve(&ns, &opts, &mut stop) => end,
+            got = latency::client(&ns, "tcp", 2, most + 1, Duration::ZERO, true) => panic!("a client asking for {} bytes got {got:?}", most + 1),
+            _ = tokio::time::sleep(Duration::from_secs(30)) => panic!("no refusal within 30 s"),
+        };
+        let why = match end {
+            latency::ServerEnd::Refused(why) => why,
+            other => panic!("{other:?}"),
+        };
+        assert!(why.contains(&format!("payload of {} bytes", most + 1)) && why.contains(&most.to_string()), "{why}");
+        // the next test, at the cap, runs on a fresh server port
+        let (end, samples) = tokio::join!(serve(&ns, &opts, &mut stop), latency::client(&ns, "tcp", 3, most, Duration::ZERO, true));
+        assert_eq!(end, latency::ServerEnd::Stopped);
+        assert_eq!(samples.expect("samples").len(), 3);
+    });
+}
+
+async fn serve<S: std::future::Future<Output = ()> + Unpin>(
+    ns: &mimic_protocol::name::NameServer,
+    opts: &PortOptions,
+    stop: &mut S,
+) -> mimic_protocol::latency::ServerEnd {
+    mimic_protocol::latency::serve_one(ns, opts.clone(), Duration::ZERO, stop).await.expect("the server's port")
+}
