@@ -517,3 +517,27 @@ fn plot_draws_the_template_the_task_its_clouds_and_the_plan() {
     assert!(std::fs::read_to_string(&fig).expect("svg").contains("(m, from above)"));
     svg_elements(&fig);
 }
+
+#[test]
+fn waypoints_met_by_chance_out_of_order_are_pinned_in_their_order() {
+    // the reach-cup scene with two waypoints the demonstration passes in the other
+    // order: the path comes near the first late and near the second early
+    let dir = Dir::new();
+    let template = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/reach-cup.template.json")).expect("template");
+    let mut task: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/reach-cup.task.json")).expect("task")).expect("json");
+    let waypoints = [[237.0, 105.0], [150.0, 80.0]];
+    task["waypoints"] = serde_json::json!(waypoints);
+    let (t, k, o) = (dir.file("t.json", &template), dir.file("k.json", &task.to_string()), dir.path("plan.json"));
+    let out = mimic(&[&arg("plan"), &arg("--template"), &t, &arg("--task"), &k, &arg("-o"), &o]);
+    assert!(out.status.success(), "{out:?}");
+    let plan: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&o).expect("plan")).expect("json");
+    let path: Vec<[f64; 2]> = serde_json::from_value(plan["path"].clone()).expect("points");
+    let tol = task["params"]["waypoint_tolerance"].as_f64().expect("tolerance");
+    let mut from = 0;
+    for (j, w) in waypoints.iter().enumerate() {
+        let near = |p: &[f64; 2]| ((p[0] - w[0]).powi(2) + (p[1] - w[1]).powi(2)).sqrt() <= tol + 1e-9;
+        let at = (from..path.len()).find(|&i| near(&path[i]));
+        from = at.unwrap_or_else(|| panic!("waypoint {j} is not passed after point {from}")) + 1;
+    }
+}

@@ -443,7 +443,7 @@ fn obstacles_are_kept_clear_by_their_margin_and_the_shape_away_from_them_is_kept
         Err(PlanError::WaypointInObstacle { waypoint: 0, obstacle: 0 })
     ));
     let err = Planner::default().plan_avoiding(&problem, &[], &[disc(0.0, 0.0)]).expect_err("the start is inside");
-    assert!(matches!(err, PlanError::Blocked { obstacle: 0, .. }), "{err}");
+    assert!(matches!(err, PlanError::StartInObstacle { obstacle: 0 }), "{err}");
     // boxes in 3-D, square to the axes and turned 30 degrees about z, across the reach
     let turned = *nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 30f64.to_radians()).matrix();
     for rotation in [nalgebra::Matrix3::identity(), turned] {
@@ -456,7 +456,7 @@ fn obstacles_are_kept_clear_by_their_margin_and_the_shape_away_from_them_is_kept
 }
 
 #[test]
-fn a_box_measures_its_distance_and_pushes_points_out_through_the_nearest_face() {
+fn a_box_measures_its_distance_and_pushes_points_out_through_the_nearest_face_square_to_the_step() {
     use mimic::plan::Obstacle;
     let square = Obstacle::cuboid(P2::new(0.0, 0.0), P2::new(1.0, 2.0), nalgebra::Matrix2::identity(), 0.5);
     for (p, want) in [((3.0, 0.0), 2.0), ((2.0, 3.0), 2f64.sqrt()), ((0.0, 0.0), -1.0), ((0.5, 1.5), -0.5), ((0.0, -2.5), 0.5)] {
@@ -464,12 +464,72 @@ fn a_box_measures_its_distance_and_pushes_points_out_through_the_nearest_face() 
         assert!((d - want).abs() < 1e-12, "{p:?}: {d} not {want}");
     }
     // inside, out through the nearest face; within the margin, straight away from the box
-    assert_eq!(square.push_out(&P2::new(0.5, 1.8), 0.1), P2::new(0.5, 2.6));
-    assert_eq!(square.push_out(&P2::new(-0.9, 0.0), 0.1), P2::new(-1.6, 0.0));
-    let out = square.push_out(&P2::new(1.2, 2.2), 0.1);
+    assert_eq!(square.push_out(&P2::new(0.5, 1.8), 0.1, &P2::new(1.0, 0.0)), P2::new(0.5, 2.6));
+    assert_eq!(square.push_out(&P2::new(-0.9, 0.0), 0.1, &P2::new(0.0, 1.0)), P2::new(-1.6, 0.0));
+    // but not through the face a step runs into: a path cannot go round that way
+    assert_eq!(square.push_out(&P2::new(-0.9, 0.0), 0.1, &P2::new(1.0, 0.1)), P2::new(-0.9, 2.6));
+    let out = square.push_out(&P2::new(1.2, 2.2), 0.1, &P2::new(1.0, 0.0));
     assert!((square.distance(&out) - 0.6).abs() < 1e-12, "{out:?}");
     // turned a quarter: its long side lies along x
     let turned = Obstacle::cuboid(P2::new(0.0, 0.0), P2::new(1.0, 2.0), *nalgebra::Rotation2::new(std::f64::consts::FRAC_PI_2).matrix(), 0.0);
     assert!((turned.distance(&P2::new(2.5, 0.0)) - 0.5).abs() < 1e-12);
     assert!((turned.distance(&P2::new(0.0, 1.5)) - 0.5).abs() < 1e-12);
+}
+
+/// How far the step from `a` to `b` comes to `c`.
+fn step_distance(a: &P2, b: &P2, c: &P2) -> f64 {
+    let ab = b - a;
+    let t = if ab.norm_squared() > 0.0 { ((c - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
+    (a + ab * t - c).norm()
+}
+
+#[test]
+fn no_step_of_a_plan_crosses_an_obstacle_and_a_wall_across_the_scene_is_an_error() {
+    use mimic::plan::Obstacle;
+    // a straight reach in 2 px steps and a disc dead on it: points either side of
+    // the disc, a step through it, are not a way round
+    let template: Vec<P2> = (0..101).map(|i| P2::new(2.0 * i as f64, 100.0)).collect();
+    let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &[], params: Params::default() };
+    for centre in [P2::new(100.0, 100.0), P2::new(101.0, 100.0), P2::new(100.0, 101.0)] {
+        let disc = Obstacle::ball(centre, 5.0, 1.0);
+        let around = Planner::default().plan_avoiding(&problem, &[], &[disc]).expect("a way round");
+        for (i, s) in around.path.windows(2).enumerate() {
+            let d = step_distance(&s[0], &s[1], &centre);
+            assert!(d >= 6.0 - 1e-9, "disc at {centre:?}: the step from point {i} ({:?} to {:?}) comes within {d:.3} of its centre", s[0], s[1]);
+        }
+    }
+    // a small disc between two points of a reach in 10 px steps: both points are
+    // clear of it, the step between them is not
+    let sparse: Vec<P2> = (0..21).map(|i| P2::new(10.0 * i as f64, 100.0)).collect();
+    let between = Obstacle::ball(P2::new(105.0, 100.0), 2.0, 0.5);
+    let problem_sparse = Problem { template: &sparse, ..problem.clone() };
+    let around = Planner::default().plan_avoiding(&problem_sparse, &[], &[between]).expect("a way round");
+    assert!(around.adjustments > 0, "the step through the disc was not seen");
+    for (i, s) in around.path.windows(2).enumerate() {
+        let d = step_distance(&s[0], &s[1], &between.centre);
+        assert!(d >= 2.5 - 1e-9, "the step from point {i} ({:?} to {:?}) comes within {d:.3} of the small disc's centre", s[0], s[1]);
+    }
+    // thin walls across the reach, short and far longer than the scene: the plan
+    // goes round their ends, and no step of it passes through
+    for half_length in [8.0, 1000.0] {
+        let wall = Obstacle::cuboid(P2::new(100.0, 100.0), P2::new(0.5, half_length), nalgebra::Matrix2::identity(), 1.0);
+        let around = Planner::default().plan_avoiding(&problem, &[], &[wall]).expect("round the wall");
+        for (i, s) in around.path.windows(2).enumerate() {
+            let (_, depth) = wall.deepest_on(&s[0], &s[1]);
+            assert!(depth <= 0.0, "wall {half_length}: the step from point {i} ({:?} to {:?}) is {depth:.3} inside it", s[0], s[1]);
+        }
+    }
+    // a room round the start and a waypoint outside it: no way out, and said so
+    let side = |x: f64, y: f64, hx: f64, hy: f64| Obstacle::cuboid(P2::new(x, y), P2::new(hx, hy), nalgebra::Matrix2::identity(), 0.5);
+    let room = [side(0.0, 130.0, 30.0, 1.0), side(0.0, 70.0, 30.0, 1.0), side(-30.0, 100.0, 1.0, 30.0), side(30.0, 100.0, 1.0, 30.0)];
+    let outside = Problem { waypoints: &[P2::new(150.0, 100.0)], ..problem.clone() };
+    let err = Planner::default().plan_avoiding(&outside, &[], &room).expect_err("shut in");
+    assert!(matches!(err, PlanError::Blocked { tries: 16, .. }), "{err}");
+    let short = Obstacle::cuboid(P2::new(100.0, 100.0), P2::new(0.5, 8.0), nalgebra::Matrix2::identity(), 1.0);
+    // the deepest point of a step is where it comes nearest (a disc), or deepest (a box)
+    let disc = Obstacle::ball(P2::new(0.0, 0.0), 1.0, 0.0);
+    let (q, d) = disc.deepest_on(&P2::new(-3.0, 0.5), &P2::new(3.0, 0.5));
+    assert!((q - P2::new(0.0, 0.5)).norm() < 1e-12 && (d - 0.5).abs() < 1e-12, "{q:?} {d}");
+    let (q, d) = short.deepest_on(&P2::new(90.0, 100.0), &P2::new(110.0, 100.0));
+    assert!((q.x - 100.0).abs() < 0.5 && (d - 1.5).abs() < 1e-6, "{q:?} {d}");
 }

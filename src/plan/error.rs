@@ -67,7 +67,9 @@ pub enum PlanError {
     UnmetWaypoints(Vec<Unmet>),
     #[error("forced waypoint {waypoint} lies inside obstacle {obstacle} (within its margin): the path cannot both pass it and keep clear")]
     WaypointInObstacle { waypoint: usize, obstacle: usize },
-    #[error("the path cannot get clear of obstacle {obstacle}: point {index} stays {depth:.4} inside it (with its margin) after {tries} tries")]
+    #[error("the task's start lies inside obstacle {obstacle} (with its margin): no path from there is clear")]
+    StartInObstacle { obstacle: usize },
+    #[error("the path cannot get clear of obstacle {obstacle}: its step from point {index} stays {depth:.4} inside it (with its margin) after {tries} tries")]
     Blocked { obstacle: usize, index: usize, depth: f64, tries: usize },
     #[error("forced waypoint {index} cannot be visited in its order: no free path point is left between points {from} and {to} (those of the waypoints before and after it)")]
     OutOfOrder { index: usize, from: usize, to: usize },

@@ -199,22 +199,66 @@ impl<const D: usize> Obstacle<D> {
         self.margin - self.distance(p)
     }
 
+    /// The deepest point of the step from `a` to `b` inside the grown obstacle, and
+    /// its depth (negative: the whole step is clear). A path is clear only when
+    /// every step between its points is: two points either side of a thin wall are not.
+    pub fn deepest_on(&self, a: &Point<D>, b: &Point<D>) -> (Point<D>, f64) {
+        let (da, db) = (self.depth(a), self.depth(b));
+        let step = b - a;
+        let len = step.norm();
+        let end = if da >= db { (*a, da) } else { (*b, db) };
+        // depth changes no faster than the distance moved, so no point of the step is
+        // deeper than (da + db + len) / 2: past the ends only when that allows it
+        if (da + db + len) / 2.0 <= end.1 || len == 0.0 {
+            return end;
+        }
+        let at = |t: f64| a + step * t;
+        let t = match self.shape {
+            // the foot of the perpendicular from the centre
+            Shape::Ball { .. } => ((self.centre - a).dot(&step) / (len * len)).clamp(0.0, 1.0),
+            // the depth along a line through a convex shape rises, then falls
+            Shape::Box { .. } => {
+                let (mut lo, mut hi) = (0.0f64, 1.0f64);
+                for _ in 0..60 {
+                    let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+                    if self.depth(&at(m1)) < self.depth(&at(m2)) {
+                        lo = m1;
+                    } else {
+                        hi = m2;
+                    }
+                }
+                (lo + hi) / 2.0
+            }
+        };
+        let q = at(t);
+        let d = self.depth(&q);
+        if d > end.1 {
+            (q, d)
+        } else {
+            end
+        }
+    }
+
     /// The point nearest `p` that is `extra` beyond the grown obstacle's surface:
-    /// where a point inside it is pinned.
-    pub fn push_out(&self, p: &Point<D>, extra: f64) -> Point<D> {
+    /// where a point inside it is pinned. It goes out square to `along` (the path's
+    /// step there) where it can: from a ball's very centre, and out of a box.
+    pub fn push_out(&self, p: &Point<D>, extra: f64, along: &Point<D>) -> Point<D> {
         let clear = self.margin + extra;
         match self.shape {
             Shape::Ball { radius } => {
                 let away = p - self.centre;
-                let dir = if away.norm() > 0.0 { away / away.norm() } else { Point::<D>::from_fn(|d, _| if d == 0 { 1.0 } else { 0.0 }) };
+                let dir = if away.norm() > 0.0 { away / away.norm() } else { square_to(along) };
                 self.centre + dir * (radius + clear)
             }
             Shape::Box { half, rotation } => {
                 let mut q = rotation.transpose() * (p - self.centre);
                 let outside = q.abs() - half;
                 if outside.max() <= 0.0 {
-                    // inside: out through the nearest face
-                    let k = outside.imax();
+                    // inside: out through the nearest face the step does not run into
+                    // (leaving through the face ahead or behind would not take the path round)
+                    let ahead = rotation.transpose() * along;
+                    let square = |k: usize| ahead.norm() == 0.0 || ahead[k].abs() < 0.9 * ahead.norm();
+                    let k = (0..D).filter(|&k| square(k)).max_by(|&i, &j| outside[i].total_cmp(&outside[j])).unwrap_or(outside.imax());
                     let side = if q[k] >= 0.0 { 1.0 } else { -1.0 };
                     q[k] = side * (half[k] + clear);
                 } else {
@@ -240,6 +284,16 @@ impl<const D: usize> Obstacle<D> {
     }
 }
 
+/// A unit vector square to `v`: the axis least along it, with its part along `v`
+/// taken out (the first axis when `v` is zero).
+fn square_to<const D: usize>(v: &Point<D>) -> Point<D> {
+    let k = (0..D).min_by(|&i, &j| v[i].abs().total_cmp(&v[j].abs())).unwrap_or(0);
+    let axis = Point::<D>::from_fn(|d, _| if d == k { 1.0 } else { 0.0 });
+    let n2 = v.norm_squared();
+    let perp = if n2 > 0.0 { axis - v * (v[k] / n2) } else { axis };
+    perp / perp.norm()
+}
+
 /// Points pushed out of obstacles at most this many times an obstacle, before the
 /// path counts as blocked.
 const TRIES_AN_OBSTACLE: usize = 16;
@@ -253,6 +307,9 @@ pub struct Planner<const D: usize> {
     pins: Vec<(usize, Point<D>)>,
     /// Each waypoint's pinned stage, by waypoint.
     pin_of: Vec<Option<usize>>,
+    /// Where each waypoint is visited on the path just routed (its pin, or a
+    /// point within the tolerance), by waypoint.
+    visit: Vec<Option<usize>>,
     missed: Vec<usize>,
     kernels: KernelCache<D>,
     warped: Vec<Point<D>>,
@@ -290,6 +347,9 @@ impl<const D: usize> Planner<D> {
             if let Some(j) = waypoints.iter().position(|w| o.depth(w) > 0.0) {
                 return Err(PlanError::WaypointInObstacle { waypoint: j, obstacle: k });
             }
+            if o.depth(&start) > 0.0 {
+                return Err(PlanError::StartInObstacle { obstacle: k });
+            }
         }
         let mut tries = vec![0usize; obstacles.len()];
         params.validate()?;
@@ -326,20 +386,26 @@ impl<const D: usize> Planner<D> {
             let cost = self.router.route(&self.clouds, &self.warped, &mut path);
             check_near_warp(warped_box, &path, &start, waypoints, &params)?;
 
-            // the deepest point inside an obstacle is pushed out, and all is planned again
+            // the deepest point of a step inside an obstacle is pushed out, the path
+            // point nearest it pinned there, and all is planned again
             let route = &path;
             let deepest = (0..if obstacles.is_empty() { 0 } else { route.len() })
-                .flat_map(|i| obstacles.iter().enumerate().map(move |(k, o)| (k, i, o.depth(&route[i]))))
-                .filter(|d| d.2 > 0.0)
-                .max_by(|a, b| a.2.total_cmp(&b.2));
-            if let Some((k, i, depth)) = deepest {
+                .flat_map(|i| {
+                    let (a, b) = (&route[i], &route[(i + 1).min(route.len() - 1)]);
+                    obstacles.iter().enumerate().map(move |(k, o)| (k, i, o.deepest_on(a, b)))
+                })
+                .filter(|d| d.2 .1 > 0.0)
+                .max_by(|a, b| a.2 .1.total_cmp(&b.2 .1));
+            if let Some((k, i, (q, depth))) = deepest {
                 tries[k] += 1;
+                let next = (i + 1).min(path.len() - 1);
+                let near = if (q - path[i]).norm() <= (q - path[next]).norm() { i } else { next };
                 let free = |l: usize| l > 0 && self.pins.iter().all(|p| p.0 != l);
-                let l = (0..path.len()).filter(|&l| free(l)).min_by_key(|&l| l.abs_diff(i));
+                let l = (0..path.len()).filter(|&l| free(l)).min_by_key(|&l| l.abs_diff(near));
                 let (Some(l), true) = (l, tries[k] <= TRIES_AN_OBSTACLE) else {
-                    return Err(PlanError::Blocked { obstacle: k, index: i, depth, tries: tries[k] });
+                    return Err(PlanError::Blocked { obstacle: k, index: i, depth, tries: tries[k] - 1 });
                 };
-                let out = obstacles[k].push_out(&path[l], params.relax_radius + params.lattice);
+                let out = obstacles[k].push_out(&q, params.relax_radius + params.lattice, &(path[next] - path[i]));
                 let at = self.pins.partition_point(|p| p.0 < l);
                 self.pins.insert(at, (l, out));
                 self.controls.push(Control { from: template[l], to: out, label: Label::Obstacle(k) });
@@ -366,8 +432,8 @@ impl<const D: usize> Planner<D> {
             let pinned_before = self.pins.len();
             for m in 0..self.missed.len() {
                 let j = self.missed[m];
-                // between the pins of the waypoints before and after it: the order is kept
-                let lo = self.pin_of[..j].iter().flatten().max().map_or(1, |l| l + 1);
+                // after where those before it are visited, before the pins of those after it
+                let lo = self.visit[..j].iter().chain(&self.pin_of[..j]).flatten().max().map_or(1, |l| l + 1);
                 let hi = self.pin_of[j + 1..].iter().flatten().min().copied().unwrap_or(template.len());
                 let asked = at.get(j).copied().flatten().filter(|&l| l >= lo && l < hi && self.pins.iter().all(|p| p.0 != l));
                 match asked.or_else(|| self.free_stage_nearest(template, &path, &waypoints[j], lo..hi)) {
@@ -397,12 +463,16 @@ impl<const D: usize> Planner<D> {
     /// (within `tol`, or at its pin) after the one before it.
     fn find_missed(&mut self, path: &[Point<D>], waypoints: &[Point<D>], tol: f64) {
         self.missed.clear();
+        self.visit.clear();
         let mut from = 0;
         for (j, w) in waypoints.iter().enumerate() {
+            // one not pinned is looked for only before the pins of those after it
+            let until = self.pin_of[j + 1..].iter().flatten().min().map_or(path.len(), |&l| l.min(path.len()));
             let at = match self.pin_of[j] {
                 Some(l) => Some(l),
-                None => (from..path.len()).find(|&i| (path[i] - w).norm() <= tol),
+                None => (from..until).find(|&i| (path[i] - w).norm() <= tol),
             };
+            self.visit.push(at);
             match at {
                 Some(i) => from = i + 1,
                 None => self.missed.push(j),
