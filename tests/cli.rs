@@ -509,6 +509,13 @@ fn plot_draws_the_template_the_task_its_clouds_and_the_plan() {
         &mimic(&[&arg("plot"), &arg("--template"), &t, &arg("--task"), &k, &arg("--plan"), &broken, &arg("-o"), &fig]),
         &["broken.json", "path[1]"],
     );
+    // a name with a control character and XML's own characters: still well-formed XML
+    let odd = dir.file("odd.json", &TEMPLATE.replace(r#"{"name":"pen","pos":[6,-2]}"#, r#"{"name":"pen","pos":[6,-2]},{"name":"o\u0002d<&>","pos":[3,-4]}"#));
+    assert!(std::fs::read_to_string(&odd).expect("odd").contains("\\u0002"));
+    let out = mimic(&[&arg("plot"), &arg("--template"), &odd, &arg("--task"), &k, &arg("-o"), &fig]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::read_to_string(&fig).expect("svg").contains("o\u{fffd}d&lt;&amp;&gt;"), "the odd name drawn, made safe");
+    svg_elements(&fig);
     // 3-D, from above
     let t3 = dir.file("t3.json", &reach_3d());
     let k3 = dir.file("k3.json", TASK_3D);
@@ -540,4 +547,30 @@ fn waypoints_met_by_chance_out_of_order_are_pinned_in_their_order() {
         let at = (from..path.len()).find(|&i| near(&path[i]));
         from = at.unwrap_or_else(|| panic!("waypoint {j} is not passed after point {from}")) + 1;
     }
+}
+
+#[test]
+fn output_through_a_link_or_into_a_pipe_writes_there_and_replaces_neither() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = Dir::new();
+    let (t, k) = (dir.file("t.json", TEMPLATE), dir.file("k.json", TASK));
+    // a link to a file: the file gets the plan, the link stays a link
+    let real = dir.file("real.json", "old");
+    let link = dir.path("link.json");
+    std::os::unix::fs::symlink(&real, &link).expect("link");
+    let out = mimic(&[&arg("plan"), &arg("--template"), &t, &arg("--task"), &k, &arg("-o"), &link]);
+    assert!(out.status.success(), "{out:?}");
+    assert!(std::fs::symlink_metadata(&link).expect("link").file_type().is_symlink(), "the link was replaced by a file");
+    assert!(std::fs::read_to_string(&real).expect("real").contains("\"path\""), "the file the link names did not get the plan");
+    // a named pipe (as /dev/stdout may be): written to, never replaced by a file
+    let fifo = dir.path("pipe");
+    assert!(Command::new("mkfifo").arg(&fifo).status().expect("mkfifo").success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo))
+    };
+    let out = mimic(&[&arg("plan"), &arg("--template"), &t, &arg("--task"), &k, &arg("-o"), &fifo]);
+    assert!(out.status.success(), "{out:?}");
+    assert!(std::fs::symlink_metadata(&fifo).expect("pipe").file_type().is_fifo(), "the pipe was replaced by a file");
+    assert!(reader.join().expect("reader").expect("read").contains("\"path\""));
 }

@@ -68,9 +68,22 @@ pub fn run(cli: Cli) -> Result<(), String> {
     }
 }
 
-/// Text made safe inside SVG or XML.
+/// Text made safe inside SVG or XML. Control characters, which XML 1.0 does not
+/// allow even escaped, become U+FFFD.
 fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\t' | '\n' | '\r' => out.push(c),
+            c if c.is_control() || c == '\u{fffe}' || c == '\u{ffff}' => out.push('\u{fffd}'),
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 fn read_text(path: &Path) -> Result<String, String> {
@@ -78,9 +91,19 @@ fn read_text(path: &Path) -> Result<String, String> {
 }
 
 /// Writes through a temporary file in the same folder, so a reader never sees half a file.
+/// A link is written through to the file it names, and what is not a plain file (a
+/// terminal, `/dev/stdout`, a pipe) is written to as it is: neither is ever replaced.
 fn write_atomic(path: &Path, contents: &str) -> Result<(), String> {
     use std::io::Write;
     let fail = |e: std::io::Error| format!("{}: cannot write: {e}", path.display());
+    let target = match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => return std::fs::write(path, contents).map_err(fail),
+        Ok(_) => std::fs::canonicalize(path).map_err(fail)?,
+        // a link to nothing yet: the file it names is made
+        Err(_) if path.is_symlink() => return std::fs::write(path, contents).map_err(fail),
+        Err(_) => path.to_path_buf(),
+    };
+    let path = target.as_path();
     let name = path.file_name().ok_or_else(|| format!("{}: not a file name", path.display()))?;
     let mut tmp_name = std::ffi::OsString::from(".");
     tmp_name.push(name);
