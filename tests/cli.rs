@@ -297,6 +297,12 @@ fn absurd_plans_warn_and_strict_refuses_them() {
     // the plain task warns of nothing
     let plain = plan_in(&dir, TEMPLATE, TASK, &["--strict"]);
     assert!(plain.status.success(), "{}", String::from_utf8_lossy(&plain.stderr));
+    // nor does a diagonal demonstration replayed from its own start, with no features:
+    // its far end is the box's diagonal away, not its side
+    let diagonal = format!(r#"{{"version":1,"name":"d","dim":2,"path":[{}]}}"#, (0..=10).map(|i| format!("[{0},{0}]", 10 * i)).collect::<Vec<_>>().join(","));
+    let from_start = r#"{"version":1,"dim":2,"start":[0,0]}"#;
+    let replay = plan_in(&dir, &diagonal, from_start, &["--strict"]);
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
 }
 
 #[test]

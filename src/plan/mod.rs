@@ -579,9 +579,11 @@ pub(crate) fn bounds<'a, const D: usize>(points: impl Iterator<Item = &'a Point<
     })
 }
 
-/// The longest side of the smallest box holding `points` (0 for fewer than two).
+/// The diagonal of the smallest box holding `points` (0 for fewer than two): as
+/// far apart as two of them can be.
 pub fn extent<'a, const D: usize>(points: impl Iterator<Item = &'a Point<D>>) -> f64 {
-    longest_side(bounds(points))
+    let (lo, hi) = bounds(points);
+    (0..D).map(|d| (hi[d] - lo[d]).max(0.0).powi(2)).sum::<f64>().sqrt()
 }
 
 /// The longest side of a box (0 for an empty one).

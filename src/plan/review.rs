@@ -46,7 +46,8 @@ fn outside<const D: usize>(p: &Point<D>, lo: &[f64; D], hi: &[f64; D]) -> f64 {
 /// The warnings for planning `template` (its path and features) into a scene
 /// of `features` with the arm at `start` and `waypoints` forced, given `plan`.
 /// The scene is the box around the start and the task's features; it is as large
-/// as its longest side, or as the demonstrated movement when that is larger.
+/// as its diagonal, or as the demonstrated movement's box when that is larger: the
+/// demonstration itself, moved to the start, never lies outside by more.
 pub fn review<const D: usize>(
     template: &[Point<D>],
     template_features: &[Feature<D>],
