@@ -158,6 +158,30 @@ fn bad_tasks_name_the_file_field_and_index() {
         let out = plan(&dir, TEMPLATE, task);
         assert_one_line_error(&out, needles);
     }
+    // lists past their limits, and a name past its length, refused before planning
+    let many = |n: usize, item: &str| vec![item; n].join(",");
+    let features = (0..501).map(|i| format!(r#"{{"name":"f{i}","pos":[{i},1]}}"#)).collect::<Vec<_>>().join(",");
+    let long_name = "n".repeat(300);
+    let limits: Vec<(String, Vec<&str>)> = vec![
+        (format!(r#"{{"version":1,"dim":2,"start":[0,0],"waypoints":[{}]}}"#, many(501, "[1,1]")), vec!["k.json", "waypoints", "501 given; at most 500"]),
+        (
+            format!(r#"{{"version":1,"dim":2,"start":[0,0],"obstacles":[{}]}}"#, many(257, r#"{"center":[50,50],"radius":1}"#)),
+            vec!["k.json", "obstacles", "257 given; at most 256"],
+        ),
+        (format!(r#"{{"version":1,"dim":2,"start":[0,0],"features":[{features}]}}"#), vec!["k.json", "features", "501 given; at most 500"]),
+        (
+            format!(r#"{{"version":1,"dim":2,"start":[0,0],"features":[{{"name":"{long_name}","pos":[1,1]}}]}}"#),
+            vec!["k.json", "features[0].name", "300 bytes; at most 256"],
+        ),
+    ];
+    for (task, needles) in &limits {
+        assert_one_line_error(&plan(&dir, TEMPLATE, task), needles);
+    }
+    // a field of 100 kB quoted in an error is cut, not echoed whole
+    let wide = dir.file("wide.csv", &format!("{},y\n0,0\n", "w".repeat(100_000)));
+    let out = mimic(&[&arg("score"), &wide, &wide]);
+    assert_one_line_error(&out, &["wide.csv", "bytes in all"]);
+    assert!(out.stderr.len() < 1000, "{} bytes of error", out.stderr.len());
 }
 
 #[test]

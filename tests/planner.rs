@@ -533,3 +533,22 @@ fn no_step_of_a_plan_crosses_an_obstacle_and_a_wall_across_the_scene_is_an_error
     let (q, d) = short.deepest_on(&P2::new(90.0, 100.0), &P2::new(110.0, 100.0));
     assert!((q.x - 100.0).abs() < 0.5 && (d - 1.5).abs() < 1e-6, "{q:?} {d}");
 }
+
+#[test]
+fn a_warp_too_large_to_hold_is_refused_before_it_is_fitted() {
+    // 400 features over 100,000 template points: 40 M kernel values, 320 MB
+    let template: Vec<P2> = (0..100_000).map(|i| P2::new(i as f64 * 0.01, 0.0)).collect();
+    let features: Vec<Control<2>> =
+        (0..400).map(|i| Control { from: P2::new(i as f64 * 2.5, 5.0), to: P2::new(i as f64 * 2.5, 6.0), label: Label::Feature(format!("f{i}")) }).collect();
+    let problem = Problem { template: &template, start: template[0], features: &features, waypoints: &[], params: Params::default() };
+    let err = plan(&problem).expect_err("too large");
+    assert!(matches!(err, PlanError::TooManyControls { controls: 401, points: 100_000 }), "{err}");
+    assert!(err.to_string().contains("fewer"), "{err}");
+    // and more control points than a fit should take, on a short path
+    let short = &template[..100];
+    let crowd: Vec<Control<2>> = (0..1100)
+        .map(|i| Control { from: P2::new(i as f64, (i % 7) as f64), to: P2::new(i as f64, (i % 7) as f64), label: Label::Feature(format!("f{i}")) })
+        .collect();
+    let problem = Problem { template: short, start: short[0], features: &crowd, waypoints: &[], params: Params::default() };
+    assert!(matches!(plan(&problem), Err(PlanError::TooManyControls { controls: 1101, .. })));
+}

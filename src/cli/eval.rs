@@ -101,7 +101,9 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
     let params = RawParams { relax_radius: args.relax_radius, lattice: args.lattice, ..RawParams::default() }.over(Params::defaults(units));
     params.validate().map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
-    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    // no more threads than plans to make: --jobs 20000 would start 20,000 for nothing
+    let plans = loaded.len().saturating_mul(loaded.len()).max(1);
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).min(plans);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build().map_err(|e| e.to_string())?;
     let report = match first.dim {
         2 => pool.install(|| evaluate::<2>(&loaded, params, units, &args.out)),

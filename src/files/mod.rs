@@ -43,9 +43,25 @@ impl fmt::Display for FileError {
 impl std::error::Error for FileError {}
 
 impl FileError {
+    /// The message is cut to [`MAX_MESSAGE`] bytes: it may quote what the file holds,
+    /// and one line on stderr must not become a hundred megabytes of it.
     pub fn new(file: &str, field: impl Into<String>, message: impl Into<String>) -> Self {
-        FileError { file: file.to_string(), field: field.into(), message: message.into() }
+        FileError { file: file.to_string(), field: cut(field.into()), message: cut(message.into()) }
     }
+}
+
+/// The longest message (or field) a [`FileError`] carries whole.
+pub const MAX_MESSAGE: usize = 400;
+
+fn cut(mut s: String) -> String {
+    if s.len() <= MAX_MESSAGE {
+        return s;
+    }
+    let all = s.len();
+    let end = (0..=MAX_MESSAGE).rev().find(|&i| s.is_char_boundary(i)).unwrap_or(0);
+    s.truncate(end);
+    s.push_str(&format!("... ({all} bytes in all)"));
+    s
 }
 
 /// Parses `text` as JSON of version 1 into `T`, naming the failing field; a file
@@ -162,13 +178,31 @@ struct RawFeature {
     pos: Vec<f64>,
 }
 
+/// The most features a file may list, and the longest name: each is a control
+/// point of a warp whose fit is cubic in them, and a name is matched against others.
+pub const MAX_FEATURES: usize = 500;
+pub const MAX_NAME: usize = 256;
+
+/// Fails when `list` holds more than `most` items.
+fn at_most<T>(file: &str, field: &str, list: &[T], most: usize) -> Result<(), FileError> {
+    if list.len() > most {
+        return Err(FileError::new(file, field, format!("{} given; at most {most}", list.len())));
+    }
+    Ok(())
+}
+
 fn features<const D: usize>(file: &str, list: &[RawFeature]) -> Result<Vec<crate::plan::Feature<D>>, FileError> {
+    at_most(file, "features", list, MAX_FEATURES)?;
     let mut out: Vec<crate::plan::Feature<D>> = Vec::with_capacity(list.len());
+    let mut seen = std::collections::HashSet::with_capacity(list.len());
     for (i, f) in list.iter().enumerate() {
         if f.name.is_empty() {
             return Err(FileError::new(file, format!("features[{i}].name"), "empty name"));
         }
-        if out.iter().any(|o| o.name == f.name) {
+        if f.name.len() > MAX_NAME {
+            return Err(FileError::new(file, format!("features[{i}].name"), format!("a name of {} bytes; at most {MAX_NAME}", f.name.len())));
+        }
+        if !seen.insert(f.name.as_str()) {
             return Err(FileError::new(file, format!("features[{i}].name"), format!("duplicate name {:?}", f.name)));
         }
         out.push(crate::plan::Feature { name: f.name.clone(), pos: point(file, format_args!("features[{i}].pos"), &f.pos)? });

@@ -113,6 +113,11 @@ pub struct Task<const D: usize> {
     pub units: Units,
 }
 
+/// The most forced waypoints and obstacles a task may give: each may add control
+/// points to the warp (an obstacle up to 16).
+pub const MAX_WAYPOINTS: usize = 500;
+pub const MAX_OBSTACLES: usize = 256;
+
 impl TaskFile {
     pub fn parse(file: &str, text: &str) -> Result<Self, FileError> {
         let raw: TaskFile = parse_versioned(file, text, Some(Kind::Task))?;
@@ -133,6 +138,8 @@ impl TaskFile {
         if let Err(PlanError::BadParam { name, value, want }) = params.validate() {
             return Err(FileError::new(file, format!("params.{name}"), format!("must be {want}, got {value}")));
         }
+        super::at_most(file, "waypoints", &self.waypoints, MAX_WAYPOINTS)?;
+        super::at_most(file, "obstacles", &self.obstacles, MAX_OBSTACLES)?;
         Ok(Task {
             start: point(file, "start", &self.start)?,
             features: features(file, &self.features)?,

@@ -67,6 +67,12 @@ pub enum PlanError {
     UnmetWaypoints(Vec<Unmet>),
     #[error("forced waypoint {waypoint} lies inside obstacle {obstacle} (within its margin): the path cannot both pass it and keep clear")]
     WaypointInObstacle { waypoint: usize, obstacle: usize },
+    #[error(
+        "{controls} control points over a template of {points} points: the warp would take {} values, over the {} it may (and at most {} control points); \
+         give fewer features, waypoints or obstacles, or a template with fewer points",
+        controls * points, crate::plan::MAX_KERNEL_VALUES, crate::plan::MAX_CONTROL_POINTS
+    )]
+    TooManyControls { controls: usize, points: usize },
     #[error("the task's start lies inside obstacle {obstacle} (with its margin): no path from there is clear")]
     StartInObstacle { obstacle: usize },
     #[error("the path cannot get clear of obstacle {obstacle}: its step from point {index} stays {depth:.4} inside it (with its margin) after {tries} tries")]

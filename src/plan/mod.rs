@@ -294,6 +294,11 @@ fn square_to<const D: usize>(v: &Point<D>) -> Point<D> {
     perp / perp.norm()
 }
 
+/// The most control points a warp takes (its fit is cubic in them), and the most
+/// kernel values (control points times template points, 8 bytes each) it may hold.
+pub const MAX_CONTROL_POINTS: usize = 1024;
+pub const MAX_KERNEL_VALUES: usize = 1 << 25;
+
 /// Points pushed out of obstacles at most this many times an obstacle, before the
 /// path counts as blocked.
 const TRIES_AN_OBSTACLE: usize = 16;
@@ -373,6 +378,10 @@ impl<const D: usize> Planner<D> {
         let tol = params.tolerance();
         let mut path = Vec::with_capacity(template.len());
         loop {
+            let n = self.controls.len();
+            if n > MAX_CONTROL_POINTS || n.saturating_mul(template.len()) > MAX_KERNEL_VALUES {
+                return Err(PlanError::TooManyControls { controls: n, points: template.len() });
+            }
             let warp = Warp::fit(&self.controls, params.lambda)?;
             warp.apply_cached(template, &mut self.kernels, &mut self.warped);
             // one pass for the checks that follow (NaN leaves no mark on a box, so it has its own)
