@@ -19,6 +19,19 @@ pub enum MetricsError {
     Empty(&'static str),
     #[error("{which} path point {index} is not finite")]
     NonFinite { which: &'static str, index: usize },
+    #[error("the mean squared difference overflows: the paths lie too far apart to score (of the order of 1e154 and more)")]
+    Overflow,
+}
+
+/// The power of two at or above the largest coordinate of `paths` (1 for none):
+/// dividing by it is exact, and keeps every sum of squares below overflow.
+fn power_of_two_above<'a, const D: usize>(paths: impl Iterator<Item = &'a Point<D>>) -> f64 {
+    let most = paths.flat_map(|p| p.iter().map(|v| v.abs())).fold(0.0f64, f64::max);
+    if most > 0.0 {
+        2f64.powi(most.log2().ceil() as i32)
+    } else {
+        1.0
+    }
 }
 
 /// MSD and R of `candidate` against `reference`.
@@ -32,20 +45,31 @@ pub fn score<const D: usize>(reference: &[Point<D>], candidate: &[Point<D>]) -> 
         }
     }
     let n = reference.len().max(candidate.len());
-    let a = resample(reference, n);
-    let b = resample(candidate, n);
-    let msd = a.iter().zip(&b).map(|(p, q)| (p - q).norm_squared()).sum::<f64>() / n as f64;
-
-    let mean_a = a.iter().sum::<Point<D>>() / n as f64;
-    let mean_b = b.iter().sum::<Point<D>>() / n as f64;
-    let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
-    for (p, q) in a.iter().zip(&b) {
-        let (da, db) = (p - mean_a, q - mean_b);
-        ab += da.dot(&db);
-        aa += da.norm_squared();
-        bb += db.norm_squared();
+    // both paths in units of one power of two, so that no square overflows (1e160 would)
+    let unit = power_of_two_above(reference.iter().chain(candidate));
+    let scaled = |path: &[Point<D>]| path.iter().map(|p| p / unit).collect::<Vec<_>>();
+    let a = resample(&scaled(reference), n);
+    let b = resample(&scaled(candidate), n);
+    let msd = a.iter().zip(&b).map(|(p, q)| (p - q).norm_squared()).sum::<f64>() / n as f64 * unit * unit;
+    if !msd.is_finite() {
+        return Err(MetricsError::Overflow);
     }
-    // apart, so that large coordinates do not overflow the product
+
+    // R does not change with either path's scale: each centred in its own units,
+    // so that one path far smaller than the other does not vanish below the smallest float
+    let centred = |path: &[Point<D>]| {
+        let mean = path.iter().sum::<Point<D>>() / n as f64;
+        let d: Vec<Point<D>> = path.iter().map(|p| p - mean).collect();
+        let own = power_of_two_above(d.iter());
+        d.into_iter().map(|v| v / own).collect::<Vec<_>>()
+    };
+    let (da, db) = (centred(&a), centred(&b));
+    let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+    for (p, q) in da.iter().zip(&db) {
+        ab += p.dot(q);
+        aa += p.norm_squared();
+        bb += q.norm_squared();
+    }
     let denom = aa.sqrt() * bb.sqrt();
     let r = (denom > 0.0).then(|| (ab / denom).clamp(-1.0, 1.0));
     Ok(Score { msd, r, n })
@@ -123,6 +147,21 @@ mod tests {
         assert!(score(&a, &up).unwrap().r.unwrap().abs() < 1e-12);
         // a single point has no spread
         assert_eq!(score(&a, &[p(1.0, 1.0)]).unwrap().r, None);
+    }
+
+    #[test]
+    fn huge_and_tiny_coordinates_score_as_their_shapes_do() {
+        // spreads whose squares overflow, and a difference far below them
+        let (wide, nudged) = ([p(1e160, 0.0), p(-1e160, 0.0)], [p(1e160, 1.0), p(-1e160, 0.0)]);
+        let s = score(&wide, &nudged).unwrap();
+        assert!((s.r.unwrap() - 1.0).abs() < 1e-12 && (s.msd - 0.5).abs() < 1e-12, "{s:?}");
+        // one path 1e200 times the other's size, running the other way: R is -1
+        let s = score(&[p(1e200, 0.0), p(-1e200, 0.0)], &[p(0.0, 0.0), p(-1.0, 0.0)]);
+        assert!(matches!(s, Err(MetricsError::Overflow)), "{s:?}");
+        let s = score(&[p(1e100, 0.0), p(-1e100, 0.0)], &[p(0.0, 0.0), p(-1.0, 0.0)]).unwrap();
+        assert!((s.r.unwrap() - 1.0).abs() < 1e-12 && s.msd.is_finite(), "{s:?}");
+        let s = score(&[p(1e-200, 0.0), p(-1e-200, 0.0)], &[p(-1e100, 0.0), p(1e100, 0.0)]).unwrap();
+        assert!((s.r.unwrap() + 1.0).abs() < 1e-12, "{s:?}");
     }
 
     #[test]
