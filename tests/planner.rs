@@ -392,6 +392,25 @@ fn nearly_collinear_or_coincident_controls_fall_back_to_the_similarity_and_say_s
         control(P2::new(100.0, 80.0), P2::new(100.0, 80.0), "c"),
     ];
     assert_eq!(Warp::fit(&close, 0.0).expect("warp").kind(), WarpKind::Similarity);
+    // exactly on a line: no spline at all, and the similarity misses the middle one
+    let on_line = [
+        control(P2::new(0.0, 0.0), P2::new(0.0, 0.0), "a"),
+        control(P2::new(100.0, 0.0), P2::new(100.0, 30.0), "b"),
+        control(P2::new(200.0, 0.0), P2::new(200.0, 0.0), "c"),
+    ];
+    let w = Warp::fit(&on_line, 0.0).expect("warp");
+    assert!(w.kind() != WarpKind::Tps && w.condition() == f64::INFINITY, "{:?} {}", w.kind(), w.condition());
+    // on a line in both scenes, the second twice the first: the similarity is exact, the condition 1
+    let copy: Vec<Control<2>> = on_line.iter().map(|c| Control { to: c.from * 2.0, ..c.clone() }).collect();
+    let w = Warp::fit(&copy, 0.0).expect("warp");
+    assert_eq!(w.condition(), 1.0);
+    assert!((w.apply(&P2::new(100.0, 0.0)) - P2::new(200.0, 0.0)).norm() < 1e-9);
+    // in 3-D three points always lie in a plane: condition 1 only when the similarity meets them
+    let c3 = |from: [f64; 3], to: [f64; 3], name: &str| Control { from: Point::<3>::from(from), to: Point::<3>::from(to), label: Label::Feature(name.into()) };
+    let bent = [c3([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], "a"), c3([1.0, 0.0, 0.0], [1.0, 0.0, 0.0], "b"), c3([0.0, 1.0, 0.0], [0.0, 1.0, 0.5], "c")];
+    assert_eq!(Warp::fit(&bent, 0.0).expect("warp").condition(), f64::INFINITY);
+    let moved: Vec<Control<3>> = bent.iter().map(|c| Control { to: c.from + Point::<3>::new(0.1, 0.2, 0.3), ..c.clone() }).collect();
+    assert_eq!(Warp::fit(&moved, 0.0).expect("warp").condition(), 1.0);
     // the planner says so in the plan
     let features: Vec<Feature<2>> = line.iter().map(|c| Feature { name: c.label.to_string(), pos: c.from }).collect();
     let task: Vec<Feature<2>> = line.iter().map(|c| Feature { name: c.label.to_string(), pos: c.to }).collect();

@@ -110,12 +110,19 @@ impl<const D: usize> Warp<D> {
         let largest = eigen.eigenvalues.max();
         let rank = eigen.eigenvalues.iter().filter(|&&e| e > 1e-12 * largest).count();
 
-        if rank <= 1 {
-            let axis = Point::from_column_slice(eigen.eigenvectors.column(eigen.eigenvalues.imax()).as_slice());
-            return Ok(Self::collinear_similarity(&unique, mean, axis, controls.len()));
-        }
         if rank < D {
-            return Ok(Self::similarity(&unique, controls.len()));
+            let fallback = if rank <= 1 {
+                let axis = Point::from_column_slice(eigen.eigenvectors.column(eigen.eigenvalues.imax()).as_slice());
+                Self::collinear_similarity(&unique, mean, axis, controls.len())
+            } else {
+                Self::similarity(&unique, controls.len())
+            };
+            // on a line (in 3-D, in a plane) no spline is defined: the condition is
+            // infinite, unless the similarity passes through every point anyway
+            // (two points, or a scene that is a similar copy of the demonstration's)
+            let tol = coincidence_tolerance(controls.iter().flat_map(|c| [&c.from, &c.to])) * 1e3;
+            let exact = unique.iter().all(|c| (fallback.apply(&c.from) - c.to).norm() <= tol);
+            return Ok(Warp { condition: if exact { 1.0 } else { f64::INFINITY }, ..fallback });
         }
         let condition = condition(&eigen.eigenvalues, &unique, scale);
         if condition > CONDITION_LIMIT {
