@@ -334,7 +334,12 @@ fn errors_say_what_to_do() {
     let dir = Dir::new();
     // a misspelt feature: the template's names and the nearest
     let task = TASK.replace(r#""name":"cup""#, r#""name":"cupp""#);
-    assert_one_line_error(&plan_in(&dir, TEMPLATE, &task, &[]), &["\"cupp\" matches none", "(cup, box, pen)", "nearest is \"cup\""]);
+    assert_one_line_error(&plan_in(&dir, TEMPLATE, &task, &[]), &["\"cupp\" matches none", "(\"cup\", \"box\", \"pen\")", "nearest is \"cup\""]);
+    // a template name holding an escape sequence is quoted, never sent to the terminal raw
+    let odd = TEMPLATE.replace(r#""name":"pen""#, r#""name":"p\u001b[2Jen""#);
+    let out = plan_in(&dir, &odd, &task, &[]);
+    assert_one_line_error(&out, &["\"p\\u{1b}[2Jen\""]);
+    assert!(!out.stderr.contains(&0x1b), "a raw escape reached stderr");
     // a template given as the task, and the reverse
     assert_one_line_error(&plan_in(&dir, TEMPLATE, TEMPLATE, &[]), &["k.json", "this is a template", "--template"]);
     assert_one_line_error(&plan_in(&dir, TASK, TASK, &[]), &["t.json", "this is a task", "--task"]);

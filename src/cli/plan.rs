@@ -197,7 +197,8 @@ fn unmatched_feature(task_name: &str, i: usize, name: &str, names: &[&str], temp
     let whose = if templates == 1 { "the template's" } else { "any template's" };
     let nearest = names.iter().min_by_key(|n| crate::files::edit_distance(name, n));
     let hint = match nearest {
-        Some(n) => format!(" ({}); the nearest is {n:?}", names.join(", ")),
+        // quoted as the task's name is: a name may hold control characters, which reach a terminal raw
+        Some(n) => format!(" ({}); the nearest is {n:?}", names.iter().map(|n| format!("{n:?}")).collect::<Vec<_>>().join(", ")),
         None => " (the template has no features)".to_string(),
     };
     format!("{task_name}: features[{i}].name: {name:?} matches none of {whose} features{hint}")
