@@ -80,7 +80,12 @@ fn write_set(dir: &Path, per: usize, via: bool) {
         let features: Vec<(&str, [f64; 2])> = FEATURES.iter().map(|(n, p)| (*n, moved(*p, angle, shift))).collect();
         let waypoints: Vec<[f64; 2]> = waypoint.filter(|_| via).map(|w| moved(w, angle, shift)).into_iter().collect();
         let name = format!("{experiment}-{:02}", k % per);
-        std::fs::write(dir.join(format!("{name}.json")), template(&name, experiment, &path, &features, &waypoints)).expect("write");
+        let mut text = template(&name, experiment, &path, &features, &waypoints);
+        if k == 1 {
+            // pixels all the same, said or not
+            text = text.replace("\"units\":\"px\",", "");
+        }
+        std::fs::write(dir.join(format!("{name}.json")), text).expect("write");
     }
 }
 
@@ -112,10 +117,27 @@ fn eval_cross_validates_a_set_like_the_paper_s_experiment_a() {
     std::fs::write(set.join("broken.json"), "{\"version\": 1, \"name\": ").expect("write");
     std::fs::write(set.join("zz-3d.json"), "{\"version\":1,\"name\":\"z\",\"dim\":3,\"experiment\":\"moved\",\"path\":[[0,0,0]]}").expect("write");
     std::fs::write(set.join("unlabelled.json"), "{\"version\":1,\"name\":\"u\",\"dim\":2,\"units\":\"px\",\"path\":[[0,0],[1,1]]}").expect("write");
+    // files that would be refused only when planned: a bad waypoint, a duplicate feature
+    std::fs::write(
+        set.join("bad-waypoint.json"),
+        "{\"version\":1,\"name\":\"w\",\"dim\":2,\"experiment\":\"moved\",\"path\":[[0,0],[1,1]],\"waypoints\":[[1]]}",
+    )
+    .expect("write");
+    std::fs::write(
+        set.join("twice.json"),
+        "{\"version\":1,\"name\":\"d\",\"dim\":2,\"experiment\":\"moved\",\"path\":[[0,0],[1,1]],\"features\":[{\"name\":\"a\",\"pos\":[0,0]},{\"name\":\"a\",\"pos\":[1,0]}]}",
+    )
+    .expect("write");
     let run = eval(&set, &out, "2");
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{err}");
-    for name in ["broken.json", "zz-3d.json: dim 3", "unlabelled.json: experiment"] {
+    for name in [
+        "broken.json",
+        "zz-3d.json: 3-D in m, but the set is 2-D in px",
+        "unlabelled.json: experiment",
+        "bad-waypoint.json: waypoints[0]",
+        "twice.json: features[1].name",
+    ] {
         assert!(err.lines().any(|l| l.starts_with("mimic eval: skipped") && l.contains(name)), "{name} not reported: {err}");
     }
 

@@ -82,11 +82,20 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
                 continue;
             }
         };
-        let first = loaded.first().map(|(_, f)| (f.dim, f.declared_units().map(str::to_string)));
+        // what a file is in, said or not: "px" and no units are the same in 2-D
+        let units_of = |f: &TemplateFile| f.declared_units().and_then(Units::parse).unwrap_or(Units::default_for(f.dim));
+        let first = loaded.first().map(|(_, f)| (f.dim, units_of(f)));
+        // what planning would refuse later, found now: a bad file is skipped, not the end of the run
+        let usable = match file.dim {
+            2 => file.typed::<2>(&name).and(file.waypoints::<2>(&name)).map(|_| ()),
+            _ => file.typed::<3>(&name).and(file.waypoints::<3>(&name)).map(|_| ()),
+        };
         if file.experiment().is_none() {
             skipped.push(format!("{name}: experiment: missing; every demonstration of a set needs its label"));
-        } else if let Some((dim, units)) = first.filter(|(dim, units)| *dim != file.dim || units.as_deref() != file.declared_units()) {
-            skipped.push(format!("{name}: dim {} in {:?}, but the set is dim {dim} in {units:?}", file.dim, file.declared_units()));
+        } else if let Err(e) = usable {
+            skipped.push(e.to_string());
+        } else if let Some((dim, units)) = first.filter(|(dim, units)| *dim != file.dim || *units != units_of(&file)) {
+            skipped.push(format!("{name}: {}-D in {}, but the set is {dim}-D in {}", file.dim, units_of(&file).as_str(), units.as_str()));
         } else {
             loaded.push((name, file));
         }
