@@ -209,4 +209,16 @@ fn eval_refuses_what_it_cannot_evaluate() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no demonstrations"), "{out:?}");
     let out = eval(work.path(), &work.path().join("o"), "0");
     assert!(String::from_utf8_lossy(&out.stderr).contains("--jobs"), "{out:?}");
+    // settings no plan can meet: every case fails, and the run says why
+    let set = work.path().join("set");
+    std::fs::create_dir_all(&set).expect("dir");
+    write_set(&set, 1, false);
+    let out = Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .args(["eval", "--lattice", "100", "--relax-radius", "100", "--jobs", "1", "--out"])
+        .arg(work.path().join("coarse"))
+        .arg(&set)
+        .output()
+        .expect("mimic eval");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("mimic eval: 9 plan(s) failed: lattice 100 and relax_radius 100 are coarse"), "{err}");
 }

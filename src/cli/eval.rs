@@ -141,6 +141,9 @@ fn evaluate<const D: usize>(loaded: &[(String, TemplateFile)], params: Params, u
     demos.sort_by(|a, b| (&a.experiment, &a.name).cmp(&(&b.experiment, &b.name)));
     let n = demos.len();
     let done = AtomicUsize::new(0);
+    // why the plans that failed did: reasons alike but for their figures counted as one,
+    // with the first of them as its example
+    let reasons = std::sync::Mutex::new(std::collections::BTreeMap::<String, (usize, String)>::new());
     let cells: Vec<Cell> = std::thread::scope(|s| {
         let progress = std::io::stderr().is_terminal().then(|| s.spawn(|| show_progress(&done, n * n)));
         let cells = (0..n * n)
@@ -148,7 +151,11 @@ fn evaluate<const D: usize>(loaded: &[(String, TemplateFile)], params: Params, u
             .map_init(Planner::<D>::default, |planner, k| {
                 let cell = case(planner, &demos[k / n], &demos[k % n], params);
                 done.fetch_add(1, Ordering::Relaxed);
-                cell
+                cell.map_err(|why| {
+                    let kind: String = why.chars().filter(|c| !c.is_ascii_digit() && *c != '.').collect();
+                    reasons.lock().unwrap_or_else(|p| p.into_inner()).entry(kind).or_insert((0, why)).0 += 1;
+                })
+                .ok()
             })
             .collect();
         if let Some(p) = progress {
@@ -156,16 +163,25 @@ fn evaluate<const D: usize>(loaded: &[(String, TemplateFile)], params: Params, u
         }
         cells
     });
+    let mut reasons: Vec<(usize, String)> = reasons.into_inner().unwrap_or_else(|p| p.into_inner()).into_values().collect();
+    reasons.sort_by(|a, b| b.0.cmp(&a.0).then_with(|| a.1.cmp(&b.1)));
+    for (count, why) in reasons.iter().take(5) {
+        eprintln!("mimic eval: {count} plan(s) failed: {why}");
+    }
+    if reasons.len() > 5 {
+        eprintln!("mimic eval: and {} other reason(s)", reasons.len() - 5);
+    }
     write_outputs(&demos, &cells, units, out)
 }
 
-/// Demonstration `input` planned for the scene of `scene`, scored against `scene`'s path.
-fn case<const D: usize>(planner: &mut Planner<D>, input: &Demo<D>, scene: &Demo<D>, params: Params) -> Cell {
+/// Demonstration `input` planned for the scene of `scene`, scored against `scene`'s
+/// path; or why it could not be (the plan's or the score's error).
+fn case<const D: usize>(planner: &mut Planner<D>, input: &Demo<D>, scene: &Demo<D>, params: Params) -> Result<(f64, Option<f64>), String> {
     let (features, _) = correspond(&input.features, &scene.features);
     let problem = Problem { template: &input.path, start: scene.path[0], features: &features, waypoints: &scene.waypoints, params };
-    let plan = planner.plan(&problem).ok()?;
-    let s = score(&scene.path, &plan.path).ok()?;
-    Some((s.msd, s.r))
+    let plan = planner.plan(&problem).map_err(|e| e.to_string())?;
+    let s = score(&scene.path, &plan.path).map_err(|e| e.to_string())?;
+    Ok((s.msd, s.r))
 }
 
 fn show_progress(done: &AtomicUsize, total: usize) {
