@@ -539,11 +539,24 @@ fn plot_draws_the_template_the_task_its_clouds_and_the_plan() {
     let out = mimic(&[&arg("plot"), &arg("--template"), &t, &arg("--task"), &k, &arg("--plan"), &p, &arg("-o"), &fig]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(std::fs::read_to_string(&fig).expect("svg").contains("the plan drawn is the file's"));
-    let broken = dir.file("broken.json", r#"{"path": [[1, 2], [3, "x"]]}"#);
+    let broken = dir.file("broken.json", r#"{"version": 1, "path": [[1, 2], [3, "x"]]}"#);
     assert_one_line_error(
         &mimic(&[&arg("plot"), &arg("--template"), &t, &arg("--task"), &k, &arg("--plan"), &broken, &arg("-o"), &fig]),
         &["broken.json", "path[1]"],
     );
+    // a fine lattice (r/h = 31, 3,000 points a cloud): the close up draws each
+    // lattice point once and thins its clouds to fit; --clouds 0 draws none in the scene
+    let fine = dir.file("fine.json", &TASK.replace(r#""params":{"relax_radius":1.0,"lattice":0.5}"#, r#""params":{"relax_radius":2.5,"lattice":0.08}"#));
+    let out = mimic(&[&arg("plot"), &arg("--template"), &t, &arg("--task"), &fine, &arg("--clouds"), &arg("0"), &arg("-o"), &fig]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dots = std::fs::read_to_string(&fig).expect("svg").matches("fill=\"#9ca3af\"/>").count();
+    assert!(dots > 1000 && dots <= 20_000, "{dots} candidate dots");
+    // a plan file that is not one: a word among the numbers, or no points
+    for bad in [r#"{"version": 1, "path": [[1, "x", 2], [3, 4]]}"#, r#"{"version": 1, "path": []}"#] {
+        let p = dir.file("bad-plan.json", bad);
+        let out = mimic(&[&arg("plot"), &arg("--template"), &t, &arg("--task"), &k, &arg("--plan"), &p, &arg("-o"), &fig]);
+        assert_eq!(out.status.code(), Some(1), "{bad}: {out:?}");
+    }
     // a name with a control character and XML's own characters: still well-formed XML
     let odd = dir.file("odd.json", &TEMPLATE.replace(r#"{"name":"pen","pos":[6,-2]}"#, r#"{"name":"pen","pos":[6,-2]},{"name":"o\u0002d<&>","pos":[3,-4]}"#));
     assert!(std::fs::read_to_string(&odd).expect("odd").contains("\\u0002"));

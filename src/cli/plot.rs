@@ -53,22 +53,14 @@ pub fn run(args: PlotArgs) -> Result<(), String> {
     Ok(())
 }
 
-/// The path of a plan file, each point as its coordinates.
+/// The path of a plan file (or any path `mimic score` reads), each point as its coordinates.
 fn read_plan(path: &std::path::Path, dim: usize) -> Result<Vec<Vec<f64>>, String> {
-    let name = path.display();
-    let v: serde_json::Value = serde_json::from_str(&super::read_text(path)?).map_err(|e| format!("{name}: not JSON: {e}"))?;
-    let points = v.get("path").and_then(|p| p.as_array()).ok_or_else(|| format!("{name}: path: missing or not a list"))?;
-    points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let c: Option<Vec<f64>> = p.as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect());
-            match c {
-                Some(c) if c.len() == dim && c.iter().all(|x| x.is_finite()) => Ok(c),
-                _ => Err(format!("{name}: path[{i}]: not {dim} finite numbers")),
-            }
-        })
-        .collect()
+    let name = path.display().to_string();
+    let points = crate::files::read_points(&name, &super::read_text(path)?).map_err(|e| e.to_string())?;
+    if points.dim != dim {
+        return Err(format!("{name}: {}-D points, but the task is {dim}-D", points.dim));
+    }
+    Ok(points.coords)
 }
 
 /// What the figure draws, in the files' coordinates, projected to the drawing plane.
@@ -101,7 +93,7 @@ fn figure<const D: usize>(
     let scene = Scene { path: planned, features: task.features.iter().map(|f| (f.name.clone(), flat(&f.pos))).collect() };
     let (r, h) = (task.params.relax_radius, task.params.lattice);
     let every = (warped.len() / clouds.max(1)).max(1);
-    let candidates: Vec<[f64; 2]> = warped.iter().skip(every / 2).step_by(every).flat_map(|w| lattice_ball(w, r, h)).collect();
+    let candidates: Vec<[f64; 2]> = warped.iter().skip(every / 2).step_by(every).take(clouds).flat_map(|w| lattice_ball(w, r, h)).collect();
     let mut right = Drawing::default();
     right.paths.push((warped.iter().map(flat).collect(), "#888", true));
     right.dots = candidates;
@@ -115,7 +107,16 @@ fn figure<const D: usize>(
     let reach = 8.0 * r.max(h);
     let near = |p: &[f64; 2]| (p[0] - centre[0]).abs() <= reach && (p[1] - centre[1]).abs() <= reach;
     let mut zoom = Drawing { view: Some(([centre[0] - reach, centre[1] - reach], [centre[0] + reach, centre[1] + reach])), ..Drawing::default() };
-    zoom.dots = warped.iter().filter(|w| near(&flat(w))).flat_map(|w| lattice_ball(w, r, h)).collect();
+    // each lattice point once, and the clouds thinned until they fit MAX_DOTS (a cloud at
+    // r/h = 31 is 3,000 points, and a close up holds hundreds of clouds)
+    let in_view: Vec<&Point<D>> = warped.iter().filter(|w| near(&flat(w))).collect();
+    for stride in (0..).map(|k| 1usize << k) {
+        let mut seen = std::collections::HashSet::new();
+        zoom.dots = in_view.iter().step_by(stride).flat_map(|w| lattice_ball(w, r, h)).filter(|p| seen.insert((p[0].to_bits(), p[1].to_bits()))).collect();
+        if zoom.dots.len() <= MAX_DOTS || stride >= in_view.len() {
+            break;
+        }
+    }
     zoom.paths = right.paths.clone();
     zoom.waypoints = right.waypoints.clone();
     zoom.obstacles = right.obstacles.clone();
@@ -137,6 +138,9 @@ fn figure<const D: usize>(
         y_down,
     ))
 }
+
+/// The most candidate points a close up draws.
+const MAX_DOTS: usize = 20_000;
 
 /// The lattice points within `r` of `w`, projected.
 fn lattice_ball<const D: usize>(w: &Point<D>, r: f64, h: f64) -> Vec<[f64; 2]> {
