@@ -203,6 +203,10 @@ fn bad_score_inputs_are_one_line_errors() {
     }
     let out = mimic(&[&arg("score"), &good, &dir.path("missing.csv")]);
     assert_one_line_error(&out, &["missing.csv", "cannot read"]);
+    // a byte-order mark before the JSON, as some editors write it, is no error
+    let bom = dir.file("bom.json", "\u{feff}{\"version\":1,\"path\":[[0,0],[1,1]]}");
+    let out = mimic(&[&arg("score"), &good, &bom]);
+    assert!(out.status.success(), "{out:?}");
 }
 
 #[test]
@@ -340,6 +344,13 @@ fn errors_say_what_to_do() {
     let out = plan_in(&dir, &odd, &task, &[]);
     assert_one_line_error(&out, &["\"p\\u{1b}[2Jen\""]);
     assert!(!out.stderr.contains(&0x1b), "a raw escape reached stderr");
+    // a negative number after a flag is a value to refuse, not another flag
+    let t = dir.file("t.json", TEMPLATE);
+    let k = dir.file("k.json", TASK);
+    assert_one_line_error(
+        &mimic(&[&arg("plan"), &arg("--template"), &t, &arg("--task"), &k, &arg("--relax-radius"), &arg("-1")]),
+        &["relax_radius", "positive", "-1"],
+    );
     // a template given as the task, and the reverse
     assert_one_line_error(&plan_in(&dir, TEMPLATE, TEMPLATE, &[]), &["k.json", "this is a template", "--template"]);
     assert_one_line_error(&plan_in(&dir, TASK, TASK, &[]), &["t.json", "this is a task", "--task"]);
@@ -488,7 +499,12 @@ fn a_task_s_obstacles_are_kept_clear_and_bad_ones_are_named() {
     );
     let out = plan(&dir, TEMPLATE, &task);
     assert!(out.status.success(), "{out:?}");
-    for (bad, says) in [("\"half\":[1,1],\"radius\":1", "not both"), ("\"half\":[1,0]", "positive"), ("\"half\":[1,1],\"rotation_deg\":[1,2,3]", "one angle")] {
+    for (bad, says) in [
+        ("\"half\":[1,1],\"radius\":1", "not both"),
+        ("\"margin\":1", "give a radius (a disc or sphere) or half (a box)"),
+        ("\"half\":[1,0]", "positive"),
+        ("\"half\":[1,1],\"rotation_deg\":[1,2,3]", "one angle"),
+    ] {
         let task = TASK.replace("\"waypoints\":[[6,7]],", &format!("\"waypoints\":[[6,7]],\"obstacles\":[{{\"center\":[3,3],{bad}}}],"));
         assert_one_line_error(&plan(&dir, TEMPLATE, &task), &["obstacles[0]", says]);
     }

@@ -86,8 +86,13 @@ fn xml_escape(s: &str) -> String {
     out
 }
 
+/// A file's text, without the byte-order mark some editors put first.
 fn read_text(path: &Path) -> Result<String, String> {
-    std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))
+    let mut text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    if text.starts_with('\u{feff}') {
+        text.drain(..'\u{feff}'.len_utf8());
+    }
+    Ok(text)
 }
 
 /// Writes through a temporary file in the same folder, so a reader never sees half a file.

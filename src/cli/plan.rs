@@ -41,18 +41,18 @@ pub struct PlanArgs {
     pub csv: Option<PathBuf>,
     /// r, in the files' units: a point's candidates are the lattice points within r of its
     /// warped position. Default 2 px, 0.005 m, 5 mm.
-    #[arg(long, value_name = "R")]
+    #[arg(long, value_name = "R", allow_negative_numbers = true)]
     pub relax_radius: Option<f64>,
     /// h, in the files' units: the candidate lattice's spacing; (2r/h + 1)^dim may not pass
     /// 4096. Default 1 px, 0.0025 m, 2.5 mm.
-    #[arg(long, value_name = "H")]
+    #[arg(long, value_name = "H", allow_negative_numbers = true)]
     pub lattice: Option<f64>,
     /// Thin-plate-spline regularisation (>= 0); 0 passes exactly through the control points.
     /// Default 0.
-    #[arg(long, value_name = "L")]
+    #[arg(long, value_name = "L", allow_negative_numbers = true)]
     pub lambda: Option<f64>,
     /// How close the path must pass each forced waypoint, in the files' units. Default: r.
-    #[arg(long, value_name = "D")]
+    #[arg(long, value_name = "D", allow_negative_numbers = true)]
     pub waypoint_tolerance: Option<f64>,
     /// Make every warning an error (exit 1), as the daemon plans.
     #[arg(long)]

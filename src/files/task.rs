@@ -57,7 +57,8 @@ impl RawObstacle {
                 }
                 Ok(Obstacle::cuboid(centre, half, rotation::<D>(file, &field("rotation_deg"), &self.rotation_deg)?, self.margin))
             }
-            _ => Err(FileError::new(file, format!("obstacles[{i}]"), "give a radius (a disc or sphere) or half (a box), not both")),
+            (Some(_), Some(_)) => Err(FileError::new(file, format!("obstacles[{i}]"), "give a radius (a disc or sphere) or half (a box), not both")),
+            (None, None) => Err(FileError::new(file, format!("obstacles[{i}]"), "give a radius (a disc or sphere) or half (a box)")),
         }
     }
 }
