@@ -638,3 +638,16 @@ fn output_through_a_link_or_into_a_pipe_writes_there_and_replaces_neither() {
     assert!(std::fs::symlink_metadata(&fifo).expect("pipe").file_type().is_fifo(), "the pipe was replaced by a file");
     assert!(reader.join().expect("reader").expect("read").contains("\"path\""));
 }
+
+#[test]
+fn replay_refuses_waits_and_speeds_that_would_run_for_ever() {
+    let dir = Dir::new();
+    let rec = dir.path("rec");
+    std::fs::create_dir_all(&rec).expect("dir");
+    std::fs::write(rec.join("info.log"), "Type: Bottle;\nStamp: rx;\n").expect("info");
+    std::fs::write(rec.join("data.log"), "0 1.0 (hand 1 2)\n1 1e300 (hand 1 2)\n").expect("data");
+    for (flag, value, says) in [("--wait", "1e300", "--wait 1e300"), ("--speed", "1e-300", "the replay would take")] {
+        let out = mimic(&[&arg("replay"), &arg(flag), &arg(value), &rec]);
+        assert_one_line_error(&out, &[says]);
+    }
+}

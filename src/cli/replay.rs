@@ -38,15 +38,31 @@ pub struct ReplayArgs {
     pub name_server: Option<String>,
 }
 
+/// The longest gap between two messages that is kept: a stamp that jumps further
+/// (a clock set mid-recording, a hand-edited line) is played this long after the one before.
+const MAX_GAP: f64 = 10.0;
+/// The longest replay and wait accepted, seconds (a day).
+const LONGEST: f64 = 86_400.0;
+
 pub fn run(a: ReplayArgs) -> Result<(), String> {
     if !(a.speed >= 0.0 && a.speed.is_finite()) {
         return Err(format!("--speed {}: 0 or more", a.speed));
     }
-    if !(a.wait >= 0.0 && a.wait.is_finite()) {
-        return Err(format!("--wait {}: 0 or more seconds", a.wait));
+    if !(a.wait >= 0.0 && a.wait <= LONGEST) {
+        return Err(format!("--wait {:?}: 0 to {LONGEST} seconds", a.wait));
     }
     let dir = recording_in(&a.dir)?;
-    let entries = read(&dir)?;
+    let (data, stamps) = read(&dir)?;
+    let lines = index(&dir, &data, stamps)?;
+    let (at, long_gap) = schedule(&lines);
+    let total = at.iter().copied().fold(0.0f64, f64::max) / a.speed;
+    if a.speed > 0.0 && total > LONGEST {
+        return Err(format!("--speed {:?}: the replay would take {total:.1e} s, over a day", a.speed));
+    }
+    if let Some((i, gap)) = long_gap {
+        let gap = if gap < 1e6 { format!("{gap:.1}") } else { format!("{gap:.1e}") };
+        eprintln!("mimic replay: a gap of {gap} s before message {}: played {MAX_GAP} s after the one before, as every gap over {MAX_GAP} s", i + 1);
+    }
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| format!("cannot start the network runtime: {e}"))?;
     rt.block_on(async {
         let ns = NameServer::locate(a.name_server.as_deref(), None).map_err(|e| e.to_string())?;
@@ -56,25 +72,53 @@ pub fn run(a: ReplayArgs) -> Result<(), String> {
             let _ = port.close().await;
             return Err(e);
         }
-        eprintln!("mimic replay: {} messages from {} into {}", entries.len(), dir.display(), a.to);
+        eprintln!("mimic replay: {} messages from {} into {}", lines.len(), dir.display(), a.to);
         let started = Instant::now();
-        let t0 = entries.first().map_or(0.0, |e| e.stamp);
+        let mut sent = 0;
         let play = async {
-            for e in &entries {
+            for (&(_, line), t) in lines.iter().zip(&at) {
                 if a.speed > 0.0 {
                     // stamps that go back in time are sent at once
-                    tokio::time::sleep_until((started + Duration::from_secs_f64(((e.stamp - t0) / a.speed).max(0.0))).into()).await;
+                    tokio::time::sleep_until((started + Duration::from_secs_f64((t / a.speed).max(0.0))).into()).await;
                 }
+                // parsed again as it goes: the whole recording as values would take tens of times its text
+                let Ok(e) = dump::parse_data_line(line, stamps) else { continue };
                 port.write_waiting(&e.bottle).await;
+                sent += 1;
+                if port.output_count() == 0 {
+                    return Err(format!("{} closed the connection after {sent} of {} messages", a.to, lines.len()));
+                }
             }
+            Ok(())
         };
-        let why = tokio::select! {
-            _ = play => "the recording ended",
-            w = mimic_protocol::signal::ctrl_c_or_term() => w,
+        let end = tokio::select! {
+            r = play => r.map(|_| "the recording ended"),
+            w = mimic_protocol::signal::ctrl_c_or_term() => Ok(w),
         };
+        let closed = port.close().await.map_err(|e| e.to_string());
+        let why = end?;
         eprintln!("mimic replay: done in {:.1} s ({why})", started.elapsed().as_secs_f64());
-        port.close().await.map_err(|e| e.to_string())
+        closed
     })
+}
+
+/// When each line is played, seconds from the first, by its stamp: a stamp that
+/// goes back is played at once, and a gap over [`MAX_GAP`] is shortened to it. The
+/// first such gap comes back too (the line it comes before, and how long it was).
+fn schedule(lines: &[(f64, &str)]) -> (Vec<f64>, Option<(usize, f64)>) {
+    let mut at = Vec::with_capacity(lines.len());
+    let (mut t, mut first_long) = (0.0f64, None);
+    for (i, (stamp, _)) in lines.iter().enumerate() {
+        if i > 0 {
+            let gap = stamp - lines[i - 1].0;
+            if gap > MAX_GAP && first_long.is_none() {
+                first_long = Some((i, gap));
+            }
+            t += gap.min(MAX_GAP);
+        }
+        at.push(t);
+    }
+    (at, first_long)
 }
 
 /// `dir` itself when it holds a recording, else its one sub-folder that does.
@@ -94,19 +138,23 @@ fn recording_in(dir: &Path) -> Result<PathBuf, String> {
     }
 }
 
-/// Every Bottle of the recording; broken lines are reported and skipped.
-fn read(dir: &Path) -> Result<Vec<Entry>, String> {
+/// The recording's data and the stamps each line carries.
+fn read(dir: &Path) -> Result<(String, usize), String> {
     let text = |name: &str| super::read_text(&dir.join(name));
     let info = dump::parse_info(&text("info.log")?).map_err(|e| format!("{}: {e}", dir.join("info.log").display()))?;
     if info.kind != "Bottle" {
         return Err(format!("{}: a recording of {}, and only Bottles are replayed", dir.join("info.log").display(), info.kind));
     }
-    let data = text("data.log")?;
+    Ok((text("data.log")?, info.stamps))
+}
+
+/// Of each good line of `data`, its stamp and the line; broken lines are reported and skipped.
+fn index<'a>(dir: &Path, data: &'a str, stamps: usize) -> Result<Vec<(f64, &'a str)>, String> {
     let mut entries = Vec::new();
     let mut broken = 0;
     for (i, line) in data.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        match dump::parse_data_line(line, info.stamps) {
-            Ok(e) => entries.push(e),
+        match dump::parse_data_line(line, stamps) {
+            Ok(Entry { stamp, .. }) => entries.push((stamp, line)),
             Err(e) => {
                 broken += 1;
                 if broken <= 5 {
@@ -133,5 +181,16 @@ async fn connect(port: &Port, ns: &NameServer, to: &str, wait: Duration) -> Resu
             Err(_) if Instant::now() < deadline => tokio::time::sleep(Duration::from_millis(100)).await,
             Err(e) => return Err(format!("{to}: {e} (is a daemon running with --cameras.transport tracks?)")),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaps_past_the_cap_are_shortened_and_stamps_that_go_back_sent_at_once() {
+        let lines: Vec<(f64, &str)> = [5.0, 6.0, 5.5, 7.0, 1e10, 1e10 + 1.0, -5.0].iter().map(|&t| (t, "")).collect();
+        assert_eq!(schedule(&lines), (vec![0.0, 1.0, 0.5, 2.0, 12.0, 13.0, 13.0 - (1e10 + 6.0)], Some((4, 1e10 - 7.0))));
     }
 }
