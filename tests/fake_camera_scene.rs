@@ -137,12 +137,13 @@ fn the_loop_closes_through_the_cameras_with_the_fake_robot() {
     std::fs::write(&scene_file, scene_text).expect("scene");
     let (l, r) = (format!("loop-l-{}", std::process::id()), format!("loop-r-{}", std::process::id()));
     let mut left = FrameSubscriber::open(&l).expect("subscribe");
-    let _camera = Kill(
+    let mut camera = Kill(
         beside_mimic("mimic-fake-camera")
             .arg("--scene")
             .arg(&scene_file)
             .args(["--pair", &format!("{l},{r}"), "--follow", state, "--transport", "both", "--yarp-pair", "/test/cam/left,/test/cam/right"])
             .args(["--name", "/test/fakecam", "--name-server", &ns])
+            .stderr(std::process::Stdio::piped())
             .spawn()
             .expect("fake camera"),
     );
@@ -175,6 +176,16 @@ fn the_loop_closes_through_the_cameras_with_the_fake_robot() {
     // and the same pairs go out as YARP images, to a real yarp read
     let out = y.run_for("yarp", &["read", "/test/r", "/test/cam/left"], Duration::from_secs(5));
     assert!(out.lines().any(|l| l.starts_with("[mat] [rgb] (3 921600 8 640 480) {")), "{}", &out[..out.len().min(200)]);
+    // SIGTERM: the camera says so, unregisters its ports and exits cleanly
+    let _ = std::process::Command::new("kill").args(["-TERM", &camera.0.id().to_string()]).status();
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut camera.0.stderr.take().expect("stderr"), &mut err).expect("camera's stderr");
+    let status = camera.0.wait().expect("camera exit");
+    assert!(status.success() && err.contains("mimic-fake-camera: stopping (SIGTERM)"), "{status}: {err}");
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    for name in ["/test/fakecam/rpc", "/test/cam/left", "/test/cam/right"] {
+        assert!(rt.block_on(y.ns.query(name)).is_err(), "{name} still registered");
+    }
 }
 
 #[test]

@@ -125,8 +125,9 @@ fn run(args: &Args) -> Result<(), String> {
     let period = Duration::from_secs_f64(1.0 / rate);
     let start = Instant::now();
     let mut sequence = 0;
+    let stop = mimic_tools::stop_flag("mimic-fake-camera");
     for n in 0.. {
-        if args.count.is_some_and(|c| n >= c) {
+        if args.count.is_some_and(|c| n >= c) || stop.load(std::sync::atomic::Ordering::Relaxed) {
             break;
         }
         let mut h = header;
@@ -196,7 +197,8 @@ fn scene(args: &Args) -> Result<(), String> {
     let start = Instant::now();
     // `n` is the frame's slot in the scene's clock (start + n periods), `sent` the pairs sent
     let (mut n, mut sent) = (0u64, 0u64);
-    while args.count.is_none_or(|c| sent < c) {
+    let stop = mimic_tools::stop_flag("mimic-fake-camera");
+    while args.count.is_none_or(|c| sent < c) && !stop.load(std::sync::atomic::Ordering::Relaxed) {
         let (robot_hand, requests) = link.as_ref().map(|l| l.take()).unwrap_or_default();
         for r in requests {
             use mimic_tools::camera_link::SceneRequest;
