@@ -145,6 +145,25 @@ fn the_fake_robot_reports_what_it_dropped_and_closes_politely() {
     let mut arm = robot(&y, &dir.path().join("trace.csv"));
     y.run("yarp", &["write", "/test/bad", &format!("{PREFIX}/command:i")], "[go] [xyz] 1 (1 2)\n[tvel] (1)\n");
     std::thread::sleep(Duration::from_millis(500));
+    // a second arm of the same name is refused, and the first goes on
+    let ns = y.ns.addr.to_string();
+    let mut second = Kill(beside_mimic("mimic-fake-robot").args(["--name-server", &ns]).stderr(Stdio::piped()).spawn().expect("second robot"));
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let status = loop {
+        match second.0.try_wait().expect("second robot") {
+            Some(status) => break status,
+            None if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            None => panic!("a second fake robot of the same name started"),
+        }
+    };
+    let mut said = String::new();
+    std::io::Read::read_to_string(&mut second.0.stderr.take().expect("stderr"), &mut said).expect("second robot's stderr");
+    assert!(status.code() == Some(1) && said.contains("rpc:i is open already"), "{status:?}: {said}");
+    // a trace it cannot write fails before any name is taken
+    let bad = beside_mimic("mimic-fake-robot").args(["--name-server", &ns, "--robot", "other", "--trace", "/nonexistent/dir/t.csv"]).output().expect("robot");
+    assert_eq!(bad.status.code(), Some(1), "{}", String::from_utf8_lossy(&bad.stderr));
+    let rt = runtime();
+    assert!(rt.block_on(y.ns.query("/other/cartesianController/left_arm/rpc:i")).is_err(), "a failed start left its names");
     // SIGTERM: closing is sent, the names are unregistered, the count is reported
     let _ = Command::new("kill").args(["-TERM", &arm.0.id().to_string()]).status();
     let mut err = String::new();
@@ -152,6 +171,5 @@ fn the_fake_robot_reports_what_it_dropped_and_closes_politely() {
     let status = arm.0.wait().expect("robot exit");
     assert!(status.success(), "{err}");
     assert!(err.contains("2 malformed command(s) dropped"), "{err}");
-    let rt = runtime();
     assert!(rt.block_on(y.ns.query(&format!("{PREFIX}/rpc:i"))).is_err(), "rpc:i unregistered");
 }

@@ -179,6 +179,16 @@ impl NameServer {
         }
     }
 
+    /// Where a live program holds the name `port`, if one does: this server has
+    /// it and something accepts connections there (a name left by a program that
+    /// died answers nothing, and may be taken over). A connection closed before its
+    /// header is no message to the port it reaches.
+    pub async fn held(&self, port: &str) -> Option<std::net::SocketAddr> {
+        let at = self.query(port).await.ok()?.socket_addr()?;
+        let live = tokio::time::timeout(Duration::from_secs(1), TcpStream::connect(at)).await;
+        matches!(live, Ok(Ok(_))).then_some(at)
+    }
+
     pub async fn query(&self, name: &str) -> Result<Contact, NameError> {
         let lines = self.command(&format!("query {name}")).await?;
         lines.iter().find_map(|l| Contact::parse(l)).ok_or_else(|| NameError::Unknown(name.to_string()))

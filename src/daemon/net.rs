@@ -44,16 +44,6 @@ pub async fn serve_rpc(mut inbox: tokio::sync::mpsc::Receiver<mimic_protocol::po
     }
 }
 
-/// Where a live program holds the name `port`, if one does: the name server has
-/// it and something accepts connections there (a name left by a program that
-/// died answers nothing, and is taken over). A connection closed before its
-/// header is no message to the port it reaches.
-pub async fn held(ns: &NameServer, port: &str) -> Option<std::net::SocketAddr> {
-    let at = ns.query(port).await.ok()?.socket_addr()?;
-    let live = tokio::time::timeout(Duration::from_secs(1), tokio::net::TcpStream::connect(at)).await;
-    matches!(live, Ok(Ok(_))).then_some(at)
-}
-
 pub async fn signals(ctl: Sender<Input>) {
     let why = mimic_protocol::signal::ctrl_c_or_term().await;
     let _ = ctl.send(Input::Quit(why));

@@ -72,7 +72,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let open_with = |port: String, opts: PortOptions| rt.block_on(Port::open(&port, ns.clone(), opts)).map_err(|e| format!("{port}: {e}"));
     let open = |port: String| open_with(port, opts.clone());
     // a second daemon of the same name would take the arm's commands from the first
-    if let Some(at) = rt.block_on(net::held(&ns, &format!("{name}/rpc:i"))) {
+    if let Some(at) = rt.block_on(ns.held(&format!("{name}/rpc:i"))) {
         return Err(format!("{name}/rpc:i is open already, at {at} (another mimic daemon?): stop that one, or start this one with another --name"));
     }
     let (rpc_port, rpc_inbox) = open(format!("{name}/rpc:i"))?;

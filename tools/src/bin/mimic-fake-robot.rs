@@ -124,10 +124,7 @@ async fn run(args: &Args) -> Result<(), String> {
         let (ns, opts, name) = (ns.clone(), opts.clone(), format!("{prefix}/{suffix}"));
         async move { Port::open(&name, ns, opts).await.map_err(|e| format!("{name}: {e}")) }
     };
-    let (command, mut commands) = open("command:i").await?;
-    let (rpc, mut requests) = open("rpc:i").await?;
-    let (state, _) = open("state:o").await?;
-    let (events, _) = open("events:o").await?;
+    // what can fail before any name is taken: a bad trace file leaves no port registered
     let trace = match &args.trace {
         Some(path) => {
             let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(|e| format!("--trace {}: {e}", path.display()))?);
@@ -136,6 +133,16 @@ async fn run(args: &Args) -> Result<(), String> {
         }
         None => None,
     };
+    // a second arm of the same name would take the first one's commands
+    if let Some(at) = ns.held(&format!("{prefix}/rpc:i")).await {
+        return Err(format!(
+            "{prefix}/rpc:i is open already, at {at} (another fake robot, or the real arm?): stop that one, or give another --robot or --part"
+        ));
+    }
+    let (command, mut commands) = open("command:i").await?;
+    let (rpc, mut requests) = open("rpc:i").await?;
+    let (state, _) = open("state:o").await?;
+    let (events, _) = open("events:o").await?;
     let mut robot = Robot {
         hand: Hand::new(&start, limits),
         started: Instant::now(),
