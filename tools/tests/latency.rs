@@ -36,6 +36,17 @@ fn mimic_latency_refuses_a_load_that_makes_no_sense() {
         .expect("run mimic-latency");
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("must be positive"));
+    // sizes no frame or message can have: refused before anything runs, never a table of losses
+    for (transport, size, says) in
+        [("iceoryx2", "1000000000000", "is no image"), ("iceoryx2", "16411", "is no image"), ("yarp", "100000000", "over what a YARP message carries")]
+    {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_mimic-latency"))
+            .args(["transport", "--transport", transport, "--size", size, "--count", "2"])
+            .output()
+            .expect("run mimic-latency");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.code() == Some(1) && err.contains(says) && out.stdout.is_empty(), "{size}: {err}");
+    }
 }
 
 #[test]

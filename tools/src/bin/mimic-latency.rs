@@ -175,6 +175,15 @@ fn transport(args: &TransportArgs) -> Result<(), String> {
     if !(args.load.rate > 0.0 && args.load.rate.is_finite()) || args.load.size == 0 || args.load.count == 0 {
         return Err("--size, --rate and --count must be positive".into());
     }
+    // refused here, not by the child that would publish it after the run has begun
+    let side = MAX_SIDE as usize;
+    if mono_width(args.load.size).is_none() {
+        return Err(format!("--size {} is no image of at most {side} x {side} pixels (one byte a pixel)", args.load.size));
+    }
+    let cap = PortOptions::default().max_message - 1024;
+    if args.transport.contains(&Transport::Yarp) && args.load.size > cap {
+        return Err(format!("--size {} is over what a YARP message carries here ({cap} bytes)", args.load.size));
+    }
     let ns = args.name_server.as_deref();
     // Checked before anything is measured, so that a missing name server skips YARP
     // with a note instead of throwing away what the other transports measured.
@@ -376,15 +385,22 @@ fn publish_wakeup(path: &str, load: &Load) -> Result<(), String> {
 }
 
 fn publish_iceoryx2(camera: &str, load: &Load) -> Result<(), String> {
-    // A mono image of exactly --size bytes, each side within what a frame may have.
     let side = MAX_SIDE as usize;
-    let width = (1..=side.min(load.size)).rev().find(|w| load.size.is_multiple_of(*w) && load.size / w <= side);
-    let Some(width) = width else { return Err(format!("--size {} is no image of at most {side} x {side} pixels", load.size)) };
+    let Some(width) = mono_width(load.size) else { return Err(format!("--size {} is no image of at most {side} x {side} pixels", load.size)) };
     let mut publisher = FramePublisher::open(camera, load.size).map_err(|e| e.to_string())?;
     // Give the subscriber's side a moment to see the new publisher.
     std::thread::sleep(Duration::from_millis(200));
     let header = FrameHeader::new(width as u32, (load.size / width) as u32, None, PixelFormat::Mono8, 0);
     paced(load, |n| publisher.publish(header, |px| px.fill(n as u8)).map(|_| ()).map_err(|e| e.to_string()))
+}
+
+/// The width of a mono image of exactly `size` bytes, each side within what a frame may have.
+fn mono_width(size: usize) -> Option<usize> {
+    let side = MAX_SIDE as usize;
+    if size > side * side {
+        return None;
+    }
+    (1..=side.min(size)).rev().find(|w| size.is_multiple_of(*w) && size / w <= side)
 }
 
 /// Calls `send` `load.count` times at `load.rate`.
