@@ -60,6 +60,10 @@ fn yarp_drives_the_fake_robot_as_it_would_the_icub() {
     assert_eq!(&responses[1..5], ["Response: [ack] [true]", "Response: [ack]", "Response: [ack] 0.299999999999999988898", "Response: [ack] [true]"]);
     assert!(responses[5].starts_with("Response: [ack] (-0.299999999999999988898 -0.100000000000000005551 0.100000000000000005551 0.0 0.0 1.0 0.0) ("), "{rpc}");
     assert_eq!(&responses[6..], ["Response: [nack]", "Response: [nack]"]);
+    // contexts: stor numbers them from 1 (0 is the one at start); a mode it has not is refused
+    let rpc = y.run("yarp", &["rpc", &format!("{PREFIX}/rpc:i")], "stor\nstor\nrest 1\nset mode garbage\nset mode shot\n");
+    let responses: Vec<&str> = rpc.lines().filter(|l| l.starts_with("Response:")).collect();
+    assert_eq!(responses, ["Response: [ack] 1", "Response: [ack] 2", "Response: [ack]", "Response: [nack]", "Response: [ack]"], "{rpc}");
     // go and stop over RPC: not done while moving, stopped where it was
     let rpc = y.run("yarp", &["rpc", &format!("{PREFIX}/rpc:i")], "set time 5\ngo xyz 0 (-0.2 -0.1 0.1)\nget done\nstop\nget done\ngo xyz 0 (-0.3 -0.1 0.1)\n");
     let responses: Vec<&str> = rpc.lines().filter(|l| l.starts_with("Response:")).collect();

@@ -121,8 +121,10 @@ pub enum Request {
     SetTol(f64),
     SetDof(Vec<i32>),
     SetMode(bool),
-    /// `[stor]`, `[rest] id`, `[del] (ids)`, `[even] ...`, `[set] [refe]`...: contexts and
-    /// event registrations, acknowledged.
+    /// `[stor]`: a context stored, answered `[ack] <id>`.
+    Store,
+    /// `[rest] id`, `[del] (ids)`, `[even] ...`, `[set] [refe]`...: contexts and event
+    /// registrations, acknowledged.
     Acknowledged,
     /// Anything else: `[nack]`.
     Unknown,
@@ -172,11 +174,16 @@ impl Request {
                     Some(l) => l.iter().map(|v| v.as_i64().map(|x| i32::from(x != 0))).collect::<Option<Vec<i32>>>().map_or(Request::Unknown, Request::SetDof),
                     None => Request::Unknown,
                 },
-                Some(w) if w == vocab("mode") => Request::SetMode(is(at(2), "cont")),
+                Some(w) if w == vocab("mode") => match (is(at(2), "cont"), is(at(2), "shot")) {
+                    (true, _) => Request::SetMode(true),
+                    (_, true) => Request::SetMode(false),
+                    _ => Request::Unknown,
+                },
                 Some(w) if w == vocab("refe") || w == vocab("prio") => Request::Acknowledged,
                 _ => Request::Unknown,
             },
-            Some(w) if [vocab("stor"), vocab("rest"), vocab("del"), vocab("even")].contains(&w) => Request::Acknowledged,
+            Some(w) if w == vocab("stor") => Request::Store,
+            Some(w) if [vocab("rest"), vocab("del"), vocab("even")].contains(&w) => Request::Acknowledged,
             _ => Request::Unknown,
         }
     }
@@ -279,6 +286,10 @@ mod tests {
         assert_eq!(Request::parse(&from_text("set").unwrap()), Request::Unknown);
         assert_eq!(Request::parse(&from_text("stop").unwrap()), Request::Stop);
         assert_eq!(Request::parse(&from_text("del ()").unwrap()), Request::Acknowledged);
+        assert_eq!(Request::parse(&from_text("stor").unwrap()), Request::Store);
+        assert_eq!(Request::parse(&from_text("set mode shot").unwrap()), Request::SetMode(false));
+        assert_eq!(Request::parse(&from_text("set mode cont").unwrap()), Request::SetMode(true));
+        assert_eq!(Request::parse(&from_text("set mode garbage").unwrap()), Request::Unknown);
         assert_eq!(Request::parse(&from_text("").unwrap()), Request::Unknown);
         assert!(matches!(Request::parse(&from_text("go xyz 1 (0 0 0)").unwrap()), Request::Go(_)));
         assert_eq!(Request::parse(&from_text("go xyz 1 (0 0)").unwrap()), Request::Unknown);

@@ -22,7 +22,9 @@ use mimic_tools::hand::{self, Hand, HandEvent};
     long_about = "Poses as the iCub Cartesian controller of one part, on the ports a real \
     ServerCartesianController opens: /<robot>/cartesianController/<part>/command:i (streaming \
     [go] [xyz] t (x y z), [go] [full] t (x y z ax ay az theta), [tvel] (...)), rpc:i (go, stop, \
-    get/set time and tol, get pose/done/info/ison/dof/mode; [nack] for the rest), state:o (the \
+    get/set time and tol, get pose/done/info/ison/dof/mode, set mode cont|shot; stor answers a \
+    new context's id, and rest, del, event registrations and set refe|prio are acknowledged \
+    without effect; [nack] for the rest), state:o (the \
     hand's pose as a Vector of 7 doubles with a stamp, every period) and events:o \
     (motion-onset, motion-done, closing). The hand follows each target along a minimum-jerk \
     profile over the trajectory time (2 s until set), within a sphere around the shoulder: a \
@@ -93,6 +95,8 @@ struct Robot {
     dof: Vec<i32>,
     tracking: bool,
     malformed: u64,
+    /// Contexts stored (`stor`), numbered from 1.
+    contexts: i32,
     sequence: i32,
     trace: Option<std::io::BufWriter<std::fs::File>>,
     /// The limb type get info reports: left_v2.5 or right_v2.5.
@@ -152,6 +156,7 @@ async fn run(args: &Args) -> Result<(), String> {
         dof: vec![0, 0, 0, 1, 1, 1, 1, 1, 1, 1],
         tracking: false,
         malformed: 0,
+        contexts: 0,
         sequence: 0,
         trace,
         kind: format!("{}_v2.5", if args.part.starts_with("right") { "right" } else { "left" }),
@@ -302,6 +307,11 @@ impl Robot {
             Request::SetMode(tracking) => {
                 self.tracking = *tracking;
                 ack(vec![])
+            }
+            Request::Store => {
+                // context 0 is the one at start, as the real server numbers them
+                self.contexts += 1;
+                ack(vec![Value::Int32(self.contexts)])
             }
             Request::Acknowledged => ack(vec![]),
             Request::Unknown => cartesian::nack(),
