@@ -164,7 +164,11 @@ struct InputStats {
 }
 
 struct Output {
+    /// Told apart from a later connection to the same name, which its task must not remove.
+    id: u64,
     to: String,
+    /// Where the name led when this connection was made.
+    addr: Option<std::net::SocketAddr>,
     carrier: Carrier,
     queue: mpsc::Sender<Message>,
     task: Option<tokio::task::JoinHandle<()>>,
@@ -763,15 +767,30 @@ fn describe(shared: &Shared) -> String {
 /// Opens a connection from this port to `target` and starts its writer task.
 async fn add_output(shared: &Arc<Shared>, target: &str) -> Result<String, PortError> {
     let (carrier, name) = admin::split_target(target);
-    if shared.outputs.lock().map(|o| o.iter().any(|o| o.to == name)).unwrap_or(false) {
-        return Ok(format!("Desired connection already present from {} to {name}", shared.name));
-    }
     let contact = shared.ns.query(&name).await?;
+    let addr = contact.socket_addr();
+    // A connection to the name, still open, to where the name leads now: nothing to do.
+    // One to where it led before (its reader restarted, and another took the name) is
+    // stale, even though its writer has not seen the reader go yet: it makes way.
+    let old = shared
+        .outputs
+        .lock()
+        .ok()
+        .and_then(|o| o.iter().find(|o| o.to == name).map(|o| (o.id, o.addr == addr && o.task.as_ref().is_some_and(|t| !t.is_finished()))));
+    match old {
+        Some((_, true)) => return Ok(format!("Desired connection already present from {} to {name}", shared.name)),
+        Some((id, false)) => {
+            tracing::info!("{}: the output to {name} led to a reader that is gone; connecting again", shared.name);
+            remove_output_id(shared, id);
+        }
+        None => {}
+    }
     let carrier = sending_carrier(carrier.as_deref().unwrap_or(&contact.carrier))?;
     let stream = connect_as(&contact, &shared.name, carrier).await?;
     let (tx, rx) = mpsc::channel(shared.opts.queue.max(1));
     let shared2 = shared.clone();
     let to = name.clone();
+    let id = shared.next_id.fetch_add(1, Ordering::Relaxed);
     let task = tokio::spawn(async move {
         match AssertUnwindSafe(output_task(stream, carrier, rx)).catch_unwind().await {
             Ok(Ok(())) => {}
@@ -781,13 +800,20 @@ async fn add_output(shared: &Arc<Shared>, target: &str) -> Result<String, PortEr
                 tracing::error!("{}: the task sending to {to} panicked; the connection is closed", shared2.name);
             }
         }
-        remove_output(&shared2, &to);
+        remove_output_id(&shared2, id);
     });
     if let Ok(mut o) = shared.outputs.lock() {
-        o.push(Output { to: name.clone(), carrier, queue: tx, task: Some(task) });
+        o.push(Output { id, to: name.clone(), addr, carrier, queue: tx, task: Some(task) });
     }
     tracing::info!("{}: sending output to {name} using {}", shared.name, carrier.name());
     Ok(format!("Added connection from {} to {name}", shared.name))
+}
+
+/// Removes the output `id`, if it is still there.
+fn remove_output_id(shared: &Shared, id: u64) {
+    if let Ok(mut o) = shared.outputs.lock() {
+        o.retain(|o| o.id != id);
+    }
 }
 
 fn remove_output(shared: &Shared, name: &str) -> bool {
