@@ -410,12 +410,19 @@ fn frames_the_daemon_cannot_track_are_counted_apart_and_said_once() {
     let pattern = |name: &str, extra: &[&str]| Kill(beside_mimic("mimic-fake-camera").args(["--camera", name]).args(extra).spawn().expect("fake camera"));
     let _cameras = [pattern(&lab.pair.0, &["--format", "rgba8"]), pattern(&lab.pair.1, &["--corrupt-every", "5"])];
     lab.start_daemon_seeing(&[], false);
+    let says = ["camera left: rgba8 frames are not tracked: send rgb8, bgr8 or mono8", "camera right: frames whose header disagrees with their pixels"];
+    // each camera is read once its service opens (a second later when it opened while
+    // the camera was still making it), so both are waited for, not the first
+    lab.until("both reasons logged", Duration::from_secs(20), |lab| {
+        let log = lab.log();
+        says.iter().all(|s| log.contains(s))
+    });
     lab.until("malformed frames counted", Duration::from_secs(10), |lab| support_figure(&lab.rpc("status"), "malformed") > 20);
     let status = lab.rpc("status");
     assert!(status.contains("(camera_left (fps 0)"), "{status}");
     let log = lab.log();
-    for says in ["camera left: rgba8 frames are not tracked: send rgb8, bgr8 or mono8", "camera right: frames whose header disagrees with their pixels"] {
-        assert_eq!(log.matches(says).count(), 1, "{says:?} once:\n{log}");
+    for said in says {
+        assert_eq!(log.matches(said).count(), 1, "{said:?} once:\n{log}");
     }
 }
 
