@@ -352,9 +352,9 @@ fn a_lying_rpc_server_is_an_error_never_a_panic() {
     }
 }
 
-/// A server on loopback that answers the connection header, then reads what
-/// comes and never answers it.
-fn silent() -> SocketAddr {
+/// A server on loopback that answers the connection header (with `header`), then
+/// reads what comes and never answers it.
+fn silent(header: bool) -> SocketAddr {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
     let addr = listener.local_addr().expect("addr");
     std::thread::spawn(move || {
@@ -362,7 +362,9 @@ fn silent() -> SocketAddr {
             std::thread::spawn(move || {
                 let mut buf = [0u8; 512];
                 let _ = s.read(&mut buf);
-                let _ = s.write_all(&yarp_number(1));
+                if header {
+                    let _ = s.write_all(&yarp_number(1));
+                }
                 while s.read(&mut buf).is_ok_and(|n| n > 0) {}
             });
         }
@@ -374,7 +376,7 @@ fn silent() -> SocketAddr {
 fn a_silent_rpc_server_is_an_error_within_the_timeout_and_admin_messages_are_bounded_alone() {
     let rt = runtime();
     let ns = support::name_server();
-    rt.block_on(ns.register("/silent", "tcp", "127.0.0.1", silent().port())).expect("register");
+    rt.block_on(ns.register("/silent", "tcp", "127.0.0.1", silent(true).port())).expect("register");
     let get = Bottle(vec![Value::String("get".into())]);
     rt.block_on(async {
         let mut c = RpcClient::connect(&ns, "/asker", "/silent").await.expect("connect");
@@ -508,25 +510,10 @@ fn a_name_server_peer_silent_for_a_minute_is_closed_and_one_that_speaks_is_not()
     });
 }
 
-/// A server on loopback that reads what comes and never says a word.
-fn mute() -> SocketAddr {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
-    let addr = listener.local_addr().expect("addr");
-    std::thread::spawn(move || {
-        for mut s in listener.incoming().flatten() {
-            std::thread::spawn(move || {
-                let mut buf = [0u8; 512];
-                while s.read(&mut buf).is_ok_and(|n| n > 0) {}
-            });
-        }
-    });
-    addr
-}
-
 #[test]
 fn a_name_server_that_never_answers_is_an_error_naming_it_within_the_timeout() {
     let rt = runtime();
-    let addr = mute();
+    let addr = silent(false);
     let ns = mimic_protocol::name::NameServer::at(addr);
     let t = Instant::now();
     let e = rt.block_on(ns.query("/x")).expect_err("no answer");
