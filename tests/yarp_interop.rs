@@ -413,6 +413,12 @@ fn mimic_record_writes_what_yarpdatadumper_writes_and_replays_what_it_wrote() {
     let writer = y.spawn("yarp", &["write", "/src"]);
     let mut input = writer.stdin.take().expect("stdin");
     y.wait_for("/src");
+    // a source that sends nothing for the whole recording: a failure that says so
+    let out = mimic(&["record", &dir.path().join("empty").to_string_lossy(), "--from", "/src", "--name", "/silent-rec", "--duration", "1"])
+        .output()
+        .expect("mimic record");
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() == Some(1) && said.contains("nothing was recorded: /src sent /silent-rec no Bottle"), "{out:?}");
     // yarpdatadumper writes under the folder it runs in, whatever --dir says
     let dumper = y
         .command("yarpdatadumper")

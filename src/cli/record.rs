@@ -22,7 +22,8 @@ use crate::files::dump;
     then the Bottle in YARP's text form. yarpdataplayer plays DIR back (open the folder\n\
     above it); `mimic replay DIR` feeds it to a daemon started with --cameras.transport tracks.\n\
     The source connects over fast_tcp, so that it never waits for the recorder's\n\
-    acknowledgement of one message before sending the next. Ends on Ctrl-C, SIGTERM or --duration.")]
+    acknowledgement of one message before sending the next. Ends on Ctrl-C, SIGTERM or --duration;\n\
+    a recording that got no message is an error (exit 1).")]
 pub struct RecordArgs {
     /// The folder to write; refused if it holds a recording already, unless --overwrite.
     pub dir: PathBuf,
@@ -111,6 +112,11 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
             "mimic record: {kept} messages kept, {refused} not Bottles, from {} ({why})",
             if sources.is_empty() { "no one".into() } else { sources.join(", ") }
         );
-        port.close().await.map_err(|e| e.to_string())
+        port.close().await.map_err(|e| e.to_string())?;
+        // an empty recording is a failed one: a script that records and then replays must know
+        if kept == 0 {
+            return Err(format!("nothing was recorded: {} sent {} no Bottle ({why}); {} holds no message", a.from, a.name, data_path.display()));
+        }
+        Ok(())
     })
 }
