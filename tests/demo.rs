@@ -83,7 +83,14 @@ fn parts_running(dir: &Path) -> Vec<String> {
 fn sigterm_stops_the_demo_and_every_part_it_started() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().expect("temp dir");
-    let mut demo = Command::new(env!("CARGO_BIN_EXE_mimic")).arg("demo").arg("--out").arg(dir.path()).env("MIMIC_LOG", "warn").spawn().expect("mimic demo");
+    let mut demo = Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .arg("demo")
+        .arg("--out")
+        .arg(dir.path())
+        .env("MIMIC_LOG", "warn")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("mimic demo");
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     // wait until the daemon is recording the demonstration: every part is up
     while !std::fs::read_to_string(dir.path().join("daemon.log")).unwrap_or_default().contains("learning") {
@@ -92,8 +99,36 @@ fn sigterm_stops_the_demo_and_every_part_it_started() {
     }
     assert!(parts_running(dir.path()).len() >= 4, "{:?}", parts_running(dir.path()));
     let _ = Command::new("kill").args(["-TERM", &demo.id().to_string()]).status();
-    let status = demo.wait().expect("wait");
+    // the demo is waiting on the daemon's learn request, which the demonstration ends
+    // 6 s later at the earliest: the signal ends the demo now (its parts get 2 s to stop)
+    let signalled = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = demo.try_wait().expect("wait") {
+            break status;
+        }
+        if signalled.elapsed() > std::time::Duration::from_secs(5) {
+            let _ = demo.kill();
+            panic!("the demo was still running 5 s after SIGTERM");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
     assert!(!status.success(), "an interrupted demo does not pass");
+    let mut said = String::new();
+    std::io::Read::read_to_string(&mut demo.stderr.take().expect("stderr"), &mut said).expect("stderr");
+    assert!(said.contains("interrupted (Ctrl-C or SIGTERM)"), "{said}");
     let left = parts_running(dir.path());
     assert!(left.is_empty(), "still running: {left:?}");
+}
+
+#[test]
+fn a_demo_of_no_moves_is_refused_before_anything_starts() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for moves in ["0", "6", "-1"] {
+        let moves = format!("--moves={moves}");
+        let out = Command::new(env!("CARGO_BIN_EXE_mimic")).args(["demo", &moves]).arg("--out").arg(dir.path()).output().expect("mimic demo");
+        assert_eq!(out.status.code(), Some(2), "--moves {moves}");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(said.contains("--moves"), "{said}");
+    }
+    assert!(std::fs::read_dir(dir.path()).expect("dir").next().is_none(), "nothing is written");
 }

@@ -42,9 +42,9 @@ pub struct DemoArgs {
     /// Where the report, the picture and everything else go.
     #[arg(long, value_name = "DIR", default_value = "mimic-demo")]
     out: PathBuf,
-    /// The robot's moves at most (the game may end sooner).
-    #[arg(long, default_value_t = 5)]
-    moves: usize,
+    /// The robot's moves at most, 1 to 5 (the game may end sooner; the robot has five moves at most on nine cells).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u8).range(1..=5))]
+    moves: u8,
     /// Seeds the parked positions and the opponent's play.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -131,7 +131,7 @@ pub fn run(args: DemoArgs) -> Result<(), String> {
     let mut traces = Vec::new();
     let mut plans = Vec::new();
     std::thread::sleep(Duration::from_millis(500));
-    while moves.len() < args.moves && !over(&board) {
+    while moves.len() < usize::from(args.moves) && !over(&board) {
         let Some(target) = best_move(&board) else { break };
         // park above and to the left of the board, somewhere new each move
         let park = [

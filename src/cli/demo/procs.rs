@@ -19,6 +19,9 @@ use crate::daemon::settings::Settings;
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
+/// What the demo says when Ctrl-C or SIGTERM ends it.
+pub const INTERRUPTED_MESSAGE: &str = "interrupted (Ctrl-C or SIGTERM): every part was stopped";
+
 pub struct Lab {
     pub out: PathBuf,
     pub ns: String,
@@ -109,7 +112,7 @@ impl Lab {
     /// Every part still running, and no Ctrl-C.
     pub fn check(&self) -> Result<(), String> {
         if INTERRUPTED.load(Ordering::Relaxed) {
-            return Err("interrupted".into());
+            return Err(INTERRUPTED_MESSAGE.into());
         }
         let Ok(mut children) = self.children.lock() else { return Ok(()) };
         for (name, c) in children.iter_mut() {
@@ -178,6 +181,13 @@ fn watch_signals() {
     });
 }
 
+/// Ends when Ctrl-C or SIGTERM has come, so that no request outwaits it.
+async fn interruption() {
+    while !INTERRUPTED.load(Ordering::Relaxed) {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// Requests to the daemon, the camera and the robot, as `yarp rpc` would send them.
 pub struct Rpc {
     rt: tokio::runtime::Runtime,
@@ -192,12 +202,18 @@ impl Rpc {
 
     fn call(&self, port: &str, line: &str, limit: Duration) -> Result<String, String> {
         let request = from_text(line).map_err(|e| format!("{line:?}: {e}"))?;
-        self.rt.block_on(async {
+        let call = async {
             let me = format!("/mimic-demo/{}/rpc", std::process::id());
             let mut c = RpcClient::connect(&self.ns, &me, port).await.map_err(|e| format!("{port}: {e}"))?;
             let reply = tokio::time::timeout(limit, c.call(&request)).await.map_err(|_| format!("{port}: no answer to {line:?} within {limit:?}"))?;
             let _ = c.close().await;
             reply.map(|b: Bottle| to_text(&b)).map_err(|e| format!("{port}: {e}"))
+        };
+        self.rt.block_on(async {
+            tokio::select! {
+                reply = call => reply,
+                _ = interruption() => Err(INTERRUPTED_MESSAGE.to_string()),
+            }
         })
     }
 
@@ -215,8 +231,11 @@ impl Rpc {
         self.call(port, &format!("[go] [xyz] 1.0 ({} {} {})", xyz[0], xyz[1], xyz[2]), Duration::from_secs(5))?;
         let deadline = Instant::now() + Duration::from_secs(10);
         while !self.call(port, "[get] [done]", Duration::from_secs(5))?.starts_with("[ack] [true]") {
-            if Instant::now() > deadline || INTERRUPTED.load(Ordering::Relaxed) {
-                return Err("the arm did not reach its parked position".into());
+            if INTERRUPTED.load(Ordering::Relaxed) {
+                return Err(INTERRUPTED_MESSAGE.into());
+            }
+            if Instant::now() > deadline {
+                return Err(format!("the arm did not reach its parked position ({:.3} {:.3} {:.3}) within 10 s", xyz[0], xyz[1], xyz[2]));
             }
             std::thread::sleep(Duration::from_millis(100));
         }
