@@ -9,6 +9,23 @@
 
 use std::collections::BTreeMap;
 
+use crate::bottle::{Bottle, Value};
+
+/// The words of a command line as yarpserver reads them, a Bottle from text: a
+/// quoted word (`"/sp ace"`) is one word, without its quotes; a number is its
+/// text (`0x2800` is 10240, `1e3` is 1000.0), a vocab its letters, a list its
+/// items' text. None for a line that is no Bottle.
+fn words(line: &str) -> Option<Vec<String>> {
+    let bottle = crate::text::from_text(line).ok()?;
+    let word = |v: Value| match v {
+        Value::String(s) => s,
+        Value::List(items) => crate::text::to_text(&Bottle(items)),
+        Value::Vocab(_) => crate::text::to_text(&Bottle(vec![v])).trim_start_matches('[').trim_end_matches(']').to_string(),
+        other => crate::text::to_text(&Bottle(vec![other])),
+    };
+    Some(bottle.0.into_iter().map(word).collect())
+}
+
 /// What one reply ends with.
 pub const END: &str = "*** end of message\r\n";
 
@@ -65,7 +82,8 @@ impl Registry {
     /// from `remote` (the asker's address as the server sees it). `free(host,
     /// port)` says whether a port number may be handed out on a host.
     pub fn handle(&mut self, line: &str, remote: &str, free: impl Fn(&str, u16) -> bool) -> String {
-        let mut words: Vec<&str> = line.split_whitespace().collect();
+        let Some(words) = words(line) else { return END.to_string() };
+        let mut words: Vec<&str> = words.iter().map(String::as_str).collect();
         if words.first() == Some(&"NAME_SERVER") {
             words.remove(0);
         }
@@ -214,6 +232,28 @@ mod tests {
 
     fn any(_: &str, _: u16) -> bool {
         true
+    }
+
+    #[test]
+    fn a_line_is_read_as_yarpserver_reads_it_a_bottle() {
+        // as yarpserver 3.5 answered the same lines
+        let mut r = Registry::new("127.0.0.1", 10100);
+        let spaced = "registration name /sp ace ip 127.0.0.1 port 10102 type tcp\r\n*** end of message\r\n";
+        assert_eq!(r.handle("NAME_SERVER register \"/sp ace\"", "127.0.0.1", any), spaced);
+        assert_eq!(r.handle("NAME_SERVER query \"/sp ace\"", "127.0.0.1", any), spaced);
+        assert_eq!(
+            r.handle("NAME_SERVER register /n tcp 127.0.0.1 0x2800", "127.0.0.1", any),
+            "registration name /n ip 127.0.0.1 port 10240 type tcp\r\n*** end of message\r\n"
+        );
+        let property = "port /n property k = 1 2 1000.0 a b ok\r\n*** end of message\r\n";
+        assert_eq!(r.handle("NAME_SERVER set /n k 1e3 \"a b\" [ok] (1 2)", "127.0.0.1", any), property);
+        assert_eq!(r.handle("NAME_SERVER get /n k", "127.0.0.1", any), property);
+        assert!(r.handle("NAME_SERVER list", "127.0.0.1", any).contains("registration name /sp ace ip"));
+        // a line that is no Bottle (lists nested past the limit) registers nothing
+        let held = r.len();
+        let deep = format!("NAME_SERVER register {}/x{}", "(".repeat(1000), ")".repeat(1000));
+        assert_eq!(r.handle(&deep, "127.0.0.1", any), END);
+        assert_eq!(r.len(), held);
     }
 
     #[test]
