@@ -523,6 +523,65 @@ fn mimic_record_writes_what_yarpdatadumper_writes_and_replays_what_it_wrote() {
     assert_eq!(take_lines(&printed, want.len()), want, "what yarpdataplayer played of mimic's recording");
 }
 
+#[test]
+fn mimic_record_connects_a_restarted_source_again_and_keeps_its_name() {
+    let mut y = Yarp::start();
+    let ns = y.ns.addr.to_string();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let ours = dir.path().join("rec");
+    let mimic = |args: &[&str]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"));
+        c.args(args).arg("--name-server").arg(&ns).env("MIMIC_LOG", "warn").stderr(std::process::Stdio::piped());
+        c
+    };
+    let writer = y.spawn("yarp", &["write", "/src"]);
+    let mut first = writer.stdin.take().expect("stdin");
+    y.wait_for("/src");
+    let mut recorder = support::Kill(mimic(&["record", &ours.to_string_lossy(), "--from", "/src", "--name", "/rec"]).spawn().expect("mimic record"));
+    y.wait_for("/rec");
+    // a second recorder of the same name is refused, and the first keeps its source
+    let out =
+        mimic(&["record", &dir.path().join("second").to_string_lossy(), "--from", "/src", "--name", "/rec", "--duration", "2"]).output().expect("mimic record");
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() == Some(1) && said.contains("/rec is open already"), "{out:?}");
+    assert!(!dir.path().join("second").exists(), "the refused recorder wrote nothing");
+    let wait_connected = |y: &Yarp| {
+        let deadline = std::time::Instant::now() + Duration::from_secs(15);
+        while !connected(y, "/src", "/rec") {
+            assert!(std::time::Instant::now() < deadline, "/src is not connected to /rec");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    };
+    wait_connected(&y);
+    let recorded = || std::fs::read_to_string(ours.join("data.log")).map(|t| t.lines().count()).unwrap_or(0);
+    let wait_recorded = |n: usize| {
+        let deadline = std::time::Instant::now() + Duration::from_secs(15);
+        while recorded() < n {
+            assert!(std::time::Instant::now() < deadline, "{} of {n} lines recorded", recorded());
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    };
+    writeln!(first, "before 1").expect("yarp write");
+    wait_recorded(1);
+    // the source goes away and starts again under its name
+    y.stop_last();
+    drop(first);
+    let writer = y.spawn("yarp", &["write", "/src"]);
+    let mut second = writer.stdin.take().expect("stdin");
+    y.wait_for("/src");
+    wait_connected(&y);
+    writeln!(second, "after 2").expect("yarp write");
+    wait_recorded(2);
+    let _ = std::process::Command::new("kill").args(["-TERM", &recorder.0.id().to_string()]).status();
+    let _ = recorder.0.wait();
+    let data = std::fs::read_to_string(ours.join("data.log")).expect("data.log");
+    let kept: Vec<&str> = data.lines().filter_map(|l| l.splitn(3, ' ').nth(2)).collect();
+    assert_eq!(kept, ["before 1", "after 2"]);
+    let info = std::fs::read_to_string(ours.join("info.log")).expect("info.log");
+    let events: Vec<&str> = info.lines().filter_map(|l| l.split_once("] ").map(|(_, rest)| rest)).collect();
+    assert_eq!(events, ["/src [connected]", "/src [disconnected]", "/src [connected]"], "{info}");
+}
+
 /// Whether `src` sends to `dest`, as `yarp ping` says.
 fn connected(y: &Yarp, src: &str, dest: &str) -> bool {
     y.run("yarp", &["ping", src], "").contains(&format!("output connection from \"{src}\" to \"{dest}\""))

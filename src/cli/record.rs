@@ -22,8 +22,10 @@ use crate::files::dump;
     then the Bottle in YARP's text form. yarpdataplayer plays DIR back (open the folder\n\
     above it); `mimic replay DIR` feeds it to a daemon started with --cameras.transport tracks.\n\
     The source connects over fast_tcp, so that it never waits for the recorder's\n\
-    acknowledgement of one message before sending the next. Ends on Ctrl-C, SIGTERM or --duration;\n\
-    a recording that got no message is an error (exit 1).")]
+    acknowledgement of one message before sending the next. A source that goes away is said in\n\
+    info.log (`[disconnected]`, as yarpdatadumper says it) and connected again once a program\n\
+    holds its name again (a daemon restarted). Refused when a live program holds --name already.\n\
+    Ends on Ctrl-C, SIGTERM or --duration; a recording that got no message is an error (exit 1).")]
 pub struct RecordArgs {
     /// The folder to write; refused if it holds a recording already, unless --overwrite.
     pub dir: PathBuf,
@@ -55,6 +57,10 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| format!("cannot start the network runtime: {e}"))?;
     rt.block_on(async {
         let ns = NameServer::locate(a.name_server.as_deref(), None).map_err(|e| e.to_string())?;
+        // a second recorder of the same name would take the first one's source
+        if let Some(at) = ns.held(&a.name).await {
+            return Err(format!("{} is open already, at {at} (another mimic record?): stop that one, or give another --name", a.name));
+        }
         let (port, mut inbox) = Port::open(&a.name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
         // the files only once there is something to record
         let files = async {
@@ -78,7 +84,10 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
         eprintln!("mimic record: {} -> {} into {}", a.from, a.name, a.dir.display());
         let limits = Limits::default();
         let (mut kept, mut refused) = (0u64, 0u64);
+        // the senders connected now, each said in info.log when it comes and goes
         let mut sources: Vec<String> = Vec::new();
+        let mut seen: Vec<String> = Vec::new();
+        let mut was_connected = false;
         let deadline = tokio::time::sleep(a.duration.map_or(Duration::MAX, Duration::from_secs_f64));
         tokio::pin!(deadline);
         let mut flush = tokio::time::interval(Duration::from_secs(1));
@@ -92,6 +101,9 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
                     if !sources.contains(&m.from) {
                         info.write_all(dump::info_source(at, &m.from, true).as_bytes()).map_err(fail)?;
                         sources.push(m.from.clone());
+                        if !seen.contains(&m.from) {
+                            seen.push(m.from.clone());
+                        }
                     }
                     let Ok(b) = m.bottle(&limits) else {
                         refused += 1;
@@ -102,7 +114,25 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
                     data.write_all(dump::data_line(seq, t, &b).as_bytes()).map_err(fail)?;
                     kept += 1;
                 }
-                _ = flush.tick() => data.flush().map_err(fail)?,
+                _ = flush.tick() => {
+                    data.flush().map_err(fail)?;
+                    let inputs = port.inputs();
+                    for gone in sources.iter().filter(|s| !inputs.contains(s)) {
+                        info.write_all(dump::info_source(now(), gone, false).as_bytes()).map_err(fail)?;
+                        info.flush().map_err(fail)?;
+                        eprintln!("mimic record: {gone} disconnected");
+                    }
+                    sources.retain(|s| inputs.contains(s));
+                    // a source that restarts (a daemon started again) is connected again
+                    was_connected |= inputs.contains(&a.from);
+                    if was_connected && !inputs.contains(&a.from) && ns.held(&a.from).await.is_some() {
+                        let request = admin::add_request(&format!("fast_tcp:/{}", port.name()));
+                        match super::yarp::admin(&ns, &a.from, request).await {
+                            Ok(_) => eprintln!("mimic record: {} is back: connected again", a.from),
+                            Err(e) => tracing::debug!("cannot connect {} to {} again yet: {e}", a.from, a.name),
+                        }
+                    }
+                }
                 _ = &mut deadline => break "its duration ran out",
                 why = &mut signal => break why,
             }
@@ -110,7 +140,7 @@ pub fn run(a: RecordArgs) -> Result<(), String> {
         data.flush().map_err(fail)?;
         eprintln!(
             "mimic record: {kept} messages kept, {refused} not Bottles, from {} ({why})",
-            if sources.is_empty() { "no one".into() } else { sources.join(", ") }
+            if seen.is_empty() { "no one".into() } else { seen.join(", ") }
         );
         port.close().await.map_err(|e| e.to_string())?;
         // an empty recording is a failed one: a script that records and then replays must know
