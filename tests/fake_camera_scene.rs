@@ -171,8 +171,25 @@ fn the_loop_closes_through_the_cameras_with_the_fake_robot() {
     }
     assert!(off <= 0.5, "the rendered hand is {off:.2} px from where the robot's hand is");
     // the scene changes while everything runs, through the camera's RPC port
-    let rpc = y.run("yarp", &["rpc", "/test/fakecam/rpc"], "board A -0.32 -0.08 0.1 0 0 30 0.12\nfly away\n");
-    assert!(rpc.contains("Response: [ok]") && rpc.contains("Response: [fail]"), "{rpc}");
+    // each answered once it is carried out: what the scene cannot do is a failure that says why
+    let asked = [
+        ("board A -0.32 -0.08 0.1 0 0 30 0.12", "[ok]"),
+        ("fly away", "[fail] \"not understood; say board NAME"),
+        ("demo 4 Z", "[fail] \"no board Z; the scene has A\""),
+        ("show Q", "[fail] \"no board Q; the scene has A\""),
+        ("mark 3 Q", "[fail] \"no board Q; the scene has A\""),
+        ("board B 1e308 0 0 0 0 0 0.1", "[fail] \"board B: its centre is at most 10 m"),
+        ("reach 1", "[fail] \"reach 1: the scene has no reach to script\""),
+        ("mark 3 A", "[ok]"),
+        ("help", "[ok] \"board NAME x y z roll pitch yaw size | demo CELL [BOARD]"),
+    ];
+    let lines: String = asked.iter().map(|(line, _)| format!("{line}\n")).collect();
+    let rpc = y.run("yarp", &["rpc", "/test/fakecam/rpc"], &lines);
+    let answers: Vec<&str> = rpc.lines().filter_map(|l| l.strip_prefix("Response: ")).collect();
+    assert_eq!(answers.len(), asked.len(), "{rpc}");
+    for ((line, want), got) in asked.iter().zip(&answers) {
+        assert!(got.starts_with(want), "{line}: {got}");
+    }
     // and the same pairs go out as YARP images, to a real yarp read
     let out = y.run_for("yarp", &["read", "/test/r", "/test/cam/left"], Duration::from_secs(5));
     assert!(out.lines().any(|l| l.starts_with("[mat] [rgb] (3 921600 8 640 480) {")), "{}", &out[..out.len().min(200)]);

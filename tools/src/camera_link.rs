@@ -31,6 +31,25 @@ pub enum SceneRequest {
     Mark { cell: usize, board: Option<String> },
     /// Person `person`'s reach, as the scene's `reach` describes it.
     Reach { person: u32 },
+    /// What the port takes (answered by the port itself).
+    Help,
+}
+
+/// A request from the RPC port, and where its answer goes once the render loop
+/// has carried it out (or found that it cannot: no such board).
+#[derive(Debug)]
+pub struct Asked {
+    pub request: SceneRequest,
+    reply: Option<tokio::sync::oneshot::Sender<Answer>>,
+}
+
+impl Asked {
+    /// Answers `[ok]`, or `[fail] "why"`.
+    pub fn answer(self, outcome: Result<(), String>) {
+        if let Some(r) = self.reply {
+            let _ = r.send(Answer::from(&reply(outcome)));
+        }
+    }
 }
 
 /// What the ports have received, for the render loop to take.
@@ -40,7 +59,7 @@ pub struct LinkState {
     pub hand: Option<[f64; 3]>,
     /// When the last pose arrived.
     pub hand_at: Option<std::time::Instant>,
-    pub requests: Vec<SceneRequest>,
+    pub requests: Vec<Asked>,
 }
 
 pub struct Link {
@@ -52,6 +71,11 @@ pub struct Link {
 }
 
 const HELP: &str = "board NAME x y z roll pitch yaw size | demo CELL [BOARD] | reach PERSON | show BOARD | mark CELL [BOARD] | clear | help";
+
+/// Farthest a board's centre may be from the root frame's origin (m), and most a
+/// rotation may turn (deg): a lab bench, not the sky.
+const MAX_REACH: f64 = 10.0;
+const MAX_TURN: f64 = 360.0;
 
 /// Parses one RPC request.
 pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
@@ -68,6 +92,9 @@ pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
             if !(v[6] > 0.0 && v[6] < 5.0) {
                 return Err(format!("board {name}: size {} m is not between 0 and 5", v[6]));
             }
+            if v[..3].iter().any(|c| c.abs() > MAX_REACH) || v[3..6].iter().any(|r| r.abs() > MAX_TURN) {
+                return Err(format!("board {name}: its centre is at most {MAX_REACH} m from the origin on each axis, its turns at most {MAX_TURN} deg"));
+            }
             Ok(SceneRequest::Board { name, center: [v[0], v[1], v[2]], rotation_deg: [v[3], v[4], v[5]], size: v[6] })
         }
         Some("demo") => {
@@ -80,6 +107,7 @@ pub fn request(b: &Bottle) -> Result<SceneRequest, String> {
             Ok(SceneRequest::Reach { person: person as u32 })
         }
         Some("clear") => Ok(SceneRequest::Clear),
+        Some("help") => Ok(SceneRequest::Help),
         Some("show") => Ok(SceneRequest::Show { board: word(1).ok_or("show BOARD: a board's name")? }),
         Some("mark") => {
             let cell = b.0.get(1).and_then(Value::as_i64).filter(|c| (0..9).contains(c)).ok_or("mark CELL: a cell from 0 to 8")?;
@@ -144,19 +172,24 @@ impl Link {
             let s = state.clone();
             tokio::spawn(async move {
                 while let Some(m) = inbox.recv().await {
-                    let asked = m.bottle(&Limits::default()).map_err(|e| e.to_string()).and_then(|b| request(&b));
-                    let answer = match asked {
+                    match m.bottle(&Limits::default()).map_err(|e| e.to_string()).and_then(|b| request(&b)) {
+                        Ok(SceneRequest::Help) => {
+                            if let Some(r) = m.reply {
+                                let _ = r.send(Answer::from(&Bottle(vec![Value::Vocab(vocab("ok")), Value::String(HELP.into())])));
+                            }
+                        }
+                        // answered by the render loop once it has carried the request out
                         Ok(r) => {
                             tracing::info!("rpc: {r:?}");
                             if let Ok(mut s) = s.lock() {
-                                s.requests.push(r);
+                                s.requests.push(Asked { request: r, reply: m.reply });
                             }
-                            reply(Ok(()))
                         }
-                        Err(e) => reply(Err(e)),
-                    };
-                    if let Some(r) = m.reply {
-                        let _ = r.send(Answer::from(&answer));
+                        Err(e) => {
+                            if let Some(r) = m.reply {
+                                let _ = r.send(Answer::from(&reply(Err(e))));
+                            }
+                        }
                     }
                 }
             });
@@ -207,7 +240,7 @@ impl Link {
     }
 
     /// Takes what arrived since the last call.
-    pub fn take(&self) -> (Option<[f64; 3]>, Vec<SceneRequest>) {
+    pub fn take(&self) -> (Option<[f64; 3]>, Vec<Asked>) {
         match self.state.lock() {
             Ok(mut s) => (s.hand, std::mem::take(&mut s.requests)),
             Err(_) => (None, Vec::new()),
@@ -248,6 +281,8 @@ mod tests {
             "board B 1 2 3",
             "board B 1 2 3 0 0 0 -1",
             "board B 1 2 nan 0 0 0 1",
+            "board B 1e308 0 0 0 0 0 0.1",
+            "board B 0 0 0 0 0 1e300 0.1",
             "demo 9",
             "demo x",
             "reach",

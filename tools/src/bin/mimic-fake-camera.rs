@@ -76,7 +76,9 @@ struct Args {
     #[arg(long, value_name = "LEFT,RIGHT", default_value = "/icub/cam/left,/icub/cam/right")]
     yarp_pair: String,
     /// Open the RPC port <NAME>/rpc (also opened with --follow or a YARP transport), which
-    /// takes: board NAME x y z roll pitch yaw size | demo CELL [BOARD] | reach PERSON | clear.
+    /// takes: board NAME x y z roll pitch yaw size | demo CELL [BOARD] | reach PERSON |
+    /// show BOARD | mark CELL [BOARD] (an opponent's cross) | clear | help. Each is answered
+    /// once the next frame has carried it out: [ok], or [fail] and why (no such board).
     #[arg(long)]
     rpc: bool,
     /// Show only this board at start (`show BOARD` on the RPC port changes it).
@@ -200,23 +202,30 @@ fn scene(args: &Args) -> Result<(), String> {
     let stop = mimic_tools::stop_flag("mimic-fake-camera");
     while args.count.is_none_or(|c| sent < c) && !stop.load(std::sync::atomic::Ordering::Relaxed) {
         let (robot_hand, requests) = link.as_ref().map(|l| l.take()).unwrap_or_default();
-        for r in requests {
+        for asked in requests {
             use mimic_tools::camera_link::SceneRequest;
-            match r {
+            // a board the request names, or the first (or shown) one, that the scene has
+            let board = |scene: &SceneFile, name: Option<&str>| {
+                scene.board_named(name).ok_or_else(|| {
+                    let names: Vec<&str> = scene.boards.iter().map(|b| b.name.as_str()).collect();
+                    format!("no board {}; the scene has {}", name.unwrap_or("at all"), if names.is_empty() { "none".into() } else { names.join(", ") })
+                })
+            };
+            let outcome = match &asked.request {
                 SceneRequest::Board { name, center, rotation_deg, size } => {
-                    let b = mimic_tools::scene::NamedBoard { name: name.clone(), center, rotation_deg, size };
-                    match scene.boards.iter_mut().find(|x| x.name == name) {
+                    let b = mimic_tools::scene::NamedBoard { name: name.clone(), center: *center, rotation_deg: *rotation_deg, size: *size };
+                    match scene.boards.iter_mut().find(|x| x.name == *name) {
                         Some(x) => *x = b,
                         None => scene.boards.push(b),
                     }
+                    Ok(())
                 }
-                SceneRequest::Demo { cell, board } => {
-                    if let Some(b) = scene.board_named(board.as_deref()) {
-                        demo = Some((circle_demo(&b, cell, rate, 0.001), true));
-                        first_demo_frame = n;
-                    }
-                }
+                SceneRequest::Demo { cell, board: name } => board(&scene, name.as_deref()).map(|b| {
+                    demo = Some((circle_demo(&b, *cell, rate, 0.001), true));
+                    first_demo_frame = n;
+                }),
                 SceneRequest::Reach { person } => {
+                    let person = *person;
                     if let Some(r) = &scene.reach {
                         let target = scene.markers.iter().find(|m| m.name == r.to).map(|m| nalgebra::Point3::from(m.pos)).unwrap_or_default();
                         let from = nalgebra::Point3::from(r.from);
@@ -227,18 +236,24 @@ fn scene(args: &Args) -> Result<(), String> {
                         let frames = reach_demo(from, to, r.via.map(nalgebra::Point3::from), person, rate);
                         demo = Some((frames.into_iter().map(|p| (p, false)).collect(), false));
                         first_demo_frame = n;
+                        Ok(())
                     } else {
-                        eprintln!("mimic-fake-camera: reach {person}: the scene has no reach to script");
+                        Err(format!("reach {person}: the scene has no reach to script"))
                     }
                 }
-                SceneRequest::Clear => view.ink.clear(),
-                SceneRequest::Show { board } => shown = Some(board),
-                SceneRequest::Mark { cell, board } => {
-                    if let Some(b) = scene.board_named(board.as_deref().or(shown.as_deref())) {
-                        view.ink.extend(b.cross(cell));
-                    }
+                SceneRequest::Clear => {
+                    view.ink.clear();
+                    Ok(())
                 }
+                SceneRequest::Show { board: name } => board(&scene, Some(name)).map(|_| shown = Some(name.clone())),
+                SceneRequest::Mark { cell, board: name } => board(&scene, name.as_deref().or(shown.as_deref())).map(|b| view.ink.extend(b.cross(*cell))),
+                // the port answers it
+                SceneRequest::Help => Ok(()),
+            };
+            if let Err(e) = &outcome {
+                eprintln!("mimic-fake-camera: {e}");
             }
+            asked.answer(outcome);
         }
         view.balls = scene.still_of(shown.as_deref());
         let mut scripted = false;
