@@ -9,7 +9,7 @@ use clap::Args;
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Port, PortOptions};
 
-use crate::files::dump::{self, Entry};
+use crate::files::dump;
 
 /// Play a recording (DIR/info.log and DIR/data.log, as mimic record or yarpdatadumper wrote it) into a port.
 #[derive(Debug, Args)]
@@ -138,23 +138,40 @@ fn recording_in(dir: &Path) -> Result<PathBuf, String> {
     }
 }
 
-/// The recording's data and the stamps each line carries.
-fn read(dir: &Path) -> Result<(String, usize), String> {
-    let text = |name: &str| super::read_text(&dir.join(name));
-    let info = dump::parse_info(&text("info.log")?).map_err(|e| format!("{}: {e}", dir.join("info.log").display()))?;
+/// The recording's data (its bytes: a line that is not UTF-8 is one bad line, not
+/// a bad file) and the stamps each line carries.
+fn read(dir: &Path) -> Result<(Vec<u8>, usize), String> {
+    let info = dump::parse_info(&super::read_text(&dir.join("info.log"))?).map_err(|e| format!("{}: {e}", dir.join("info.log").display()))?;
     if info.kind != "Bottle" {
         return Err(format!("{}: a recording of {}, and only Bottles are replayed", dir.join("info.log").display(), info.kind));
     }
-    Ok((text("data.log")?, info.stamps))
+    let path = dir.join("data.log");
+    let mut data = std::fs::read(&path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    if data.starts_with("\u{feff}".as_bytes()) {
+        data.drain(..3);
+    }
+    Ok((data, info.stamps))
 }
 
-/// Of each good line of `data`, its stamp and the line; broken lines are reported and skipped.
-fn index<'a>(dir: &Path, data: &'a str, stamps: usize) -> Result<Vec<(f64, &'a str)>, String> {
+/// Of each good line of `data`, its stamp and the line; broken lines are reported
+/// and skipped. A last line with no newline was cut short (a recorder killed while
+/// writing it): its Bottle may lack what followed, so it is not sent.
+fn index<'a>(dir: &Path, data: &'a [u8], stamps: usize) -> Result<Vec<(f64, &'a str)>, String> {
     let mut entries = Vec::new();
     let mut broken = 0;
-    for (i, line) in data.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        match dump::parse_data_line(line, stamps) {
-            Ok(Entry { stamp, .. }) => entries.push((stamp, line)),
+    let count = data.split(|&b| b == b'\n').count();
+    for (i, bytes) in data.split(|&b| b == b'\n').enumerate() {
+        let line = std::str::from_utf8(bytes).map(|l| l.strip_suffix('\r').unwrap_or(l));
+        if line.is_ok_and(|l| l.trim().is_empty()) {
+            continue;
+        }
+        let parsed = match line {
+            Err(e) => Err(format!("not UTF-8 text (byte {} of the line)", e.valid_up_to() + 1)),
+            Ok(_) if i + 1 == count => Err("no newline at its end: the recording was cut short in it".to_string()),
+            Ok(l) => dump::parse_data_line(l, stamps).map(|e| (e.stamp, l)),
+        };
+        match parsed {
+            Ok(entry) => entries.push(entry),
             Err(e) => {
                 broken += 1;
                 if broken <= 5 {
@@ -187,6 +204,16 @@ async fn connect(port: &Port, ns: &NameServer, to: &str, wait: Duration) -> Resu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lines_that_are_not_text_or_were_cut_short_are_skipped_alone() {
+        let data = b"0 1.0 (hand 1 2)\r\n\n1 2.0 (hand \xff 2)\n2 3.0 (hand 5 6)\n3 4.0 (hand 7 8) 12";
+        let entries = index(Path::new("rec"), data, 1).expect("good lines");
+        assert_eq!(entries, [(1.0, "0 1.0 (hand 1 2)"), (3.0, "2 3.0 (hand 5 6)")]);
+        // a file that ends in its newline loses no line
+        assert_eq!(index(Path::new("rec"), b"0 1.0 a\n1 2.0 b\n", 1).expect("lines").len(), 2);
+        assert!(index(Path::new("rec"), b"\xfe\xff", 1).is_err_and(|e| e.contains("no message to replay")));
+    }
 
     #[test]
     fn gaps_past_the_cap_are_shortened_and_stamps_that_go_back_sent_at_once() {
