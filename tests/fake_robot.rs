@@ -177,3 +177,28 @@ fn the_fake_robot_reports_what_it_dropped_and_closes_politely() {
     assert!(err.contains("2 malformed command(s) dropped"), "{err}");
     assert!(rt.block_on(y.ns.query(&format!("{PREFIX}/rpc:i"))).is_err(), "rpc:i unregistered");
 }
+
+#[test]
+fn flags_no_arm_could_have_are_refused_before_any_port_opens() {
+    // no name server is named or running: each is refused before one is looked for
+    for (args, says) in [
+        (&["--robot", ""][..], "--robot \"\": a name"),
+        (&["--robot", "ic ub"][..], "--robot \"ic ub\": a name"),
+        (&["--part", "head"][..], "[possible values: left_arm, right_arm]"),
+        (&["--start", "1 1 1 0 0 1 0"][..], "--start: the hand would start 1.731 m from the shoulder, past --reach 0.45 m"),
+    ] {
+        let out = beside_mimic("mimic-fake-robot").args(args).env("YARP_CONFIG_HOME", "/nonexistent").stderr(Stdio::piped()).output().expect("robot");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && said.contains(says), "{args:?}: {said}");
+    }
+    // a negative rate is a value the tools refuse, not a flag they do not know
+    for (tool, args, says) in [
+        ("mimic-fake-camera", &["--scene", "examples/board.scene.json", "--rate", "-1"][..], "--rate -1: must be a number of pairs a second"),
+        ("mimic-latency", &["transport", "--rate", "-1"][..], "--size, --rate and --count must be positive"),
+        ("mimic-latency", &["chain", "--rate", "-1"][..], "--rate must be 0 or more"),
+    ] {
+        let out = beside_mimic(tool).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).stderr(Stdio::piped()).output().expect("tool");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.code() == Some(1) && said.contains(says), "{tool} {args:?}: {said}");
+    }
+}

@@ -81,11 +81,22 @@ pub struct Hand {
 }
 
 fn quaternion(pose: &Pose) -> UnitQuaternion<f64> {
-    let axis = Vector3::new(pose[3], pose[4], pose[5]);
-    match Unit::try_new(axis, 1e-12) {
+    match unit_axis(pose[3], pose[4], pose[5]) {
         Some(axis) => UnitQuaternion::from_axis_angle(&axis, pose[6]),
         None => UnitQuaternion::identity(),
     }
+}
+
+/// The direction of an axis of any finite length: scaled by its largest part
+/// first, so that a length past 1e154 (whose square overflows) keeps its direction.
+/// None for an axis shorter than 1e-12, which has none.
+fn unit_axis(x: f64, y: f64, z: f64) -> Option<Unit<Vector3<f64>>> {
+    let v = Vector3::new(x, y, z);
+    let most = v.amax();
+    if !(most.is_finite() && most * v.unscale(most).norm() >= 1e-12) {
+        return None;
+    }
+    Some(Unit::new_normalize(v.unscale(most)))
 }
 
 impl Hand {
@@ -192,7 +203,7 @@ impl Hand {
                 let next = [0, 1, 2].map(|k| self.position[k] + twist[k] * dt);
                 self.position = self.reachable(next);
                 self.velocity = [twist[0], twist[1], twist[2]];
-                if let Some(axis) = Unit::try_new(Vector3::new(twist[3], twist[4], twist[5]), 1e-12) {
+                if let Some(axis) = unit_axis(twist[3], twist[4], twist[5]) {
                     self.orientation = UnitQuaternion::from_axis_angle(&axis, twist[6] * dt) * self.orientation;
                 }
                 None
@@ -209,6 +220,17 @@ mod tests {
 
     fn dist(a: [f64; 3], b: &Pose) -> f64 {
         ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    }
+
+    #[test]
+    fn an_axis_of_any_finite_length_keeps_its_direction() {
+        for scale in [1e-6, 1.0, 1e200, f64::MAX] {
+            let h = Hand::new(&[-0.3, -0.1, 0.1, scale, 0.0, 0.0, 1.0], Limits::default());
+            let p = h.pose();
+            assert!((p[3] - 1.0).abs() < 1e-12 && p[4].abs() < 1e-12 && (p[6] - 1.0).abs() < 1e-12, "axis of {scale}: {p:?}");
+        }
+        // shorter than 1e-12: no direction, no turn
+        assert_eq!(Hand::new(&[-0.3, -0.1, 0.1, 1e-13, 0.0, 0.0, 1.0], Limits::default()).pose()[6], 0.0);
     }
 
     #[test]

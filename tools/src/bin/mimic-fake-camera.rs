@@ -13,6 +13,7 @@ use mimic_ipc::header::{FrameHeader, PixelFormat};
 #[command(
     name = "mimic-fake-camera",
     version,
+    allow_negative_numbers = true,
     about = "Publishes test-pattern frames over iceoryx2 as a camera would (mimic/frames/<camera>), or a rendered stereo scene with --scene."
 )]
 struct Args {

@@ -36,8 +36,8 @@ struct Args {
     /// The robot's name, the first part of the port prefix.
     #[arg(long, default_value = "icub")]
     robot: String,
-    /// The part: left_arm or right_arm.
-    #[arg(long, default_value = "left_arm")]
+    /// The part: left_arm or right_arm (the iCub's Cartesian controllers).
+    #[arg(long, default_value = "left_arm", value_parser = ["left_arm", "right_arm"])]
     part: String,
     /// The hand's pose at start: x y z ax ay az theta (m, unit axis, rad), in the root frame
     /// (x backwards, y right, z up).
@@ -46,7 +46,7 @@ struct Args {
     /// The shoulder, the centre of the reachable sphere: x y z (m).
     #[arg(long, value_name = "XYZ", default_value = "-0.02 -0.11 0.15", allow_hyphen_values = true)]
     shoulder: String,
-    /// The reachable sphere's radius (m).
+    /// The reachable sphere's radius (m); --start must lie within it.
     #[arg(long, default_value_t = 0.45)]
     reach: f64,
     /// The control period, seconds: state:o is written once a period.
@@ -119,6 +119,13 @@ async fn run(args: &Args) -> Result<(), String> {
     let shoulder = numbers::<3>("--shoulder", &args.shoulder)?;
     if !(args.reach > 0.0 && args.reach.is_finite() && (0.001..=1.0).contains(&args.period)) {
         return Err("--reach must be positive and --period between 0.001 and 1 s".into());
+    }
+    if args.robot.is_empty() || args.robot.contains(|c: char| c == '/' || c.is_whitespace() || c.is_control()) {
+        return Err(format!("--robot {:?}: a name, without slashes or spaces (icub)", args.robot));
+    }
+    let from_shoulder = (0..3).map(|k| (start[k] - shoulder[k]).powi(2)).sum::<f64>().sqrt();
+    if from_shoulder > args.reach {
+        return Err(format!("--start: the hand would start {from_shoulder:.3} m from the shoulder, past --reach {} m", args.reach));
     }
     let limits = hand::Limits { shoulder, reach: args.reach, min_time: 10.0 * args.period };
     let ns = NameServer::locate(args.name_server.as_deref(), None).map_err(|e| e.to_string())?;

@@ -34,10 +34,12 @@ enum Cmd {
     /// microseconds and the frames lost, per transport, and each p50 and p99 as a
     /// multiple of the wake-up floor measured in the same run. The YARP transport
     /// needs a yarpserver (found through yarp.conf, or --name-server).
+    #[command(allow_negative_numbers = true)]
     Transport(TransportArgs),
     /// Stereo frames into a running `mimic daemon`, timed to the tracks it writes on
     /// <daemon>/tracks:o: p50/p90/p99/p99.9/max per camera, frames lost, the daemon's CPU and RSS;
     /// with --do, each do to its first waypoint at the robot.
+    #[command(allow_negative_numbers = true)]
     Chain(Box<mimic_tools::chain::ChainArgs>),
     /// The floor under a YARP tcp round trip: 16 bytes asked and SIZE bytes answered over a
     /// bare loopback TCP connection between this process and a copy of it; prints
