@@ -16,8 +16,8 @@ const MAX_LINE: usize = 64 * 1024;
 const MAX_LINES: usize = 100_000;
 
 /// What to do when no name server can be found or reached.
-pub const START_ONE: &str = "start one with `yarpserver --write`, point to a running one with \
-`yarp conf HOST PORT`, or pass --name-server HOST:PORT";
+pub const START_ONE: &str = "start one with `yarpserver --write` (`mimic yarp server --write` where YARP is \
+not installed), point to a running one with `yarp conf HOST PORT`, or pass --name-server HOST:PORT";
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum NameError {
