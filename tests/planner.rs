@@ -143,6 +143,17 @@ fn many_far_waypoints_in_order_never_fold_the_path() {
 }
 
 #[test]
+fn a_waypoint_near_the_end_leaves_room_for_those_after_it() {
+    // both waypoints are nearest the last point; in order, the first takes the middle one
+    let template = [P2::new(0.0, 0.0), P2::new(10.0, 0.0), P2::new(20.0, 0.0)];
+    let waypoints = [P2::new(18.0, 5.0), P2::new(20.0, 10.0)];
+    let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &waypoints, params: Params::default() };
+    let plan = plan(&problem).expect("a plan: waypoint 0 at point 1, waypoint 1 at point 2");
+    assert_eq!(plan.pinned, [(0, 1), (1, 2)]);
+    assert_eq!(plan.path[1..], waypoints);
+}
+
+#[test]
 fn an_impossible_set_of_waypoints_is_an_error_that_names_them() {
     // Two path points, the first fixed to the start: room for one forced waypoint only.
     let template = [P2::new(0.0, 0.0), P2::new(10.0, 0.0)];

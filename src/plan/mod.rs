@@ -444,6 +444,13 @@ impl<const D: usize> Planner<D> {
                 // after where those before it are visited, before the pins of those after it
                 let lo = self.visit[..j].iter().chain(&self.pin_of[..j]).flatten().max().map_or(1, |l| l + 1);
                 let hi = self.pin_of[j + 1..].iter().flatten().min().copied().unwrap_or(template.len());
+                // leaving above it a free point for each missed one after it that must come
+                // before `hi`, where there are enough (else the one that finds none is named)
+                let next_pinned = (j + 1..waypoints.len()).find(|&k| self.pin_of[k].is_some()).unwrap_or(waypoints.len());
+                let later = self.missed[m + 1..].iter().filter(|&&k| k < next_pinned).count();
+                let free = |l: &usize| self.pins.iter().all(|p| p.0 != *l);
+                let room = later.checked_sub(1).and_then(|n| (lo..hi).rev().filter(free).nth(n)).filter(|&r| (lo..r).any(|l| free(&l)));
+                let hi = room.unwrap_or(hi);
                 let asked = at.get(j).copied().flatten().filter(|&l| l >= lo && l < hi && self.pins.iter().all(|p| p.0 != l));
                 match asked.or_else(|| self.free_stage_nearest(template, &path, &waypoints[j], lo..hi)) {
                     Some(l) => {
