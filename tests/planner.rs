@@ -154,6 +154,20 @@ fn a_waypoint_near_the_end_leaves_room_for_those_after_it() {
 }
 
 #[test]
+fn messages_name_the_control_point_thrown_far_and_print_huge_numbers_short() {
+    let template = reach(50);
+    let mut controls = controls_through(|p| p);
+    controls[0].to = P2::new(1e300, 100.0);
+    let problem = Problem { template: &template, start: template[0], features: &controls, waypoints: &[], params: Params::default() };
+    let e = plan(&problem).expect_err("a warp thrown 1e300 out").to_string();
+    assert!(e.contains("the control point mapped farthest out: feature \"f0\", to [1e300, 100.0]"), "{e}");
+    let params = Params { lattice: 1e300, ..Params::default() };
+    let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &[], params };
+    let e = plan(&problem).expect_err("a lattice past the scene").to_string();
+    assert!(e.contains("lattice 1e300 and") && e.len() < 400, "{e}");
+}
+
+#[test]
 fn an_impossible_set_of_waypoints_is_an_error_that_names_them() {
     // Two path points, the first fixed to the start: room for one forced waypoint only.
     let template = [P2::new(0.0, 0.0), P2::new(10.0, 0.0)];

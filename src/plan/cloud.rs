@@ -91,7 +91,7 @@ impl<const D: usize> Clouds<D> {
         let nan = warped.iter().fold(false, |n, w| n | w.iter().fold(false, |n, v| n | v.is_nan()));
         let suspect = nan || lo.iter().chain(&hi).any(|&v| off(v));
         if let Some(index) = suspect.then(|| warped.iter().position(|w| w.iter().any(|&v| off(v)))).flatten() {
-            return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice });
+            return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice, farthest: None });
         }
         self.len = 0;
         // written stage by stage (every entry): sized here, not pushed

@@ -46,22 +46,24 @@ pub enum PlanError {
     Coincident { a: Label, b: Label, at: Vec<f64>, to_a: Vec<f64>, to_b: Vec<f64> },
     #[error("the thin-plate-spline system is singular for these control points")]
     Singular,
-    #[error("{name} must be {want}, got {value}")]
+    #[error("{name} must be {want}, got {}", num(.value))]
     BadParam { name: &'static str, value: f64, want: &'static str },
     #[error(
-        "relax_radius {radius} over lattice {lattice} gives up to {estimate} candidates a point (limit {limit}): raise the lattice spacing or lower the radius"
+        "relax_radius {} over lattice {} gives up to {} candidates a point (limit {limit}): raise the lattice spacing or lower the radius",
+        num(.radius), num(.lattice), num(.estimate)
     )]
     CloudTooLarge { radius: f64, lattice: f64, estimate: f64, limit: usize },
     #[error("{points} path points with up to {per_point} candidates each exceed the limit of {limit} candidates: shorten the path or coarsen the lattice")]
     TooManyCandidates { points: usize, per_point: usize, limit: usize },
-    #[error("warped point {index} at {at:?} is too far out for a lattice of spacing {lattice}")]
-    OffLattice { index: usize, at: Vec<f64>, lattice: f64 },
+    #[error("warped point {index} at {at:?} is too far out for a lattice of spacing {}{}", num(.lattice), farthest_text(.farthest))]
+    OffLattice { index: usize, at: Vec<f64>, lattice: f64, farthest: Option<(Label, Vec<f64>)> },
     #[error(
-        "lattice {lattice} and relax_radius {radius} are coarse for a warped path {extent:.4} across: the lattice may be at most 1/8 of it \
-         and the radius 1/4 (in metres try lattice 0.0025 and relax_radius 0.005; `mimic help plan` lists the defaults)"
+        "lattice {} and relax_radius {} are coarse for a warped path {} across: the lattice may be at most 1/8 of it \
+         and the radius 1/4 (in metres try lattice 0.0025 and relax_radius 0.005; `mimic help plan` lists the defaults)",
+        num(.lattice), num(.radius), Num(*.extent, Some(4))
     )]
     Coarse { lattice: f64, radius: f64, extent: f64 },
-    #[error("planned point {index} at {at:?} lies more than {margin} outside the warped path: refused")]
+    #[error("planned point {index} at {at:?} lies more than {} outside the warped path: refused", num(.margin))]
     OutsideWarp { index: usize, at: Vec<f64>, margin: f64 },
     #[error("forced waypoints not met: {}", unmet_list(.0))]
     UnmetWaypoints(Vec<Unmet>),
@@ -75,13 +77,40 @@ pub enum PlanError {
     TooManyControls { controls: usize, points: usize },
     #[error("the task's start lies inside obstacle {obstacle} (with its margin): no path from there is clear")]
     StartInObstacle { obstacle: usize },
-    #[error("the path cannot get clear of obstacle {obstacle}: its step from point {index} stays {depth:.4} inside it (with its margin) after {tries} tries")]
+    #[error("the path cannot get clear of obstacle {obstacle}: its step from point {index} stays {} inside it (with its margin) after {tries} tries", Num(*.depth, Some(4)))]
     Blocked { obstacle: usize, index: usize, depth: f64, tries: usize },
     #[error("forced waypoint {index} cannot be visited in its order: no free path point is left between points {from} and {to} (those of the waypoints before and after it)")]
     OutOfOrder { index: usize, from: usize, to: usize },
 }
 
 fn unmet_list(unmet: &[Unmet]) -> String {
-    let parts: Vec<String> = unmet.iter().map(|u| format!("waypoint {} {:?} stays {:.3} away", u.index, u.point, u.distance)).collect();
+    let parts: Vec<String> = unmet.iter().map(|u| format!("waypoint {} {:?} stays {} away", u.index, u.point, Num(u.distance, Some(3)))).collect();
     parts.join("; ")
+}
+
+/// The control point whose target lies farthest out, which a warp thrown far
+/// out most often comes from.
+fn farthest_text(farthest: &Option<(Label, Vec<f64>)>) -> String {
+    farthest.as_ref().map_or(String::new(), |(label, to)| format!(" (the control point mapped farthest out: {label}, to {to:?})"))
+}
+
+/// A number in a message, to so many decimals or as it is: in exponent form when
+/// too large or too small to read (a lattice of 1e300 is not 301 digits).
+pub struct Num(pub f64, pub Option<usize>);
+
+fn num(x: &f64) -> Num {
+    Num(*x, None)
+}
+
+impl fmt::Display for Num {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let Num(x, decimals) = *self;
+        let readable = x == 0.0 || (1e-4..1e9).contains(&x.abs()) || !x.is_finite();
+        match (readable, decimals) {
+            (true, Some(d)) => write!(f, "{x:.d$}"),
+            (true, None) => write!(f, "{x}"),
+            (false, Some(d)) => write!(f, "{x:.d$e}"),
+            (false, None) => write!(f, "{x:e}"),
+        }
+    }
 }

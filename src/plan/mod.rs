@@ -387,11 +387,16 @@ impl<const D: usize> Planner<D> {
             // one pass for the checks that follow (NaN leaves no mark on a box, so it has its own)
             let finite = self.warped.iter().fold(true, |ok, w| ok & w.iter().fold(true, |o, v| o & v.is_finite()));
             if let Some(i) = (!finite).then(|| self.warped.iter().position(|w| w.iter().any(|v| !v.is_finite()))).flatten() {
-                return Err(PlanError::NonFinite { what: format!("warped template point {i}"), values: self.warped[i].iter().copied().collect() });
+                let (label, to) = self.farthest();
+                let what = format!("warped template point {i} (the control point mapped farthest out: {label}, to {to:?})");
+                return Err(PlanError::NonFinite { what, values: self.warped[i].iter().copied().collect() });
             }
             let warped_box = bounds_of(&self.warped);
             check_scale(warped_box, &params)?;
-            self.clouds.build(&self.warped, &start, &self.pins, params.lattice, params.relax_radius)?;
+            self.clouds.build(&self.warped, &start, &self.pins, params.lattice, params.relax_radius).map_err(|e| match e {
+                PlanError::OffLattice { index, at, lattice, .. } => PlanError::OffLattice { index, at, lattice, farthest: Some(self.farthest()) },
+                other => other,
+            })?;
             let cost = self.router.route(&self.clouds, &self.warped, &mut path);
             check_near_warp(warped_box, &path, &start, waypoints, &params)?;
 
@@ -473,6 +478,12 @@ impl<const D: usize> Planner<D> {
                 return Err(PlanError::UnmetWaypoints(unmet));
             }
         }
+    }
+
+    /// The control point whose target lies farthest from the origin, and that target.
+    fn farthest(&self) -> (Label, Vec<f64>) {
+        let far = self.controls.iter().max_by(|a, b| a.to.amax().total_cmp(&b.to.amax()));
+        far.map_or((Label::Start, Vec::new()), |c| (c.label.clone(), c.to.iter().copied().collect()))
     }
 
     /// The waypoints the path does not visit in their order: each must be passed

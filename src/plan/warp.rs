@@ -369,11 +369,13 @@ fn condition<const D: usize>(eigenvalues: &nalgebra::DVector<f64>, pts: &[&Contr
 }
 
 fn distinct<const D: usize>(controls: &[Control<D>]) -> Result<Vec<&Control<D>>, PlanError> {
-    let tol = coincidence_tolerance(controls.iter().flat_map(|c| [&c.from, &c.to]));
+    // each side by its own scale: a target far out does not make the sources one point
+    let tol = coincidence_tolerance(controls.iter().map(|c| &c.from));
+    let tol_to = coincidence_tolerance(controls.iter().map(|c| &c.to));
     let mut unique: Vec<&Control<D>> = Vec::with_capacity(controls.len());
     for c in controls {
         match unique.iter().find(|u| (u.from - c.from).norm() <= tol) {
-            Some(u) if (u.to - c.to).norm() <= tol => {}
+            Some(u) if (u.to - c.to).norm() <= tol_to => {}
             Some(u) => {
                 return Err(PlanError::Coincident {
                     a: u.label.clone(),
