@@ -125,6 +125,9 @@ fn bad_templates_name_the_file_field_and_index() {
         (r#"{"version":1,"name":"x","dim":2,"path":[[0,NaN]]}"#, &["t.json", "not valid JSON"]),
         (r#"{"version":1,"name":"x","dim":2,"path":[[0,1e999]]}"#, &["t.json", "not valid JSON"]),
         (r#"{"version":1,"name":"x","dim":2,"path":[[0,0]],"extra":1}"#, &["t.json", "extra"]),
+        (r#"{"version":1,"name":"x","dim":2,"path":[[0,0],[1,1]],"dt":1e308}"#, &["t.json", "dt", "within 86400 s, got 1e308"]),
+        (r#"{"version":1,"name":"x","dim":2,"path":[[0,0],[1,1]],"t":[5,6]}"#, &["t.json", "t[0]", "which is at 0"]),
+        (r#"{"version":1,"name":"x","dim":2,"path":[[0,0],[1,1]],"t":[0,1e300]}"#, &["t.json", "t[1]", "past a day"]),
         ("", &["t.json", "not valid JSON"]),
         ("[1,2]", &["t.json", "object"]),
     ];

@@ -32,6 +32,9 @@ pub struct TemplateFile {
 
 /// When each point of a path was demonstrated, so that it can be replayed at the
 /// demonstrated pace.
+/// The longest a template's movement may take, seconds (a day).
+pub const MAX_DURATION: f64 = 86_400.0;
+
 #[derive(Debug, Clone, PartialEq)]
 pub enum Timing {
     /// Not known.
@@ -101,11 +104,22 @@ impl TemplateFile {
     fn timing(&self, file: &str) -> Result<Timing, FileError> {
         match (self.dt, &self.t) {
             (Some(_), Some(_)) => Err(FileError::new(file, "t", "give dt or t, not both")),
-            (Some(dt), None) if dt > 0.0 && dt.is_finite() => Ok(Timing::Dt(dt)),
-            (Some(dt), None) => Err(FileError::new(file, "dt", format!("must be a positive number of seconds, got {dt}"))),
+            // the last point's time too must be a number a clock holds (a day at most)
+            (Some(dt), None) if dt > 0.0 && dt * self.path.len().saturating_sub(1) as f64 <= MAX_DURATION => Ok(Timing::Dt(dt)),
+            (Some(dt), None) => Err(FileError::new(
+                file,
+                "dt",
+                format!("must be a positive number of seconds that puts the last of {} points within {MAX_DURATION} s, got {dt:e}", self.path.len()),
+            )),
             (None, Some(t)) => {
                 if t.len() != self.path.len() {
                     return Err(FileError::new(file, "t", format!("{} times for {} path points", t.len(), self.path.len())));
+                }
+                if t.first().is_some_and(|&t0| t0 != 0.0) {
+                    return Err(FileError::new(file, "t[0]", format!("{:e}: times are seconds from the first point, which is at 0", t[0])));
+                }
+                if let Some(i) = t.iter().position(|&v| v > MAX_DURATION) {
+                    return Err(FileError::new(file, format!("t[{i}]"), format!("{:e} s is past a day ({MAX_DURATION} s)", t[i])));
                 }
                 if let Some(i) = (1..t.len()).find(|&i| t[i] <= t[i - 1] || !t[i].is_finite()) {
                     return Err(FileError::new(file, format!("t[{i}]"), format!("{} does not come after {}: times must increase", t[i], t[i - 1])));
