@@ -192,8 +192,10 @@ fn bad_score_inputs_are_one_line_errors() {
     let dir = Dir::new();
     let good = dir.file("good.csv", "0,0\n1,1\n");
     let cases: &[(&str, &str, &[&str])] = &[
-        ("nan.csv", "0,0\n1,nan\n", &["nan.csv", "path[1]", "finite"]),
-        ("ragged.csv", "0,0\n1,1,1\n", &["ragged.csv", "path[1]"]),
+        ("nan.csv", "0,0\n1,nan\n", &["nan.csv", "row 2", "finite"]),
+        ("ragged.csv", "0,0\n1,1,1\n", &["ragged.csv", "row 2: 3 coordinates where row 1 has 2"]),
+        ("twice.json", "{\"version\": 1, \"path\": [[0, 0]], \"path\": [[1, 1]]}", &["twice.json", "the key \"path\" is given twice"]),
+        ("furlongs.json", "{\"version\": 1, \"units\": \"furlongs\", \"path\": [[0, 0]]}", &["furlongs.json", "units", "not px, m or mm"]),
         ("word.csv", "x,y\n0,0\n1,oops\n", &["word.csv", "row 3"]),
         ("empty.csv", "", &["empty.csv", "empty"]),
         ("three.csv", "0,0,0\n1,1,1\n", &["three.csv", "has 3-D points"]),

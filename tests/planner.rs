@@ -168,6 +168,14 @@ fn messages_name_the_control_point_thrown_far_and_print_huge_numbers_short() {
 }
 
 #[test]
+fn a_one_point_plan_costs_plus_zero() {
+    let template = [P2::new(3.0, 4.0)];
+    let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &[], params: Params::default() };
+    let plan = plan(&problem).expect("a plan of one point");
+    assert!(plan.cost == 0.0 && plan.cost.is_sign_positive(), "{}", plan.cost);
+}
+
+#[test]
 fn an_impossible_set_of_waypoints_is_an_error_that_names_them() {
     // Two path points, the first fixed to the start: room for one forced waypoint only.
     let template = [P2::new(0.0, 0.0), P2::new(10.0, 0.0)];

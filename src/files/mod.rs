@@ -7,6 +7,7 @@ mod plan;
 mod points;
 mod task;
 mod template;
+mod unique_keys;
 
 pub use plan::{plan_csv, plan_json, PlanMeta};
 pub use points::{read_points, Points};
@@ -71,6 +72,7 @@ fn parse_versioned<T: DeserializeOwned>(file: &str, text: &str, want: Option<Kin
     if !value.is_object() {
         return Err(FileError::new(file, "", "expected a JSON object"));
     }
+    unique_keys::check(text).map_err(|e| FileError::new(file, "", e))?;
     if let (Some(want), Some(is)) = (want, Kind::of(&value)) {
         if want != is {
             return Err(FileError::new(file, "", format!("this is {}, not {}", is.describe(), want.describe().split(" (").next().unwrap_or_default())));

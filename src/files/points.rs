@@ -21,31 +21,36 @@ struct WithPath {
 
 /// Reads a path from `text`; JSON when it starts with `{`, CSV otherwise.
 pub fn read_points(file: &str, text: &str) -> Result<Points, FileError> {
-    let (coords, units) = if text.trim_start().starts_with('{') {
+    // a point is named as its file places it: path[i] in JSON, the row of a CSV file
+    let (coords, units, rows) = if text.trim_start().starts_with('{') {
         let p = parse_versioned::<WithPath>(file, text, None)?;
-        (p.path, p.units)
+        (p.path, p.units, None)
     } else {
-        (read_csv(file, text)?, None)
+        let (rows, coords) = read_csv(file, text)?.into_iter().unzip();
+        (coords, None, Some(rows))
     };
+    let name = |i: usize| rows.as_ref().map_or_else(|| format!("path[{i}]"), |r: &Vec<usize>| format!("row {}", r[i]));
     let Some(first) = coords.first() else {
         return Err(FileError::new(file, "path", "empty path"));
     };
     let dim = first.len();
     if dim != 2 && dim != 3 {
-        return Err(FileError::new(file, "path[0]", format!("{dim} coordinates: expected 2 or 3")));
+        return Err(FileError::new(file, name(0), format!("{dim} coordinates: expected 2 or 3")));
     }
+    super::units(file, dim, units.as_deref())?;
     for (i, p) in coords.iter().enumerate() {
         if p.len() != dim {
-            return Err(FileError::new(file, format!("path[{i}]"), format!("{} coordinates where path[0] has {dim}", p.len())));
+            return Err(FileError::new(file, name(i), format!("{} coordinates where {} has {dim}", p.len(), name(0))));
         }
         if p.iter().any(|v| !v.is_finite()) {
-            return Err(FileError::new(file, format!("path[{i}]"), "coordinates must be finite"));
+            return Err(FileError::new(file, name(i), "coordinates must be finite"));
         }
     }
     Ok(Points { dim, coords, units })
 }
 
-fn read_csv(file: &str, text: &str) -> Result<Vec<Vec<f64>>, FileError> {
+/// Each data row's number (from 1, the header counted) and its coordinates.
+fn read_csv(file: &str, text: &str) -> Result<Vec<(usize, Vec<f64>)>, FileError> {
     let mut reader = csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(text.as_bytes());
     let mut rows = Vec::new();
     // Which fields are coordinates: all of them, or those a header names x, y, z.
@@ -63,14 +68,15 @@ fn read_csv(file: &str, text: &str) -> Result<Vec<Vec<f64>>, FileError> {
             .enumerate()
             .map(|(k, f)| f.parse::<f64>().map_err(|_| FileError::new(file, format!("row {}, column {}", i + 1, k + 1), format!("{f:?} is not a number"))))
             .collect::<Result<Vec<f64>, _>>()?;
-        rows.push(match &coords {
-            Some(columns) => {
-                columns.iter().map(|&k| values.get(k).copied()).collect::<Option<Vec<f64>>>().ok_or_else(|| {
+        rows.push((
+            i + 1,
+            match &coords {
+                Some(columns) => columns.iter().map(|&k| values.get(k).copied()).collect::<Option<Vec<f64>>>().ok_or_else(|| {
                     FileError::new(file, format!("row {}", i + 1), format!("{} fields where the header names {}", values.len(), columns.len()))
-                })?
-            }
-            None => values,
-        });
+                })?,
+                None => values,
+            },
+        ));
     }
     Ok(rows)
 }
@@ -91,6 +97,17 @@ fn header(file: &str, record: &csv::StringRecord) -> Result<Vec<usize>, FileErro
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bad_point_is_named_by_its_row_in_csv_and_its_index_in_json() {
+        let e = read_points("p.csv", "1,2\n\n3,4,5\n").expect_err("a long row").to_string();
+        assert!(e.contains("row 2: 3 coordinates where row 1 has 2"), "{e}");
+        let e = read_points("p.json", r#"{"version": 1, "path": [[1, 2], [3]]}"#).expect_err("a short point").to_string();
+        assert!(e.contains("path[1]"), "{e}");
+        let e = read_points("p.json", r#"{"version": 1, "units": "furlongs", "path": [[1, 2]]}"#).expect_err("units").to_string();
+        assert!(e.contains("\"furlongs\" is not px, m or mm"), "{e}");
+        assert!(read_points("p.json", r#"{"version": 1, "units": "mm", "path": [[1, 2]]}"#).is_err(), "mm is 3-D");
+    }
 
     #[test]
     fn a_header_is_a_row_of_names_and_a_typo_is_an_error() {

@@ -92,7 +92,8 @@ impl Router {
             path[l] = clouds.point(at);
             at = self.back[at] as usize;
         }
-        path.windows(2).map(|s| (s[1] - s[0]).norm_squared()).sum()
+        // a fold from +0: an empty sum of floats is -0, which a one-point plan would report
+        path.windows(2).fold(0.0, |e, s| e + (s[1] - s[0]).norm_squared())
     }
 }
 
