@@ -572,6 +572,25 @@ fn plot_draws_the_template_the_task_its_clouds_and_the_plan() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let dots = std::fs::read_to_string(&fig).expect("svg").matches("fill=\"#9ca3af\"/>").count();
     assert!(dots > 1000 && dots <= 20_000, "{dots} candidate dots");
+    // the same clouds from the planner's flags over the task's own parameters, as `mimic plan` takes them
+    let flags = [arg("--relax-radius"), arg("2.5"), arg("--lattice"), arg("0.08")];
+    let out = mimic(&[
+        &arg("plot"),
+        &arg("--template"),
+        &t,
+        &arg("--task"),
+        &k,
+        &arg("--clouds"),
+        &arg("0"),
+        &flags[0],
+        &flags[1],
+        &flags[2],
+        &flags[3],
+        &arg("-o"),
+        &fig,
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(std::fs::read_to_string(&fig).expect("svg").matches("fill=\"#9ca3af\"/>").count(), dots, "the flags' clouds are the fine task's");
     // a plan file that is not one: a word among the numbers, or no points
     for bad in [r#"{"version": 1, "path": [[1, "x", 2], [3, 4]]}"#, r#"{"version": 1, "path": []}"#] {
         let p = dir.file("bad-plan.json", bad);

@@ -39,6 +39,16 @@ pub struct PlanArgs {
     /// has no timing).
     #[arg(long, value_name = "PLAN.csv")]
     pub csv: Option<PathBuf>,
+    #[command(flatten)]
+    pub params: ParamFlags,
+    /// Make every warning an error (exit 1), as the daemon plans.
+    #[arg(long)]
+    pub strict: bool,
+}
+
+/// The planner's parameters given on the command line, over the task's own.
+#[derive(Debug, Args, Clone, Copy, Default)]
+pub struct ParamFlags {
     /// r, in the files' units: a point's candidates are the lattice points within r of its
     /// warped position. Default 2 px, 0.005 m, 5 mm.
     #[arg(long, value_name = "R", allow_negative_numbers = true)]
@@ -54,9 +64,12 @@ pub struct PlanArgs {
     /// How close the path must pass each forced waypoint, in the files' units. Default: r.
     #[arg(long, value_name = "D", allow_negative_numbers = true)]
     pub waypoint_tolerance: Option<f64>,
-    /// Make every warning an error (exit 1), as the daemon plans.
-    #[arg(long)]
-    pub strict: bool,
+}
+
+impl ParamFlags {
+    pub fn raw(self) -> RawParams {
+        RawParams { relax_radius: self.relax_radius, lattice: self.lattice, lambda: self.lambda, waypoint_tolerance: self.waypoint_tolerance }
+    }
 }
 
 pub(super) struct Loaded {
@@ -102,7 +115,7 @@ pub fn run(args: PlanArgs) -> Result<(), String> {
         }
     }
     let (task_name, task, templates, units) = load(&args.template, &args.task)?;
-    let overrides = RawParams { relax_radius: args.relax_radius, lattice: args.lattice, lambda: args.lambda, waypoint_tolerance: args.waypoint_tolerance };
+    let overrides = args.params.raw();
     let planned = match task.dim {
         2 => plan_dim::<2>(&templates, &task, &task_name, units, overrides),
         _ => plan_dim::<3>(&templates, &task, &task_name, units, overrides),

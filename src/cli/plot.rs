@@ -36,6 +36,9 @@ pub struct PlotArgs {
     /// Candidate clouds drawn, spread evenly along the path.
     #[arg(long, default_value_t = 40, value_name = "N")]
     pub clouds: usize,
+    /// As `mimic plan` takes them: the plot plans (and draws the clouds) with these.
+    #[command(flatten)]
+    pub params: super::plan::ParamFlags,
 }
 
 pub fn run(args: PlotArgs) -> Result<(), String> {
@@ -45,8 +48,8 @@ pub fn run(args: PlotArgs) -> Result<(), String> {
         None => None,
     };
     let svg = match task.dim {
-        2 => figure::<2>(&templates[0], &task, &task_name, units, given.as_deref(), args.clouds),
-        _ => figure::<3>(&templates[0], &task, &task_name, units, given.as_deref(), args.clouds),
+        2 => figure::<2>(&templates[0], &task, &task_name, units, given.as_deref(), args.clouds, args.params.raw()),
+        _ => figure::<3>(&templates[0], &task, &task_name, units, given.as_deref(), args.clouds, args.params.raw()),
     }?;
     super::write_atomic(&args.output, &svg)?;
     eprintln!("mimic plot: wrote {}", args.output.display());
@@ -76,9 +79,10 @@ fn figure<const D: usize>(
     units: Units,
     given: Option<&[Vec<f64>]>,
     clouds: usize,
+    overrides: RawParams,
 ) -> Result<String, String> {
     let template = loaded.file.typed::<D>(&loaded.path).map_err(|e| e.to_string())?;
-    let task = task.typed::<D>(task_name, units, RawParams::default()).map_err(|e| e.to_string())?;
+    let task = task.typed::<D>(task_name, units, overrides).map_err(|e| e.to_string())?;
     let (features, _) = correspond(&template.features, &task.features);
     let problem = Problem { template: &template.path, start: task.start, features: &features, waypoints: &task.waypoints, params: task.params };
     let plan = Planner::<D>::default().plan_avoiding(&problem, &[], &task.obstacles).map_err(|e| format!("{task_name}: cannot plan: {e}"))?;
