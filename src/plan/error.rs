@@ -59,7 +59,7 @@ pub enum PlanError {
     OffLattice { index: usize, at: Vec<f64>, lattice: f64, farthest: Option<(Label, Vec<f64>)> },
     #[error(
         "lattice {} and relax_radius {} are coarse for a warped path {} across: the lattice may be at most 1/8 of it \
-         and the radius 1/4 (in metres try lattice 0.0025 and relax_radius 0.005; `mimic help plan` lists the defaults)",
+         and the radius 1/4 (the defaults: lattice 1 and relax_radius 2 in px, 0.0025 and 0.005 in m, 2.5 and 5 in mm)",
         num(.lattice), num(.radius), Num(*.extent, Some(4))
     )]
     Coarse { lattice: f64, radius: f64, extent: f64 },
