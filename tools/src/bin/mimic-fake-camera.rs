@@ -149,6 +149,14 @@ fn run(args: &Args) -> Result<(), String> {
 }
 
 /// The scene mode: a stereo pair of the scene every period.
+/// The board a request names, or the first one, when the scene has it.
+fn board_of(scene: &mimic_tools::scene::SceneFile, name: Option<&str>) -> Result<mimic_tools::scene::Board, String> {
+    scene.board_named(name).ok_or_else(|| {
+        let names: Vec<&str> = scene.boards.iter().map(|b| b.name.as_str()).collect();
+        format!("no board {}; the scene has {}", name.unwrap_or("at all"), if names.is_empty() { "none".into() } else { names.join(", ") })
+    })
+}
+
 fn scene(args: &Args) -> Result<(), String> {
     use mimic_tools::scene::{circle_demo, reach_demo, render, Ball, SceneFile, View, HAND};
     let scene = match &args.scene {
@@ -205,13 +213,6 @@ fn scene(args: &Args) -> Result<(), String> {
         let (robot_hand, requests) = link.as_ref().map(|l| l.take()).unwrap_or_default();
         for asked in requests {
             use mimic_tools::camera_link::SceneRequest;
-            // a board the request names, or the first (or shown) one, that the scene has
-            let board = |scene: &SceneFile, name: Option<&str>| {
-                scene.board_named(name).ok_or_else(|| {
-                    let names: Vec<&str> = scene.boards.iter().map(|b| b.name.as_str()).collect();
-                    format!("no board {}; the scene has {}", name.unwrap_or("at all"), if names.is_empty() { "none".into() } else { names.join(", ") })
-                })
-            };
             let outcome = match &asked.request {
                 SceneRequest::Board { name, center, rotation_deg, size } => {
                     let b = mimic_tools::scene::NamedBoard { name: name.clone(), center: *center, rotation_deg: *rotation_deg, size: *size };
@@ -221,7 +222,7 @@ fn scene(args: &Args) -> Result<(), String> {
                     }
                     Ok(())
                 }
-                SceneRequest::Demo { cell, board: name } => board(&scene, name.as_deref()).map(|b| {
+                SceneRequest::Demo { cell, board: name } => board_of(&scene, name.as_deref()).map(|b| {
                     demo = Some((circle_demo(&b, *cell, rate, 0.001), true));
                     first_demo_frame = n;
                 }),
@@ -246,8 +247,8 @@ fn scene(args: &Args) -> Result<(), String> {
                     view.ink.clear();
                     Ok(())
                 }
-                SceneRequest::Show { board: name } => board(&scene, Some(name)).map(|_| shown = Some(name.clone())),
-                SceneRequest::Mark { cell, board: name } => board(&scene, name.as_deref().or(shown.as_deref())).map(|b| view.ink.extend(b.cross(*cell))),
+                SceneRequest::Show { board: name } => board_of(&scene, Some(name)).map(|_| shown = Some(name.clone())),
+                SceneRequest::Mark { cell, board: name } => board_of(&scene, name.as_deref().or(shown.as_deref())).map(|b| view.ink.extend(b.cross(*cell))),
                 // the port answers it
                 SceneRequest::Help => Ok(()),
             };
