@@ -212,6 +212,10 @@ impl Port {
         if !name.starts_with('/') || name.contains(char::is_whitespace) {
             return Err(PortError::Refused(format!("{name:?} is not a port name (it must start with / and have no spaces)")));
         }
+        // a name a live program holds is its own: taking it would take its messages
+        if let Some(at) = ns.held(name).await {
+            return Err(PortError::Refused(format!("{name} is open already, at {at}: another program holds it (stop that one, or choose another name)")));
+        }
         let ip = match opts.ip {
             Some(ip) => ip,
             None => ns.local_ip().await?,
@@ -320,7 +324,11 @@ impl Port {
                 let _ = tokio::time::timeout(Duration::from_secs(1), task).await;
             }
         }
-        self.shared.ns.unregister(&self.shared.name).await?;
+        // the name only while it is still this port's: a program that took it over keeps it
+        let ours = self.shared.ns.query(&self.shared.name).await.ok().and_then(|c| c.socket_addr()) == Some(self.shared.addr);
+        if ours {
+            self.shared.ns.unregister(&self.shared.name).await?;
+        }
         tracing::info!("port {} closed", self.shared.name);
         Ok(())
     }

@@ -37,3 +37,25 @@ fn connecting_again_to_a_name_a_new_reader_took_reaches_the_new_reader() {
         assert_eq!(writer.output_count(), 1);
     });
 }
+
+#[test]
+fn a_name_a_live_port_holds_is_refused_and_one_taken_over_is_left_to_its_new_holder() {
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
+    let ns = support::name_server();
+    let opts = PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() };
+    rt.block_on(async {
+        let (first, _) = Port::open("/held", ns.clone(), opts.clone()).await.expect("first");
+        match Port::open("/held", ns.clone(), opts.clone()).await {
+            Err(e) => assert!(e.to_string().contains("/held is open already"), "{e}"),
+            Ok(_) => panic!("a second port took the live one's name"),
+        }
+        assert_eq!(ns.query("/held").await.expect("registered").socket_addr(), Some(first.addr()), "the first keeps its entry");
+        // another program registers the name elsewhere (as a real YARP port would):
+        // the first, closing, leaves that entry alone
+        let other = std::net::TcpListener::bind("127.0.0.1:0").expect("listener");
+        let at = other.local_addr().expect("addr");
+        ns.register("/held", "tcp", "127.0.0.1", at.port()).await.expect("register");
+        first.close().await.expect("close");
+        assert_eq!(ns.query("/held").await.expect("still registered").socket_addr(), Some(at));
+    });
+}
