@@ -232,6 +232,9 @@ fn learn_and_do_through_real_yarp_rpc_draw_the_mark_in_the_asked_cell() {
     let since = trace(&lab.trace).last().map_or(0.0, |r| r[0]);
     let planned = lab.rpc("do circle cell 2");
     assert!(planned.starts_with("[ok] planned"), "{planned}");
+    // a limit set while the arm moves says it holds from the next do (the move keeps its pace)
+    let set = lab.rpc("set safety.max_speed 0.2");
+    assert!(set.contains("from the next do: the move now moving keeps the settings it began with"), "{set}");
     let done = lab.rpc("wait");
     assert!(done.starts_with("[ok] done"), "{done}\n{}", lab.log());
     let (worst, inside, points) = mark(&trace(&lab.trace), since, 2);
@@ -689,6 +692,13 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
                 lab.log()
             );
         }
+    }
+    // the daemon that read the tracks closes every port it opened, tracks:o among them
+    assert!(lab.rpc("quit").starts_with("[ok]"));
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    lab.until("the daemon closes", Duration::from_secs(20), |lab| rt.block_on(lab.y.ns.query("/mimic/rpc:i")).is_err());
+    for name in ["/mimic/tracks:o", "/mimic/tracks:i", "/mimic/events:o"] {
+        assert!(rt.block_on(lab.y.ns.query(name)).is_err(), "{name} is still registered:\n{}", lab.log());
     }
 }
 

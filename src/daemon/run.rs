@@ -91,11 +91,13 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let (obs_tx, obs_rx) = bounded::<Observation>(64);
     let mut camera_ports = Vec::new();
     let mut threads = Vec::new();
+    // tasks that hold a port the close below must have back
+    let mut port_tasks = Vec::new();
     let stats: Vec<Arc<CameraStats>> = (0..2).map(|_| Arc::default()).collect();
     let names: Vec<String> = settings.classes.iter().map(|c| c.name.clone()).collect();
     if settings.transport == Transport::Tracks {
         let (port, inbox) = open(format!("{name}/tracks:i"))?;
-        rt.spawn(replayed::tracks_in(inbox, obs_tx.clone(), tracks.clone(), stats.clone(), names.clone()));
+        port_tasks.push(rt.spawn(replayed::tracks_in(inbox, obs_tx.clone(), tracks.clone(), stats.clone(), names.clone())));
         camera_ports.push(Arc::new(port));
         tracing::info!("cameras: none; the tracks {name}/tracks:i takes stand in for them");
     }
@@ -254,6 +256,10 @@ pub fn run(settings: Settings) -> Result<(), String> {
         let _ = t.join();
     }
     rt.block_on(async {
+        for task in port_tasks {
+            task.abort();
+            let _ = task.await;
+        }
         if let Some(a) = arm.and_then(|a| Arc::try_unwrap(a).ok()) {
             a.close().await;
         }
