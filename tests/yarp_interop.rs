@@ -586,3 +586,20 @@ fn mimic_record_connects_a_restarted_source_again_and_keeps_its_name() {
 fn connected(y: &Yarp, src: &str, dest: &str) -> bool {
     y.run("yarp", &["ping", src], "").contains(&format!("output connection from \"{src}\" to \"{dest}\""))
 }
+
+#[test]
+fn mimic_yarp_read_and_write_that_cannot_connect_leave_no_name_behind() {
+    let y = Yarp::start_mimic();
+    let ns = y.ns.addr.to_string();
+    for args in [&["write", "/w6", "/nonexist"][..], &["read", "/r6", "/nonexist"][..]] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+            .args(["yarp", "--name-server", &ns])
+            .args(args)
+            .env("MIMIC_LOG", "warn")
+            .stdin(std::process::Stdio::null())
+            .output()
+            .expect("mimic yarp");
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {out:?}");
+        assert!(runtime().block_on(y.ns.query(args[1])).is_err(), "{} is still registered", args[1]);
+    }
+}

@@ -211,7 +211,11 @@ pub(super) async fn admin(ns: &NameServer, port: &str, cmd: Bottle) -> Result<St
 async fn read(ns: &NameServer, name: &str, src: Option<&str>, envelope: bool) -> Result<(), String> {
     let (port, mut inbox) = Port::open(name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
     if let Some(src) = src {
-        admin_command(ns, src, admin::add_request(name)).await?;
+        // a port that fails to connect closes, unregistering its name, as yarp read's does
+        if let Err(e) = admin_command(ns, src, admin::add_request(name)).await {
+            let _ = port.close().await;
+            return Err(e);
+        }
     }
     let limits = Limits::default();
     loop {
@@ -272,8 +276,13 @@ async fn stop() {
 async fn write(ns: &NameServer, name: &str, dests: &[String]) -> Result<(), String> {
     let (port, _inbox) = Port::open(name, ns.clone(), PortOptions::default()).await.map_err(|e| e.to_string())?;
     for d in dests {
-        let msg = port.connect(d).await.map_err(|e| format!("{name} -> {d}: {e}"))?;
-        eprintln!("mimic yarp write: {msg}");
+        match port.connect(d).await {
+            Ok(msg) => eprintln!("mimic yarp write: {msg}"),
+            Err(e) => {
+                let _ = port.close().await;
+                return Err(format!("{name} -> {d}: {e}"));
+            }
+        }
     }
     let mut lines = tokio::io::BufReader::new(tokio::io::stdin()).lines();
     loop {
@@ -297,18 +306,25 @@ async fn rpc(ns: &NameServer, target: &str) -> Result<(), String> {
     while let Some(line) = lines.next_line().await.map_err(|e| format!("standard input: {e}"))? {
         let cmd = from_text(&line).map_err(|e| e.to_string())?;
         let reply = client.call(&cmd).await.map_err(|e| format!("{target}: {e}"))?;
+        let mut shown = String::new();
         if reply.0.first().is_some_and(|v| v.is_vocab("many")) {
-            println!("Responses:");
+            shown.push_str("Responses:\n");
             for v in &reply.0[1..] {
                 match v.as_str() {
-                    Some(s) => println!("  {s}"),
-                    None => println!("  {}", to_text(&Bottle(vec![v.clone()]))),
+                    Some(s) => shown.push_str(&format!("  {s}\n")),
+                    None => shown.push_str(&format!("  {}\n", to_text(&Bottle(vec![v.clone()])))),
                 }
             }
         } else {
-            println!("Response: {}", to_text(&reply));
+            shown.push_str(&format!("Response: {}\n", to_text(&reply)));
+        }
+        // a reader that went (`| head`) ends the session, as it ends `yarp rpc`
+        let mut out = std::io::stdout().lock();
+        if std::io::Write::write_all(&mut out, shown.as_bytes()).and_then(|_| std::io::Write::flush(&mut out)).is_err() {
+            break;
         }
     }
+    let _ = client.close().await;
     Ok(())
 }
 

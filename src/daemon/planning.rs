@@ -116,7 +116,7 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
             ));
         }
     }
-    s.limits.check(&task.start, &path).map_err(|e| format!("refused for safety: {e}"))?;
+    s.limits.check(&task.start, &path).map_err(|e| format!("unsafe: {e}"))?;
     let shown = match &t.root.timing {
         Timing::T(t) => Some(t.clone()),
         Timing::Dt(dt) => Some((0..path.len()).map(|i| i as f64 * dt).collect()),

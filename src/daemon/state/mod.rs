@@ -238,6 +238,10 @@ impl Daemon {
                 ok(vec![text(format!("stopped ({was})"))])
             }
             Request::Set { key, value } => match self.set(&key, &value) {
+                // a move under way keeps the pace and limits it was planned with
+                Ok(()) if matches!(self.mode, Mode::Moving { .. } | Mode::Planning { .. }) => {
+                    ok(vec![text(key), text(value), text(format!("from the next do: the move now {} keeps the settings it began with", self.mode.name()))])
+                }
                 Ok(()) => ok(vec![text(key), text(value)]),
                 Err(e) => fail(e),
             },
@@ -308,9 +312,7 @@ impl Daemon {
         self.watchdog.disarm(Source::Planner);
         // planned from where the hand was at the request: its first step is checked again from where it is now
         let result = result.and_then(|mv| match self.arm.map(|a| a.0) {
-            Some(hand) => {
-                self.settings.limits.check(&hand, &mv.path).map(|_| mv).map_err(|e| format!("refused for safety: the hand moved while planning: {e}"))
-            }
+            Some(hand) => self.settings.limits.check(&hand, &mv.path).map(|_| mv).map_err(|e| format!("unsafe: the hand moved while planning: {e}")),
             None => Err("the arm's position is not known".to_string()),
         });
         match result {
