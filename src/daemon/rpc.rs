@@ -176,8 +176,12 @@ pub fn ok(rest: Vec<Value>) -> Bottle {
     Bottle(v)
 }
 
+/// The longest reason a `[fail]` carries whole: it may quote the request, and a
+/// request of megabytes must not come back as a reply of megabytes.
+pub const MAX_REASON: usize = 2000;
+
 pub fn fail(reason: impl Into<String>) -> Bottle {
-    Bottle(vec![Value::Vocab(vocab("fail")), Value::String(reason.into())])
+    Bottle(vec![Value::Vocab(vocab("fail")), Value::String(crate::files::cut_to(reason.into(), MAX_REASON))])
 }
 
 pub fn text(s: impl Into<String>) -> Value {
@@ -193,6 +197,15 @@ pub fn pair(key: &str, v: Value) -> Value {
 mod tests {
     use super::*;
     use mimic_protocol::text::from_text;
+
+    #[test]
+    fn a_failure_quoting_a_huge_request_is_cut() {
+        let name = "x".repeat(20_000_000);
+        let reply = fail(format!("no template {name:?}"));
+        let reason = reply.0[1].as_str().expect("a reason");
+        assert!(reason.len() < MAX_REASON + 40 && reason.ends_with("(20000014 bytes in all)"), "{} bytes: {}", reason.len(), &reason[reason.len() - 40..]);
+        assert_eq!(fail("short").0[1].as_str(), Some("short"));
+    }
 
     fn p(s: &str) -> Result<Request, String> {
         parse(&from_text(s).unwrap())

@@ -54,12 +54,18 @@ impl FileError {
 /// The longest message (or field) a [`FileError`] carries whole.
 pub const MAX_MESSAGE: usize = 400;
 
-fn cut(mut s: String) -> String {
-    if s.len() <= MAX_MESSAGE {
+fn cut(s: String) -> String {
+    cut_to(s, MAX_MESSAGE)
+}
+
+/// `s` whole when at most `max` bytes long, else its first `max` bytes (to a
+/// character) and how long it was.
+pub(crate) fn cut_to(mut s: String, max: usize) -> String {
+    if s.len() <= max {
         return s;
     }
     let all = s.len();
-    let end = (0..=MAX_MESSAGE).rev().find(|&i| s.is_char_boundary(i)).unwrap_or(0);
+    let end = (0..=max).rev().find(|&i| s.is_char_boundary(i)).unwrap_or(0);
     s.truncate(end);
     s.push_str(&format!("... ({all} bytes in all)"));
     s
