@@ -8,11 +8,15 @@ use std::time::Duration;
 use mimic_protocol::bottle::{Bottle, Limits, Value};
 use mimic_protocol::port::{Port, PortOptions};
 
+/// A runtime, a name server and options for ports on loopback.
+fn setup() -> (tokio::runtime::Runtime, mimic_protocol::name::NameServer, PortOptions) {
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
+    (rt, support::name_server(), PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() })
+}
+
 #[test]
 fn connecting_again_to_a_name_a_new_reader_took_reaches_the_new_reader() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
-    let ns = support::name_server();
-    let opts = PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() };
+    let (rt, ns, opts) = setup();
     rt.block_on(async {
         let (writer, _) = Port::open("/src", ns.clone(), opts.clone()).await.expect("writer");
         let (first, mut first_in) = Port::open("/rec", ns.clone(), opts.clone()).await.expect("first reader");
@@ -40,9 +44,7 @@ fn connecting_again_to_a_name_a_new_reader_took_reaches_the_new_reader() {
 
 #[test]
 fn a_name_a_live_port_holds_is_refused_and_one_taken_over_is_left_to_its_new_holder() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
-    let ns = support::name_server();
-    let opts = PortOptions { ip: Some([127, 0, 0, 1].into()), ..PortOptions::default() };
+    let (rt, ns, opts) = setup();
     rt.block_on(async {
         let (first, _) = Port::open("/held", ns.clone(), opts.clone()).await.expect("first");
         match Port::open("/held", ns.clone(), opts.clone()).await {
