@@ -696,9 +696,9 @@ fn a_session_recorded_from_the_tracks_replays_into_the_same_template_and_plan_by
     // the daemon that read the tracks closes every port it opened, tracks:o among them
     assert!(lab.rpc("quit").starts_with("[ok]"));
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
-    lab.until("the daemon closes", Duration::from_secs(20), |lab| rt.block_on(lab.y.ns.query("/mimic/rpc:i")).is_err());
-    for name in ["/mimic/tracks:o", "/mimic/tracks:i", "/mimic/events:o"] {
-        assert!(rt.block_on(lab.y.ns.query(name)).is_err(), "{name} is still registered:\n{}", lab.log());
+    // its ports close one after another: each name is waited for
+    for name in ["/mimic/rpc:i", "/mimic/tracks:o", "/mimic/tracks:i", "/mimic/events:o"] {
+        lab.until(&format!("{name} unregistered"), Duration::from_secs(20), |lab| rt.block_on(lab.y.ns.query(name)).is_err());
     }
 }
 
