@@ -5,6 +5,7 @@ pub mod admin;
 pub mod bottle;
 pub mod cartesian;
 pub mod codec;
+pub mod crowd;
 pub mod error;
 pub mod image;
 pub mod latency;

@@ -9,7 +9,7 @@
 
 use std::net::{IpAddr, SocketAddr};
 use std::panic::AssertUnwindSafe;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -18,11 +18,13 @@ use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpListener, TcpStream};
 use tokio_util::codec::{FramedRead, LinesCodec};
 
+use crate::crowd::{Crowd, Seat};
 use crate::registry::Registry;
 
 /// Longest command line.
 pub const MAX_LINE: usize = 64 << 10;
-/// Connections served at once.
+/// Connections served at once; a newcomer past them takes the place of the one
+/// silent longest (see [`crate::crowd`]).
 pub const MAX_CONNECTIONS: usize = 256;
 /// How long a connection may stay silent.
 pub const IDLE: Duration = Duration::from_secs(60);
@@ -34,7 +36,8 @@ pub const WRITE_LIMIT: Duration = Duration::from_secs(10);
 pub struct ServerStats {
     pub commands: AtomicU64,
     pub bad_peers: AtomicU64,
-    pub refused_connections: AtomicU64,
+    /// Connections closed to make room for a newcomer, [`MAX_CONNECTIONS`] being served.
+    pub crowded_out: AtomicU64,
     pub panics: AtomicU64,
 }
 
@@ -70,7 +73,7 @@ impl Drop for NameServerTask {
 }
 
 async fn accept_loop(listener: TcpListener, registry: Arc<Mutex<Registry>>, stats: Arc<ServerStats>) {
-    let open = Arc::new(AtomicUsize::new(0));
+    let crowd = Crowd::new(MAX_CONNECTIONS);
     loop {
         let (stream, peer) = match listener.accept().await {
             Ok(c) => c,
@@ -80,15 +83,23 @@ async fn accept_loop(listener: TcpListener, registry: Arc<Mutex<Registry>>, stat
                 continue;
             }
         };
-        if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
-            stats.refused_connections.fetch_add(1, Ordering::Relaxed);
-            tracing::warn!("name server: refused {peer}: {MAX_CONNECTIONS} connections open");
-            continue;
+        let Some((seated, made)) = crowd.seat(peer) else { continue };
+        if let Some(m) = made {
+            stats.crowded_out.fetch_add(1, Ordering::Relaxed);
+            tracing::warn!(
+                "name server: {MAX_CONNECTIONS} connections are open: closed the one from {}, silent for {:.1} s, to make room for {peer}",
+                m.peer,
+                m.silent.as_secs_f64()
+            );
         }
-        open.fetch_add(1, Ordering::Relaxed);
-        let (registry, stats, open) = (registry.clone(), stats.clone(), open.clone());
+        let (registry, stats) = (registry.clone(), stats.clone());
         tokio::spawn(async move {
-            match AssertUnwindSafe(serve(stream, peer, &registry, &stats)).catch_unwind().await {
+            let seat = &seated.seat;
+            let served = tokio::select! {
+                served = AssertUnwindSafe(serve(stream, peer, seat, &registry, &stats)).catch_unwind() => served,
+                _ = seat.asked_to_leave() => Ok(Ok(())),
+            };
+            match served {
                 Ok(Ok(())) => {}
                 Ok(Err(why)) => {
                     stats.bad_peers.fetch_add(1, Ordering::Relaxed);
@@ -100,12 +111,11 @@ async fn accept_loop(listener: TcpListener, registry: Arc<Mutex<Registry>>, stat
                     tracing::error!("name server: the task serving {peer} panicked; the connection is closed");
                 }
             }
-            open.fetch_sub(1, Ordering::Relaxed);
         });
     }
 }
 
-async fn serve(stream: TcpStream, peer: SocketAddr, registry: &Mutex<Registry>, stats: &ServerStats) -> Result<(), String> {
+async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mutex<Registry>, stats: &ServerStats) -> Result<(), String> {
     let (mut read, mut write) = stream.into_split();
     // The first 8 bytes are the carrier header, as on any YARP connection: the
     // name server's own is "NAME_SER", the start of "NAME_SERVER <command>".
@@ -130,6 +140,7 @@ async fn serve(stream: TcpStream, peer: SocketAddr, registry: &Mutex<Registry>, 
             Ok(Some(Ok(line))) => line,
         };
         first = false;
+        seat.touch();
         let line = line.trim_end_matches('\r');
         if line.trim().is_empty() {
             continue;

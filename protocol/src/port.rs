@@ -23,6 +23,7 @@ use tokio_util::codec::{Decoder, FramedRead, FramedWrite, LinesCodec, LinesCodec
 use crate::admin::{self, AdminRequest};
 use crate::bottle::{Bottle, Limits};
 use crate::codec::{encode_head, hello_reply, Back, BackCodec, Command, Hello, HelloCodec, Message, MessageCodec};
+use crate::crowd::{Crowd, Seat};
 use crate::error::WireError;
 use crate::name::{Contact, NameError, NameServer};
 use crate::text::{from_text, to_text};
@@ -41,7 +42,8 @@ pub struct PortOptions {
     pub queue: usize,
     /// Messages queued for the port's owner before new ones are dropped.
     pub inbox: usize,
-    /// Incoming connections served at once; more are closed at once and counted.
+    /// Incoming connections served at once; a newcomer past them takes the place
+    /// of the one silent longest (see [`crate::crowd`]).
     pub max_connections: usize,
     /// Bytes the port holds for all its incoming connections together: what they
     /// have sent that is not yet a whole message, and messages waiting for the
@@ -129,8 +131,8 @@ pub struct Stats {
     pub dropped_in: AtomicU64,
     /// Connections closed for sending something malformed (panics included).
     pub bad_peers: AtomicU64,
-    /// Connections closed at once because `max_connections` were being served.
-    pub refused_connections: AtomicU64,
+    /// Connections closed to make room for a newcomer, `max_connections` being served.
+    pub crowded_out: AtomicU64,
     /// Connections closed because they would have passed `max_buffered`.
     pub over_budget: AtomicU64,
     /// Panics caught in the port's tasks.
@@ -142,11 +144,11 @@ impl Stats {
     pub fn summary(&self) -> String {
         let n = |c: &AtomicU64| c.load(Ordering::Relaxed);
         format!(
-            "{} dropped in, {} dropped out, {} bad peers, {} refused connections, {} over the buffer budget, {} panics",
+            "{} dropped in, {} dropped out, {} bad peers, {} crowded out, {} over the buffer budget, {} panics",
             n(&self.dropped_in),
             n(&self.dropped_out),
             n(&self.bad_peers),
-            n(&self.refused_connections),
+            n(&self.crowded_out),
             n(&self.over_budget),
             n(&self.panics)
         )
@@ -192,7 +194,7 @@ struct Shared {
     stats: Stats,
     next_id: AtomicU64,
     /// Incoming connections being served.
-    connections: AtomicUsize,
+    crowd: Arc<Crowd>,
     /// Bytes held for incoming connections (see [`PortOptions::max_buffered`]).
     buffered: Arc<AtomicUsize>,
 }
@@ -228,13 +230,13 @@ impl Port {
             name: name.to_string(),
             addr,
             ns,
+            crowd: Crowd::new(opts.max_connections),
             opts,
             outputs: Mutex::new(Vec::new()),
             inputs: Mutex::new(Vec::new()),
             inbox: tx,
             stats: Stats::default(),
             next_id: AtomicU64::new(1),
-            connections: AtomicUsize::new(0),
             buffered: Arc::new(AtomicUsize::new(0)),
         });
         let accept = tokio::spawn(accept_loop(listener, shared.clone()));
@@ -379,16 +381,28 @@ async fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
     loop {
         match listener.accept().await {
             Ok((stream, peer)) => {
-                if shared.connections.load(Ordering::Relaxed) >= shared.opts.max_connections {
-                    shared.stats.refused_connections.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!("{}: refused a connection from {peer}: {} connections are being served already", shared.name, shared.opts.max_connections);
+                let Some((seated, made)) = shared.crowd.seat(peer) else {
+                    tracing::warn!("{}: refused a connection from {peer}: it serves no connections", shared.name);
                     continue;
+                };
+                if let Some(m) = made {
+                    shared.stats.crowded_out.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(
+                        "{}: {} connections are open: closed the one from {}, silent for {:.1} s, to make room for {peer}",
+                        shared.name,
+                        shared.opts.max_connections,
+                        m.peer,
+                        m.silent.as_secs_f64()
+                    );
                 }
-                shared.connections.fetch_add(1, Ordering::Relaxed);
                 let shared = shared.clone();
                 tokio::spawn(async move {
-                    supervise(&shared, &peer.to_string(), serve(stream, &shared)).await;
-                    shared.connections.fetch_sub(1, Ordering::Relaxed);
+                    let (seat, peer) = (seated.seat.clone(), peer.to_string());
+                    tokio::select! {
+                        _ = supervise(&shared, &peer, serve(stream, &shared, &seat)) => {}
+                        _ = seat.asked_to_leave() => {}
+                    }
+                    drop(seated);
                 });
             }
             Err(e) => {
@@ -424,6 +438,7 @@ async fn supervise(shared: &Shared, peer: &str, task: impl std::future::Future<O
 /// on) to the port's budget, and refuses the connection that would pass it.
 struct Metered<D> {
     inner: D,
+    seat: Arc<Seat>,
     buffered: Arc<AtomicUsize>,
     limit: usize,
     held: usize,
@@ -433,8 +448,16 @@ struct Metered<D> {
 }
 
 impl<D> Metered<D> {
-    fn new(inner: D, shared: &Shared) -> Self {
-        Metered { inner, buffered: shared.buffered.clone(), limit: shared.opts.max_buffered, held: 0, moved: std::time::Instant::now(), seen: 0 }
+    fn new(inner: D, shared: &Shared, seat: &Arc<Seat>) -> Self {
+        Metered {
+            inner,
+            seat: seat.clone(),
+            buffered: shared.buffered.clone(),
+            limit: shared.opts.max_buffered,
+            held: 0,
+            moved: std::time::Instant::now(),
+            seen: 0,
+        }
     }
 }
 
@@ -483,6 +506,7 @@ where
     fn decode(&mut self, src: &mut BytesMut) -> Result<Option<D::Item>, PortError> {
         if src.len() != self.seen {
             self.moved = std::time::Instant::now();
+            self.seat.touch();
         }
         let item = self.inner.decode(src)?;
         self.seen = src.len();
@@ -545,7 +569,7 @@ fn list_input<'a>(shared: &'a Shared, hello: &Hello, peer: Option<IpAddr>) -> (L
 }
 
 /// One incoming connection, from its first byte to its end.
-async fn serve(stream: TcpStream, shared: &Arc<Shared>) -> Result<(), PortError> {
+async fn serve(stream: TcpStream, shared: &Arc<Shared>, seat: &Arc<Seat>) -> Result<(), PortError> {
     let _ = stream.set_nodelay(true);
     let peer = stream.peer_addr().ok().map(|a| a.ip());
     let (read, mut write) = stream.into_split();
@@ -562,12 +586,12 @@ async fn serve(stream: TcpStream, shared: &Arc<Shared>) -> Result<(), PortError>
     if hello.carrier.is_text() {
         write.write_all(format!("Welcome {}\r\n", hello.sender).as_bytes()).await?;
         let (_listed, stats) = list_input(shared, &hello, peer);
-        let reader = hello_reader.map_decoder(|_| Metered::new(LinesCodec::new_with_max_length(shared.opts.max_message.min(1 << 20)), shared));
+        let reader = hello_reader.map_decoder(|_| Metered::new(LinesCodec::new_with_max_length(shared.opts.max_message.min(1 << 20)), shared, seat));
         serve_text(reader, write, &hello, shared, &stats).await
     } else {
         write.write_all(&hello_reply(shared.addr.port())).await?;
         let (_listed, stats) = list_input(shared, &hello, peer);
-        let reader = hello_reader.map_decoder(|_| Metered::new(MessageCodec { max_len: shared.opts.max_message }, shared));
+        let reader = hello_reader.map_decoder(|_| Metered::new(MessageCodec { max_len: shared.opts.max_message }, shared, seat));
         serve_binary(reader, write, &hello, shared, &stats).await
     }
 }
@@ -584,7 +608,9 @@ async fn serve_binary(
         let m = m?;
         let quit = m.command == Command::Quit;
         let mut answer = match m.command {
-            Command::Data { reply, envelope } => deliver(shared, stats, &hello.sender, envelope, m.payload, reply).await.unwrap_or_default(),
+            Command::Data { reply, envelope } => {
+                deliver(shared, &reader.decoder().seat, stats, &hello.sender, envelope, m.payload, reply).await.unwrap_or_default()
+            }
             Command::Admin => {
                 let cmd = Bottle::decode(&m.payload, &limits)?;
                 Answer::from(&answer_admin(shared, &cmd, hello).await)
@@ -637,7 +663,7 @@ async fn serve_text(
                 // the parsed values go before the owner is waited on: only the payload is held
                 let payload = from_text(&data)?.payload();
                 drop(data);
-                if let Some(answer) = deliver(shared, stats, &hello.sender, envelope, payload, reply).await {
+                if let Some(answer) = deliver(shared, &reader.decoder().seat, stats, &hello.sender, envelope, payload, reply).await {
                     let bytes: Vec<u8> = answer.0.concat();
                     let answer = Bottle::decode(&bytes, &Limits { max_len: shared.opts.max_message, ..Limits::default() })?;
                     out.push_str(&to_text(&answer));
@@ -677,7 +703,7 @@ async fn next_line(r: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, Metered<Li
 /// Hands a payload to the owner; with `reply`, waits for the owner's answer. Data
 /// that does not fit the buffer budget, or finds the owner's queue full, is dropped
 /// and counted.
-async fn deliver(shared: &Arc<Shared>, stats: &InputStats, from: &str, envelope: Option<String>, payload: Bytes, reply: bool) -> Option<Answer> {
+async fn deliver(shared: &Arc<Shared>, seat: &Seat, stats: &InputStats, from: &str, envelope: Option<String>, payload: Bytes, reply: bool) -> Option<Answer> {
     stats.messages.fetch_add(1, Ordering::Relaxed);
     stats.bytes.fetch_add(payload.len() as u64, Ordering::Relaxed);
     let held = Held { buffered: shared.buffered.clone(), bytes: payload.len() };
@@ -691,6 +717,7 @@ async fn deliver(shared: &Arc<Shared>, stats: &InputStats, from: &str, envelope:
         return None;
     }
     let (tx, rx) = oneshot::channel();
+    let _waiting = seat.waiting();
     let m = Incoming { from: from.to_string(), envelope, payload, reply: Some(tx), peer: stats.peer, _held: held };
     let empty = || Answer::from(&Bottle::default());
     if shared.inbox.send(m).await.is_err() {
@@ -1035,7 +1062,7 @@ mod tests {
             inbox,
             stats: Stats::default(),
             next_id: AtomicU64::new(1),
-            connections: AtomicUsize::new(0),
+            crowd: Crowd::new(64),
             buffered: Arc::default(),
         };
         let listed = async {

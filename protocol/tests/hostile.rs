@@ -13,7 +13,7 @@ use bytes::{BufMut, Bytes, BytesMut};
 use mimic_protocol::bottle::{tag, Bottle, Limits, Value};
 use mimic_protocol::codec::{Command, Hello, Message, MessageCodec};
 use mimic_protocol::name_server::WRITE_LIMIT;
-use mimic_protocol::port::{Incoming, Port, PortOptions, RpcClient, STALL};
+use mimic_protocol::port::{Answer, Incoming, Port, PortOptions, RpcClient, STALL};
 use mimic_protocol::wire::{yarp_number, Carrier, INDEX_MARK};
 use mimic_protocol::WireError;
 use tokio::sync::mpsc::Receiver;
@@ -178,26 +178,75 @@ fn hostile_inputs_drop_their_peer_and_the_port_serves_on() {
     drop((text, bin, w));
 }
 
+/// Whether the other end has closed `s`, waiting up to `wait` for it.
+fn closed_within(s: &mut TcpStream, wait: Duration) -> bool {
+    s.set_read_timeout(Some(Duration::from_millis(50))).expect("timeout");
+    let end = Instant::now() + wait;
+    let mut sink = [0u8; 256];
+    while Instant::now() < end {
+        match s.read(&mut sink) {
+            Ok(0) => return true,
+            Ok(_) => {}
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(_) => return true,
+        }
+    }
+    false
+}
+
 #[test]
-fn connections_past_the_limit_are_closed_at_once_and_counted() {
+fn a_newcomer_past_the_limit_takes_the_place_of_the_peer_silent_longest() {
     let rt = runtime();
     let ns = support::name_server();
-    let (port, _inbox) = rt.block_on(Port::open("/crowded", ns, PortOptions { max_connections: 3, ..opts() })).expect("open");
-    let idle: Vec<TcpStream> = (0..3)
-        .map(|_| {
+    let (port, mut inbox) = rt.block_on(Port::open("/crowded", ns, PortOptions { max_connections: 3, ..opts() })).expect("open");
+    let mut peers: Vec<TcpStream> = (0..3)
+        .map(|i| {
             let mut s = TcpStream::connect(port.addr()).expect("connect");
-            s.write_all(&hello(Carrier::Tcp, "/idle")).expect("hello");
+            s.write_all(&hello(Carrier::Tcp, &format!("/idle{i}"))).expect("hello");
             let mut reply = [0u8; 8];
             s.read_exact(&mut reply).expect("hello reply");
+            std::thread::sleep(Duration::from_millis(20));
             s
         })
         .collect();
-    assert!(dropped_after(port.addr(), &hello(Carrier::Tcp, "/late"), Duration::from_secs(5)));
-    assert!(port.stats().refused_connections.load(Ordering::Relaxed) >= 1);
-    drop(idle);
-    // once they are gone, there is room again
-    wait_until(|| port.inputs().is_empty());
-    assert!(!dropped_after(port.addr(), &hello(Carrier::Tcp, "/later"), Duration::from_millis(500)));
+    // the first speaks: the second is now the one silent longest
+    peers[0].write_all(&data(&Bottle(vec![Value::Int32(1)]).to_bytes())).expect("send");
+    recv(&rt, &mut inbox);
+    let mut late = TcpStream::connect(port.addr()).expect("connect");
+    late.set_read_timeout(Some(Duration::from_secs(5))).expect("timeout");
+    late.write_all(&hello(Carrier::Tcp, "/late")).expect("hello");
+    let mut reply = [0u8; 8];
+    late.read_exact(&mut reply).expect("the newcomer is answered");
+    assert!(closed_within(&mut peers[1], Duration::from_secs(5)), "the peer silent longest made room");
+    assert!(!closed_within(&mut peers[0], Duration::from_millis(300)), "the one that spoke stays");
+    assert!(!closed_within(&mut peers[2], Duration::from_millis(300)));
+    assert_eq!(port.stats().crowded_out.load(Ordering::Relaxed), 1, "{}", port.stats().summary());
+    late.write_all(&data(&Bottle(vec![Value::Int32(2)]).to_bytes())).expect("send");
+    assert_eq!(recv(&rt, &mut inbox).bottle(&Limits::default()).expect("decode").0, vec![Value::Int32(2)]);
+}
+
+#[test]
+fn a_crowd_of_silent_peers_does_not_lock_an_rpc_client_out() {
+    let rt = runtime();
+    let ns = support::name_server();
+    let (port, mut inbox) = rt.block_on(Port::open("/rpc", ns.clone(), opts())).expect("open");
+    rt.spawn(async move {
+        while let Some(m) = inbox.recv().await {
+            if let Some(reply) = m.reply {
+                let _ = reply.send(Answer::from(&Bottle(vec![Value::String("stopped".into())])));
+            }
+        }
+    });
+    // three times the default limit, each connected and silent, holding its place for the 10 s a header may take
+    let silent: Vec<TcpStream> = (0..3 * PortOptions::default().max_connections).map(|_| TcpStream::connect(port.addr()).expect("connect")).collect();
+    let stop = rt.block_on(async {
+        let mut c = RpcClient::connect(&ns, "/stopper", "/rpc").await?;
+        tokio::time::timeout(Duration::from_secs(5), c.call(&Bottle(vec![Value::String("stop".into())])))
+            .await
+            .map_err(|_| mimic_protocol::port::PortError::Refused("no answer in 5 s".into()))?
+    });
+    assert_eq!(stop.expect("stop is answered").0, vec![Value::String("stopped".into())]);
+    assert!(port.stats().crowded_out.load(Ordering::Relaxed) >= (silent.len() - PortOptions::default().max_connections) as u64, "{}", port.stats().summary());
 }
 
 #[test]
@@ -420,7 +469,7 @@ fn the_name_server_drops_hostile_peers_and_serves_on() {
 }
 
 #[test]
-fn a_name_server_with_every_connection_open_closes_the_next_at_once() {
+fn a_name_server_with_every_connection_open_makes_room_for_the_next() {
     let rt = runtime();
     let server = rt.block_on(mimic_protocol::name_server::NameServerTask::start(SocketAddr::from(([127, 0, 0, 1], 0)))).expect("start");
     let mut open: Vec<TcpStream> = (0..mimic_protocol::name_server::MAX_CONNECTIONS)
@@ -432,14 +481,12 @@ fn a_name_server_with_every_connection_open_closes_the_next_at_once() {
             s
         })
         .collect();
-    assert!(dropped_after(server.addr, b"NAME_SERVER query /x\n", Duration::from_secs(5)), "the connection past the limit");
-    assert!(server.stats.refused_connections.load(Ordering::Relaxed) >= 1);
-    // one gone, there is room again
-    drop(open.pop());
-    std::thread::sleep(Duration::from_millis(200));
     let ns = mimic_protocol::name::NameServer::at(server.addr);
     let room = rt.block_on(ns.list());
     assert!(room.is_ok(), "{room:?}");
+    assert!(closed_within(&mut open[0], Duration::from_secs(5)), "the first, silent longest, made room");
+    assert!(!closed_within(&mut open[1], Duration::from_millis(200)));
+    assert_eq!(server.stats.crowded_out.load(Ordering::Relaxed), 1);
 }
 
 #[test]

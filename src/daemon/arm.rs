@@ -197,7 +197,7 @@ async fn listen_events(mut events: tokio::sync::mpsc::Receiver<Incoming>, heard:
 /// What a port dropped because a peer misbehaved.
 pub fn faults(s: &mimic_protocol::port::Stats) -> u64 {
     use std::sync::atomic::Ordering::Relaxed;
-    s.bad_peers.load(Relaxed) + s.refused_connections.load(Relaxed) + s.over_budget.load(Relaxed) + s.panics.load(Relaxed)
+    s.bad_peers.load(Relaxed) + s.crowded_out.load(Relaxed) + s.over_budget.load(Relaxed) + s.panics.load(Relaxed)
 }
 
 fn vocab(s: &str) -> Value {
