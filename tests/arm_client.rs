@@ -8,8 +8,10 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use mimic::daemon::arm::{Arm, ArmError};
-use mimic_protocol::port::PortOptions;
+use mimic::daemon::arm::{Arm, ArmError, IN_TARGET_TOL};
+use mimic_protocol::bottle::{vocab, Value};
+use mimic_protocol::port::{PortOptions, RpcClient};
+use mimic_protocol::text::from_text;
 use support::{beside_mimic, Kill, Yarp};
 
 const REMOTE: &str = "/icub/cartesianController/left_arm";
@@ -31,6 +33,9 @@ fn the_arm_client_drives_the_fake_robot_as_the_real_client_would() {
     let _robot = robot(&y);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
     let arm = rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts())).expect("open the arm");
+    // the client tightened the in-target tolerance, having stored the controller's context
+    let tol = |arm: &Arm| rt.block_on(arm.call(&from_text("get tol").expect("text"))).expect("get tol");
+    assert_eq!(tol(&arm).0, vec![Value::Vocab(vocab("ack")), Value::Float64(IN_TARGET_TOL)]);
     // the first state message is not trusted; the ones after it are
     let deadline = Instant::now() + Duration::from_secs(10);
     let mut state = None;
@@ -47,11 +52,11 @@ fn the_arm_client_drives_the_fake_robot_as_the_real_client_would() {
     }
     let deadline = Instant::now() + Duration::from_secs(10);
     let mut now = start;
-    while (now[0] + 0.25).abs() > 1e-6 && Instant::now() < deadline {
+    while (now[0] + 0.25).abs() > IN_TARGET_TOL && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(20));
         now = arm.state().expect("state").pose;
     }
-    assert!((now[0] + 0.25).abs() < 1e-6, "the hand reached the last target: {now:?}");
+    assert!((now[0] + 0.25).abs() < IN_TARGET_TOL, "the hand reached the last target: {now:?}");
     assert!(arm.state().expect("state").at.elapsed() < Duration::from_millis(200), "state:i is fresh");
     // events:o and state:o are two connections: the done may land after the pose
     let deadline = Instant::now() + Duration::from_secs(5);
@@ -74,6 +79,10 @@ fn the_arm_client_drives_the_fake_robot_as_the_real_client_would() {
     assert_eq!(arm.state().expect("state").pose, held, "the hand holds after stop");
     assert!(held[0] > -0.3 + 1e-3 && held[0] < -0.25 - 1e-3, "stopped on the way: {held:?}");
     rt.block_on(arm.close());
+    // closing restored the controller's own context: its 1 cm
+    let mut rpc = rt.block_on(RpcClient::connect(&y.ns, "/test/rpc", &format!("{REMOTE}/rpc:i"))).expect("connect");
+    let after = rt.block_on(rpc.call(&from_text("get tol").expect("text"))).expect("get tol");
+    assert_eq!(after.0, vec![Value::Vocab(vocab("ack")), Value::Float64(0.01)]);
 }
 
 #[test]

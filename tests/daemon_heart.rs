@@ -167,21 +167,33 @@ fn learn_and_do(space: &str) -> f64 {
     let done = done.expect("the move ends");
     assert!(done.contains("circle in"), "{done}");
     let t = &d.templates["circle"];
-    assert_eq!(sent.len(), t.root.path.len(), "every waypoint once");
-    // never faster than the speed limit (0.2 m/s), measured between sends, with a tick's
-    // slack (the waypoints due within the first trajectory time go out at once)
-    for w in sent.windows(2).filter(|w| w[0].0 > sent[0].0) {
-        let step = ((w[1].1[0] - w[0].1[0]).powi(2) + (w[1].1[1] - w[0].1[1]).powi(2) + (w[1].1[2] - w[0].1[2]).powi(2)).sqrt();
-        assert!(step <= 0.2 * (w[1].0 - w[0].0 + 0.0101), "{step} m in {} s", w[1].0 - w[0].0);
+    // a target a tick, along the plan's line
+    let ticks = ((sent.last().expect("sent").0 - sent[0].0) / 0.01).round() as usize + 1;
+    assert_eq!(sent.len(), ticks, "one target a tick");
+    // never faster than the speed limit (0.2 m/s), measured between sends
+    for w in sent.windows(2) {
+        assert!(dist(&w[1].1, &w[0].1) <= 0.2 * (w[1].0 - w[0].0) * (1.0 + 1e-9), "{} m in {} s", dist(&w[1].1, &w[0].1), w[1].0 - w[0].0);
     }
-    // the same scene: where the pen was down, the plan is the demonstration
-    let mut worst: f64 = 0.0;
-    for (p, s) in t.root.path.iter().zip(&sent) {
-        if p[2].abs() < 0.003 {
-            worst = worst.max(((s.1[0] - p[0]).powi(2) + (s.1[1] - p[1]).powi(2) + (s.1[2] - p[2]).powi(2)).sqrt());
-        }
-    }
-    worst
+    // the same scene: where the pen was down, the line streamed is the demonstration
+    let line: Vec<[f64; 3]> = sent.iter().map(|s| s.1).collect();
+    t.root.path.iter().filter(|p| p[2].abs() < 0.003).map(|p| off_line(&[p[0], p[1], p[2]], &line)).fold(0.0, f64::max)
+}
+
+fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// How far `p` is from the nearest segment of `line`.
+fn off_line(p: &[f64; 3], line: &[[f64; 3]]) -> f64 {
+    line.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let ab: [f64; 3] = std::array::from_fn(|k| b[k] - a[k]);
+            let len2: f64 = ab.iter().map(|x| x * x).sum();
+            let u = if len2 > 0.0 { ((0..3).map(|k| (p[k] - a[k]) * ab[k]).sum::<f64>() / len2).clamp(0.0, 1.0) } else { 0.0 };
+            dist(p, &std::array::from_fn(|k| a[k] + u * ab[k]))
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 #[test]

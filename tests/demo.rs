@@ -25,6 +25,8 @@ fn check(out: &Path, report: &serde_json::Value, via: bool) {
         assert!(m["r"].as_f64().expect("r") >= 0.95, "{m:#}");
         assert!(m["max_deviation_mm"].as_f64().expect("deviation") <= 8.0, "{m:#}");
         assert_eq!(m["plan_safe"], true);
+        // the arm itself, not only its plan, kept to safety.max_speed (0.2 m/s)
+        assert!(m["hand_top_speed"].as_f64().expect("speed") <= 0.2 * 1.02, "{m:#}");
         let passes = m["via_mm"].as_array().expect("via");
         assert_eq!(passes.is_empty(), !via);
         assert!(passes.iter().all(|d| d.as_f64().expect("mm") <= 5.0), "{m:#}");
@@ -44,6 +46,10 @@ fn check(out: &Path, report: &serde_json::Value, via: bool) {
     for f in ["scene.json", "trace.csv", "templates/circle/meta.json", "plans/001-circle.json"] {
         assert!(out.join(f).exists(), "{f} is written");
     }
+    // the robot's trace: a row a control period (10 ms) for the whole game, not an empty file
+    let trace = std::fs::read_to_string(out.join("trace.csv")).expect("trace.csv");
+    let rows = trace.lines().skip(1).filter(|l| l.split(',').count() == 8).count();
+    assert!(rows > 1000, "trace.csv has {rows} rows");
 }
 
 #[test]

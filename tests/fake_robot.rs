@@ -64,16 +64,47 @@ fn yarp_drives_the_fake_robot_as_it_would_the_icub() {
     let rpc = y.run("yarp", &["rpc", &format!("{PREFIX}/rpc:i")], "stor\nstor\nrest 1\nset mode garbage\nset mode shot\n");
     let responses: Vec<&str> = rpc.lines().filter(|l| l.starts_with("Response:")).collect();
     assert_eq!(responses, ["Response: [ack] 1", "Response: [ack] 2", "Response: [ack]", "Response: [nack]", "Response: [ack]"], "{rpc}");
-    // go and stop over RPC: not done while moving, stopped where it was
-    let rpc = y.run("yarp", &["rpc", &format!("{PREFIX}/rpc:i")], "set time 5\ngo xyz 0 (-0.2 -0.1 0.1)\nget done\nstop\nget done\ngo xyz 0 (-0.3 -0.1 0.1)\n");
+    // a context keeps the tolerance (and time, mode, dof) it was stored with; one never stored is refused
+    let rpc = y.run("yarp", &["rpc", &format!("{PREFIX}/rpc:i")], "set tol 0.5\nstor\nset tol 0.25\nget tol\nrest 3\nget tol\nrest 42\nrest 0\nget tol\n");
+    let responses: Vec<&str> = rpc.lines().filter(|l| l.starts_with("Response:")).collect();
+    assert_eq!(
+        &responses[..8],
+        [
+            "Response: [ack]",
+            "Response: [ack] 3",
+            "Response: [ack]",
+            "Response: [ack] 0.25",
+            "Response: [ack]",
+            "Response: [ack] 0.5",
+            "Response: [nack]",
+            "Response: [ack]"
+        ],
+        "{rpc}"
+    );
+    assert!(responses[8].starts_with("Response: [ack] 0.01"), "the start-up context's 1 cm: {rpc}");
+    // go and stop over RPC: not done while moving, stopped where it was; then back, with a
+    // tolerance of 0, so that the hand goes all the way to each target, not to within 1 cm
+    let rpc = y.run(
+        "yarp",
+        &["rpc", &format!("{PREFIX}/rpc:i")],
+        "set time 5\ngo xyz 0 (-0.2 -0.1 0.1)\nget done\nstop\nget done\nset time 0.3\nset tol 0\ngo xyz 0 (-0.3 -0.1 0.1)\n",
+    );
     let responses: Vec<&str> = rpc.lines().filter(|l| l.starts_with("Response:")).collect();
     assert_eq!(
         responses,
-        ["Response: [ack]", "Response: [ack]", "Response: [ack] [fals]", "Response: [ack]", "Response: [ack] [true]", "Response: [ack]"],
+        [
+            "Response: [ack]",
+            "Response: [ack]",
+            "Response: [ack] [fals]",
+            "Response: [ack]",
+            "Response: [ack] [true]",
+            "Response: [ack]",
+            "Response: [ack]",
+            "Response: [ack]"
+        ],
         "{rpc}"
     );
     std::thread::sleep(Duration::from_millis(5500));
-    let _ = y.run("yarp", &["rpc", &format!("{PREFIX}/rpc:i")], "set time 0.3\n");
 
     // state:o read by a mimic port, connected by yarp connect
     let rt = runtime();

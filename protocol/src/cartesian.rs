@@ -123,7 +123,9 @@ pub enum Request {
     SetMode(bool),
     /// `[stor]`: a context stored, answered `[ack] <id>`.
     Store,
-    /// `[rest] id`, `[del] (ids)`, `[even] ...`, `[set] [refe]`...: contexts and event
+    /// `[rest] id`: the context stored as `id` restored.
+    Restore(i32),
+    /// `[del] (ids)`, `[even] ...`, `[set] [refe]`...: contexts and event
     /// registrations, acknowledged.
     Acknowledged,
     /// Anything else: `[nack]`.
@@ -183,7 +185,8 @@ impl Request {
                 _ => Request::Unknown,
             },
             Some(w) if w == vocab("stor") => Request::Store,
-            Some(w) if [vocab("rest"), vocab("del"), vocab("even")].contains(&w) => Request::Acknowledged,
+            Some(w) if w == vocab("rest") => at(1).and_then(Value::as_i64).and_then(|id| i32::try_from(id).ok()).map_or(Request::Unknown, Request::Restore),
+            Some(w) if [vocab("del"), vocab("even")].contains(&w) => Request::Acknowledged,
             _ => Request::Unknown,
         }
     }
@@ -287,6 +290,9 @@ mod tests {
         assert_eq!(Request::parse(&from_text("stop").unwrap()), Request::Stop);
         assert_eq!(Request::parse(&from_text("del ()").unwrap()), Request::Acknowledged);
         assert_eq!(Request::parse(&from_text("stor").unwrap()), Request::Store);
+        assert_eq!(Request::parse(&from_text("rest 3").unwrap()), Request::Restore(3));
+        assert_eq!(Request::parse(&from_text("rest").unwrap()), Request::Unknown);
+        assert_eq!(Request::parse(&from_text("rest 1e12").unwrap()), Request::Unknown);
         assert_eq!(Request::parse(&from_text("set mode shot").unwrap()), Request::SetMode(false));
         assert_eq!(Request::parse(&from_text("set mode cont").unwrap()), Request::SetMode(true));
         assert_eq!(Request::parse(&from_text("set mode garbage").unwrap()), Request::Unknown);

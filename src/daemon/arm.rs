@@ -3,8 +3,10 @@
 //! `<local>/{command:o,state:i,events:i,rpc:o}`, asks `get info` (a
 //! `server_version` other than "2.0" is refused), connects the three streams
 //! (`command:o` over fast_tcp, so that a slow reader never holds the writer),
-//! and asks `get ison`, which must be `[ack] [true]`. Streaming is
-//! fire-and-forget, as on the robot; `stop` goes over RPC and waits for its ack.
+//! and asks `get ison`, which must be `[ack] [true]`. It then stores the
+//! controller's context and sets its in-target tolerance to [`IN_TARGET_TOL`],
+//! restoring the context when it closes. Streaming is fire-and-forget, as on
+//! the robot; `stop` goes over RPC and waits for its ack.
 //!
 //! The first `state:i` message after opening is not trusted (the controller may
 //! send a stale pose first); poses come with the time they arrived, so that a
@@ -30,6 +32,13 @@ pub enum ArmError {
     #[error("{remote}: no answer within {0:?}", TIMEOUT)]
     Timeout { remote: String },
 }
+
+/// The in-target tolerance (m) set while mimic drives the arm. The controller
+/// stops the arm once it is this close to its target and starts it from rest at
+/// the next: at the default 1 cm a stream slow enough to be followed within 1 cm
+/// goes stop and start, each start catching up the distance left at a speed
+/// over the stream's own.
+pub const IN_TARGET_TOL: f64 = 0.001;
 
 /// How long an RPC to the controller may take.
 pub const TIMEOUT: Duration = Duration::from_secs(5);
@@ -63,6 +72,8 @@ pub struct Arm {
     events_port: Port,
     rpc: tokio::sync::Mutex<RpcClient>,
     heard: Arc<Mutex<Heard>>,
+    /// The controller's context as it was before mimic set its tolerance.
+    context: Option<i32>,
 }
 
 impl Arm {
@@ -99,11 +110,12 @@ impl Arm {
         if ison.0 != [vocab("ack"), vocab("true")] {
             return Err(refused(format!("get ison answered {}: the controller is not connected to its solver", mimic_protocol::text::to_text(&ison))));
         }
+        let context = settle_tolerance(&mut rpc, remote).await?;
         tracing::info!("arm: connected to {remote}");
         let heard = Arc::new(Mutex::new(Heard::default()));
         tokio::spawn(listen_state(state, heard.clone()));
         tokio::spawn(listen_events(events, heard.clone()));
-        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc: tokio::sync::Mutex::new(rpc), heard })
+        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc: tokio::sync::Mutex::new(rpc), heard, context })
     }
 
     /// Streams a position target: `[go] [xyz] t (x y z)`, not waiting for anything.
@@ -162,7 +174,15 @@ impl Arm {
 
     /// Closes the ports, unregistering them (the controller's connections end with them).
     pub async fn close(self) {
-        let _ = self.rpc.into_inner().close().await;
+        let mut rpc = self.rpc.into_inner();
+        if let Some(id) = self.context {
+            match call(&mut rpc, &self.remote, &Bottle(vec![vocab("rest"), Value::Int32(id)])).await {
+                Ok(r) if r.0.first() == Some(&vocab("ack")) => tracing::info!("arm: the controller's context {id} restored"),
+                Ok(r) => tracing::warn!("arm: restoring the controller's context {id} answered {}", mimic_protocol::text::to_text(&r)),
+                Err(e) => tracing::warn!("arm: could not restore the controller's context {id}: {e}"),
+            }
+        }
+        let _ = rpc.close().await;
         for p in [self.command, self.state_port, self.events_port] {
             let _ = p.close().await;
         }
@@ -202,6 +222,30 @@ pub fn faults(s: &mimic_protocol::port::Stats) -> u64 {
 
 fn vocab(s: &str) -> Value {
     Value::Vocab(mimic_protocol::bottle::vocab(s))
+}
+
+/// Stores the controller's context (`[stor]`, its id kept to restore at close)
+/// and sets the in-target tolerance to [`IN_TARGET_TOL`]. A controller that
+/// refuses either is driven as it is, and the log says what that means.
+async fn settle_tolerance(rpc: &mut RpcClient, remote: &str) -> Result<Option<i32>, ArmError> {
+    let stored = call(rpc, remote, &Bottle(vec![vocab("stor")])).await?;
+    let context = match stored.0.as_slice() {
+        [ack, id] if *ack == vocab("ack") => id.as_i64().and_then(|id| i32::try_from(id).ok()),
+        _ => None,
+    };
+    if context.is_none() {
+        tracing::warn!("arm: {remote} stored no context ({}): its settings are left as mimic sets them", mimic_protocol::text::to_text(&stored));
+    }
+    let set = call(rpc, remote, &Bottle(vec![vocab("set"), vocab("tol"), Value::Float64(IN_TARGET_TOL)])).await?;
+    if set.0.first() == Some(&vocab("ack")) {
+        tracing::info!("arm: in-target tolerance {} mm while mimic drives the arm", IN_TARGET_TOL * 1000.0);
+    } else {
+        tracing::warn!(
+            "arm: {remote} refused set tol {IN_TARGET_TOL} ({}): at its own tolerance, slow streamed moves may stop and start",
+            mimic_protocol::text::to_text(&set)
+        );
+    }
+    Ok(context)
 }
 
 async fn call(rpc: &mut RpcClient, remote: &str, request: &Bottle) -> Result<Bottle, ArmError> {

@@ -1,10 +1,17 @@
 //! The fake robot's hand: a point with an orientation that follows targets as
-//! the iCub Cartesian controller does, along minimum-jerk profiles over the
-//! trajectory time, inside the sphere the arm can reach. Pure: time comes in.
+//! the iCub Cartesian controller does, inside the sphere the arm can reach.
+//! Pure: time comes in.
 //!
-//! A new target while moving starts a quintic from the hand's present
-//! position, velocity and acceleration, so that targets streamed faster than
-//! the trajectory time blend into one smooth movement, as on the robot.
+//! The controller (iKin's `MultiRefMinJerkCtrl`) drives the arm with a
+//! minimum-jerk velocity law; for an ideal plant its closed loop is the linear
+//! filter a / (s^3 + c s^2 + b s + a) from target to position, its gains set by
+//! the trajectory time T so that a step is 90 % done at T and over by 1.5 T.
+//! Its step response never overshoots, so targets streamed faster than T blend
+//! into one smooth movement that is never faster, over the time between two of
+//! them, than the targets themselves. As on the robot, the hand stops where it
+//! is once within `tolerance` of its target (the in-target check, motion-done),
+//! and the next target starts it from rest: with the default 1 cm, a stream
+//! slow enough to be followed that closely goes stop and start.
 
 use mimic_protocol::cartesian::Pose;
 use nalgebra::{Unit, UnitQuaternion, Vector3};
@@ -32,39 +39,54 @@ pub enum HandEvent {
     Done,
 }
 
-/// One coordinate's quintic from (p0, v0, a0) to (p1, 0, 0) over `t` seconds.
-#[derive(Clone, Copy, Debug, Default)]
-struct Quintic([f64; 6]);
+/// The closed loop's gains for trajectory time `t`: jerk = a (r - p) - b v - c acc.
+#[derive(Clone, Copy, Debug)]
+struct Gains {
+    a: f64,
+    b: f64,
+    c: f64,
+}
 
-impl Quintic {
-    fn new(p0: f64, v0: f64, a0: f64, p1: f64, t: f64) -> Self {
-        let d = p1 - p0;
-        Quintic([
-            p0,
-            v0,
-            a0 / 2.0,
-            (20.0 * d - 12.0 * v0 * t - 3.0 * a0 * t * t) / (2.0 * t.powi(3)),
-            (-30.0 * d + 16.0 * v0 * t + 3.0 * a0 * t * t) / (2.0 * t.powi(4)),
-            (12.0 * d - 6.0 * v0 * t - a0 * t * t) / (2.0 * t.powi(5)),
-        ])
+impl Gains {
+    /// iCub's ctrlLib constants (90 % of a step at T, transient over at 1.5 T).
+    fn of(t: f64) -> Self {
+        Gains { a: 150.765868956161 / t.powi(3), b: 84.9812819469538 / t.powi(2), c: 15.9669610709384 / t }
     }
 
-    /// Position, velocity and acceleration at `s` seconds in.
-    fn at(&self, s: f64) -> (f64, f64, f64) {
-        let c = &self.0;
-        let p = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))));
-        let v = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])));
-        let a = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]));
-        (p, v, a)
+    /// One coordinate's (position, velocity, acceleration) after `h` s towards `r` (RK4).
+    fn advance(&self, s: [f64; 3], r: f64, h: f64) -> [f64; 3] {
+        let f = |s: [f64; 3]| [s[1], s[2], self.a * (r - s[0]) - self.b * s[1] - self.c * s[2]];
+        let along = |s: [f64; 3], k: [f64; 3], w: f64| [s[0] + w * k[0], s[1] + w * k[1], s[2] + w * k[2]];
+        let k1 = f(s);
+        let k2 = f(along(s, k1, h / 2.0));
+        let k3 = f(along(s, k2, h / 2.0));
+        let k4 = f(along(s, k3, h));
+        std::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
     }
 }
+
+/// Integration steps at most this long: a hundredth of the shortest trajectory
+/// time, well inside RK4's stability for the filter's fastest pole.
+const SUBSTEP: f64 = 1e-3;
+/// A gap longer than this (a suspended process) ends the movement at once.
+const LONGEST_GAP: f64 = 60.0;
+/// Closer than this to the target, and slower, the hand has settled.
+const SETTLED: f64 = 1e-7;
 
 /// What the hand is doing.
 #[derive(Clone, Debug)]
 enum Motion {
     Still,
-    Moving { start: f64, duration: f64, path: [Quintic; 3], target: [f64; 3], from: UnitQuaternion<f64>, to: UnitQuaternion<f64> },
-    Velocity { twist: Pose },
+    /// Towards `target`, turning from `from` to `to` along `turn` (the same filter from 0 to 1).
+    Moving {
+        target: [f64; 3],
+        from: UnitQuaternion<f64>,
+        to: UnitQuaternion<f64>,
+        turn: [f64; 3],
+    },
+    Velocity {
+        twist: Pose,
+    },
 }
 
 #[derive(Clone, Debug)]
@@ -75,8 +97,10 @@ pub struct Hand {
     acceleration: [f64; 3],
     orientation: UnitQuaternion<f64>,
     motion: Motion,
-    /// The trajectory time a `go` without one uses (s).
+    /// The trajectory time (s): what a `go` without one uses.
     pub trajectory_time: f64,
+    /// How close to the target is in target (m): motion done.
+    pub tolerance: f64,
     last: f64,
 }
 
@@ -109,6 +133,7 @@ impl Hand {
             orientation: quaternion(start),
             motion: Motion::Still,
             trajectory_time: 2.0,
+            tolerance: 0.01,
             last: 0.0,
         }
     }
@@ -145,10 +170,12 @@ impl Hand {
             self.trajectory_time = time.max(self.limits.min_time);
         }
         let to = self.reachable(target);
-        let t = self.trajectory_time;
-        let path = std::array::from_fn(|k| Quintic::new(self.position[k], self.velocity[k], self.acceleration[k], to[k], t));
-        let goal = orientation.map_or(self.orientation, quaternion);
-        self.motion = Motion::Moving { start: now, duration: t, path, target: to, from: self.orientation, to: goal };
+        // with no orientation asked, a turn under way goes on as it was
+        let (from, goal, turn) = match (&self.motion, orientation) {
+            (Motion::Moving { from, to, turn, .. }, None) => (*from, *to, *turn),
+            _ => (self.orientation, orientation.map_or(self.orientation, quaternion), [0.0; 3]),
+        };
+        self.motion = Motion::Moving { target: to, from, to: goal, turn };
         (to, HandEvent::Onset)
     }
 
@@ -165,7 +192,11 @@ impl Hand {
 
     /// Halts where the hand is; `Done` when it was moving.
     pub fn stop(&mut self, now: f64) -> Option<HandEvent> {
-        self.step(now);
+        let ended = self.step(now);
+        self.halt().or(ended)
+    }
+
+    fn halt(&mut self) -> Option<HandEvent> {
         let was_moving = !self.done();
         self.motion = Motion::Still;
         self.velocity = [0.0; 3];
@@ -179,23 +210,30 @@ impl Hand {
         self.last = now;
         match &self.motion {
             Motion::Still => None,
-            Motion::Moving { start, duration, path, target, from, to } => {
-                let s = (now - start).clamp(0.0, *duration);
-                for (k, q) in path.iter().enumerate() {
-                    (self.position[k], self.velocity[k], self.acceleration[k]) = q.at(s);
+            Motion::Moving { .. } if dt > LONGEST_GAP => Some(self.settle()),
+            Motion::Moving { target, from, to, mut turn } => {
+                let (target, from, to) = (*target, *from, *to);
+                let gains = Gains::of(self.trajectory_time);
+                let n = (dt / SUBSTEP).ceil().max(1.0) as usize;
+                let h = dt / n as f64;
+                for _ in 0..n {
+                    for (k, r) in target.iter().enumerate() {
+                        [self.position[k], self.velocity[k], self.acceleration[k]] =
+                            gains.advance([self.position[k], self.velocity[k], self.acceleration[k]], *r, h);
+                    }
+                    turn = gains.advance(turn, 1.0, h);
                 }
-                // the orientation along the same profile, by slerp
-                let u = s / duration;
-                let profile = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
-                self.orientation = from.slerp(to, profile);
-                if s >= *duration {
-                    // exactly at the target, not a rounding away from it
-                    self.position = *target;
-                    self.orientation = *to;
-                    self.motion = Motion::Still;
-                    self.velocity = [0.0; 3];
-                    self.acceleration = [0.0; 3];
-                    return Some(HandEvent::Done);
+                self.orientation = from.slerp(&to, turn[0].clamp(0.0, 1.0));
+                self.motion = Motion::Moving { target, from, to, turn };
+                let off = distance(&self.position, &target);
+                let speed = self.velocity.iter().map(|v| v * v).sum::<f64>().sqrt();
+                // (a tolerance of 0 is never met: the filter ends it once it has converged)
+                if off < SETTLED && speed < SETTLED && (1.0 - turn[0]).abs() < SETTLED {
+                    return Some(self.settle());
+                }
+                let turn_left = (1.0 - turn[0]).abs() * from.angle_to(&to);
+                if off < self.tolerance && turn_left < self.tolerance {
+                    return self.halt();
                 }
                 None
             }
@@ -210,6 +248,24 @@ impl Hand {
             }
         }
     }
+}
+
+impl Hand {
+    /// Ends a movement exactly at its target, not a rounding away from it.
+    fn settle(&mut self) -> HandEvent {
+        if let Motion::Moving { target, to, .. } = self.motion {
+            self.position = target;
+            self.orientation = to;
+        }
+        self.motion = Motion::Still;
+        self.velocity = [0.0; 3];
+        self.acceleration = [0.0; 3];
+        HandEvent::Done
+    }
+}
+
+fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 #[cfg(test)]
@@ -234,30 +290,86 @@ mod tests {
     }
 
     #[test]
-    fn a_target_is_reached_in_the_trajectory_time_and_held() {
-        let mut h = Hand::new(&START, Limits::default());
-        let (to, ev) = h.go(0.0, [-0.25, -0.05, 0.15], Some(&[0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0]), 1.0);
-        assert_eq!(ev, HandEvent::Onset);
-        let mut done_at = None;
-        let mut t = 0.0;
-        let mut last = h.pose();
-        let mut max_step: f64 = 0.0;
-        while t < 1.5 {
-            t += 0.01;
-            if h.step(t) == Some(HandEvent::Done) {
-                done_at.get_or_insert(t);
+    fn a_target_is_reached_as_the_icub_controller_reaches_it_and_held() {
+        for tolerance in [0.01, 0.0] {
+            let mut h = Hand::new(&START, Limits::default());
+            h.tolerance = tolerance;
+            let target = [-0.25, -0.05, 0.15];
+            let (to, ev) = h.go(0.0, target, Some(&[0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0]), 1.0);
+            assert_eq!((to, ev), (target, HandEvent::Onset));
+            let whole = dist(to, &START);
+            let along = |h: &Hand| 1.0 - dist(to, &h.pose()) / whole;
+            let (mut done_at, mut t, mut last, mut max_step) = (None, 0.0, h.pose(), 0.0f64);
+            while t < 10.0 {
+                t += 0.01;
+                if h.step(t) == Some(HandEvent::Done) {
+                    assert!(done_at.is_none(), "one motion-done a target");
+                    done_at = Some(t);
+                }
+                if (t - 1.0).abs() < 0.005 {
+                    // 90 % of the way at the trajectory time, as ctrlLib's gains are chosen
+                    assert!((along(&h) - 0.9).abs() < 0.002, "{} at T", along(&h));
+                }
+                if (t - 1.5).abs() < 0.005 {
+                    assert!(along(&h) > 0.985, "{} at 1.5 T", along(&h));
+                }
+                let p = h.pose();
+                max_step = max_step.max(dist([p[0], p[1], p[2]], &last));
+                last = p;
             }
-            let p = h.pose();
-            max_step = max_step.max(dist([p[0], p[1], p[2]], &last));
-            last = p;
+            let done_at = done_at.expect("done");
+            assert!(h.done());
+            if tolerance > 0.0 {
+                // in target, the 1 rad turn the last to come within 0.01: stopped there, held
+                assert!(done_at > 1.5 && done_at < 1.7, "{done_at}");
+                assert!(dist(to, &h.pose()) < tolerance && dist(to, &h.pose()) > 0.0, "{:?}", h.pose());
+                assert_eq!(h.pose(), last);
+            } else {
+                // never in target: settled exactly on it once the filter has converged
+                assert!(done_at > 3.0 && done_at < 10.0, "{done_at}");
+                assert_eq!(&h.pose()[..3], &to);
+                assert!((h.pose()[6] - 1.0).abs() < 1e-9 && (h.pose()[4] - 1.0).abs() < 1e-9, "{:?}", h.pose());
+            }
+            // the filter's peak speed is 1.44 times the mean over T (minimum jerk's is 1.875)
+            assert!((max_step / 0.01 / whole - 1.44).abs() < 0.01, "{}", max_step / 0.01 / whole);
         }
-        assert!((done_at.expect("done") - 1.0).abs() < 0.011, "{done_at:?}");
-        assert!(dist(to, &h.pose()) < 1e-12);
-        assert!((h.pose()[6] - 1.0).abs() < 1e-9 && (h.pose()[4] - 1.0).abs() < 1e-9, "{:?}", h.pose());
-        // minimum jerk: the peak speed is 1.875 times the mean
-        let mean = dist(to, &START) / 1.0;
-        assert!((max_step / 0.01 / mean - 1.875).abs() < 0.01, "{}", max_step / 0.01 / mean);
-        assert!(h.done());
+    }
+
+    /// The fastest the hand went over any `window` s of a trace sampled every `dt`.
+    fn fastest(trace: &[[f64; 3]], dt: f64, window: f64) -> f64 {
+        let n = (window / dt).round() as usize;
+        trace.windows(n + 1).map(|w| super::distance(&w[n], &w[0]) / window).fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn a_stream_of_targets_is_never_followed_faster_than_it_goes() {
+        // the daemon's streaming: a waypoint every 50 ms at 0.2 m/s, trajectory time 0.1 s;
+        // a line, a circle and a zigzag, started from rest and stopped dead
+        let speed = 0.2;
+        type Path = Box<dyn Fn(f64) -> [f64; 3]>;
+        let paths: [(&str, Path); 3] = [
+            ("a line", Box::new(|s| [-0.3 + s, -0.1, 0.1])),
+            ("a circle", Box::new(|s| [-0.3 + 0.05 * (s / 0.05).sin(), -0.1 + 0.05 * (1.0 - (s / 0.05).cos()), 0.1])),
+            ("a zigzag", Box::new(|s| [-0.3 + s / 2f64.sqrt(), -0.1 + 0.04 - ((s / 2f64.sqrt()) % 0.08 - 0.04).abs(), 0.1])),
+        ];
+        for (what, at) in paths {
+            // with the tolerance mimic's daemon sets (the default 1 cm stops the hand at
+            // each target it comes within 1 cm of, and the next one starts it from rest)
+            let mut h = Hand::new(&START, Limits::default());
+            h.tolerance = 0.001;
+            let (period, every, mut trace) = (0.01, 0.05, Vec::new());
+            for i in 0..300 {
+                let t = i as f64 * period;
+                if i % 5 == 0 && t <= 2.0 {
+                    h.go(t, at(speed * t), None, 0.1);
+                }
+                h.step(t);
+                let p = h.pose();
+                trace.push([p[0], p[1], p[2]]);
+            }
+            let top = fastest(&trace, period, 2.0 * every);
+            assert!(top <= speed * 1.005, "{what}: {top:.4} m/s over 100 ms, the stream goes at {speed}");
+        }
     }
 
     #[test]

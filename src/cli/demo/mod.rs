@@ -33,7 +33,8 @@ const DEFAULT_SCENE: &str = include_str!("../../../examples/tictactoe.scene.json
     is scored from the robot's own trace against the ideal one (the demonstration moved by the true \
     cell-to-cell transform). Writes report.json, picture.svg, the scene, the templates, the plans and the \
     robot's trace into --out; exits 0 only when every mark is in its cell with R >= 0.95 and a largest \
-    deviation of at most 8 mm, every waypoint inside the safety box and under the speed limit, and every \
+    deviation of at most 8 mm, every waypoint inside the safety box and under the speed limit, the hand \
+    itself no faster than that limit over any 100 ms of its trace (2% slack), and every \
     forced waypoint passed within 5 mm. Needs the workspace's tools beside mimic (cargo build --release --workspace).")]
 pub struct DemoArgs {
     /// The scene (JSON, docs/files.md); default: the paper's Fig. 3 (examples/tictactoe.scene.json).
@@ -61,6 +62,11 @@ const MIN_INSIDE: f64 = 0.95;
 const MIN_R: f64 = 0.95;
 const MAX_DEVIATION_MM: f64 = 8.0;
 const MAX_VIA_MM: f64 = 5.0;
+/// The hand's speed is taken over this long (s): longer than the time between
+/// two waypoints, over which the controller's filter averages.
+const SPEED_WINDOW_S: f64 = 0.1;
+/// How far over `safety.max_speed` the hand may go (rounding and the trace's clock).
+const SPEED_SLACK: f64 = 1.02;
 
 #[derive(serde::Serialize)]
 struct MoveReport {
@@ -73,6 +79,8 @@ struct MoveReport {
     pair_to_first_waypoint_us: Option<f64>,
     /// The plan's waypoints: all inside the box, none over the speed limit.
     plan_safe: bool,
+    /// The hand's top speed over 100 ms of its trace (m/s).
+    hand_top_speed: f64,
     via_mm: Vec<f64>,
     refusals: Vec<String>,
     ok: bool,
@@ -153,7 +161,9 @@ pub fn run(args: DemoArgs) -> Result<(), String> {
             refusals.push(planned.clone());
         }
         std::thread::sleep(Duration::from_millis(300));
-        let rows: Vec<Point3<f64>> = procs::trace(&lab.trace).into_iter().skip(before).map(|r| Point3::new(r[1], r[2], r[3])).collect();
+        let timed: Vec<[f64; 4]> = procs::trace(&lab.trace).into_iter().skip(before).collect();
+        let hand_top_speed = procs::fastest(&timed, SPEED_WINDOW_S);
+        let rows: Vec<Point3<f64>> = timed.iter().map(|r| Point3::new(r[1], r[2], r[3])).collect();
         let down = mark::pen_down(&rows, &played);
         let ideal = mark::ideal(&demo_down, &taught, cell, &played, target);
         let score = mark::score(&down, &ideal, &played, target);
@@ -167,15 +177,17 @@ pub fn run(args: DemoArgs) -> Result<(), String> {
             && score.r.is_some_and(|r| r >= MIN_R)
             && score.max_deviation_mm <= MAX_DEVIATION_MM
             && plan_safe
+            && hand_top_speed <= limits.max_speed * SPEED_SLACK
             && via_mm.iter().all(|d| *d <= MAX_VIA_MM);
         let figure = |key: &str| procs::figure(&planned, key);
         say(&format!(
-            "move {}: cell {target}: {} pen-down points, {:.0}% inside, R {}, largest deviation {:.1} mm, plan {} us{}{}",
+            "move {}: cell {target}: {} pen-down points, {:.0}% inside, R {}, largest deviation {:.1} mm, hand at most {:.3} m/s, plan {} us{}{}",
             moves.len() + 1,
             score.pen_down_points,
             score.inside * 100.0,
             score.r.map_or("-".into(), |r| format!("{r:.3}")),
             score.max_deviation_mm,
+            hand_top_speed,
             figure("plan_us").map_or("-".into(), |v| format!("{v:.0}")),
             if via_mm.is_empty() { String::new() } else { format!(", via passed within {:.1} mm", via_mm.iter().fold(0.0, |a: f64, b| a.max(*b))) },
             if ok { "" } else { "  FAILED" },
@@ -187,6 +199,7 @@ pub fn run(args: DemoArgs) -> Result<(), String> {
             do_to_first_waypoint_us: figure("do_to_first_waypoint_us"),
             pair_to_first_waypoint_us: figure("pair_to_first_waypoint_us"),
             plan_safe,
+            hand_top_speed,
             via_mm,
             refusals,
             ok,
@@ -210,8 +223,7 @@ pub fn run(args: DemoArgs) -> Result<(), String> {
         None => "stopped after --moves",
     };
     let passed = !moves.is_empty() && moves.iter().all(|m| m.ok);
-    write_report(&args, &moves, outcome, passed, started)?;
-    std::fs::copy(&lab.trace, args.out.join("trace.csv")).ok();
+    write_report(&args, &moves, outcome, passed, started, lab.limits.max_speed)?;
     let opponent: Vec<usize> = (0..9).filter(|&k| board[k] == Some(Player::Opponent)).collect();
     write_picture(&args.out, &scene, &taught_name, &played_name, &lab.out.join("templates/circle/root.json"), &traces, &plans, &opponent)?;
     lab.stop();
@@ -236,7 +248,7 @@ fn say(line: &str) {
     eprintln!("{line}");
 }
 
-fn write_report(args: &DemoArgs, moves: &[MoveReport], outcome: &str, passed: bool, started: Instant) -> Result<(), String> {
+fn write_report(args: &DemoArgs, moves: &[MoveReport], outcome: &str, passed: bool, started: Instant, max_speed: f64) -> Result<(), String> {
     let worst = |f: &dyn Fn(&MoveReport) -> f64| moves.iter().map(f).fold(f64::NAN, f64::max);
     let least = |f: &dyn Fn(&MoveReport) -> f64| moves.iter().map(f).fold(f64::NAN, f64::min);
     let report = serde_json::json!({
@@ -246,7 +258,7 @@ fn write_report(args: &DemoArgs, moves: &[MoveReport], outcome: &str, passed: bo
         "seed": args.seed,
         "outcome": outcome,
         "passed": passed,
-        "thresholds": {"inside": MIN_INSIDE, "r": MIN_R, "max_deviation_mm": MAX_DEVIATION_MM, "via_mm": MAX_VIA_MM},
+        "thresholds": {"inside": MIN_INSIDE, "r": MIN_R, "max_deviation_mm": MAX_DEVIATION_MM, "via_mm": MAX_VIA_MM, "hand_top_speed": max_speed * SPEED_SLACK},
         "moves": moves,
         "totals": {
             "moves": moves.len(),

@@ -143,15 +143,15 @@ impl Lab {
         self.stop_all();
     }
 
+    /// Stops the parts last started first, each before the next, so that the
+    /// daemon can still give the arm its settings back as it closes.
     fn stop_all(&mut self) {
         let Ok(mut children) = self.children.lock() else { return };
         for (_, c) in children.iter_mut().rev() {
             let _ = Command::new("kill").args(["-TERM", &c.id().to_string()]).stderr(Stdio::null()).status();
-        }
-        let deadline = Instant::now() + Duration::from_secs(2);
-        for (_, c) in children.iter_mut().rev() {
+            let deadline = Instant::now() + Duration::from_secs(1);
             while Instant::now() < deadline && matches!(c.try_wait(), Ok(None)) {
-                std::thread::sleep(Duration::from_millis(20));
+                std::thread::sleep(Duration::from_millis(10));
             }
             let _ = c.kill();
             let _ = c.wait();
@@ -321,6 +321,23 @@ pub fn safe(path: &[Point3<f64>], limits: &Limits) -> bool {
 /// The speed check needs the times: every step at most `max_speed` (a part in a million over for rounding).
 pub fn paced(m: &PlannedMove, limits: &Limits) -> bool {
     m.path.windows(2).zip(m.times.windows(2)).all(|(p, t)| (p[1] - p[0]).norm() <= limits.max_speed * (t[1] - t[0]) * (1.0 + 1e-6) + 1e-12)
+}
+
+/// The hand's top speed (m/s) over any `window` s of trace rows (t, x, y, z):
+/// what the arm did, against the limit the plan was paced to.
+pub fn fastest(rows: &[[f64; 4]], window: f64) -> f64 {
+    let mut j = 0;
+    let mut top: f64 = 0.0;
+    for (i, a) in rows.iter().enumerate() {
+        j = j.max(i);
+        while j < rows.len() && rows[j][0] - a[0] < window {
+            j += 1;
+        }
+        let Some(b) = rows.get(j) else { break };
+        let d = ((b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2) + (b[3] - a[3]).powi(2)).sqrt();
+        top = top.max(d / (b[0] - a[0]));
+    }
+    top
 }
 
 /// The trace's nearest approach to `p`.

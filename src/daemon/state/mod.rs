@@ -27,6 +27,21 @@ use crate::vision::calib::{RootFromCamera, Stereo};
 const FRESH_S: f64 = 0.5;
 /// A plan that takes longer is given up (the planner is silent).
 const PLAN_TIMEOUT_S: f64 = 5.0;
+/// Where a path with a time for each point is at `t`: on the line between the
+/// points either side, the first before its time, the last after it.
+fn along(path: &[[f64; 3]], times: &[f64], t: f64) -> [f64; 3] {
+    let j = times.partition_point(|x| *x <= t);
+    match (j.checked_sub(1).and_then(|i| path.get(i).zip(times.get(i))), path.get(j).zip(times.get(j))) {
+        (Some((a, ta)), Some((b, tb))) if tb > ta => std::array::from_fn(|k| a[k] + (b[k] - a[k]) * (t - ta) / (tb - ta)),
+        (_, Some((b, _))) => *b,
+        (Some((a, _)), None) => *a,
+        (None, None) => [0.0; 3],
+    }
+}
+
+/// How far the iCub's minimum-jerk filter a / (s^3 + c s^2 + b s + a) trails a
+/// target moving at a steady speed, in trajectory times: b / a of iKin's gains.
+const RAMP_LAG: f64 = 84.9812819469538 / 150.765868956161;
 
 pub struct Calibration {
     pub stereo: Stereo,
@@ -134,6 +149,13 @@ impl Daemon {
         fx.push(Effect::Emit(Bottle(vec![text(kind), text(line.clone())])));
         self.last = format!("{kind}: {line}");
         self.enter(Mode::Idle, &self.last.clone());
+    }
+
+    /// How early a waypoint goes out (s): by the lag of the controller's
+    /// minimum-jerk filter behind a steady movement, so that the hand is at each
+    /// waypoint when it is due.
+    fn lead(&self) -> f64 {
+        RAMP_LAG * self.settings.arm_time
     }
 
     pub fn step(&mut self, event: Event, now: f64, fx: &mut Vec<Effect>) {
@@ -394,16 +416,15 @@ impl Daemon {
                 return self.end(Err("the planner went silent".into()), "refused", fx);
             }
         }
-        let hand = self.arm.map(|a| a.0);
+        let (hand, lead) = (self.arm.map(|a| a.0), self.lead());
         match &mut self.mode {
             Mode::Moving { mv, next, t0, error } => {
-                // each waypoint goes out one trajectory time early, so that the
-                // controller's minimum-jerk profile reaches it when it is due
-                let lead = self.settings.arm_time;
-                while *next < mv.path.len() && *t0 + mv.times[*next] - lead <= now {
-                    fx.push(Effect::Go { xyz: mv.path[*next] });
-                    *next += 1;
-                }
+                // the plan where it is due a lead from now, on the line between its
+                // waypoints: each tick a target, so that the arm follows the line, not
+                // a staircase of waypoints, which its filter would take faster than planned
+                let at = now + lead - *t0;
+                *next = mv.times.partition_point(|t| *t <= at);
+                fx.push(Effect::Go { xyz: along(&mv.path, &mv.times, at) });
                 if *next == mv.path.len() {
                     let (mv, error) = (std::mem::replace(mv, empty_move()), *error);
                     self.enter(Mode::Settling { mv, since: now, error }, "every waypoint sent");

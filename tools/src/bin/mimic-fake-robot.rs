@@ -1,6 +1,6 @@
 //! An arm that is not there: poses as the iCub Cartesian controller of one part
 //! (`/<robot>/cartesianController/<part>/{command:i,rpc:i,state:o,events:o}`),
-//! with a hand that follows targets along minimum-jerk profiles
+//! with a hand that follows targets through the controller's minimum-jerk filter
 //! (`mimic_tools::hand`), so that mimic's daemon, or any Cartesian client, can
 //! drive it as it would drive the robot.
 
@@ -22,12 +22,16 @@ use mimic_tools::hand::{self, Hand, HandEvent};
     long_about = "Poses as the iCub Cartesian controller of one part, on the ports a real \
     ServerCartesianController opens: /<robot>/cartesianController/<part>/command:i (streaming \
     [go] [xyz] t (x y z), [go] [full] t (x y z ax ay az theta), [tvel] (...)), rpc:i (go, stop, \
-    get/set time and tol, get pose/done/info/ison/dof/mode, set mode cont|shot; stor answers a \
-    new context's id, and rest, del, event registrations and set refe|prio are acknowledged \
-    without effect; [nack] for the rest), state:o (the \
+    get/set time and tol, get pose/done/info/ison/dof/mode, set mode cont|shot; stor stores the \
+    trajectory time, tolerance, mode and dof as a new context and answers its id (0 is the one \
+    at start), rest <id> restores one; del, event registrations and set refe|prio are \
+    acknowledged without effect; [nack] for the rest), state:o (the \
     hand's pose as a Vector of 7 doubles with a stamp, every period) and events:o \
-    (motion-onset, motion-done, closing). The hand follows each target along a minimum-jerk \
-    profile over the trajectory time (2 s until set), within a sphere around the shoulder: a \
+    (motion-onset, motion-done, closing). The hand follows its target as the iCub's controller \
+    does, through the minimum-jerk filter of iKin's MultiRefMinJerkCtrl: 90% of the way at the \
+    trajectory time (2 s until set), so that a stream of targets is followed smoothly and never \
+    faster than it goes; motion-done comes when the hand is within the tolerance (0.01 m until \
+    set) of the target, and it settles on. It moves within a sphere around the shoulder: a \
     target outside is moved onto the sphere and logged, as an IK solver would. Malformed \
     commands are dropped, counted and logged; they never move the hand. Runs until Ctrl-C or \
     SIGTERM, then sends closing and unregisters."
@@ -85,18 +89,26 @@ fn numbers<const N: usize>(flag: &str, text: &str) -> Result<[f64; N], String> {
     Ok(a)
 }
 
+/// The settings a context holds, as the real server's `storeContext` keeps them.
+#[derive(Clone)]
+struct Context {
+    time: f64,
+    tolerance: f64,
+    tracking: bool,
+    dof: Vec<i32>,
+}
+
 /// What the robot counts and the ports it serves.
 struct Robot {
     hand: Hand,
     started: Instant,
     state: Port,
     events: Port,
-    tolerance: f64,
     dof: Vec<i32>,
     tracking: bool,
     malformed: u64,
-    /// Contexts stored (`stor`), numbered from 1.
-    contexts: i32,
+    /// Contexts stored (`stor`) by their id; 0 is the one at start, as the real server numbers them.
+    contexts: Vec<Context>,
     sequence: i32,
     trace: Option<std::io::BufWriter<std::fs::File>>,
     /// The limb type get info reports: left_v2.5 or right_v2.5.
@@ -159,15 +171,16 @@ async fn run(args: &Args) -> Result<(), String> {
         started: Instant::now(),
         state,
         events,
-        tolerance: 0.01,
         dof: vec![0, 0, 0, 1, 1, 1, 1, 1, 1, 1],
         tracking: false,
         malformed: 0,
-        contexts: 0,
+        contexts: Vec::new(),
         sequence: 0,
         trace,
         kind: format!("{}_v2.5", if args.part.starts_with("right") { "right" } else { "left" }),
     };
+    let start_up = robot.context();
+    robot.contexts.push(start_up);
     eprintln!("mimic-fake-robot: {prefix} ready, hand at {:?}", robot.hand.pose());
     let mut tick = tokio::time::interval(Duration::from_secs_f64(args.period));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -198,6 +211,10 @@ async fn run(args: &Args) -> Result<(), String> {
 impl Robot {
     fn now(&self) -> f64 {
         self.started.elapsed().as_secs_f64()
+    }
+
+    fn context(&self) -> Context {
+        Context { time: self.hand.trajectory_time, tolerance: self.hand.tolerance, tracking: self.tracking, dof: self.dof.clone() }
     }
 
     fn emit(&self, ev: Option<HandEvent>) {
@@ -292,7 +309,7 @@ impl Robot {
             }
             Request::Get(Query::Pose(_)) => cartesian::nack(),
             Request::Get(Query::Time) => ack(vec![Value::Float64(self.hand.trajectory_time)]),
-            Request::Get(Query::Tol) => ack(vec![Value::Float64(self.tolerance)]),
+            Request::Get(Query::Tol) => ack(vec![Value::Float64(self.hand.tolerance)]),
             Request::Get(Query::Info) => cartesian::info("arm", &self.kind),
             Request::Get(Query::IsOn) => ack(vec![cartesian::truth(true)]),
             Request::Get(Query::Dof) => ack(vec![Value::List(self.dof.iter().map(|d| Value::Int32(*d)).collect())]),
@@ -302,7 +319,7 @@ impl Robot {
                 ack(vec![])
             }
             Request::SetTol(t) => {
-                self.tolerance = *t;
+                self.hand.tolerance = *t;
                 ack(vec![])
             }
             Request::SetDof(d) => {
@@ -316,10 +333,16 @@ impl Robot {
                 ack(vec![])
             }
             Request::Store => {
-                // context 0 is the one at start, as the real server numbers them
-                self.contexts += 1;
-                ack(vec![Value::Int32(self.contexts)])
+                self.contexts.push(self.context());
+                ack(vec![Value::Int32(self.contexts.len() as i32 - 1)])
             }
+            Request::Restore(id) => match usize::try_from(*id).ok().and_then(|i| self.contexts.get(i)).cloned() {
+                Some(c) => {
+                    (self.hand.trajectory_time, self.hand.tolerance, self.tracking, self.dof) = (c.time, c.tolerance, c.tracking, c.dof);
+                    ack(vec![])
+                }
+                None => cartesian::nack(),
+            },
             Request::Acknowledged => ack(vec![]),
             Request::Unknown => cartesian::nack(),
         }
