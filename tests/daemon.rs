@@ -465,7 +465,13 @@ fn the_daemon_killed_mid_move_comes_back_with_its_templates_and_moves_again() {
     lab.events = None;
     lab.start_daemon(&[]);
     assert_eq!(lab.rpc("templates"), "[ok] circle");
-    assert!(lab.rpc("do circle cell 2").starts_with("[ok] planned"));
+    // the hand stopped where the kill left it, low over the board, where it can hide a corner
+    // from the camera (the daemon then refuses, rightly): it is moved back first, by hand
+    let arm = |line: &str| lab.y.run("yarp", &["rpc", "/icub/cartesianController/left_arm/rpc:i"], &format!("{line}\n"));
+    assert!(arm("go xyz 0.5 (-0.3 -0.1 0.1)").contains("[ack]"));
+    lab.until("the hand is back", Duration::from_secs(10), |_| arm("get done").contains("[true]"));
+    let planned = lab.rpc("do circle cell 2");
+    assert!(planned.starts_with("[ok] planned"), "{planned}");
     let done = lab.rpc("wait");
     assert!(done.starts_with("[ok] done"), "{done}");
 }

@@ -149,8 +149,10 @@ fn the_loop_closes_through_the_cameras_with_the_fake_robot() {
     );
     y.wait_for("/test/fakecam/rpc");
     y.wait_for("/test/cam/left");
-    // the robot moves its hand above the board; the camera renders it there
+    // the robot moves its hand above the board, all the way (a tolerance of 0, not its
+    // 1 cm); the camera renders it there
     let target = Point3::new(-0.30, -0.07, 0.06);
+    assert!(y.run("yarp", &["rpc", "/icub/cartesianController/left_arm/rpc:i"], "set tol 0\n").contains("[ack]"));
     y.run(
         "yarp",
         &["write", "/test/go", "/icub/cartesianController/left_arm/command:i"],
