@@ -451,6 +451,11 @@ fn daemon_and_demo_refuse_bad_setups_with_one_line_that_says_why() {
     let out = mimic(&[&arg("daemon"), &arg("--arm.time"), &arg("0.5"), &arg("--print-config")]);
     let printed = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && printed.lines().any(|l| l.starts_with("time") && l.contains("0.5")), "{printed}{}", String::from_utf8_lossy(&out.stderr));
+    // and says what a start would refuse, after printing it
+    let out = mimic(&[&arg("daemon"), &arg("--safety.watchdog_ms"), &arg("1e8"), &arg("--print-config")]);
+    assert!(String::from_utf8_lossy(&out.stdout).lines().any(|l| l.starts_with("watchdog_ms")), "{}", String::from_utf8_lossy(&out.stdout));
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && said.contains("would not start") && said.contains("safety.watchdog_ms") && said.contains("at most 1000"), "{said}");
     // the demo: scenes it cannot play
     let no_play = dir.file(
         "no-play.json",

@@ -288,7 +288,9 @@ fn set_refuses_what_the_daemon_would_refuse_at_start_and_keeps_the_old_value() {
     for (key, value, says) in [
         ("safety.max_speed", "1e300", "at most 1 m/s"),
         ("safety.max_speed", "-1", "not a positive number"),
-        ("arm.time", "5", "at most 1 s"),
+        ("arm.time", "5", "0.1 to 1 s"),
+        ("arm.time", "0.01", "0.1 to 1 s"),
+        ("plan.lattice_px", "1e-9", "candidates a point"),
         ("plan.lattice_px", "nan", "not a positive number"),
     ] {
         let r = set(key, value);

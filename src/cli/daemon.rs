@@ -50,7 +50,8 @@ pub fn run(args: DaemonArgs) -> Result<(), String> {
     let config = Config::load(args.from.as_deref(), &overrides)?;
     if print {
         print!("{}", config.print());
-        return Ok(());
+        // what a start would refuse, said now, not when the robot waits for it
+        return Settings::from_config(&config).map(|_| ()).map_err(|e| format!("this configuration would not start: {e}"));
     }
     let settings = Settings::from_config(&config)?;
     crate::daemon::run::run(settings)

@@ -73,16 +73,16 @@ pub const KEYS: &[Key] = &[
     key("PLAN", "lambda", "0", "thin-plate-spline regularisation"),
     key("PLAN", "obstacle_margin", "0.01", "how far (m) a path keeps clear of the spheres `do ... avoid (x y z r)` names"),
     key("PLAN", "stereo_limit_px", "10", "largest reprojection error of a triangulated plan point: two image plans that disagree more are refused (they disagree most far from the features, on the approach)"),
-    key("SAFETY", "box", "-0.45 -0.35 -0.15 -0.10 0.10 0.35", "the workspace box in the root frame: x y z low, then x y z high (m)"),
+    key("SAFETY", "box", "-0.45 -0.35 -0.15 -0.10 0.10 0.35", "the workspace box in the root frame: x y z low, then x y z high (m, within 2 of the origin)"),
     key("SAFETY", "max_step", "0.05", "longest step between waypoints (m, at most 0.2)"),
     key("SAFETY", "max_speed", "0.2", "top Cartesian speed (m/s, at most 1)"),
-    key("SAFETY", "max_tracking_error", "0.05", "while moving, the hand this far (m) from the waypoint due: stop"),
-    key("SAFETY", "watchdog_ms", "200", "frames or the arm's state silent this long while moving: stop"),
+    key("SAFETY", "max_tracking_error", "0.05", "while moving, the hand this far (m) from the waypoint due: stop (at most 0.2)"),
+    key("SAFETY", "watchdog_ms", "200", "frames or the arm's state silent this long while moving: stop (at most 1000)"),
     key("ARM", "controller", "", "the Cartesian controller's prefix; empty: /<robot>/cartesianController/<part>"),
-    key("ARM", "time", "0.1", "the trajectory time sent with each streamed waypoint, which goes out this early (s, at least 0.1 on the robot, at most 1)"),
+    key("ARM", "time", "0.1", "the trajectory time sent with each streamed target (s, 0.1 to 1): the controller trails the plan by 0.56 of it, so targets go out that early"),
     key("ARM", "orientation", "", "a hand orientation (ax ay az theta) to stream [go] [full]; empty: position only"),
-    key("ARM", "done_tolerance", "0.01", "how close (m) the hand must come to the last waypoint for done"),
-    key("ARM", "done_timeout", "5", "seconds after the last waypoint to reach it, else the move fails"),
+    key("ARM", "done_tolerance", "0.01", "how close (m) the hand must come to the last waypoint for done (0.001 to 0.05)"),
+    key("ARM", "done_timeout", "5", "seconds after the last waypoint to reach it, else the move fails (at most 60)"),
 ];
 
 /// The configuration as read: every value by `group.key` (top-level keys bare).

@@ -12,6 +12,9 @@ use std::fmt;
 /// what would let a bad plan through.
 pub const MAX_STEP: f64 = 0.2;
 pub const MAX_SPEED: f64 = 1.0;
+/// The farthest a workspace box may reach from the root frame's origin (m), each
+/// way: twice an arm's length, so that a box in the wrong unit is refused.
+pub const MAX_BOX: f64 = 2.0;
 
 /// The limits a path to the arm must keep, in the root frame (m, m/s).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -58,6 +61,9 @@ impl Limits {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         if !(finite(&self.lo) && finite(&self.hi) && (0..3).all(|k| self.lo[k] < self.hi[k])) {
             return Err(Refusal::BadLimits(format!("the box {:?} to {:?} is empty or not finite", self.lo, self.hi)));
+        }
+        if self.lo.iter().chain(&self.hi).any(|v| v.abs() > MAX_BOX) {
+            return Err(Refusal::BadLimits(format!("the box {:?} to {:?} reaches past {MAX_BOX} m from the root frame's origin", self.lo, self.hi)));
         }
         if !(self.max_step > 0.0 && self.max_step <= MAX_STEP && self.max_speed > 0.0 && self.max_speed <= MAX_SPEED) {
             return Err(Refusal::BadLimits(format!(

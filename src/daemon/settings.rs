@@ -17,6 +17,16 @@ pub const PAIR_SLACK: Duration = Duration::from_millis(100);
 
 /// The longest trajectory time a waypoint may be streamed with (s).
 pub const MAX_ARM_TIME: f64 = 1.0;
+/// The shortest: the iCub's controller clamps shorter ones to 10 of its 10 ms
+/// periods, and the waypoints would go out early by a time it does not keep.
+pub const MIN_ARM_TIME: f64 = 0.1;
+/// The most a watchdog may wait for a silent source (ms), a tracking error may
+/// grow (m), and the hand may stop short of the last waypoint for done (m),
+/// and the most a move may take to get there (s): past these, none of them guards.
+pub const MAX_WATCHDOG_MS: f64 = 1000.0;
+pub const MAX_TRACKING_ERROR: f64 = 0.2;
+pub const MAX_DONE_TOLERANCE: f64 = 0.05;
+pub const MAX_DONE_TIMEOUT: f64 = 60.0;
 
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Transport {
@@ -140,6 +150,14 @@ impl Settings {
             [a, b, c, t] => Some([*a, *b, *c, *t]),
             other => return Err(format!("arm.orientation: {} numbers, expected ax ay az theta", other.len())),
         };
+        let part = c.get("part");
+        if !["left_arm", "right_arm"].contains(&part) {
+            return Err(format!("part {part:?}: left_arm or right_arm, the arms with a Cartesian controller"));
+        }
+        let robot = c.get("robot");
+        if robot.is_empty() || robot.contains(|ch: char| ch == '/' || ch.is_whitespace()) {
+            return Err(format!("robot {robot:?}: a plain name (icub, icubSim), without / or spaces"));
+        }
         let controller = match c.get("arm.controller") {
             "" => format!("/{}/cartesianController/{}", c.get("robot"), c.get("part")),
             named => named.to_string(),
@@ -197,10 +215,26 @@ impl Settings {
         if let Some((k, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(format!("{k} {v}: must be positive"));
         }
-        if self.arm_time > MAX_ARM_TIME {
+        if !(MIN_ARM_TIME..=MAX_ARM_TIME).contains(&self.arm_time) {
             return Err(format!(
-                "arm.time {}: at most {MAX_ARM_TIME} s; each waypoint goes out this early, and the arm smooths the path over it",
+                "arm.time {}: {MIN_ARM_TIME} to {MAX_ARM_TIME} s; the controller keeps at least {MIN_ARM_TIME} s, and the arm smooths the path over it",
                 self.arm_time
+            ));
+        }
+        let at_most = [
+            ("safety.watchdog_ms", self.watchdog_s * 1000.0, MAX_WATCHDOG_MS),
+            ("safety.max_tracking_error", self.max_tracking_error, MAX_TRACKING_ERROR),
+            ("arm.done_tolerance", self.done_tolerance, MAX_DONE_TOLERANCE),
+            ("arm.done_timeout", self.done_timeout_s, MAX_DONE_TIMEOUT),
+        ];
+        if let Some((k, v, max)) = at_most.iter().find(|(_, v, max)| v > max) {
+            return Err(format!("{k} {v}: at most {max}, or it no longer guards anything"));
+        }
+        if self.done_tolerance < super::arm::IN_TARGET_TOL {
+            return Err(format!(
+                "arm.done_tolerance {}: at least {} m, the in-target tolerance the controller is given: it stops the arm that close",
+                self.done_tolerance,
+                super::arm::IN_TARGET_TOL
             ));
         }
         if let Some(o) = self.orientation {
@@ -211,7 +245,10 @@ impl Settings {
         }
         self.limits.validate().map_err(|e| format!("[SAFETY]: {e}"))?;
         self.params(Units::Px).validate().map_err(|e| format!("[PLAN] px: {e}"))?;
-        self.params(Units::M).validate().map_err(|e| format!("[PLAN] m: {e}"))
+        self.params(Units::M).validate().map_err(|e| format!("[PLAN] m: {e}"))?;
+        // a lattice too fine for its radius would fail every do
+        crate::plan::cloud_fits::<2>(self.image_cloud.0, self.image_cloud.1).map_err(|e| format!("[PLAN] px: {e}"))?;
+        crate::plan::cloud_fits::<3>(self.metric_cloud.0, self.metric_cloud.1).map_err(|e| format!("[PLAN] m: {e}"))
     }
 
     /// How long the stereo pairer holds a camera's tracks for their partners
@@ -333,7 +370,17 @@ mod tests {
             ("--name", "/a//b", "port prefix"),
             ("--markers.red", "300 0 0", "markers.red"),
             ("--arm.time", "0", "arm.time"),
-            ("--arm.time", "1.5", "at most 1 s"),
+            ("--arm.time", "1.5", "0.1 to 1 s"),
+            ("--arm.time", "0.01", "0.1 to 1 s"),
+            ("--safety.watchdog_ms", "1e8", "at most 1000"),
+            ("--safety.max_tracking_error", "100", "at most 0.2"),
+            ("--safety.box", "-100 -100 -100 100 100 100", "past 2 m"),
+            ("--part", "torso", "left_arm or right_arm"),
+            ("--robot", "ic ub", "a plain name"),
+            ("--robot", "/icub", "a plain name"),
+            ("--arm.done_tolerance", "0.0001", "at least 0.001"),
+            ("--arm.done_tolerance", "1", "at most 0.05"),
+            ("--arm.done_timeout", "1e6", "at most 60"),
             ("--safety.max_tracking_error", "0", "safety.max_tracking_error"),
             ("--arm.done_timeout", "-5", "arm.done_timeout"),
             ("--arm.orientation", "0 0 0 1.5", "arm.orientation"),

@@ -16,6 +16,12 @@ mod route_avx512;
 mod warp;
 
 pub use cloud::MAX_CLOUD;
+
+/// Whether one candidate cloud of `radius` over `lattice` in `D` dimensions
+/// fits [`MAX_CLOUD`]: for settings checked before any plan is asked for.
+pub fn cloud_fits<const D: usize>(radius: f64, lattice: f64) -> Result<(), PlanError> {
+    cloud::check_size::<D>(radius, lattice, 1).map(|_| ())
+}
 pub use correspond::{correspond, Feature};
 pub use error::{Label, PlanError, Unmet};
 pub use review::{review, Warning};
