@@ -370,6 +370,9 @@ fn a_plan_that_leaves_the_box_is_refused_and_nothing_moves() {
         d.step(Event::Tick, now + k as f64 * 0.01, &mut fx);
         assert!(!fx.iter().any(|e| matches!(e, Effect::Go { .. })), "nothing is ever sent");
     }
+    // a wait that comes after the refusal is told of it, not [ok]
+    let waited = replies(&rpc(&mut d, Request::Wait, now + 1.0));
+    assert!(waited[0].starts_with("[fail]") && waited[0].contains("workspace box"), "{waited:?}");
 }
 
 #[test]

@@ -264,9 +264,8 @@ impl Rpc {
             lab.check()?;
             std::thread::sleep(Duration::from_millis(200));
         }
-        let last = self.daemon("wait", Duration::from_secs(5))?;
-        // idle: the reply carries the last outcome, as `done: ...` or `stopped: ...`
-        Ok(last.replacen("[ok] idle \"done: ", "[ok] done \"", 1))
+        // idle: the move's outcome, as those who waited for it were answered
+        self.daemon("wait", Duration::from_secs(5))
     }
 }
 

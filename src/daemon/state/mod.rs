@@ -101,6 +101,8 @@ pub struct Daemon {
     next_job: u64,
     /// Why the last learn or move ended, for `status`.
     last: String,
+    /// What those waiting for it were answered: a `wait` that comes after gets the same.
+    last_reply: Option<Bottle>,
     pub io: IoStats,
 }
 
@@ -119,6 +121,7 @@ impl Daemon {
             waiting: Vec::new(),
             next_job: 0,
             last: String::new(),
+            last_reply: None,
             io: IoStats::default(),
         }
     }
@@ -146,6 +149,7 @@ impl Daemon {
         for id in self.waiting.drain(..) {
             fx.push(Effect::Reply(id, reply.clone()));
         }
+        self.last_reply = Some(reply);
         fx.push(Effect::Emit(Bottle(vec![text(kind), text(line.clone())])));
         self.last = format!("{kind}: {line}");
         self.enter(Mode::Idle, &self.last.clone());
@@ -249,7 +253,9 @@ impl Daemon {
             },
             Request::Wait => {
                 if matches!(self.mode, Mode::Idle) {
-                    ok(vec![text("idle"), text(self.last.clone())])
+                    // what ended last, answered as it was to those who waited: a move that
+                    // failed before the wait came is a failure still
+                    self.last_reply.clone().unwrap_or_else(|| ok(vec![text("idle"), text("nothing has run yet")]))
                 } else {
                     return self.waiting.push(id);
                 }
