@@ -456,6 +456,13 @@ fn daemon_and_demo_refuse_bad_setups_with_one_line_that_says_why() {
     assert!(String::from_utf8_lossy(&out.stdout).lines().any(|l| l.starts_with("watchdog_ms")), "{}", String::from_utf8_lossy(&out.stdout));
     let said = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && said.contains("would not start") && said.contains("safety.watchdog_ms") && said.contains("at most 1000"), "{said}");
+    // a name server on an address no interface has, or on a port already taken: each its own hint
+    let out = mimic(&[&arg("yarp"), &arg("server"), &arg("--ip"), &arg("10.1.1.1")]);
+    assert_one_line_error(&out, &["cannot listen on 10.1.1.1:10000", "no interface", "--ip"]);
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let port = taken.local_addr().expect("addr").port().to_string();
+    let out = mimic(&[&arg("yarp"), &arg("server"), &arg("--socket"), &arg(&port)]);
+    assert_one_line_error(&out, &["cannot listen on", "another name server", "--socket"]);
     // the demo: scenes it cannot play
     let no_play = dir.file(
         "no-play.json",

@@ -34,6 +34,46 @@ fn frames_list_and_stat_see_a_camera_publishing_in_another_process() {
 }
 
 #[test]
+fn frames_stat_ended_by_sigterm_closes_its_node() {
+    let camera = format!("term-{}", std::process::id());
+    let mut publisher = FramePublisher::open(&camera, 64 * 48).expect("publisher");
+    let mut stat = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .args(["frames", "stat", &camera])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("frames stat");
+    let header = FrameHeader::new(64, 48, None, PixelFormat::Mono8, 1);
+    let row = |text: &str| text.lines().find(|l| l.starts_with(&format!("mimic/frames/{camera} ")) && l.contains("publish_subscribe")).map(str::to_string);
+    let list = || {
+        String::from_utf8_lossy(&std::process::Command::new(env!("CARGO_BIN_EXE_mimic")).args(["frames", "list"]).output().expect("frames list").stdout)
+            .to_string()
+    };
+    // published to until the subscriber is there
+    let start = Instant::now();
+    while row(&list()).is_none_or(|r| r.split_whitespace().nth(5) != Some("1")) {
+        assert!(start.elapsed() < Duration::from_secs(20), "no subscriber: {}", list());
+        publisher.publish(header, |px| px.fill(9)).expect("publish");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for _ in 0..20 {
+        publisher.publish(header, |px| px.fill(9)).expect("publish");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(std::process::Command::new("kill").args(["-TERM", &stat.id().to_string()]).status().expect("kill").success());
+    let start = Instant::now();
+    while stat.try_wait().expect("stat").is_none() {
+        assert!(start.elapsed() < Duration::from_secs(10), "frames stat did not end on SIGTERM");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = stat.wait_with_output().expect("stat output");
+    assert!(out.status.success(), "ended by its way out, not by the signal: {:?} {}", out.status, String::from_utf8_lossy(&out.stderr));
+    // its node went with it: one node left (the publisher's), none dead
+    let after = row(&list()).expect("the service, the publisher still there");
+    assert_eq!(after.split_whitespace().collect::<Vec<_>>()[2..], ["1", "0", "1", "0"], "{after}");
+}
+
+#[test]
 fn frames_stat_with_no_camera_says_so_and_fails() {
     let camera = format!("nobody-{}", std::process::id());
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_mimic")).args(["frames", "stat", &camera, "--seconds", "1"]).output().expect("frames stat");

@@ -22,7 +22,7 @@ enum FramesCommand {
     Stat {
         /// A camera name (`left`) or its service (`mimic/frames/left`).
         service: String,
-        /// Stop after this many seconds (default: run until killed).
+        /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
         #[arg(long)]
         seconds: Option<f64>,
         /// Stop after this many frames.
@@ -67,16 +67,25 @@ fn stat(service: &str, seconds: Option<f64>, count: Option<u64>) -> Result<(), S
         eprintln!("mimic frames stat: no publisher on {service} yet: waiting for one (is the camera running? `mimic frames list` shows what is)");
     }
     let mut sub = FrameSubscriber::open(camera).map_err(|e| e.to_string())?;
+    // Ctrl-C or SIGTERM ends it as the limits do: its iceoryx2 node closed, not left dead
+    let stop = super::signalled();
     let end = seconds.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
     let mut window = (Instant::now(), 0u64, 0u64);
     let mut ages_us: Vec<u64> = Vec::new();
     let mut size = String::from("-");
     println!("{:>8} {:>10} {:>8} {:>10} {:<26} {:>12}", "rate Hz", "frames", "dropped", "malformed", "size", "age p50 us");
     loop {
-        if end.is_some_and(|e| Instant::now() >= e) || count.is_some_and(|c| sub.stats().delivered >= c) {
+        let stopped = stop.load(std::sync::atomic::Ordering::Relaxed);
+        if stopped || end.is_some_and(|e| Instant::now() >= e) || count.is_some_and(|c| sub.stats().delivered >= c) {
             break;
         }
-        if let Some(f) = sub.latest(Duration::from_millis(100)).map_err(|e| e.to_string())? {
+        let latest = match sub.latest(Duration::from_millis(100)) {
+            Ok(f) => f,
+            // the signal interrupts iceoryx2's wait, which reports a failure: it is the stop
+            Err(_) if raised_within(&stop, Duration::from_millis(200)) => break,
+            Err(e) => return Err(e.to_string()),
+        };
+        if let Some(f) = latest {
             let h = f.header();
             ages_us.push(mimic_ipc::header::monotonic_ns().saturating_sub(h.capture_ns) / 1000);
             size = format!("{}x{} {} ({} B)", h.width, h.height, f.format().name(), f.pixels().len());
@@ -92,6 +101,18 @@ fn stat(service: &str, seconds: Option<f64>, count: Option<u64>) -> Result<(), S
     }
     print_window(&sub, &mut window, &mut ages_us, &size);
     Ok(())
+}
+
+/// Whether `flag` is raised, or is within `wait`.
+fn raised_within(flag: &std::sync::atomic::AtomicBool, wait: Duration) -> bool {
+    let end = Instant::now() + wait;
+    while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+        if Instant::now() >= end {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    true
 }
 
 fn print_window(sub: &FrameSubscriber, window: &mut (Instant, u64, u64), ages_us: &mut Vec<u64>, size: &str) {

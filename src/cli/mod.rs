@@ -70,6 +70,20 @@ pub fn run(cli: Cli) -> Result<(), String> {
 
 /// Text made safe inside SVG or XML. Control characters, which XML 1.0 does not
 /// allow even escaped, become U+FFFD.
+/// A flag that Ctrl-C or SIGTERM raises, watched by a thread of its own: for
+/// the loops that must end by their own way out (leaving no iceoryx2 node or
+/// name behind), not be killed mid-way.
+fn signalled() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let raised = flag.clone();
+    std::thread::spawn(move || {
+        let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() else { return };
+        rt.block_on(mimic_protocol::signal::ctrl_c_or_term());
+        raised.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
+    flag
+}
+
 fn xml_escape(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {

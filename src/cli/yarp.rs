@@ -248,9 +248,15 @@ async fn read(ns: &NameServer, name: &str, src: Option<&str>, envelope: bool) ->
 /// `mimic yarp server`: serves until Ctrl-C or SIGTERM.
 async fn server(ip: std::net::IpAddr, socket: u16, write: bool, namespace: Option<&str>) -> Result<(), String> {
     use mimic_protocol::name;
-    let task = mimic_protocol::name_server::NameServerTask::start(std::net::SocketAddr::new(ip, socket))
-        .await
-        .map_err(|e| format!("cannot listen on {ip}:{socket}: {e} (is another name server there? choose another with --socket)"))?;
+    let task = mimic_protocol::name_server::NameServerTask::start(std::net::SocketAddr::new(ip, socket)).await.map_err(|e| {
+        let hint = match e.kind() {
+            std::io::ErrorKind::AddrInUse => "is another name server there? choose another with --socket",
+            std::io::ErrorKind::AddrNotAvailable => "no interface of this host has that address: give --ip one that `ip addr` lists",
+            std::io::ErrorKind::PermissionDenied => "a port under 1024 needs privileges: choose another with --socket",
+            _ => "check --ip and --socket",
+        };
+        format!("cannot listen on {ip}:{socket}: {e} ({hint})")
+    })?;
     let addr = task.addr;
     if write {
         let dir = name::config_home().ok_or("--write: neither YARP_CONFIG_HOME nor HOME is set")?;
