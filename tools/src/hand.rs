@@ -248,9 +248,7 @@ impl Hand {
             }
         }
     }
-}
 
-impl Hand {
     /// Ends a movement exactly at its target, not a rounding away from it.
     fn settle(&mut self) -> HandEvent {
         if let Motion::Moving { target, to, .. } = self.motion {

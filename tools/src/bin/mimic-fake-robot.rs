@@ -30,8 +30,8 @@ use mimic_tools::hand::{self, Hand, HandEvent};
     (motion-onset, motion-done, closing). The hand follows its target as the iCub's controller \
     does, through the minimum-jerk filter of iKin's MultiRefMinJerkCtrl: 90% of the way at the \
     trajectory time (2 s until set), so that a stream of targets is followed smoothly and never \
-    faster than it goes; motion-done comes when the hand is within the tolerance (0.01 m until \
-    set) of the target, and it settles on. It moves within a sphere around the shoulder: a \
+    faster than it goes; within the tolerance of the target (0.01 m until set) it stops and says \
+    motion-done, as the real server does. It moves within a sphere around the shoulder: a \
     target outside is moved onto the sphere and logged, as an IK solver would. Malformed \
     commands are dropped, counted and logged; they never move the hand. Runs until Ctrl-C or \
     SIGTERM, then sends closing and unregisters."
