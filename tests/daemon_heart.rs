@@ -140,7 +140,7 @@ fn learn_and_do(space: &str) -> f64 {
     let mut sent: Vec<(f64, [f64; 3])> = fx
         .iter()
         .filter_map(|e| match e {
-            Effect::Go { xyz } => Some((now, *xyz)),
+            Effect::Go { xyz, .. } => Some((now, *xyz)),
             _ => None,
         })
         .collect();
@@ -154,7 +154,7 @@ fn learn_and_do(space: &str) -> f64 {
         d.step(Event::Tick, now, &mut fx);
         for e in &fx {
             match e {
-                Effect::Go { xyz } => sent.push((now, *xyz)),
+                Effect::Go { xyz, .. } => sent.push((now, *xyz)),
                 Effect::Emit(b) if to_text(b).starts_with("done") => done = Some(to_text(b)),
                 Effect::Stop(why) => panic!("stopped: {why}"),
                 _ => {}
@@ -194,6 +194,51 @@ fn off_line(p: &[f64; 3], line: &[[f64; 3]]) -> f64 {
             dist(p, &std::array::from_fn(|k| a[k] + u * ab[k]))
         })
         .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajectory_time() {
+    // the hand as mimic-fake-robot moves it (the controller's minimum-jerk filter, stopped
+    // within the 1 mm the daemon sets), fed every target the daemon streams
+    for time in ["0.1", "0.4", "1"] {
+        let rig = rig();
+        let mut d = Daemon::new(settings(&["--arm.time", time]), rig.calib.clone(), vec![]);
+        let mut now = learn(&mut d, &rig, 10.0);
+        let pose = [HOME[0], HOME[1], HOME[2], 0.0, 0.0, 1.0, 0.0];
+        let mut hand = mimic_tools::hand::Hand::new(&pose, mimic_tools::hand::Limits::default());
+        hand.tolerance = mimic::daemon::arm::IN_TARGET_TOL;
+        arm_at(&mut d, HOME, now);
+        let (t_start, mut trace, mut ended) = (now, Vec::new(), None);
+        let mut fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
+        assert!(replies(&fx)[0].starts_with("[ok] planned"), "arm.time {time}: {:?}", replies(&fx));
+        for _ in 0..3000 {
+            for e in &fx {
+                match e {
+                    Effect::Go { xyz, time } => {
+                        hand.go(now - t_start, *xyz, None, *time);
+                    }
+                    Effect::Emit(b) if to_text(b).starts_with("done") || to_text(b).starts_with("stopped") => ended = Some(to_text(b)),
+                    _ => {}
+                }
+            }
+            if ended.is_some() {
+                break;
+            }
+            now += 0.01;
+            hand.step(now - t_start);
+            let p = hand.pose();
+            trace.push([p[0], p[1], p[2]]);
+            fx = Vec::new();
+            d.step(Event::Pair(pair(&rig, None, true, 5).0, pair(&rig, None, true, 5).1), now, &mut fx);
+            d.step(Event::ArmState([p[0], p[1], p[2]]), now, &mut fx);
+            d.step(Event::Tick, now, &mut fx);
+        }
+        let ended = ended.expect("the move ends");
+        assert!(ended.starts_with("done"), "arm.time {time}: {ended}");
+        // over every 100 ms of the hand's motion, at most 0.2 m/s
+        let top = trace.windows(11).map(|w| dist(&w[10], &w[0]) / 0.1).fold(0.0, f64::max);
+        assert!(top <= 0.2 * 1.005, "arm.time {time}: the hand at {top:.4} m/s over 100 ms");
+    }
 }
 
 #[test]
@@ -390,14 +435,14 @@ fn do_avoid_keeps_a_3d_plan_clear_of_a_sphere_in_the_way() {
         let r = replies(&fx);
         assert!(r[0].starts_with("[ok] planned"), "{space}: {r:?}");
         // the whole plan, streamed out
-        let mut sent: Vec<[f64; 3]> = fx.iter().filter_map(|e| if let Effect::Go { xyz } = e { Some(*xyz) } else { None }).collect();
+        let mut sent: Vec<[f64; 3]> = fx.iter().filter_map(|e| if let Effect::Go { xyz, .. } = e { Some(*xyz) } else { None }).collect();
         for k in 1..2000 {
             let mut fx = Vec::new();
             let t = now + k as f64 * 0.01;
             d.step(Event::Pair(pair(&rig, None, true, 5).0, pair(&rig, None, true, 5).1), t, &mut fx);
             d.step(Event::ArmState(sent.last().copied().unwrap_or(HOME)), t, &mut fx);
             d.step(Event::Tick, t, &mut fx);
-            sent.extend(fx.iter().filter_map(|e| if let Effect::Go { xyz } = e { Some(*xyz) } else { None }));
+            sent.extend(fx.iter().filter_map(|e| if let Effect::Go { xyz, .. } = e { Some(*xyz) } else { None }));
             if d.mode() == "idle" {
                 break;
             }

@@ -79,7 +79,7 @@ pub const KEYS: &[Key] = &[
     key("SAFETY", "max_tracking_error", "0.05", "while moving, the hand this far (m) from the waypoint due: stop (at most 0.2)"),
     key("SAFETY", "watchdog_ms", "200", "frames or the arm's state silent this long while moving: stop (at most 1000)"),
     key("ARM", "controller", "", "the Cartesian controller's prefix; empty: /<robot>/cartesianController/<part>"),
-    key("ARM", "time", "0.1", "the trajectory time sent with each streamed target (s, 0.1 to 1): the controller trails the plan by 0.56 of it, so targets go out that early"),
+    key("ARM", "time", "0.1", "the trajectory time sent with each streamed target (s, 0.1 to 1): the controller trails the plan by 0.56 of it"),
     key("ARM", "orientation", "", "a hand orientation (ax ay az theta) to stream [go] [full]; empty: position only"),
     key("ARM", "done_tolerance", "0.01", "how close (m) the hand must come to the last waypoint for done (0.001 to 0.05)"),
     key("ARM", "done_timeout", "5", "seconds after the last waypoint to reach it, else the move fails (at most 60)"),

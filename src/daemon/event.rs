@@ -43,9 +43,10 @@ pub enum Event {
 
 pub enum Effect {
     Reply(ReplyId, Bottle),
-    /// Stream the next waypoint.
+    /// Stream a target, with the trajectory time the move began with.
     Go {
         xyz: [f64; 3],
+        time: f64,
     },
     /// Halt the arm.
     Stop(String),

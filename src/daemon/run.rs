@@ -294,11 +294,11 @@ fn apply(
     for e in fx.drain(..) {
         match e {
             Effect::Reply(id, b) => answer(replies, id, &b),
-            Effect::Go { xyz } => {
+            Effect::Go { xyz, time } => {
                 if let Some(a) = arm {
                     match s.orientation {
-                        Some(o) => a.go_full(xyz, o, s.arm_time),
-                        None => a.go(xyz, s.arm_time),
+                        Some(o) => a.go_full(xyz, o, time),
+                        None => a.go(xyz, time),
                     };
                 }
             }

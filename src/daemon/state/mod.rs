@@ -68,6 +68,8 @@ enum Mode {
         next: usize,
         t0: f64,
         error: f64,
+        /// The trajectory time the move streams with, as it was when it began.
+        time: f64,
     },
     Settling {
         mv: Move,
@@ -155,13 +157,6 @@ impl Daemon {
         self.enter(Mode::Idle, &self.last.clone());
     }
 
-    /// How early a waypoint goes out (s): by the lag of the controller's
-    /// minimum-jerk filter behind a steady movement, so that the hand is at each
-    /// waypoint when it is due.
-    fn lead(&self) -> f64 {
-        RAMP_LAG * self.settings.arm_time
-    }
-
     pub fn step(&mut self, event: Event, now: f64, fx: &mut Vec<Effect>) {
         match event {
             Event::Rpc { id, request, peer } => self.rpc(id, request, peer, now, fx),
@@ -169,14 +164,12 @@ impl Daemon {
             Event::ArmState(xyz) => {
                 self.arm = Some((xyz, now));
                 self.watchdog.fed(Source::ArmState, now);
-                // how far the hand is from where the plan says it is due now
+                // how far the hand is from where the plan has it now: where the
+                // targets were the controller's lag ago
                 let mut off = 0.0;
-                if let Mode::Moving { mv, t0, error, .. } = &mut self.mode {
-                    let due = mv.times.partition_point(|t| *t0 + t <= now);
-                    if due > 0 {
-                        off = distance(&xyz, &mv.path[due - 1]);
-                        *error = error.max(off);
-                    }
+                if let Mode::Moving { mv, t0, error, time, .. } = &mut self.mode {
+                    off = distance(&xyz, &along(&mv.path, &mv.times, now - *t0 - RAMP_LAG * *time));
+                    *error = error.max(off);
                 }
                 // an arm that does not follow (held, hitting something, cutting corners
                 // at a long arm.time) is not where the limits were checked
@@ -361,7 +354,7 @@ impl Daemon {
                 fx.push(Effect::Emit(Bottle([vec![text("planned"), text(mv.template.clone())], figures].concat())));
                 fx.push(Effect::Emit(Bottle(vec![text("moving"), text(mv.template.clone())])));
                 let why = format!("{} waypoints over {:.2} s", mv.path.len(), mv.times.last().copied().unwrap_or(0.0));
-                self.enter(Mode::Moving { mv, next: 0, t0: now, error: 0.0 }, &why);
+                self.enter(Mode::Moving { mv, next: 0, t0: now, error: 0.0, time: self.settings.arm_time }, &why);
                 self.tick(now, fx);
             }
             Err(e) => {
@@ -422,15 +415,16 @@ impl Daemon {
                 return self.end(Err("the planner went silent".into()), "refused", fx);
             }
         }
-        let (hand, lead) = (self.arm.map(|a| a.0), self.lead());
+        let hand = self.arm.map(|a| a.0);
         match &mut self.mode {
-            Mode::Moving { mv, next, t0, error } => {
-                // the plan where it is due a lead from now, on the line between its
-                // waypoints: each tick a target, so that the arm follows the line, not
-                // a staircase of waypoints, which its filter would take faster than planned
-                let at = now + lead - *t0;
+            Mode::Moving { mv, next, t0, error, time } => {
+                // the plan where it is due now, on the line between its waypoints: each
+                // tick a target, so that the arm follows the line, not a staircase of
+                // waypoints, which its filter would take faster than planned; and none
+                // ahead of time, whose jump the filter would add to the plan's speed
+                let at = now - *t0;
                 *next = mv.times.partition_point(|t| *t <= at);
-                fx.push(Effect::Go { xyz: along(&mv.path, &mv.times, at) });
+                fx.push(Effect::Go { xyz: along(&mv.path, &mv.times, at), time: *time });
                 if *next == mv.path.len() {
                     let (mv, error) = (std::mem::replace(mv, empty_move()), *error);
                     self.enter(Mode::Settling { mv, since: now, error }, "every waypoint sent");
