@@ -603,3 +603,46 @@ fn mimic_yarp_read_and_write_that_cannot_connect_leave_no_name_behind() {
         assert!(runtime().block_on(y.ns.query(args[1])).is_err(), "{} is still registered", args[1]);
     }
 }
+
+#[test]
+fn mimic_yarp_rpc_asks_again_when_the_server_closes_the_connection() {
+    let y = Yarp::start_mimic();
+    let rt = runtime();
+    // a port that serves one connection at a time: a second comes, the first makes room
+    let (port, mut inbox) = rt.block_on(Port::open("/flaky", y.ns.clone(), PortOptions { max_connections: 1, ..opts() })).expect("open");
+    let addr = port.addr();
+    rt.spawn(async move {
+        let mut first = true;
+        while let Some(m) = inbox.recv().await {
+            if std::mem::take(&mut first) {
+                // the asker is let go for a newcomer, its question unanswered
+                let newcomer = tokio::net::TcpStream::connect(addr).await;
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                drop((m, newcomer));
+                continue;
+            }
+            if let Some(r) = m.reply {
+                let _ = r.send(mimic_protocol::port::Answer::from(&Bottle(vec![Value::String("pong".into())])));
+            }
+        }
+    });
+    let mut rpc = std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .args(["yarp", "--name-server", &y.ns.addr.to_string(), "rpc", "/flaky"])
+        .env("MIMIC_LOG", "warn")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("mimic yarp rpc");
+    rpc.stdin.take().expect("stdin").write_all(b"ping\n").expect("ask");
+    let start = std::time::Instant::now();
+    while rpc.try_wait().expect("wait").is_none() {
+        assert!(start.elapsed() < Duration::from_secs(20), "mimic yarp rpc still runs after 20 s");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = rpc.wait_with_output().expect("output");
+    let (said, err) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success() && said.contains("Response: pong"), "{said}{err}");
+    assert!(err.contains("Target disappeared, reconnecting..."), "{err}");
+    drop(port);
+}

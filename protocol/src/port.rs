@@ -69,6 +69,9 @@ pub enum PortError {
     Refused(String),
     #[error("over the port's buffer budget: {held} bytes held, the limit is {limit}")]
     OverBudget { held: usize, limit: usize },
+    /// The server closed the connection before its reply came.
+    #[error("the server closed the connection")]
+    Closed,
 }
 
 impl From<LinesCodecError> for PortError {
@@ -1011,7 +1014,7 @@ impl RpcClient {
             Some(Ok(Back::Reply(b))) => b,
             Some(Ok(Back::Ack)) => return Err(PortError::Refused("acknowledged without a reply".into())),
             Some(Err(e)) => return Err(e.into()),
-            None => return Err(PortError::Refused("the server closed the connection".into())),
+            None => return Err(PortError::Closed),
         };
         if self.carrier.acknowledges() {
             expect_ack(&mut self.back).await?;

@@ -5,7 +5,7 @@ use clap::{Args, Subcommand};
 use mimic_protocol::admin;
 use mimic_protocol::bottle::{Bottle, Limits, Value};
 use mimic_protocol::name::NameServer;
-use mimic_protocol::port::{Port, PortOptions, RpcClient};
+use mimic_protocol::port::{Port, PortError, PortOptions, RpcClient};
 use mimic_protocol::text::{from_text, to_text};
 use tokio::io::AsyncBufReadExt;
 
@@ -45,6 +45,9 @@ pub enum YarpCommand {
         dest: Vec<String>,
     },
     /// Send every line of standard input to the RPC port PORT and print the replies (like `yarp rpc`).
+    /// A server that closes the connection before it answers is connected to again and asked
+    /// again, up to 3 times, as `yarp rpc` does: a port crowded with connections makes room by
+    /// closing the one silent longest.
     Rpc {
         /// The RPC port, e.g. /icub/cartesianController/left_arm/rpc:i.
         port: String,
@@ -306,12 +309,34 @@ async fn write(ns: &NameServer, name: &str, dests: &[String]) -> Result<(), Stri
     port.close().await.map_err(|e| e.to_string())
 }
 
+/// How many times `mimic yarp rpc` connects again to a server that closed the connection.
+const RPC_RETRIES: usize = 3;
+
 async fn rpc(ns: &NameServer, target: &str) -> Result<(), String> {
     let mut client = RpcClient::connect(ns, "anon_rpc", target).await.map_err(|e| e.to_string())?;
     let mut lines = tokio::io::BufReader::new(tokio::io::stdin()).lines();
     while let Some(line) = lines.next_line().await.map_err(|e| format!("standard input: {e}"))? {
         let cmd = from_text(&line).map_err(|e| e.to_string())?;
-        let reply = client.call(&cmd).await.map_err(|e| format!("{target}: {e}"))?;
+        let mut reply = client.call(&cmd).await;
+        // a server that closed the connection (restarted, or making room in a crowd of
+        // connections) is connected again and asked again, as `yarp rpc` does
+        for _ in 0..RPC_RETRIES {
+            match &reply {
+                Err(PortError::Io(_) | PortError::Closed) => {}
+                _ => break,
+            }
+            eprintln!("Target disappeared, reconnecting...");
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+            client = match RpcClient::connect(ns, "anon_rpc", target).await {
+                Ok(c) => c,
+                Err(e) => {
+                    reply = Err(e);
+                    continue;
+                }
+            };
+            reply = client.call(&cmd).await;
+        }
+        let reply = reply.map_err(|e| format!("{target}: {e}"))?;
         let mut shown = String::new();
         if reply.0.first().is_some_and(|v| v.is_vocab("many")) {
             shown.push_str("Responses:\n");
