@@ -331,7 +331,8 @@ fn set_refuses_what_the_daemon_would_refuse_at_start_and_keeps_the_old_value() {
     let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
     let mut set = |key: &str, value: &str| replies(&rpc(&mut d, Request::Set { key: key.into(), value: value.into() }, 1.0)).join(" ");
     for (key, value, says) in [
-        ("safety.max_speed", "1e300", "at most 1 m/s"),
+        ("safety.max_speed", "1e300", "max_speed 1e300: 0.001 to 1 m/s"),
+        ("safety.max_speed", "1e-9", "0.001 to 1 m/s"),
         ("safety.max_speed", "-1", "not a positive number"),
         ("arm.time", "5", "0.1 to 1 s"),
         ("arm.time", "0.01", "0.1 to 1 s"),

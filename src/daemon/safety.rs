@@ -7,11 +7,15 @@
 
 use std::fmt;
 
+use crate::plan::Num;
+
 /// The most any setting may allow for a step between waypoints (m) and for the
 /// speed along a path (m/s): well beyond an arm's careful motion, well short of
 /// what would let a bad plan through.
 pub const MAX_STEP: f64 = 0.2;
 pub const MAX_SPEED: f64 = 1.0;
+/// The slowest speed limit (m/s): below it a move of a few centimetres takes hours.
+pub const MIN_SPEED: f64 = 0.001;
 /// The farthest a workspace box may reach from the root frame's origin (m), each
 /// way: twice an arm's length, so that a box in the wrong unit is refused.
 pub const MAX_BOX: f64 = 2.0;
@@ -65,11 +69,11 @@ impl Limits {
         if self.lo.iter().chain(&self.hi).any(|v| v.abs() > MAX_BOX) {
             return Err(Refusal::BadLimits(format!("the box {:?} to {:?} reaches past {MAX_BOX} m from the root frame's origin", self.lo, self.hi)));
         }
-        if !(self.max_step > 0.0 && self.max_step <= MAX_STEP && self.max_speed > 0.0 && self.max_speed <= MAX_SPEED) {
-            return Err(Refusal::BadLimits(format!(
-                "max_step {} must be above 0 and at most {MAX_STEP} m, max_speed {} above 0 and at most {MAX_SPEED} m/s",
-                self.max_step, self.max_speed
-            )));
+        if !(self.max_step > 0.0 && self.max_step <= MAX_STEP) {
+            return Err(Refusal::BadLimits(format!("max_step {}: above 0 and at most {MAX_STEP} m", Num(self.max_step, None))));
+        }
+        if !(MIN_SPEED..=MAX_SPEED).contains(&self.max_speed) {
+            return Err(Refusal::BadLimits(format!("max_speed {}: {MIN_SPEED} to {MAX_SPEED} m/s", Num(self.max_speed, None))));
         }
         Ok(())
     }

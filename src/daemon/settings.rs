@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use super::config::Config;
 use super::safety::Limits;
-use crate::plan::{Params, Units};
+use crate::plan::{Num, Params, Units};
 use crate::vision::demo::DemoParams;
 use crate::vision::segment::SegmentParams;
 use crate::vision::ColorClass;
@@ -24,6 +24,13 @@ pub const MIN_ARM_TIME: f64 = 0.1;
 /// grow (m), and the hand may stop short of the last waypoint for done (m),
 /// and the most a move may take to get there (s): past these, none of them guards.
 pub const MAX_WATCHDOG_MS: f64 = 1000.0;
+/// The shortest watchdog (ms): two of the control loop's 10 ms ticks.
+pub const MIN_WATCHDOG_MS: f64 = 20.0;
+/// The most two cameras' plans may disagree (px), an obstacle's margin (m), and a
+/// recording may last (s), and the most a marker's colour may be off (0-255).
+pub const MAX_STEREO_LIMIT_PX: f64 = 100.0;
+pub const MAX_OBSTACLE_MARGIN: f64 = 0.2;
+pub const MAX_RECORD_S: f64 = 600.0;
 pub const MAX_TRACKING_ERROR: f64 = 0.2;
 pub const MAX_DONE_TOLERANCE: f64 = 0.05;
 pub const MAX_DONE_TIMEOUT: f64 = 60.0;
@@ -187,7 +194,7 @@ impl Settings {
             metric_cloud: (c.number("plan.relax_radius_m")?, c.number("plan.lattice_m")?),
             lambda: c.number("plan.lambda")?,
             stereo_limit_px: c.number("plan.stereo_limit_px")?,
-            obstacle_margin: c.number("plan.obstacle_margin")?.max(0.0),
+            obstacle_margin: c.number("plan.obstacle_margin")?,
             limits,
             watchdog_s: c.number("safety.watchdog_ms")? / 1000.0,
             controller,
@@ -203,8 +210,10 @@ impl Settings {
 
     /// What every setting must keep, read from the file or changed by `set`.
     pub fn check(&self) -> Result<(), String> {
+        // the watchdog in the unit it is set in, without the division's rounding
+        let watchdog_ms = (self.watchdog_s * 1e3 * 1e6).round() / 1e6;
         let positive = [
-            ("safety.watchdog_ms", self.watchdog_s),
+            ("safety.watchdog_ms", watchdog_ms),
             ("arm.time", self.arm_time),
             ("arm.done_tolerance", self.done_tolerance),
             ("arm.done_timeout", self.done_timeout_s),
@@ -213,7 +222,7 @@ impl Settings {
             ("safety.max_tracking_error", self.max_tracking_error),
         ];
         if let Some((k, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-            return Err(format!("{k} {v}: must be positive"));
+            return Err(format!("{k} {}: must be positive", Num(*v, None)));
         }
         if !(MIN_ARM_TIME..=MAX_ARM_TIME).contains(&self.arm_time) {
             return Err(format!(
@@ -222,13 +231,25 @@ impl Settings {
             ));
         }
         let at_most = [
-            ("safety.watchdog_ms", self.watchdog_s * 1000.0, MAX_WATCHDOG_MS),
+            ("safety.watchdog_ms", watchdog_ms, MAX_WATCHDOG_MS),
+            ("plan.stereo_limit_px", self.stereo_limit_px, MAX_STEREO_LIMIT_PX),
+            ("plan.obstacle_margin", self.obstacle_margin, MAX_OBSTACLE_MARGIN),
+            ("learn.max_seconds", self.max_record_s, MAX_RECORD_S),
             ("safety.max_tracking_error", self.max_tracking_error, MAX_TRACKING_ERROR),
             ("arm.done_tolerance", self.done_tolerance, MAX_DONE_TOLERANCE),
             ("arm.done_timeout", self.done_timeout_s, MAX_DONE_TIMEOUT),
         ];
         if let Some((k, v, max)) = at_most.iter().find(|(_, v, max)| v > max) {
-            return Err(format!("{k} {v}: at most {max}, or it no longer guards anything"));
+            return Err(format!("{k} {}: at most {max}, or it no longer guards anything", Num(*v, None)));
+        }
+        if watchdog_ms < MIN_WATCHDOG_MS {
+            return Err(format!("safety.watchdog_ms {watchdog_ms}: at least {MIN_WATCHDOG_MS}, two of the control loop's ticks"));
+        }
+        if !(self.obstacle_margin >= 0.0) {
+            return Err(format!("plan.obstacle_margin {}: 0 or more", self.obstacle_margin));
+        }
+        if !(self.demo.smoothing >= 0.0) {
+            return Err(format!("learn.smoothing {}: 0 or more", self.demo.smoothing));
         }
         if self.done_tolerance < super::arm::IN_TARGET_TOL {
             return Err(format!(
@@ -304,8 +325,14 @@ fn whole(c: &Config, key: &str, range: std::ops::RangeInclusive<i32>) -> Result<
 
 /// The colour classes, the hand's first, and the board's corners among them.
 fn classes(c: &Config) -> Result<(Vec<ColorClass>, Option<[usize; 4]>), String> {
-    let tol = c.number("tracking.tolerance")?.clamp(0.0, 255.0) as u8;
-    let min_area = c.count("tracking.min_area")? as u32;
+    let tol = match c.number("tracking.tolerance")? {
+        t if (0.0..=255.0).contains(&t) => t as u8,
+        t => return Err(format!("tracking.tolerance {t}: 0 to 255, per channel")),
+    };
+    let min_area = match c.count("tracking.min_area")? {
+        0 => return Err("tracking.min_area 0: at least 1 pixel".into()),
+        n => n as u32,
+    };
     let hand = c.get("tracking.hand");
     let mut classes = Vec::new();
     for (name, value) in c.markers() {
@@ -381,6 +408,18 @@ mod tests {
             ("--arm.done_tolerance", "0.0001", "at least 0.001"),
             ("--arm.done_tolerance", "1", "at most 0.05"),
             ("--arm.done_timeout", "1e6", "at most 60"),
+            ("--safety.watchdog_ms", "-5", "safety.watchdog_ms -5:"),
+            ("--safety.watchdog_ms", "1001", "safety.watchdog_ms 1001:"),
+            ("--safety.watchdog_ms", "0.001", "at least 20"),
+            ("--safety.max_speed", "0", "max_speed 0: 0.001 to 1"),
+            ("--safety.max_speed", "1e-9", "0.001 to 1 m/s"),
+            ("--plan.stereo_limit_px", "1e12", "at most 100"),
+            ("--plan.obstacle_margin", "-1", "0 or more"),
+            ("--plan.obstacle_margin", "100", "at most 0.2"),
+            ("--learn.max_seconds", "1e12", "at most 600"),
+            ("--learn.smoothing", "-1", "0 or more"),
+            ("--tracking.tolerance", "999", "0 to 255"),
+            ("--tracking.min_area", "0", "at least 1"),
             ("--safety.max_tracking_error", "0", "safety.max_tracking_error"),
             ("--arm.done_timeout", "-5", "arm.done_timeout"),
             ("--arm.orientation", "0 0 0 1.5", "arm.orientation"),

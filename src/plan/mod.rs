@@ -23,7 +23,7 @@ pub fn cloud_fits<const D: usize>(radius: f64, lattice: f64) -> Result<(), PlanE
     cloud::check_size::<D>(radius, lattice, 1).map(|_| ())
 }
 pub use correspond::{correspond, Feature};
-pub use error::{Label, PlanError, Unmet};
+pub use error::{Label, Num, PlanError, Unmet};
 pub use review::{review, Warning};
 pub use warp::{Control, KernelCache, Point, Warp, WarpKind, CONDITION_LIMIT};
 
