@@ -245,10 +245,10 @@ impl Settings {
         if watchdog_ms < MIN_WATCHDOG_MS {
             return Err(format!("safety.watchdog_ms {watchdog_ms}: at least {MIN_WATCHDOG_MS}, two of the control loop's ticks"));
         }
-        if !(self.obstacle_margin >= 0.0) {
+        if self.obstacle_margin < 0.0 {
             return Err(format!("plan.obstacle_margin {}: 0 or more", self.obstacle_margin));
         }
-        if !(self.demo.smoothing >= 0.0) {
+        if self.demo.smoothing < 0.0 {
             return Err(format!("learn.smoothing {}: 0 or more", self.demo.smoothing));
         }
         if self.done_tolerance < super::arm::IN_TARGET_TOL {
