@@ -202,8 +202,11 @@ fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajec
     // within the 1 mm the daemon sets), fed every target the daemon streams
     for time in ["0.1", "0.4", "1"] {
         let rig = rig();
-        let mut d = Daemon::new(settings(&["--arm.time", time]), rig.calib.clone(), vec![]);
+        let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
         let mut now = learn(&mut d, &rig, 10.0);
+        // set while the daemon runs: the controller is sent the time the move begins with
+        let set = replies(&rpc(&mut d, Request::Set { key: "arm.time".into(), value: time.into() }, now));
+        assert!(set[0].starts_with("[ok]"), "{set:?}");
         let pose = [HOME[0], HOME[1], HOME[2], 0.0, 0.0, 1.0, 0.0];
         let mut hand = mimic_tools::hand::Hand::new(&pose, mimic_tools::hand::Limits::default());
         hand.tolerance = mimic::daemon::arm::IN_TARGET_TOL;
@@ -214,8 +217,9 @@ fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajec
         for _ in 0..3000 {
             for e in &fx {
                 match e {
-                    Effect::Go { xyz, time } => {
-                        hand.go(now - t_start, *xyz, None, *time);
+                    Effect::Go { xyz, time: sent } => {
+                        assert_eq!(*sent, time.parse::<f64>().expect("a number"), "the trajectory time sent");
+                        hand.go(now - t_start, *xyz, None, *sent);
                     }
                     Effect::Emit(b) if to_text(b).starts_with("done") || to_text(b).starts_with("stopped") => ended = Some(to_text(b)),
                     _ => {}
