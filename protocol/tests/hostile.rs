@@ -57,18 +57,7 @@ fn claim(len: i32) -> Vec<u8> {
 fn dropped_after(addr: SocketAddr, bytes: &[u8], wait: Duration) -> bool {
     let mut s = TcpStream::connect(addr).expect("connect");
     let _ = s.write_all(bytes);
-    s.set_read_timeout(Some(Duration::from_millis(100))).expect("timeout");
-    let end = Instant::now() + wait;
-    let mut sink = [0u8; 4096];
-    while Instant::now() < end {
-        match s.read(&mut sink) {
-            Ok(0) => return true,
-            Ok(_) => {}
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
-            Err(_) => return true,
-        }
-    }
-    false
+    closed_within(&mut s, wait)
 }
 
 /// Waits up to 10 s for `cond`.
@@ -182,7 +171,7 @@ fn hostile_inputs_drop_their_peer_and_the_port_serves_on() {
 fn closed_within(s: &mut TcpStream, wait: Duration) -> bool {
     s.set_read_timeout(Some(Duration::from_millis(50))).expect("timeout");
     let end = Instant::now() + wait;
-    let mut sink = [0u8; 256];
+    let mut sink = [0u8; 4096];
     while Instant::now() < end {
         match s.read(&mut sink) {
             Ok(0) => return true,
