@@ -68,7 +68,9 @@ fn stat(service: &str, seconds: Option<f64>, count: Option<u64>) -> Result<(), S
     }
     let mut sub = FrameSubscriber::open(camera).map_err(|e| e.to_string())?;
     // Ctrl-C or SIGTERM ends it as the limits do: its iceoryx2 node closed, not left dead
-    let stop = super::signalled();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let raised = stop.clone();
+    super::on_signal(move || raised.store(true, std::sync::atomic::Ordering::Relaxed));
     let end = seconds.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
     let mut window = (Instant::now(), 0u64, 0u64);
     let mut ages_us: Vec<u64> = Vec::new();

@@ -70,18 +70,15 @@ pub fn run(cli: Cli) -> Result<(), String> {
 
 /// Text made safe inside SVG or XML. Control characters, which XML 1.0 does not
 /// allow even escaped, become U+FFFD.
-/// A flag that Ctrl-C or SIGTERM raises, watched by a thread of its own: for
-/// the loops that must end by their own way out (leaving no iceoryx2 node or
-/// name behind), not be killed mid-way.
-fn signalled() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
-    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let raised = flag.clone();
+/// Runs `raise` at Ctrl-C or SIGTERM, watched by a thread of its own: for the
+/// loops that must end by their own way out (leaving no iceoryx2 node, name or
+/// child process behind), not be killed mid-way.
+fn on_signal(raise: impl FnOnce() + Send + 'static) {
     std::thread::spawn(move || {
         let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() else { return };
         rt.block_on(mimic_protocol::signal::ctrl_c_or_term());
-        raised.store(true, std::sync::atomic::Ordering::Relaxed);
+        raise();
     });
-    flag
 }
 
 fn xml_escape(s: &str) -> String {

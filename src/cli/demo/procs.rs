@@ -174,11 +174,7 @@ fn runtime() -> Result<tokio::runtime::Runtime, String> {
 
 /// Ctrl-C and SIGTERM end the demo (and, through `Lab`'s drop, every part).
 fn watch_signals() {
-    std::thread::spawn(|| {
-        let Ok(rt) = runtime() else { return };
-        rt.block_on(mimic_protocol::signal::ctrl_c_or_term());
-        INTERRUPTED.store(true, Ordering::Relaxed);
-    });
+    crate::cli::on_signal(|| INTERRUPTED.store(true, Ordering::Relaxed));
 }
 
 /// Ends when Ctrl-C or SIGTERM has come, so that no request outwaits it.
