@@ -64,6 +64,11 @@ fn bench(c: &mut Criterion) {
         let mut plain = Tracker::with_kind(&classes(), Layout::Rgb8, Kind::Avx512).expect("tracker");
         g.bench_function("full frame, AVX-512 without VBMI", |b| b.iter(|| plain.find(black_box(&img)).map(|m| m[0])));
     }
+    // and the AVX2 test, which every CPU with AVX-512 also runs
+    if matches!(tracker.kind(), Kind::Avx512 | Kind::Avx512Vbmi) {
+        let mut avx2 = Tracker::with_kind(&classes(), Layout::Rgb8, Kind::Avx2).expect("tracker");
+        g.bench_function("full frame, AVX2", |b| b.iter(|| avx2.find(black_box(&img)).map(|m| m[0])));
+    }
     g.bench_function("roi", |b| b.iter(|| tracker.track(black_box(&img)).map(|m| m[0])));
     #[cfg(target_arch = "x86_64")]
     {

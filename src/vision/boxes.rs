@@ -109,22 +109,30 @@ impl Boxes {
         self.row_in(px, &self.patterns[k..=k], out);
     }
 
-    /// As [`Boxes::row_of`] on `rows` rows at once, row `r` being
-    /// `px[r * stride..][..len]` with `len` whole blocks (a row that does not hold
-    /// them is tested in part, as `row_of` tests a part block): the tests' constants
-    /// are loaded once, not once a row.
+    /// As [`Boxes::row`] on `rows` rows at once, row `r` being `px[r * stride..][..len]`
+    /// with `len` whole blocks (a row that does not hold them is tested in part, as
+    /// `row` tests a part block): the tests' constants are loaded once, not once a row.
+    pub fn rows(&self, px: &[u8], stride: usize, rows: usize, len: usize, out: &mut Vec<u64>) {
+        self.rows_in(px, stride, rows, len, &self.patterns, out);
+    }
+
+    /// As [`Boxes::rows`], on the box of class `k` alone.
     pub fn rows_of(&self, px: &[u8], stride: usize, rows: usize, len: usize, k: usize, out: &mut Vec<u64>) {
+        self.rows_in(px, stride, rows, len, &self.patterns[k..=k], out);
+    }
+
+    fn rows_in(&self, px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
         let block = 3 * self.kind.block();
         let fits = block > 0 && len.is_multiple_of(block) && (rows == 0 || (rows - 1) * stride + len <= px.len());
         match self.kind {
             // SAFETY: as in `blocks`; every row's `len` bytes lie in `px`, checked above.
             #[cfg(target_arch = "x86_64")]
-            Kind::Avx512 if fits => unsafe { x86::rows64(px, stride, rows, len, &self.patterns[k..=k], out) },
+            Kind::Avx512 if fits => unsafe { x86::rows64(px, stride, rows, len, patterns, out) },
             #[cfg(target_arch = "x86_64")]
-            Kind::Avx512Vbmi if fits => unsafe { x86::rows64_vbmi(px, stride, rows, len, &self.patterns[k..=k], out) },
+            Kind::Avx512Vbmi if fits => unsafe { x86::rows64_vbmi(px, stride, rows, len, patterns, out) },
             #[cfg(target_arch = "x86_64")]
-            Kind::Avx2 if fits => unsafe { x86::rows32(px, stride, rows, len, &self.patterns[k..=k], out) },
-            _ => (0..rows).for_each(|r| self.row_of(px.get(r * stride..).map_or(&[], |p| &p[..len.min(p.len())]), k, out)),
+            Kind::Avx2 if fits => unsafe { x86::rows32(px, stride, rows, len, patterns, out) },
+            _ => (0..rows).for_each(|r| self.row_in(px.get(r * stride..).map_or(&[], |p| &p[..len.min(p.len())]), patterns, out)),
         }
     }
 
@@ -196,17 +204,57 @@ mod x86 {
     /// The CPU must have AVX-512BW and VBMI.
     #[target_feature(enable = "avx512bw,avx512vbmi")]
     pub unsafe fn row64_vbmi(px: &[u8], patterns: &[Pattern], out: &mut Vec<u64>) {
-        for b in px.chunks_exact(192) {
-            out.push(unsafe { bits64_vbmi(b, patterns) });
-        }
+        let len = px.len() - px.len() % 192;
+        unsafe { rows64_vbmi(px, 0, 1, len, patterns, out) }
     }
 
     /// # Safety
-    /// The CPU must have AVX-512BW and VBMI.
+    /// The CPU must have AVX-512BW and VBMI; `len` must be a multiple of 192, and
+    /// every row's `len` bytes must lie in `px`.
     #[target_feature(enable = "avx512bw,avx512vbmi")]
     pub unsafe fn rows64_vbmi(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
-        for r in 0..rows {
-            unsafe { row64_vbmi(&px[r * stride..r * stride + len], patterns, out) };
+        // A test made for its count of classes keeps their bounds in registers and
+        // unrolls them; a loop over the classes took 1.7x as long a block for two.
+        // Its constants are set once for all the rows, not once a row.
+        match patterns.len() {
+            1 => unsafe { rows64_vbmi_n::<1>(px, stride, rows, len, patterns, out) },
+            2 => unsafe { rows64_vbmi_n::<2>(px, stride, rows, len, patterns, out) },
+            3 => unsafe { rows64_vbmi_n::<3>(px, stride, rows, len, patterns, out) },
+            4 => unsafe { rows64_vbmi_n::<4>(px, stride, rows, len, patterns, out) },
+            _ => {
+                for r in 0..rows {
+                    for b in px[r * stride..r * stride + len].chunks_exact(192) {
+                        out.push(unsafe { bits64_vbmi(b, patterns) });
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`rows64_vbmi`] for exactly `N` classes.
+    #[target_feature(enable = "avx512bw,avx512vbmi")]
+    unsafe fn rows64_vbmi_n<const N: usize>(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
+        let bound = |t: &[u8; 32]| unsafe { _mm512_broadcast_i64x4(_mm256_loadu_si256(t.as_ptr().cast())) };
+        let lo: [[__m512i; 3]; N] = std::array::from_fn(|k| std::array::from_fn(|c| bound(&patterns[k].planar_lo[c])));
+        let span: [[__m512i; 3]; N] = std::array::from_fn(|k| std::array::from_fn(|c| bound(&patterns[k].planar_span[c])));
+        let first_two: [__m512i; 3] = std::array::from_fn(|c| unsafe { _mm512_loadu_si512(FIRST_TWO[c].as_ptr().cast()) });
+        let third: [__m512i; 3] = std::array::from_fn(|c| unsafe { _mm512_loadu_si512(THIRD[c].as_ptr().cast()) });
+        // sized once and written in place: a push a block kept the length in memory
+        let per_row = len / 192;
+        let at = out.len();
+        out.resize(at + rows * per_row, 0);
+        for (r, words) in out[at..].chunks_exact_mut(per_row.max(1)).take(rows).enumerate() {
+            for (word, b) in words.iter_mut().zip(px[r * stride..r * stride + len].chunks_exact(192)) {
+                let v: [__m512i; 3] = std::array::from_fn(|l| unsafe { _mm512_loadu_si512(b.as_ptr().add(64 * l).cast()) });
+                let ch: [__m512i; 3] =
+                    std::array::from_fn(|c| _mm512_mask_permutexvar_epi8(_mm512_permutex2var_epi8(v[0], first_two[c], v[1]), FROM_THIRD[c], third[c], v[2]));
+                let mut any = 0u64;
+                for k in 0..N {
+                    let m: [u64; 3] = std::array::from_fn(|c| _mm512_cmple_epu8_mask(_mm512_sub_epi8(ch[c], lo[k][c]), span[k][c]));
+                    any |= m[0] & m[1] & m[2];
+                }
+                *word = any;
+            }
         }
     }
 
@@ -375,7 +423,8 @@ mod tests {
         #[test]
         fn every_kind_that_runs_here_agrees_with_the_plain_test(
             seed in any::<u64>(),
-            raw in prop::collection::vec((any::<[u8; 3]>(), any::<[u8; 3]>()), 1..5),
+            // up to six boxes: a test made for one to four, and the loop past them
+            raw in prop::collection::vec((any::<[u8; 3]>(), any::<[u8; 3]>()), 1..7),
         ) {
             let boxes: Vec<([u8; 3], [u8; 3])> = raw.iter().map(|(a, b)| (std::array::from_fn(|c| a[c].min(b[c])), std::array::from_fn(|c| a[c].max(b[c])))).collect();
             // pixels drawn near the boxes' edges, where an off-by-one shows
@@ -421,13 +470,21 @@ mod tests {
                 // whole blocks or not, rows in the slice or not
                 for len in [3 * kind.block(), 3 * len] {
                     let stride = len + pad;
-                    for k in 0..boxes.len() {
+                    // each class alone, then all of them
+                    for k in (0..boxes.len()).map(Some).chain([None]) {
                         let (mut at_once, mut each) = (Vec::new(), Vec::new());
-                        b.rows_of(&px, stride, rows, len, k, &mut at_once);
-                        for r in 0..rows {
-                            b.row_of(px.get(r * stride..).map_or(&[], |p| &p[..len.min(p.len())]), k, &mut each);
+                        let row = |r: usize| px.get(r * stride..).map_or(&[][..], |p| &p[..len.min(p.len())]);
+                        match k {
+                            Some(k) => {
+                                b.rows_of(&px, stride, rows, len, k, &mut at_once);
+                                (0..rows).for_each(|r| b.row_of(row(r), k, &mut each));
+                            }
+                            None => {
+                                b.rows(&px, stride, rows, len, &mut at_once);
+                                (0..rows).for_each(|r| b.row(row(r), &mut each));
+                            }
                         }
-                        prop_assert_eq!(&at_once, &each, "{:?}, {} rows of {} bytes, stride {}", kind, rows, len, stride);
+                        prop_assert_eq!(&at_once, &each, "{:?}, class {:?}, {} rows of {} bytes, stride {}", kind, k, rows, len, stride);
                     }
                 }
             }

@@ -300,15 +300,15 @@ impl Tracker {
         let kind = self.boxes.kind();
         match only.filter(|&k| self.searched_alone(img, k)) {
             Some(k) => scan_class(img, &self.boxes, k, w, &mut self.words, &mut self.runs),
+            None if bpp == 3 && kind != Kind::Scalar => scan_boxes(img, &self.lut, &self.boxes, w, &mut self.words, &mut self.runs),
             None => {
                 for y in w.y0..w.y1 {
                     if window && y + PREFETCH_ROWS < w.y1 {
                         prefetch(&img.row(y + PREFETCH_ROWS)[w.x0 * bpp..w.x1 * bpp]);
                     }
-                    match (bpp, kind) {
-                        (1, _) => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
-                        (_, Kind::Scalar) => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
-                        _ => scan_row_boxes(&self.lut, &self.boxes, img.row(y), y, w, &mut self.words, &mut self.runs),
+                    match bpp {
+                        1 => scan_row::<1>(&self.lut, img.row(y), y, w, &mut self.runs),
+                        _ => scan_row::<3>(&self.lut, img.row(y), y, w, &mut self.runs),
                     }
                 }
             }
@@ -626,18 +626,38 @@ fn scan_row<const BPP: usize>(lut: &Lut, row: &[u8], y: usize, w: Window, runs: 
     run.end(runs, n);
 }
 
-/// As [`scan_row`] for 3-byte pixels, with the box tests telling in one go which
-/// pixels of a block have a class: stretches of background are passed over a
-/// block or a bit run at a time, and tables are looked at only where a bit is set.
-fn scan_row_boxes(lut: &Lut, boxes: &Boxes, row: &[u8], y: usize, w: Window, words: &mut Vec<u64>, runs: &mut Vec<Run>) {
-    let pixels = &row[w.x0 * 3..w.x1 * 3];
-    let n = pixels.len() / 3;
+/// As [`scan_row`] for 3-byte pixels in window `w`, with the box tests telling in
+/// one go which pixels of a block have a class: stretches of background are passed
+/// over a block or a bit run at a time, and tables are looked at only where a bit
+/// is set. A few rows are box-tested a call (the tests' constants set once for
+/// them; once a row cost a whole frame a sixth more), the next few asked for from
+/// memory meanwhile.
+fn scan_boxes(img: &ImageView, lut: &Lut, boxes: &Boxes, w: Window, words: &mut Vec<u64>, runs: &mut Vec<Run>) {
     let block = boxes.kind().block();
-    words.clear();
     // a window's last part block is tested on the row's own pixels beyond it where
     // the row has them (their bits are not looked at), not on a copy
-    let whole = (n.div_ceil(block.max(1)) * block).min(row.len() / 3 - w.x0);
-    boxes.row(&row[w.x0 * 3..(w.x0 + whole) * 3], words);
+    let whole = ((w.x1 - w.x0).div_ceil(block) * block).min(img.width() - w.x0);
+    let per_row = whole.div_ceil(block);
+    // whole rows follow one another, which the hardware sees for itself
+    let window = w.x1 - w.x0 < img.width();
+    let mut y = w.y0;
+    while y < w.y1 {
+        let to = (y + PREFETCH_ROWS).min(w.y1);
+        for ahead in (to..(to + PREFETCH_ROWS).min(w.y1)).filter(|_| window) {
+            prefetch(&img.row(ahead)[w.x0 * 3..w.x1 * 3]);
+        }
+        words.clear();
+        boxes.rows(img.rows(w.x0, w.x0 + whole, y, to), img.stride(), to - y, whole * 3, words);
+        for (r, row) in words.chunks(per_row).enumerate() {
+            cut_row(lut, &img.row(y + r)[w.x0 * 3..w.x1 * 3], row, block, y + r, w, runs);
+        }
+        y = to;
+    }
+}
+
+/// The runs of one row of window `w` (its `pixels`), from its box test's words.
+fn cut_row(lut: &Lut, pixels: &[u8], words: &[u64], block: usize, y: usize, w: Window, runs: &mut Vec<Run>) {
+    let n = pixels.len() / 3;
     let mut run = Runs { y: y as u16, x0: w.x0, current: 0, current_mask: 0, start: 0 };
     let mut k = 0;
     while k < words.len() {
