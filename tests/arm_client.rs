@@ -9,6 +9,7 @@ mod support;
 use std::time::{Duration, Instant};
 
 use mimic::daemon::arm::{Arm, ArmError, IN_TARGET_TOL};
+use mimic::daemon::lease::Lease;
 use mimic_protocol::bottle::{vocab, Value};
 use mimic_protocol::port::{PortOptions, RpcClient};
 use mimic_protocol::text::from_text;
@@ -32,7 +33,7 @@ fn the_arm_client_drives_the_fake_robot_as_the_real_client_would() {
     let y = Yarp::start_mimic();
     let _robot = robot(&y);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
-    let arm = rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts())).expect("open the arm");
+    let arm = rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts(), None)).expect("open the arm");
     // the client tightened the in-target tolerance, having stored the controller's context
     let tol = |arm: &Arm| rt.block_on(arm.call(&from_text("get tol").expect("text"))).expect("get tol");
     assert_eq!(tol(&arm).0, vec![Value::Vocab(vocab("ack")), Value::Float64(IN_TARGET_TOL)]);
@@ -89,7 +90,7 @@ fn the_arm_client_drives_the_fake_robot_as_the_real_client_would() {
 fn a_controller_that_is_not_there_is_a_clear_error() {
     let y = Yarp::start_mimic();
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
-    match rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts())) {
+    match rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts(), None)) {
         Err(ArmError::Port { port, source }) => {
             assert_eq!(port, format!("{REMOTE}/rpc:i"));
             assert!(source.to_string().contains("not registered"), "{source}");
@@ -97,4 +98,71 @@ fn a_controller_that_is_not_there_is_a_clear_error() {
         Err(e) => panic!("unexpected error: {e}"),
         Ok(_) => panic!("opened an arm that is not there"),
     }
+}
+
+/// The controller's reply to one request, from a client of the test's own.
+fn ask(y: &Yarp, rt: &tokio::runtime::Runtime, line: &str) -> Vec<Value> {
+    let mut rpc = rt.block_on(RpcClient::connect(&y.ns, "/test/rpc", &format!("{REMOTE}/rpc:i"))).expect("connect");
+    let reply = rt.block_on(rpc.call(&from_text(line).expect("text"))).expect(line);
+    let _ = rt.block_on(rpc.close());
+    reply.0
+}
+
+fn ack(v: Value) -> Vec<Value> {
+    vec![Value::Vocab(vocab("ack")), v]
+}
+
+#[test]
+fn a_context_left_by_a_killed_mimic_is_given_back_before_the_next_one_stores_its_own() {
+    let y = Yarp::start_mimic();
+    let _robot = robot(&y);
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
+    // what a mimic killed while it drove the arm leaves: its context stored, the
+    // controller at mimic's tolerance, and a lease naming both, from a process gone
+    let stored = ask(&y, &rt, "stor");
+    let Some(old) = stored.get(1).and_then(Value::as_i64) else { panic!("stor answered {stored:?}") };
+    assert_eq!(ask(&y, &rt, &format!("set tol {IN_TARGET_TOL}")), vec![Value::Vocab(vocab("ack"))]);
+    let mut gone = std::process::Command::new("true").spawn().expect("true");
+    gone.wait().expect("wait");
+    let dir = tempfile::tempdir().expect("dir");
+    let lease = Lease::at(dir.path(), REMOTE);
+    std::fs::write(lease.path(), format!("pid {}\ncontext {old}\n", gone.id())).expect("lease");
+
+    let arm = rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts(), Some(lease.clone()))).expect("open the arm");
+    // this mimic's own context is leased now, and the tolerance is mimic's again
+    let held = lease.read().expect("lease").expect("a lease while the arm is open");
+    assert_eq!(held.pid, std::process::id());
+    assert_ne!(i64::from(held.context), old);
+    assert_eq!(ask(&y, &rt, "get tol"), ack(Value::Float64(IN_TARGET_TOL)));
+    rt.block_on(arm.close());
+    // the controller's own 1 cm, not the tolerance the killed mimic left
+    assert_eq!(ask(&y, &rt, "get tol"), ack(Value::Float64(0.01)));
+    assert_eq!(lease.read(), Ok(None), "a clean close leaves no lease");
+}
+
+#[test]
+fn an_arm_a_live_mimic_drives_is_refused_and_left_as_it_is() {
+    let y = Yarp::start_mimic();
+    let _robot = robot(&y);
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
+    // another mimic, alive: any long-running mimic process stands for its daemon
+    let other = Kill(
+        std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
+            .args(["yarp", "--name-server", &y.ns.addr.to_string(), "read", "/test/other"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("mimic yarp read"),
+    );
+    y.wait_for("/test/other");
+    let dir = tempfile::tempdir().expect("dir");
+    let lease = Lease::at(dir.path(), REMOTE);
+    std::fs::write(lease.path(), format!("pid {}\ncontext 3\n", other.0.id())).expect("lease");
+    match rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts(), Some(lease.clone()))) {
+        Err(ArmError::Refused { detail, .. }) => assert!(detail.contains(&format!("mimic process {} drives this controller", other.0.id())), "{detail}"),
+        Err(e) => panic!("unexpected error: {e}"),
+        Ok(_) => panic!("opened an arm another mimic drives"),
+    }
+    assert_eq!(ask(&y, &rt, "get tol"), ack(Value::Float64(0.01)), "the controller untouched");
+    assert_eq!(lease.read().ok().flatten().map(|h| h.pid), Some(other.0.id()), "the other's lease kept");
 }

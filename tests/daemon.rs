@@ -463,17 +463,28 @@ fn the_daemon_killed_mid_move_comes_back_with_its_templates_and_moves_again() {
     lab.moving(4, Duration::from_millis(700));
     lab.daemon = None; // SIGKILL
     lab.events = None;
+    let arm = |y: &Yarp, line: &str| y.run("yarp", &["rpc", "/icub/cartesianController/left_arm/rpc:i"], &format!("{line}\n"));
+    // the kill left the controller at mimic's tolerance, and the lease that says so
+    assert!(arm(&lab.y, "get tol").contains("[ack] 0.001"), "{}", arm(&lab.y, "get tol"));
+    let lease = lab.dir.path().join("templates/.arm-context_icub_cartesianController_left_arm");
+    assert!(lease.exists());
     lab.start_daemon(&[]);
     assert_eq!(lab.rpc("templates"), "[ok] circle");
+    assert!(lab.log().contains("left the controller at its tolerance: context"), "{}", lab.log());
     // the hand stopped where the kill left it, low over the board, where it can hide a corner
     // from the camera (the daemon then refuses, rightly): it is moved back first, by hand
-    let arm = |line: &str| lab.y.run("yarp", &["rpc", "/icub/cartesianController/left_arm/rpc:i"], &format!("{line}\n"));
-    assert!(arm("go xyz 0.5 (-0.3 -0.1 0.1)").contains("[ack]"));
-    lab.until("the hand is back", Duration::from_secs(10), |_| arm("get done").contains("[true]"));
+    assert!(arm(&lab.y, "go xyz 0.5 (-0.3 -0.1 0.1)").contains("[ack]"));
+    lab.until("the hand is back", Duration::from_secs(10), |lab| arm(&lab.y, "get done").contains("[true]"));
     let planned = lab.rpc("do circle cell 2");
     assert!(planned.starts_with("[ok] planned"), "{planned}");
     let done = lab.rpc("wait");
     assert!(done.starts_with("[ok] done"), "{done}");
+    // a clean stop gives the controller its own 1 cm back, though the first daemon was killed
+    assert!(lab.rpc("quit").starts_with("[ok]"));
+    let exited = lab.daemon.as_mut().map(|k| k.0.wait());
+    assert!(exited.as_ref().is_some_and(|e| e.as_ref().is_ok_and(|s| s.success())), "{exited:?}");
+    assert!(arm(&lab.y, "get tol").contains("[ack] 0.01"), "{}\n{}", arm(&lab.y, "get tol"), lab.log());
+    assert!(!lease.exists());
 }
 
 #[test]

@@ -5,8 +5,10 @@
 //! (`command:o` over fast_tcp, so that a slow reader never holds the writer),
 //! and asks `get ison`, which must be `[ack] [true]`. It then stores the
 //! controller's context and sets its in-target tolerance to [`IN_TARGET_TOL`],
-//! restoring the context when it closes. Streaming is fire-and-forget, as on
-//! the robot; `stop` goes over RPC and waits for its ack.
+//! restoring the context when it closes; a [`Lease`] file keeps the context's id
+//! meanwhile, so that a daemon killed before it closes leaves the next one the
+//! context to restore. Streaming is fire-and-forget, as on the robot; `stop`
+//! goes over RPC and waits for its ack.
 //!
 //! The first `state:i` message after opening is not trusted (the controller may
 //! send a stale pose first); poses come with the time they arrived, so that a
@@ -22,6 +24,8 @@ use mimic_protocol::bottle::{Bottle, Limits, Value};
 use mimic_protocol::cartesian::{self, Pose, Stream};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Incoming, Port, PortError, PortOptions, RpcClient};
+
+use super::lease::{other_live_mimic, Lease};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ArmError {
@@ -74,12 +78,14 @@ pub struct Arm {
     heard: Arc<Mutex<Heard>>,
     /// The controller's context as it was before mimic set its tolerance.
     context: Option<i32>,
+    lease: Option<Lease>,
 }
 
 impl Arm {
     /// Opens the client ports under `local` (e.g. /mimic/arm) and connects them
     /// to the controller at `remote` (e.g. /icub/cartesianController/left_arm).
-    pub async fn open(ns: &NameServer, local: &str, remote: &str, opts: PortOptions) -> Result<Arm, ArmError> {
+    /// With a `lease`, the context mimic stores is named in it until the arm closes.
+    pub async fn open(ns: &NameServer, local: &str, remote: &str, opts: PortOptions, lease: Option<Lease>) -> Result<Arm, ArmError> {
         let refused = |detail: String| ArmError::Refused { remote: remote.to_string(), detail };
         let port = |name: String| {
             let (ns, opts) = (ns.clone(), opts.clone());
@@ -110,12 +116,12 @@ impl Arm {
         if ison.0 != [vocab("ack"), vocab("true")] {
             return Err(refused(format!("get ison answered {}: the controller is not connected to its solver", mimic_protocol::text::to_text(&ison))));
         }
-        let context = settle_tolerance(&mut rpc, remote).await?;
+        let context = settle_tolerance(&mut rpc, remote, lease.as_ref()).await?;
         tracing::info!("arm: connected to {remote}");
         let heard = Arc::new(Mutex::new(Heard::default()));
         tokio::spawn(listen_state(state, heard.clone()));
         tokio::spawn(listen_events(events, heard.clone()));
-        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc: tokio::sync::Mutex::new(rpc), heard, context })
+        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc: tokio::sync::Mutex::new(rpc), heard, context, lease })
     }
 
     /// Streams a position target: `[go] [xyz] t (x y z)`, not waiting for anything.
@@ -176,10 +182,11 @@ impl Arm {
     pub async fn close(self) {
         let mut rpc = self.rpc.into_inner();
         if let Some(id) = self.context {
-            match call(&mut rpc, &self.remote, &Bottle(vec![vocab("rest"), Value::Int32(id)])).await {
-                Ok(r) if r.0.first() == Some(&vocab("ack")) => tracing::info!("arm: the controller's context {id} restored"),
-                Ok(r) => tracing::warn!("arm: restoring the controller's context {id} answered {}", mimic_protocol::text::to_text(&r)),
-                Err(e) => tracing::warn!("arm: could not restore the controller's context {id}: {e}"),
+            if restore(&mut rpc, &self.remote, id).await {
+                tracing::info!("arm: the controller's context {id} restored");
+                self.lease.iter().for_each(Lease::remove);
+            } else if let Some(lease) = &self.lease {
+                tracing::warn!("arm: {} kept, for the next daemon to restore context {id}", lease.path().display());
             }
         }
         let _ = rpc.close().await;
@@ -224,17 +231,27 @@ fn vocab(s: &str) -> Value {
     Value::Vocab(mimic_protocol::bottle::vocab(s))
 }
 
-/// Stores the controller's context (`[stor]`, its id kept to restore at close)
-/// and sets the in-target tolerance to [`IN_TARGET_TOL`]. A controller that
+/// Stores the controller's context (`[stor]`, its id kept to restore at close,
+/// and in the `lease`) and sets the in-target tolerance to [`IN_TARGET_TOL`]. A
+/// context a killed mimic left in the lease is restored first. A controller that
 /// refuses either is driven as it is, and the log says what that means.
-async fn settle_tolerance(rpc: &mut RpcClient, remote: &str) -> Result<Option<i32>, ArmError> {
+async fn settle_tolerance(rpc: &mut RpcClient, remote: &str, lease: Option<&Lease>) -> Result<Option<i32>, ArmError> {
+    if let Some(lease) = lease {
+        take_back(rpc, remote, lease).await?;
+    }
     let stored = call(rpc, remote, &Bottle(vec![vocab("stor")])).await?;
     let context = match stored.0.as_slice() {
         [ack, id] if *ack == vocab("ack") => id.as_i64().and_then(|id| i32::try_from(id).ok()),
         _ => None,
     };
-    if context.is_none() {
-        tracing::warn!("arm: {remote} stored no context ({}): its settings are left as mimic sets them", mimic_protocol::text::to_text(&stored));
+    match (context, lease) {
+        (None, _) => tracing::warn!("arm: {remote} stored no context ({}): its settings are left as mimic sets them", mimic_protocol::text::to_text(&stored)),
+        (Some(id), Some(lease)) => {
+            if let Err(e) = lease.write(id) {
+                tracing::warn!("arm: {e}: if mimic is killed, the controller keeps mimic's tolerance until it restarts");
+            }
+        }
+        (Some(_), None) => {}
     }
     let set = call(rpc, remote, &Bottle(vec![vocab("set"), vocab("tol"), Value::Float64(IN_TARGET_TOL)])).await?;
     if set.0.first() == Some(&vocab("ack")) {
@@ -246,6 +263,57 @@ async fn settle_tolerance(rpc: &mut RpcClient, remote: &str) -> Result<Option<i3
         );
     }
     Ok(context)
+}
+
+/// The context a lease holds, given back to the controller if no live mimic
+/// holds it and the controller still has mimic's tolerance (one that restarted,
+/// or was set since, has its own again, and an old id may be another's now).
+async fn take_back(rpc: &mut RpcClient, remote: &str, lease: &Lease) -> Result<(), ArmError> {
+    let held = match lease.read() {
+        Ok(Some(held)) => held,
+        Ok(None) => return Ok(()),
+        Err(e) => {
+            tracing::warn!("arm: {e}; no context taken from it");
+            lease.remove();
+            return Ok(());
+        }
+    };
+    if other_live_mimic(held.pid) {
+        let detail =
+            format!("mimic process {} drives this controller ({} names its context {}): one mimic an arm", held.pid, lease.path().display(), held.context);
+        return Err(ArmError::Refused { remote: remote.to_string(), detail });
+    }
+    let tol = call(rpc, remote, &Bottle(vec![vocab("get"), vocab("tol")])).await?;
+    let id = held.context;
+    if tol.0 != [vocab("ack"), Value::Float64(IN_TARGET_TOL)] {
+        tracing::info!(
+            "arm: a mimic that stopped without closing left context {id}, but {remote} has its own tolerance again ({}): nothing to restore",
+            mimic_protocol::text::to_text(&tol)
+        );
+    } else if restore(rpc, remote, id).await {
+        tracing::warn!("arm: a mimic that stopped without closing (pid {}) left the controller at its tolerance: context {id} restored first", held.pid);
+    }
+    lease.remove();
+    Ok(())
+}
+
+/// `[rest] id`, then `[del] (id)`: whether the context came back.
+async fn restore(rpc: &mut RpcClient, remote: &str, id: i32) -> bool {
+    match call(rpc, remote, &Bottle(vec![vocab("rest"), Value::Int32(id)])).await {
+        Ok(r) if r.0.first() == Some(&vocab("ack")) => {
+            // the stored context is no longer needed (the real client deletes its own too)
+            let _ = call(rpc, remote, &Bottle(vec![vocab("del"), Value::List(vec![Value::Int32(id)])])).await;
+            true
+        }
+        Ok(r) => {
+            tracing::warn!("arm: restoring the controller's context {id} answered {}", mimic_protocol::text::to_text(&r));
+            false
+        }
+        Err(e) => {
+            tracing::warn!("arm: could not restore the controller's context {id}: {e}");
+            false
+        }
+    }
 }
 
 async fn call(rpc: &mut RpcClient, remote: &str, request: &Bottle) -> Result<Bottle, ArmError> {

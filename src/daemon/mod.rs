@@ -3,7 +3,7 @@
 //! state and safety; each stage is a plain struct fed by data, testable without
 //! threads or ports. In the order data flows: `config` and `settings`, `camera`
 //! (a thread per camera) and `tracking`, `scene` (features and the hand from a
-//! stereo pair), `recorder`, `planning`, `safety`, `arm`, `store`; `rpc` is the
+//! stereo pair), `recorder`, `planning`, `safety`, `arm` (and its `lease`), `store`; `rpc` is the
 //! RPC port's language, `state` the heart (events in, effects out, no I/O),
 //! `run` the threads and ports around it, `net` its bridges to the network.
 
@@ -11,6 +11,7 @@ pub mod arm;
 pub mod camera;
 pub mod config;
 pub mod event;
+pub mod lease;
 mod net;
 pub mod planning;
 pub mod recorder;

@@ -13,6 +13,7 @@ use mimic_protocol::port::{Answer, Port, PortOptions};
 
 use super::arm::Arm;
 use super::event::{Event, ReplyId};
+use super::lease::Lease;
 use super::rpc::{self, fail};
 use super::run::{Input, Replies};
 
@@ -50,10 +51,10 @@ pub async fn signals(ctl: Sender<Input>) {
 }
 
 /// Tries to open the arm every 2 s until it opens or the daemon quits.
-pub async fn open_arm(ns: NameServer, local: String, remote: String, opts: PortOptions, ctl: Sender<Input>, quit: Arc<AtomicBool>) {
+pub async fn open_arm(ns: NameServer, local: String, remote: String, opts: PortOptions, lease: Lease, ctl: Sender<Input>, quit: Arc<AtomicBool>) {
     let mut said = false;
     while !quit.load(Ordering::Relaxed) {
-        match Arm::open(&ns, &local, &remote, opts.clone()).await {
+        match Arm::open(&ns, &local, &remote, opts.clone(), Some(lease.clone())).await {
             Ok(arm) => {
                 let _ = ctl.send(Input::Arm(Arc::new(arm)));
                 return;

@@ -141,8 +141,9 @@ pub fn run(settings: Settings) -> Result<(), String> {
     };
 
     let local = format!("{name}/arm");
+    let lease = super::lease::Lease::at(&settings.templates, &settings.controller);
     let connect_arm = |rt: &tokio::runtime::Runtime| {
-        rt.spawn(net::open_arm(ns.clone(), local.clone(), settings.controller.clone(), opts.clone(), ctl_tx.clone(), quit.clone()))
+        rt.spawn(net::open_arm(ns.clone(), local.clone(), settings.controller.clone(), opts.clone(), lease.clone(), ctl_tx.clone(), quit.clone()))
     };
     let mut connecting = Some(connect_arm(&rt));
     tracing::info!("{name}: ready (rpc {name}/rpc:i, events {name}/events:o, tracks {name}/tracks:o; arm {})", settings.controller);
