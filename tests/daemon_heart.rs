@@ -196,53 +196,81 @@ fn off_line(p: &[f64; 3], line: &[[f64; 3]]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-#[test]
-fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajectory_time() {
-    // the hand as mimic-fake-robot moves it (the controller's minimum-jerk filter, stopped
-    // within the 1 mm the daemon sets), fed every target the daemon streams
-    for time in ["0.1", "0.4", "1"] {
-        let rig = rig();
-        let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
-        let mut now = learn(&mut d, &rig, 10.0);
-        // set while the daemon runs: the controller is sent the time the move begins with
-        let set = replies(&rpc(&mut d, Request::Set { key: "arm.time".into(), value: time.into() }, now));
-        assert!(set[0].starts_with("[ok]"), "{set:?}");
-        let pose = [HOME[0], HOME[1], HOME[2], 0.0, 0.0, 1.0, 0.0];
-        let mut hand = mimic_tools::hand::Hand::new(&pose, mimic_tools::hand::Limits::default());
-        hand.tolerance = mimic::daemon::arm::IN_TARGET_TOL;
-        arm_at(&mut d, HOME, now);
-        let (t_start, mut trace, mut ended) = (now, Vec::new(), None);
-        let mut fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
-        assert!(replies(&fx)[0].starts_with("[ok] planned"), "arm.time {time}: {:?}", replies(&fx));
-        for _ in 0..3000 {
-            for e in &fx {
-                match e {
-                    Effect::Go { xyz, time: sent } => {
-                        assert_eq!(*sent, time.parse::<f64>().expect("a number"), "the trajectory time sent");
-                        hand.go(now - t_start, *xyz, None, *sent);
-                    }
-                    Effect::Emit(b) if to_text(b).starts_with("done") || to_text(b).starts_with("stopped") => ended = Some(to_text(b)),
-                    _ => {}
+/// A `do circle` at `arm.time` `time` (given by `set`), the hand moved as
+/// mimic-fake-robot moves it (the controller's minimum-jerk filter, stopped within
+/// the 1 mm the daemon sets) and fed every target the daemon streams, the daemon's
+/// loop woken `gap(k)` seconds after its wake `k - 1`: how the move ended, and the
+/// hand's top speed over 100 ms.
+fn hand_top_speed(time: &str, gap: impl Fn(usize) -> f64) -> (String, f64) {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
+    let mut now = learn(&mut d, &rig, 10.0);
+    // set while the daemon runs: the controller is sent the time the move begins with
+    let set = replies(&rpc(&mut d, Request::Set { key: "arm.time".into(), value: time.into() }, now));
+    assert!(set[0].starts_with("[ok]"), "{set:?}");
+    let pose = [HOME[0], HOME[1], HOME[2], 0.0, 0.0, 1.0, 0.0];
+    let mut hand = mimic_tools::hand::Hand::new(&pose, mimic_tools::hand::Limits::default());
+    hand.tolerance = mimic::daemon::arm::IN_TARGET_TOL;
+    arm_at(&mut d, HOME, now);
+    let (t_start, mut trace, mut ended) = (now, Vec::new(), None);
+    let mut fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
+    assert!(replies(&fx)[0].starts_with("[ok] planned"), "arm.time {time}: {:?}", replies(&fx));
+    for k in 1..3000 {
+        for e in &fx {
+            match e {
+                Effect::Go { xyz, time: sent } => {
+                    assert_eq!(*sent, time.parse::<f64>().expect("a number"), "the trajectory time sent");
+                    hand.go(now - t_start, *xyz, None, *sent);
                 }
+                Effect::Emit(b) if to_text(b).starts_with("done") || to_text(b).starts_with("stopped") => ended = Some(to_text(b)),
+                _ => {}
             }
-            if ended.is_some() {
-                break;
-            }
-            now += 0.01;
+        }
+        if ended.is_some() {
+            break;
+        }
+        // the hand moves on in 10 ms steps, whenever the daemon wakes
+        let woken = now + gap(k);
+        while now + 1e-9 < woken {
+            now = (now + 0.01).min(woken);
             hand.step(now - t_start);
             let p = hand.pose();
-            trace.push([p[0], p[1], p[2]]);
-            fx = Vec::new();
-            d.step(Event::Pair(pair(&rig, None, true, 5).0, pair(&rig, None, true, 5).1), now, &mut fx);
-            d.step(Event::ArmState([p[0], p[1], p[2]]), now, &mut fx);
-            d.step(Event::Tick, now, &mut fx);
+            trace.push((now, [p[0], p[1], p[2]]));
         }
-        let ended = ended.expect("the move ends");
+        let p = hand.pose();
+        fx = Vec::new();
+        d.step(Event::Pair(pair(&rig, None, true, 5).0, pair(&rig, None, true, 5).1), now, &mut fx);
+        d.step(Event::ArmState([p[0], p[1], p[2]]), now, &mut fx);
+        d.step(Event::Tick, now, &mut fx);
+    }
+    // over every 100 ms of the hand's motion
+    let top = trace
+        .iter()
+        .enumerate()
+        .filter_map(|(i, (t, p))| trace[i..].iter().find(|(u, _)| *u >= t + 0.1 - 1e-9).map(|(u, q)| dist(q, p) / (u - t)))
+        .fold(0.0, f64::max);
+    (ended.expect("the move ends"), top)
+}
+
+#[test]
+fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajectory_time() {
+    for time in ["0.1", "0.4", "1"] {
+        let (ended, top) = hand_top_speed(time, |_| 0.01);
         assert!(ended.starts_with("done"), "arm.time {time}: {ended}");
-        // over every 100 ms of the hand's motion, at most 0.2 m/s
-        let top = trace.windows(11).map(|w| dist(&w[10], &w[0]) / 0.1).fold(0.0, f64::max);
         assert!(top <= 0.2 * 1.005, "arm.time {time}: the hand at {top:.4} m/s over 100 ms");
     }
+}
+
+#[test]
+fn a_daemon_woken_late_does_not_send_the_arm_faster_than_the_speed_limit() {
+    // a busy host: every seventh wake 40 to 90 ms late, the ticks missed meanwhile lost
+    // (0.251 m/s when each target was the plan's point at the wake's own time)
+    let (ended, top) = hand_top_speed("0.1", |k| if k % 7 == 0 { 0.04 + 0.01 * (k % 6) as f64 } else { 0.01 });
+    assert!(ended.starts_with("done"), "{ended}");
+    // the plan is held back, not the pace; what is left over is the controller's: it
+    // stops the hand within 1 mm of a target held through a late wake, and starts it
+    // from rest at the next, catching up that millimetre
+    assert!(top <= 0.2 * 1.02, "the hand at {top:.4} m/s over 100 ms");
 }
 
 #[test]

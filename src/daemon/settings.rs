@@ -105,7 +105,7 @@ pub struct Settings {
 impl Settings {
     pub fn from_config(c: &Config) -> Result<Settings, String> {
         let name = c.get("name").to_string();
-        if !name.starts_with('/') || name.ends_with('/') || name.contains("//") || name.contains(char::is_whitespace) {
+        if !port_prefix(&name) {
             return Err(format!("name {name:?}: a port prefix starts with /, does not end with one, and has no spaces"));
         }
         let ip: IpAddr = c.get("ip").parse().map_err(|_| format!("ip {:?}: not an IP address", c.get("ip")))?;
@@ -167,7 +167,8 @@ impl Settings {
         }
         let controller = match c.get("arm.controller") {
             "" => format!("/{}/cartesianController/{}", c.get("robot"), c.get("part")),
-            named => named.to_string(),
+            named if port_prefix(named) => named.to_string(),
+            named => return Err(format!("arm.controller {named:?}: the controller's port prefix, as /icub/cartesianController/left_arm")),
         };
         let s = Settings {
             name,
@@ -369,6 +370,11 @@ fn classes(c: &Config) -> Result<(Vec<ColorClass>, Option<[usize; 4]>), String> 
     Ok((classes, board))
 }
 
+/// A port prefix: starts with /, does not end with one, no empty part, no spaces.
+fn port_prefix(name: &str) -> bool {
+    name.starts_with('/') && !name.ends_with('/') && !name.contains("//") && !name.contains(|c: char| c.is_whitespace() || c.is_control())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -405,6 +411,9 @@ mod tests {
             ("--part", "torso", "left_arm or right_arm"),
             ("--robot", "ic ub", "a plain name"),
             ("--robot", "/icub", "a plain name"),
+            ("--arm.controller", "icub/cartesianController/left_arm", "arm.controller"),
+            ("--arm.controller", "/icub/cartesian Controller", "the controller's port prefix"),
+            ("--arm.controller", "/icub/cartesianController/", "the controller's port prefix"),
             ("--arm.done_tolerance", "0.0001", "at least 0.001"),
             ("--arm.done_tolerance", "1", "at most 0.05"),
             ("--arm.done_timeout", "1e6", "at most 60"),
