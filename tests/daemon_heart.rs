@@ -200,8 +200,8 @@ fn off_line(p: &[f64; 3], line: &[[f64; 3]]) -> f64 {
 /// mimic-fake-robot moves it (the controller's minimum-jerk filter, stopped within
 /// the 1 mm the daemon sets) and fed every target the daemon streams, the daemon's
 /// loop woken `gap(k)` seconds after its wake `k - 1`: how the move ended, and the
-/// hand's top speed over 100 ms.
-fn hand_top_speed(time: &str, gap: impl Fn(usize) -> f64) -> (String, f64) {
+/// hand's top speed over 100 ms (and the daemon, and its clock, after it).
+fn hand_top_speed(time: &str, gap: impl Fn(usize) -> f64) -> (String, f64, Daemon, f64) {
     let rig = rig();
     let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
     let mut now = learn(&mut d, &rig, 10.0);
@@ -249,13 +249,13 @@ fn hand_top_speed(time: &str, gap: impl Fn(usize) -> f64) -> (String, f64) {
         .enumerate()
         .filter_map(|(i, (t, p))| trace[i..].iter().find(|(u, _)| *u >= t + 0.1 - 1e-9).map(|(u, q)| dist(q, p) / (u - t)))
         .fold(0.0, f64::max);
-    (ended.expect("the move ends"), top)
+    (ended.expect("the move ends"), top, d, now)
 }
 
 #[test]
 fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajectory_time() {
     for time in ["0.1", "0.4", "1"] {
-        let (ended, top) = hand_top_speed(time, |_| 0.01);
+        let (ended, top, ..) = hand_top_speed(time, |_| 0.01);
         assert!(ended.starts_with("done"), "arm.time {time}: {ended}");
         assert!(top <= 0.2 * 1.005, "arm.time {time}: the hand at {top:.4} m/s over 100 ms");
     }
@@ -265,12 +265,23 @@ fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajec
 fn a_daemon_woken_late_does_not_send_the_arm_faster_than_the_speed_limit() {
     // a busy host: every seventh wake 40 to 90 ms late, the ticks missed meanwhile lost
     // (0.251 m/s when each target was the plan's point at the wake's own time)
-    let (ended, top) = hand_top_speed("0.1", |k| if k % 7 == 0 { 0.04 + 0.01 * (k % 6) as f64 } else { 0.01 });
+    let (ended, top, ..) = hand_top_speed("0.1", |k| if k % 7 == 0 { 0.04 + 0.01 * (k % 6) as f64 } else { 0.01 });
     assert!(ended.starts_with("done"), "{ended}");
     // the plan is held back, not the pace; what is left over is the controller's: it
     // stops the hand within 1 mm of a target held through a late wake, and starts it
     // from rest at the next, catching up that millimetre
     assert!(top <= 0.2 * 1.02, "the hand at {top:.4} m/s over 100 ms");
+}
+
+#[test]
+fn a_wait_after_a_refused_do_hears_the_refusal_not_the_move_before() {
+    let (ended, _, mut d, now) = hand_top_speed("0.1", |_| 0.01);
+    assert!(ended.starts_with("done"), "{ended}");
+    assert!(replies(&rpc(&mut d, Request::Wait, now))[0].starts_with("[ok] done"));
+    let refused = replies(&rpc(&mut d, Request::Do { name: "nosuch".into(), cell: Some(4), via: vec![], avoid: vec![] }, now));
+    assert!(refused[0].starts_with("[fail]") && refused[0].contains("no template"), "{refused:?}");
+    let waited = replies(&rpc(&mut d, Request::Wait, now));
+    assert!(waited[0].starts_with("[fail]") && waited[0].contains("refused: no template"), "{waited:?}");
 }
 
 #[test]

@@ -252,7 +252,14 @@ impl Daemon {
                     self.enter(Mode::Planning { job: token, reply: id, since: now, scene_at, scene_stamp }, &why);
                     return;
                 }
-                Err(e) => fail(e),
+                Err(e) => {
+                    // a script's `do X` then `wait` hears that X was refused, not how the
+                    // move before it ended (one refused while a move runs changes nothing)
+                    if matches!(self.mode, Mode::Idle) {
+                        self.last_reply = Some(fail(format!("refused: {e}")));
+                    }
+                    fail(e)
+                }
             },
             Request::Wait => {
                 if matches!(self.mode, Mode::Idle) {
