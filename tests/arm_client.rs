@@ -131,6 +131,7 @@ fn a_context_left_by_a_killed_mimic_is_given_back_before_the_next_one_stores_its
     let arm = rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts(), Some(lease.clone()))).expect("open the arm");
     // this mimic's own context is leased now, and the tolerance is mimic's again
     let held = lease.read().expect("lease").expect("a lease while the arm is open");
+    assert!(lease.take().is_err(), "locked while the arm is open");
     assert_eq!(held.pid, std::process::id());
     assert_ne!(i64::from(held.context), old);
     assert_eq!(ask(&y, &rt, "get tol"), ack(Value::Float64(IN_TARGET_TOL)));
@@ -141,28 +142,22 @@ fn a_context_left_by_a_killed_mimic_is_given_back_before_the_next_one_stores_its
 }
 
 #[test]
-fn an_arm_a_live_mimic_drives_is_refused_and_left_as_it_is() {
+fn an_arm_whose_lease_another_mimic_holds_is_refused_and_left_as_it_is() {
     let y = Yarp::start_mimic();
     let _robot = robot(&y);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
-    // another mimic, alive: any long-running mimic process stands for its daemon
-    let other = Kill(
-        std::process::Command::new(env!("CARGO_BIN_EXE_mimic"))
-            .args(["yarp", "--name-server", &y.ns.addr.to_string(), "read", "/test/other"])
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .expect("mimic yarp read"),
-    );
-    y.wait_for("/test/other");
+    // another mimic's hold on the lease (another open of the file, locked, as another process's)
     let dir = tempfile::tempdir().expect("dir");
     let lease = Lease::at(dir.path(), REMOTE);
-    std::fs::write(lease.path(), format!("pid {}\ncontext 3\n", other.0.id())).expect("lease");
+    let (mut other, _) = lease.take().expect("take");
+    other.record(3).expect("record");
     match rt.block_on(Arm::open(&y.ns, "/mimic/arm", REMOTE, opts(), Some(lease.clone()))) {
-        Err(ArmError::Refused { detail, .. }) => assert!(detail.contains(&format!("mimic process {} drives this controller", other.0.id())), "{detail}"),
+        Err(ArmError::Refused { detail, .. }) => {
+            assert!(detail.contains(&format!("is held by another process (mimic, pid {})", std::process::id())), "{detail}")
+        }
         Err(e) => panic!("unexpected error: {e}"),
         Ok(_) => panic!("opened an arm another mimic drives"),
     }
     assert_eq!(ask(&y, &rt, "get tol"), ack(Value::Float64(0.01)), "the controller untouched");
-    assert_eq!(lease.read().ok().flatten().map(|h| h.pid), Some(other.0.id()), "the other's lease kept");
+    assert_eq!(lease.read().ok().flatten().map(|h| h.context), Some(3), "the other's lease kept");
 }

@@ -466,8 +466,8 @@ fn the_daemon_killed_mid_move_comes_back_with_its_templates_and_moves_again() {
     let arm = |y: &Yarp, line: &str| y.run("yarp", &["rpc", "/icub/cartesianController/left_arm/rpc:i"], &format!("{line}\n"));
     // the kill left the controller at mimic's tolerance, and the lease that says so
     assert!(arm(&lab.y, "get tol").contains("[ack] 0.001"), "{}", arm(&lab.y, "get tol"));
-    let lease = lab.dir.path().join("templates/.arm-context_icub_cartesianController_left_arm");
-    assert!(lease.exists());
+    let lease = mimic::daemon::lease::Lease::at(&lab.dir.path().join("templates"), "/icub/cartesianController/left_arm");
+    assert!(lease.read().is_ok_and(|l| l.is_some()), "the killed daemon's lease");
     lab.start_daemon(&[]);
     assert_eq!(lab.rpc("templates"), "[ok] circle");
     assert!(lab.log().contains("left the controller at its tolerance: context"), "{}", lab.log());
@@ -484,7 +484,7 @@ fn the_daemon_killed_mid_move_comes_back_with_its_templates_and_moves_again() {
     let exited = lab.daemon.as_mut().map(|k| k.0.wait());
     assert!(exited.as_ref().is_some_and(|e| e.as_ref().is_ok_and(|s| s.success())), "{exited:?}");
     assert!(arm(&lab.y, "get tol").contains("[ack] 0.01"), "{}\n{}", arm(&lab.y, "get tol"), lab.log());
-    assert!(!lease.exists());
+    assert_eq!(lease.read(), Ok(None), "a clean stop leaves no context in the lease");
 }
 
 #[test]

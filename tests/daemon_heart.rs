@@ -196,12 +196,25 @@ fn off_line(p: &[f64; 3], line: &[[f64; 3]]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// What [`stream`] saw.
+struct Streamed {
+    /// How the move ended (its `events:o` line).
+    ended: String,
+    /// The hand's top speed over 100 ms.
+    top: f64,
+    /// Each target, and when it was sent.
+    sent: Vec<(f64, [f64; 3])>,
+    /// The plan's duration (s), as the `do` reply said.
+    planned_s: f64,
+    d: Daemon,
+    now: f64,
+}
+
 /// A `do circle` at `arm.time` `time` (given by `set`), the hand moved as
 /// mimic-fake-robot moves it (the controller's minimum-jerk filter, stopped within
 /// the 1 mm the daemon sets) and fed every target the daemon streams, the daemon's
-/// loop woken `gap(k)` seconds after its wake `k - 1`: how the move ended, and the
-/// hand's top speed over 100 ms (and the daemon, and its clock, after it).
-fn hand_top_speed(time: &str, gap: impl Fn(usize) -> f64) -> (String, f64, Daemon, f64) {
+/// loop woken `gap(k)` seconds after its wake `k - 1`.
+fn stream(time: &str, gap: impl Fn(usize) -> f64) -> Streamed {
     let rig = rig();
     let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
     let mut now = learn(&mut d, &rig, 10.0);
@@ -212,15 +225,18 @@ fn hand_top_speed(time: &str, gap: impl Fn(usize) -> f64) -> (String, f64, Daemo
     let mut hand = mimic_tools::hand::Hand::new(&pose, mimic_tools::hand::Limits::default());
     hand.tolerance = mimic::daemon::arm::IN_TARGET_TOL;
     arm_at(&mut d, HOME, now);
-    let (t_start, mut trace, mut ended) = (now, Vec::new(), None);
+    let (t_start, mut trace, mut sent, mut ended) = (now, Vec::new(), Vec::new(), None);
     let mut fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
-    assert!(replies(&fx)[0].starts_with("[ok] planned"), "arm.time {time}: {:?}", replies(&fx));
+    let planned = replies(&fx)[0].clone();
+    assert!(planned.starts_with("[ok] planned"), "arm.time {time}: {planned}");
+    let planned_s = support_figure_f64(&planned, "duration_ms") / 1000.0;
     for k in 1..3000 {
         for e in &fx {
             match e {
-                Effect::Go { xyz, time: sent } => {
-                    assert_eq!(*sent, time.parse::<f64>().expect("a number"), "the trajectory time sent");
-                    hand.go(now - t_start, *xyz, None, *sent);
+                Effect::Go { xyz, time: sent_time } => {
+                    assert_eq!(*sent_time, time.parse::<f64>().expect("a number"), "the trajectory time sent");
+                    hand.go(now - t_start, *xyz, None, *sent_time);
+                    sent.push((now, *xyz));
                 }
                 Effect::Emit(b) if to_text(b).starts_with("done") || to_text(b).starts_with("stopped") => ended = Some(to_text(b)),
                 _ => {}
@@ -249,15 +265,20 @@ fn hand_top_speed(time: &str, gap: impl Fn(usize) -> f64) -> (String, f64, Daemo
         .enumerate()
         .filter_map(|(i, (t, p))| trace[i..].iter().find(|(u, _)| *u >= t + 0.1 - 1e-9).map(|(u, q)| dist(q, p) / (u - t)))
         .fold(0.0, f64::max);
-    (ended.expect("the move ends"), top, d, now)
+    Streamed { ended: ended.expect("the move ends"), top, sent, planned_s, d, now }
+}
+
+/// `(key N)` of a reply, as a float.
+fn support_figure_f64(reply: &str, key: &str) -> f64 {
+    reply.split(&format!("({key} ")).nth(1).and_then(|r| r.split(')').next()).and_then(|v| v.trim().parse().ok()).unwrap_or(f64::NAN)
 }
 
 #[test]
 fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajectory_time() {
     for time in ["0.1", "0.4", "1"] {
-        let (ended, top, ..) = hand_top_speed(time, |_| 0.01);
-        assert!(ended.starts_with("done"), "arm.time {time}: {ended}");
-        assert!(top <= 0.2 * 1.005, "arm.time {time}: the hand at {top:.4} m/s over 100 ms");
+        let s = stream(time, |_| 0.01);
+        assert!(s.ended.starts_with("done"), "arm.time {time}: {}", s.ended);
+        assert!(s.top <= 0.2 * 1.005, "arm.time {time}: the hand at {:.4} m/s over 100 ms", s.top);
     }
 }
 
@@ -265,17 +286,24 @@ fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajec
 fn a_daemon_woken_late_does_not_send_the_arm_faster_than_the_speed_limit() {
     // a busy host: every seventh wake 40 to 90 ms late, the ticks missed meanwhile lost
     // (0.251 m/s when each target was the plan's point at the wake's own time)
-    let (ended, top, ..) = hand_top_speed("0.1", |k| if k % 7 == 0 { 0.04 + 0.01 * (k % 6) as f64 } else { 0.01 });
-    assert!(ended.starts_with("done"), "{ended}");
-    // the plan is held back, not the pace; what is left over is the controller's: it
-    // stops the hand within 1 mm of a target held through a late wake, and starts it
-    // from rest at the next, catching up that millimetre
-    assert!(top <= 0.2 * 1.02, "the hand at {top:.4} m/s over 100 ms");
+    let late = |k: usize| if k.is_multiple_of(7) { 0.04 + 0.01 * (k % 6) as f64 } else { 0.01 };
+    let s = stream("0.1", late);
+    assert!(s.ended.starts_with("done"), "{}", s.ended);
+    // what is left over is the controller's: it stops the hand within 1 mm of a
+    // target held through a late wake, and starts it from rest at the next
+    assert!(s.top <= 0.2 * 1.02, "the hand at {:.4} m/s over 100 ms", s.top);
+    // no target jumps over a late wake: each is at most 12 ms of the plan on (at 0.2 m/s)
+    let step = s.sent.windows(2).map(|w| dist(&w[1].1, &w[0].1)).fold(0.0, f64::max);
+    assert!(step <= 0.2 * 0.012 * (1.0 + 1e-9), "a step of {:.2} mm", step * 1000.0);
+    // and the plan is held back only by what the wakes lost, not more
+    let streamed = s.sent.last().expect("sent").0 - s.sent[0].0;
+    let lost: f64 = s.sent.windows(2).map(|w| (w[1].0 - w[0].0 - 0.012).max(0.0)).sum();
+    assert!(streamed <= s.planned_s + lost + 0.05, "streamed over {streamed:.2} s, planned {:.2} s, {lost:.2} s lost to late wakes", s.planned_s);
 }
 
 #[test]
 fn a_wait_after_a_refused_do_hears_the_refusal_not_the_move_before() {
-    let (ended, _, mut d, now) = hand_top_speed("0.1", |_| 0.01);
+    let Streamed { ended, mut d, now, .. } = stream("0.1", |_| 0.01);
     assert!(ended.starts_with("done"), "{ended}");
     assert!(replies(&rpc(&mut d, Request::Wait, now))[0].starts_with("[ok] done"));
     let refused = replies(&rpc(&mut d, Request::Do { name: "nosuch".into(), cell: Some(4), via: vec![], avoid: vec![] }, now));

@@ -25,7 +25,7 @@ use mimic_protocol::cartesian::{self, Pose, Stream};
 use mimic_protocol::name::NameServer;
 use mimic_protocol::port::{Incoming, Port, PortError, PortOptions, RpcClient};
 
-use super::lease::{other_live_mimic, Lease};
+use super::lease::{Hold, Lease, LeaseError, Left};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ArmError {
@@ -78,7 +78,8 @@ pub struct Arm {
     heard: Arc<Mutex<Heard>>,
     /// The controller's context as it was before mimic set its tolerance.
     context: Option<i32>,
-    lease: Option<Lease>,
+    /// The lease naming that context, locked while the arm is open.
+    hold: Option<Hold>,
 }
 
 impl Arm {
@@ -116,12 +117,12 @@ impl Arm {
         if ison.0 != [vocab("ack"), vocab("true")] {
             return Err(refused(format!("get ison answered {}: the controller is not connected to its solver", mimic_protocol::text::to_text(&ison))));
         }
-        let context = settle_tolerance(&mut rpc, remote, lease.as_ref()).await?;
+        let (context, hold) = settle_tolerance(&mut rpc, remote, lease.as_ref()).await?;
         tracing::info!("arm: connected to {remote}");
         let heard = Arc::new(Mutex::new(Heard::default()));
         tokio::spawn(listen_state(state, heard.clone()));
         tokio::spawn(listen_events(events, heard.clone()));
-        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc: tokio::sync::Mutex::new(rpc), heard, context, lease })
+        Ok(Arm { remote: remote.to_string(), command, state_port, events_port, rpc: tokio::sync::Mutex::new(rpc), heard, context, hold })
     }
 
     /// Streams a position target: `[go] [xyz] t (x y z)`, not waiting for anything.
@@ -181,14 +182,24 @@ impl Arm {
     /// Closes the ports, unregistering them (the controller's connections end with them).
     pub async fn close(self) {
         let mut rpc = self.rpc.into_inner();
+        let mut hold = self.hold;
         if let Some(id) = self.context {
-            if restore(&mut rpc, &self.remote, id).await {
-                tracing::info!("arm: the controller's context {id} restored");
-                self.lease.iter().for_each(Lease::remove);
-            } else if let Some(lease) = &self.lease {
-                tracing::warn!("arm: {} kept, for the next daemon to restore context {id}", lease.path().display());
+            match restore(&mut rpc, &self.remote, id).await {
+                // answered, restored or not (a controller that no longer knows the id
+                // restarted, and has its own settings): nothing is left to restore
+                Ok(restored) => {
+                    if restored {
+                        tracing::info!("arm: the controller's context {id} restored");
+                    }
+                    if let Some(Err(e)) = hold.as_mut().map(Hold::clear) {
+                        tracing::warn!("arm: could not clear the context lease: {e}");
+                    }
+                }
+                Err(e) if hold.is_some() => tracing::warn!("arm: could not restore the controller's context {id} ({e}): its lease is kept for the next daemon"),
+                Err(e) => tracing::warn!("arm: could not restore the controller's context {id}: {e}"),
             }
         }
+        drop(hold);
         let _ = rpc.close().await;
         for p in [self.command, self.state_port, self.events_port] {
             let _ = p.close().await;
@@ -232,23 +243,35 @@ fn vocab(s: &str) -> Value {
 }
 
 /// Stores the controller's context (`[stor]`, its id kept to restore at close,
-/// and in the `lease`) and sets the in-target tolerance to [`IN_TARGET_TOL`]. A
-/// context a killed mimic left in the lease is restored first. A controller that
-/// refuses either is driven as it is, and the log says what that means.
-async fn settle_tolerance(rpc: &mut RpcClient, remote: &str, lease: Option<&Lease>) -> Result<Option<i32>, ArmError> {
-    if let Some(lease) = lease {
-        take_back(rpc, remote, lease).await?;
-    }
+/// and in the `lease`, locked) and sets the in-target tolerance to
+/// [`IN_TARGET_TOL`]. A context a killed mimic left in the lease is restored
+/// first. A controller that refuses either is driven as it is, and the log says
+/// what that means.
+async fn settle_tolerance(rpc: &mut RpcClient, remote: &str, lease: Option<&Lease>) -> Result<(Option<i32>, Option<Hold>), ArmError> {
+    let mut hold = match lease.map(Lease::take) {
+        None => None,
+        Some(Ok((mut hold, left))) => {
+            if let Some(left) = left {
+                take_back(rpc, remote, left, &mut hold).await?;
+            }
+            Some(hold)
+        }
+        Some(Err(e @ LeaseError::Held { .. })) => return Err(ArmError::Refused { remote: remote.to_string(), detail: e.to_string() }),
+        Some(Err(e)) => {
+            tracing::warn!("arm: {e}: if mimic is killed, the controller keeps mimic's tolerance until it restarts");
+            None
+        }
+    };
     let stored = call(rpc, remote, &Bottle(vec![vocab("stor")])).await?;
     let context = match stored.0.as_slice() {
         [ack, id] if *ack == vocab("ack") => id.as_i64().and_then(|id| i32::try_from(id).ok()),
         _ => None,
     };
-    match (context, lease) {
+    match (context, hold.as_mut()) {
         (None, _) => tracing::warn!("arm: {remote} stored no context ({}): its settings are left as mimic sets them", mimic_protocol::text::to_text(&stored)),
-        (Some(id), Some(lease)) => {
-            if let Err(e) = lease.write(id) {
-                tracing::warn!("arm: {e}: if mimic is killed, the controller keeps mimic's tolerance until it restarts");
+        (Some(id), Some(hold)) => {
+            if let Err(e) = hold.record(id) {
+                tracing::warn!("arm: the context lease: {e}: if mimic is killed, the controller keeps mimic's tolerance until it restarts");
             }
         }
         (Some(_), None) => {}
@@ -262,58 +285,48 @@ async fn settle_tolerance(rpc: &mut RpcClient, remote: &str, lease: Option<&Leas
             mimic_protocol::text::to_text(&set)
         );
     }
-    Ok(context)
+    Ok((context, hold))
 }
 
-/// The context a lease holds, given back to the controller if no live mimic
-/// holds it and the controller still has mimic's tolerance (one that restarted,
-/// or was set since, has its own again, and an old id may be another's now).
-async fn take_back(rpc: &mut RpcClient, remote: &str, lease: &Lease) -> Result<(), ArmError> {
-    let held = match lease.read() {
-        Ok(Some(held)) => held,
-        Ok(None) => return Ok(()),
-        Err(e) => {
-            tracing::warn!("arm: {e}; no context taken from it");
-            lease.remove();
-            return Ok(());
-        }
-    };
-    if other_live_mimic(held.pid) {
-        let detail =
-            format!("mimic process {} drives this controller ({} names its context {}): one mimic an arm", held.pid, lease.path().display(), held.context);
-        return Err(ArmError::Refused { remote: remote.to_string(), detail });
-    }
+/// The context a mimic that did not close `left`, given back to the controller
+/// if it still has mimic's tolerance (one that restarted, or was set since, has
+/// its own again, and an old id may be another's now). The lease is cleared once
+/// the controller has answered; a controller that does not answer leaves it as it
+/// was, for the next try.
+async fn take_back(rpc: &mut RpcClient, remote: &str, left: Left, hold: &mut Hold) -> Result<(), ArmError> {
+    let id = left.context;
     let tol = call(rpc, remote, &Bottle(vec![vocab("get"), vocab("tol")])).await?;
-    let id = held.context;
     if tol.0 != [vocab("ack"), Value::Float64(IN_TARGET_TOL)] {
         tracing::info!(
-            "arm: a mimic that stopped without closing left context {id}, but {remote} has its own tolerance again ({}): nothing to restore",
+            "arm: a mimic that did not close (pid {}) left context {id}, but {remote} has its own tolerance again ({}): nothing to restore",
+            left.pid,
             mimic_protocol::text::to_text(&tol)
         );
-    } else if restore(rpc, remote, id).await {
-        tracing::warn!("arm: a mimic that stopped without closing (pid {}) left the controller at its tolerance: context {id} restored first", held.pid);
+        // its stored context is of no more use
+        call(rpc, remote, &delete(id)).await?;
+    } else if restore(rpc, remote, id).await? {
+        tracing::warn!("arm: a mimic that did not close (pid {}) left the controller at its tolerance: context {id} restored first", left.pid);
     }
-    lease.remove();
+    if let Err(e) = hold.clear() {
+        tracing::warn!("arm: could not clear the context lease: {e}");
+    }
     Ok(())
 }
 
-/// `[rest] id`, then `[del] (id)`: whether the context came back.
-async fn restore(rpc: &mut RpcClient, remote: &str, id: i32) -> bool {
-    match call(rpc, remote, &Bottle(vec![vocab("rest"), Value::Int32(id)])).await {
-        Ok(r) if r.0.first() == Some(&vocab("ack")) => {
-            // the stored context is no longer needed (the real client deletes its own too)
-            let _ = call(rpc, remote, &Bottle(vec![vocab("del"), Value::List(vec![Value::Int32(id)])])).await;
-            true
-        }
-        Ok(r) => {
-            tracing::warn!("arm: restoring the controller's context {id} answered {}", mimic_protocol::text::to_text(&r));
-            false
-        }
-        Err(e) => {
-            tracing::warn!("arm: could not restore the controller's context {id}: {e}");
-            false
-        }
+/// `[rest] id`, then `[del] (id)`: whether the controller took the context back.
+async fn restore(rpc: &mut RpcClient, remote: &str, id: i32) -> Result<bool, ArmError> {
+    let r = call(rpc, remote, &Bottle(vec![vocab("rest"), Value::Int32(id)])).await?;
+    if r.0.first() != Some(&vocab("ack")) {
+        tracing::warn!("arm: restoring the controller's context {id} answered {}", mimic_protocol::text::to_text(&r));
+        return Ok(false);
     }
+    // the stored context is no longer needed (the real client deletes its own too)
+    call(rpc, remote, &delete(id)).await?;
+    Ok(true)
+}
+
+fn delete(id: i32) -> Bottle {
+    Bottle(vec![vocab("del"), Value::List(vec![Value::Int32(id)])])
 }
 
 async fn call(rpc: &mut RpcClient, remote: &str, request: &Bottle) -> Result<Bottle, ArmError> {

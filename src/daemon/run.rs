@@ -142,10 +142,18 @@ pub fn run(settings: Settings) -> Result<(), String> {
 
     let local = format!("{name}/arm");
     let lease = super::lease::Lease::at(&settings.templates, &settings.controller);
-    let connect_arm = |rt: &tokio::runtime::Runtime| {
-        rt.spawn(net::open_arm(ns.clone(), local.clone(), settings.controller.clone(), opts.clone(), lease.clone(), ctl_tx.clone(), quit.clone()))
+    // an arm given up is closed (its context given back, its lease let go) before the next opens
+    let connect_arm = |rt: &tokio::runtime::Runtime, closing: Option<tokio::task::JoinHandle<()>>| {
+        let open = net::open_arm(ns.clone(), local.clone(), settings.controller.clone(), opts.clone(), lease.clone(), ctl_tx.clone(), quit.clone());
+        rt.spawn(async move {
+            if let Some(c) = closing {
+                let _ = c.await;
+            }
+            open.await
+        })
     };
-    let mut connecting = Some(connect_arm(&rt));
+    let mut connecting = Some(connect_arm(&rt, None));
+    let mut closing = None;
     tracing::info!("{name}: ready (rpc {name}/rpc:i, events {name}/events:o, tracks {name}/tracks:o; arm {})", settings.controller);
 
     let mut daemon = Daemon::new(settings.clone(), calib.clone(), templates);
@@ -154,7 +162,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let mut pairer = StereoPairer::<Observation>::new(settings.pair_tolerance_ns, settings.pair_hold_ns());
     let started = Instant::now();
     let now = || started.elapsed().as_secs_f64();
-    let ticker = crossbeam_channel::tick(Duration::from_millis(10));
+    let ticker = crossbeam_channel::tick(Duration::from_secs_f64(super::state::TICK_S));
     let mut arm: Option<Arc<Arm>> = None;
     let mut arm_since = 0.0;
     let mut last_state: Option<Instant> = None;
@@ -212,13 +220,13 @@ pub fn run(settings: Settings) -> Result<(), String> {
                     if silent {
                         tracing::warn!("arm: {} silent for over {ARM_SILENT_S} s: connecting again", a.remote);
                         if let Some(a) = arm.take() {
-                            rt.spawn(async move { if let Ok(a) = Arc::try_unwrap(a) { a.close().await } });
+                            closing = Some(rt.spawn(async move { if let Ok(a) = Arc::try_unwrap(a) { a.close().await } }));
                         }
                         daemon.step(Event::ArmDown("its state:o went silent".into()), now(), &mut fx);
                     }
                 }
                 if arm.is_none() && connecting.as_ref().is_none_or(|c| c.is_finished()) {
-                    connecting = Some(connect_arm(&rt));
+                    connecting = Some(connect_arm(&rt, closing.take()));
                 }
                 if counted.0.elapsed() >= Duration::from_secs(1) {
                     let dt = counted.0.elapsed().as_secs_f64();

@@ -213,9 +213,9 @@ mod x86 {
     /// every row's `len` bytes must lie in `px`.
     #[target_feature(enable = "avx512bw,avx512vbmi")]
     pub unsafe fn rows64_vbmi(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
-        // A test made for its count of classes keeps their bounds in registers and
-        // unrolls them; a loop over the classes took 1.7x as long a block for two.
-        // Its constants are set once for all the rows, not once a row.
+        // A test made for its count of classes loads their bounds once a call and
+        // unrolls them; a loop over the classes, loading them each block, took 1.7x
+        // as long a block for two. Its constants are set once for all the rows.
         match patterns.len() {
             1 => unsafe { rows64_vbmi_n::<1>(px, stride, rows, len, patterns, out) },
             2 => unsafe { rows64_vbmi_n::<2>(px, stride, rows, len, patterns, out) },
@@ -463,10 +463,20 @@ mod tests {
             rows in 0usize..5,
             len in 0usize..80,
             pad in 0usize..40,
+            classes in 1usize..7,
         ) {
-            let boxes = [([10, 20, 30], [200, 210, 220]), ([0, 0, 0], [90, 255, 90])];
+            // one to six boxes: each count's own test, and the loop past four
+            let all = [
+                ([10, 20, 30], [200, 210, 220]),
+                ([0, 0, 0], [90, 255, 90]),
+                ([100, 0, 100], [255, 60, 255]),
+                ([0, 128, 128], [127, 255, 255]),
+                ([40, 40, 40], [60, 60, 60]),
+                ([200, 0, 0], [255, 255, 30]),
+            ];
+            let boxes = &all[..classes];
             for kind in Kind::ALL.into_iter().filter(|k| k.block() > 0 && k.runs_here()) {
-                let b = Boxes::new(&boxes, kind);
+                let b = Boxes::new(boxes, kind);
                 // whole blocks or not, rows in the slice or not
                 for len in [3 * kind.block(), 3 * len] {
                     let stride = len + pad;

@@ -629,13 +629,32 @@ fn scan_row<const BPP: usize>(lut: &Lut, row: &[u8], y: usize, w: Window, runs: 
 /// As [`scan_row`] for 3-byte pixels in window `w`, with the box tests telling in
 /// one go which pixels of a block have a class: stretches of background are passed
 /// over a block or a bit run at a time, and tables are looked at only where a bit
-/// is set. A few rows are box-tested a call (the tests' constants set once for
-/// them; once a row cost a whole frame a sixth more), the next few asked for from
-/// memory meanwhile.
+/// is set.
 fn scan_boxes(img: &ImageView, lut: &Lut, boxes: &Boxes, w: Window, words: &mut Vec<u64>, runs: &mut Vec<Run>) {
     let block = boxes.kind().block();
-    // a window's last part block is tested on the row's own pixels beyond it where
-    // the row has them (their bits are not looked at), not on a copy
+    by_rows(
+        img,
+        block,
+        w,
+        words,
+        |px, rows, len, words| boxes.rows(px, img.stride(), rows, len, words),
+        |y, row| cut_row(lut, &img.row(y)[w.x0 * 3..w.x1 * 3], row, block, y, w, runs),
+    );
+}
+
+/// Window `w`'s rows box-tested by `test` a few at a time (the tests' constants
+/// set once for them; once a row cost a whole frame a sixth more), the next few
+/// asked for from memory meanwhile, and each row's words handed to `cut`.
+fn by_rows(
+    img: &ImageView,
+    block: usize,
+    w: Window,
+    words: &mut Vec<u64>,
+    test: impl Fn(&[u8], usize, usize, &mut Vec<u64>),
+    mut cut: impl FnMut(usize, &[u64]),
+) {
+    // whole blocks, on the row's own pixels past the window where it has them
+    // (their bits are not looked at); at the image's right edge a part block
     let whole = ((w.x1 - w.x0).div_ceil(block) * block).min(img.width() - w.x0);
     let per_row = whole.div_ceil(block);
     // whole rows follow one another, which the hardware sees for itself
@@ -647,9 +666,9 @@ fn scan_boxes(img: &ImageView, lut: &Lut, boxes: &Boxes, w: Window, words: &mut 
             prefetch(&img.row(ahead)[w.x0 * 3..w.x1 * 3]);
         }
         words.clear();
-        boxes.rows(img.rows(w.x0, w.x0 + whole, y, to), img.stride(), to - y, whole * 3, words);
+        test(img.rows(w.x0, w.x0 + whole, y, to), to - y, whole * 3, words);
         for (r, row) in words.chunks(per_row).enumerate() {
-            cut_row(lut, &img.row(y + r)[w.x0 * 3..w.x1 * 3], row, block, y + r, w, runs);
+            cut(y + r, row);
         }
         y = to;
     }
@@ -691,30 +710,11 @@ fn cut_row(lut: &Lut, pixels: &[u8], words: &[u64], block: usize, y: usize, w: W
 }
 
 /// The runs of class `k` alone in window `w` of a 3-byte image, where its box holds
-/// exactly its pixels: the window's rows are box-tested a few at a time (the next
-/// few asked for from memory meanwhile), and a run is a stretch of set bits, found
-/// a word at a time; no table is looked at.
+/// exactly its pixels: a run is a stretch of set bits, found a word at a time; no
+/// table is looked at.
 fn scan_class(img: &ImageView, boxes: &Boxes, k: usize, w: Window, words: &mut Vec<u64>, runs: &mut Vec<Run>) {
     let block = boxes.kind().block();
-    // whole blocks, on the row's own pixels past the window where it has them
-    // (their bits are not looked at); at the image's right edge a part block
-    let whole = ((w.x1 - w.x0).div_ceil(block) * block).min(img.width() - w.x0);
-    let per_row = whole.div_ceil(block);
-    // whole rows follow one another, which the hardware sees for itself
-    let window = w.x1 - w.x0 < img.width();
-    let mut y = w.y0;
-    while y < w.y1 {
-        let to = (y + PREFETCH_ROWS).min(w.y1);
-        for ahead in (to..(to + PREFETCH_ROWS).min(w.y1)).filter(|_| window) {
-            prefetch(&img.row(ahead)[w.x0 * 3..w.x1 * 3]);
-        }
-        words.clear();
-        boxes.rows_of(img.rows(w.x0, w.x0 + whole, y, to), img.stride(), to - y, whole * 3, k, words);
-        for (r, row) in words.chunks(per_row).enumerate() {
-            cut_runs(row, block, y + r, w, k, runs);
-        }
-        y = to;
-    }
+    by_rows(img, block, w, words, |px, rows, len, words| boxes.rows_of(px, img.stride(), rows, len, k, words), |y, row| cut_runs(row, block, y, w, k, runs));
 }
 
 /// Class `k`'s runs in row `y` of window `w`, from its box test's words.

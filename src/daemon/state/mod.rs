@@ -3,7 +3,7 @@
 //! the arm, how a move is paced) is tested with a manual clock. Time is the
 //! event's `now`, seconds on a monotonic clock.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 use std::net::IpAddr;
 use std::sync::Arc;
 
@@ -43,11 +43,13 @@ fn along(path: &[[f64; 3]], times: &[f64], t: f64) -> [f64; 3] {
 /// target moving at a steady speed, in trajectory times: b / a of iKin's gains.
 const RAMP_LAG: f64 = 84.9812819469538 / 150.765868956161;
 
-/// The targets streamed never cover more than this much of the plan's time in this
-/// much of the clock's (s), so that they keep to the plan's speed over it however
-/// late the loop wakes. The filter, whose step response never overshoots, then
-/// keeps the hand to it too.
-const PACE_WINDOW_S: f64 = 0.1;
+/// How often the loop wakes to send the next target (s).
+pub const TICK_S: f64 = 0.01;
+
+/// The most of the plan's time one target moves on from the one before (s): a
+/// loop woken late holds the plan back by the rest, not letting the target jump
+/// over it, whose jump the filter would add to the plan's speed.
+const MAX_ADVANCE_S: f64 = 1.2 * TICK_S;
 
 pub struct Calibration {
     pub stereo: Stereo,
@@ -72,13 +74,12 @@ enum Mode {
     Moving {
         mv: Move,
         next: usize,
-        t0: f64,
         error: f64,
         /// The trajectory time the move streams with, as it was when it began.
         time: f64,
-        /// When each target of the last [`PACE_WINDOW_S`] was sent (and the one
-        /// before them), and the plan's time it was at: the plan's clock.
-        paced: VecDeque<(f64, f64)>,
+        /// The plan's time at the last target sent, and when that was.
+        clock: f64,
+        sent_at: f64,
     },
     Settling {
         mv: Move,
@@ -176,9 +177,8 @@ impl Daemon {
                 // how far the hand is from where the plan has it now: where the
                 // targets were the controller's lag ago
                 let mut off = 0.0;
-                if let Mode::Moving { mv, error, time, paced, .. } = &mut self.mode {
-                    let at = paced.back().map_or(0.0, |p| p.1);
-                    off = distance(&xyz, &along(&mv.path, &mv.times, at - RAMP_LAG * *time));
+                if let Mode::Moving { mv, error, time, clock, .. } = &mut self.mode {
+                    off = distance(&xyz, &along(&mv.path, &mv.times, *clock - RAMP_LAG * *time));
                     *error = error.max(off);
                 }
                 // an arm that does not follow (held, hitting something, cutting corners
@@ -371,8 +371,7 @@ impl Daemon {
                 fx.push(Effect::Emit(Bottle([vec![text("planned"), text(mv.template.clone())], figures].concat())));
                 fx.push(Effect::Emit(Bottle(vec![text("moving"), text(mv.template.clone())])));
                 let why = format!("{} waypoints over {:.2} s", mv.path.len(), mv.times.last().copied().unwrap_or(0.0));
-                let paced = VecDeque::from([(now, 0.0)]);
-                self.enter(Mode::Moving { mv, next: 0, t0: now, error: 0.0, time: self.settings.arm_time, paced }, &why);
+                self.enter(Mode::Moving { mv, next: 0, error: 0.0, time: self.settings.arm_time, clock: 0.0, sent_at: now }, &why);
                 self.tick(now, fx);
             }
             Err(e) => {
@@ -435,19 +434,13 @@ impl Daemon {
         }
         let hand = self.arm.map(|a| a.0);
         match &mut self.mode {
-            Mode::Moving { mv, next, t0, error, time, paced } => {
+            Mode::Moving { mv, next, error, time, clock, sent_at } => {
                 // the plan where it is due now, on the line between its waypoints: each
                 // tick a target, so that the arm follows the line, not a staircase of
                 // waypoints, which its filter would take faster than planned; and none
-                // ahead of time, whose jump the filter would add to the plan's speed.
-                // A loop woken late holds the plan back, not the targets' pace: no more
-                // than PACE_WINDOW_S of plan since the target sent that long ago.
-                while paced.get(1).is_some_and(|p| p.0 <= now - PACE_WINDOW_S) {
-                    paced.pop_front();
-                }
-                let last = paced.back().map_or(0.0, |p| p.1);
-                let at = (now - *t0).min(paced.front().map_or(f64::INFINITY, |p| p.1 + PACE_WINDOW_S)).max(last);
-                paced.push_back((now, at));
+                // ahead of time, nor a jump over a late wake (MAX_ADVANCE_S)
+                let at = *clock + (now - *sent_at).clamp(0.0, MAX_ADVANCE_S);
+                (*clock, *sent_at) = (at, now);
                 *next = mv.times.partition_point(|t| *t <= at);
                 fx.push(Effect::Go { xyz: along(&mv.path, &mv.times, at), time: *time });
                 if *next == mv.path.len() {
