@@ -277,7 +277,7 @@ fn support_figure_f64(reply: &str, key: &str) -> f64 {
 fn an_arm_that_filters_as_the_icub_does_keeps_to_the_speed_limit_at_every_trajectory_time() {
     for time in ["0.1", "0.4", "1"] {
         let s = stream(time, |_| 0.01);
-        assert!(s.ended.starts_with("done"), "arm.time {time}: {}", s.ended);
+        assert!(s.ended.starts_with("done") && !s.ended.contains("held back"), "arm.time {time}: {}", s.ended);
         assert!(s.top <= 0.2 * 1.005, "arm.time {time}: the hand at {:.4} m/s over 100 ms", s.top);
     }
 }
@@ -287,18 +287,27 @@ fn a_daemon_woken_late_does_not_send_the_arm_faster_than_the_speed_limit() {
     // a busy host: every seventh wake 40 to 90 ms late, the ticks missed meanwhile lost
     // (0.251 m/s when each target was the plan's point at the wake's own time)
     let late = |k: usize| if k.is_multiple_of(7) { 0.04 + 0.01 * (k % 6) as f64 } else { 0.01 };
-    let s = stream("0.1", late);
-    assert!(s.ended.starts_with("done"), "{}", s.ended);
-    // what is left over is the controller's: it stops the hand within 1 mm of a
-    // target held through a late wake, and starts it from rest at the next
-    assert!(s.top <= 0.2 * 1.02, "the hand at {:.4} m/s over 100 ms", s.top);
-    // no target jumps over a late wake: each is at most 12 ms of the plan on (at 0.2 m/s)
-    let step = s.sent.windows(2).map(|w| dist(&w[1].1, &w[0].1)).fold(0.0, f64::max);
-    assert!(step <= 0.2 * 0.012 * (1.0 + 1e-9), "a step of {:.2} mm", step * 1000.0);
-    // and the plan is held back only by what the wakes lost, not more
-    let streamed = s.sent.last().expect("sent").0 - s.sent[0].0;
-    let lost: f64 = s.sent.windows(2).map(|w| (w[1].0 - w[0].0 - 0.012).max(0.0)).sum();
-    assert!(streamed <= s.planned_s + lost + 0.05, "streamed over {streamed:.2} s, planned {:.2} s, {lost:.2} s lost to late wakes", s.planned_s);
+    // at the longest trajectory time too, where the hand trails the plan by 0.56 s:
+    // the tracking check must compare it with where the plan was held back to
+    for time in ["0.1", "1"] {
+        let s = stream(time, late);
+        assert!(s.ended.starts_with("done") && s.ended.contains("held back"), "arm.time {time}: {}", s.ended);
+        // what is left over is the controller's: it stops the hand within 1 mm of a
+        // target held through a late wake, and starts it from rest at the next
+        assert!(s.top <= 0.2 * 1.02, "arm.time {time}: the hand at {:.4} m/s over 100 ms", s.top);
+        // no target jumps over a late wake: each step is at most 12 ms of the plan
+        // at its top speed (0.2 m/s)
+        let step = s.sent.windows(2).map(|w| dist(&w[1].1, &w[0].1)).fold(0.0, f64::max);
+        assert!(step <= 0.2 * 0.012 * (1.0 + 1e-9), "arm.time {time}: a step of {:.2} mm", step * 1000.0);
+        // and the plan is held back only by what the wakes lost, not more
+        let streamed = s.sent.last().expect("sent").0 - s.sent[0].0;
+        let lost: f64 = s.sent.windows(2).map(|w| (w[1].0 - w[0].0 - 0.012).max(0.0)).sum();
+        assert!(
+            streamed <= s.planned_s + lost + 0.05,
+            "arm.time {time}: streamed over {streamed:.2} s, planned {:.2} s, {lost:.2} s lost to late wakes",
+            s.planned_s
+        );
+    }
 }
 
 #[test]

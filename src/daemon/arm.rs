@@ -88,6 +88,16 @@ impl Arm {
     /// With a `lease`, the context mimic stores is named in it until the arm closes.
     pub async fn open(ns: &NameServer, local: &str, remote: &str, opts: PortOptions, lease: Option<Lease>) -> Result<Arm, ArmError> {
         let refused = |detail: String| ArmError::Refused { remote: remote.to_string(), detail };
+        // the lease first: an arm another mimic drives is not touched at all
+        let lease = match lease.as_ref().map(Lease::take) {
+            None => None,
+            Some(Ok(taken)) => Some(taken),
+            Some(Err(e @ LeaseError::Held { .. })) => return Err(refused(e.to_string())),
+            Some(Err(e)) => {
+                tracing::warn!("arm: {e}: unlocked, nothing keeps a second mimic off this arm, and if mimic is killed the controller keeps mimic's tolerance until it restarts");
+                None
+            }
+        };
         let port = |name: String| {
             let (ns, opts) = (ns.clone(), opts.clone());
             async move { Port::open(&name, ns, opts).await.map_err(|source| ArmError::Port { port: name, source }) }
@@ -117,7 +127,7 @@ impl Arm {
         if ison.0 != [vocab("ack"), vocab("true")] {
             return Err(refused(format!("get ison answered {}: the controller is not connected to its solver", mimic_protocol::text::to_text(&ison))));
         }
-        let (context, hold) = settle_tolerance(&mut rpc, remote, lease.as_ref()).await?;
+        let (context, hold) = settle_tolerance(&mut rpc, remote, lease).await?;
         tracing::info!("arm: connected to {remote}");
         let heard = Arc::new(Mutex::new(Heard::default()));
         tokio::spawn(listen_state(state, heard.clone()));
@@ -207,6 +217,23 @@ impl Arm {
     }
 }
 
+/// Closes `arm` once no one else holds it (a stop in flight may, for up to its
+/// [`TIMEOUT`]): its context given back and its lease let go before the next
+/// arm opens. Given up after that, the arm is dropped as it is.
+pub async fn close_shared(mut arm: Arc<Arm>) {
+    let until = Instant::now() + TIMEOUT + Duration::from_secs(1);
+    loop {
+        match Arc::try_unwrap(arm) {
+            Ok(a) => return a.close().await,
+            Err(still) if Instant::now() < until => {
+                arm = still;
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            Err(still) => return tracing::warn!("arm: {} still in use after {:?}: dropped without closing", still.remote, TIMEOUT),
+        }
+    }
+}
+
 async fn listen_state(mut state: tokio::sync::mpsc::Receiver<Incoming>, heard: Arc<Mutex<Heard>>) {
     while let Some(m) = state.recv().await {
         let pose = m.bottle(&Limits::default()).ok().as_ref().and_then(cartesian::parse_state);
@@ -243,24 +270,17 @@ fn vocab(s: &str) -> Value {
 }
 
 /// Stores the controller's context (`[stor]`, its id kept to restore at close,
-/// and in the `lease`, locked) and sets the in-target tolerance to
-/// [`IN_TARGET_TOL`]. A context a killed mimic left in the lease is restored
-/// first. A controller that refuses either is driven as it is, and the log says
-/// what that means.
-async fn settle_tolerance(rpc: &mut RpcClient, remote: &str, lease: Option<&Lease>) -> Result<(Option<i32>, Option<Hold>), ArmError> {
-    let mut hold = match lease.map(Lease::take) {
-        None => None,
-        Some(Ok((mut hold, left))) => {
-            if let Some(left) = left {
-                take_back(rpc, remote, left, &mut hold).await?;
-            }
+/// and in the lease held) and sets the in-target tolerance to [`IN_TARGET_TOL`].
+/// A context a killed mimic left in the lease is restored first. A controller
+/// that refuses either is driven as it is, and the log says what that means.
+async fn settle_tolerance(rpc: &mut RpcClient, remote: &str, lease: Option<(Hold, Option<Left>)>) -> Result<(Option<i32>, Option<Hold>), ArmError> {
+    let mut hold = match lease {
+        Some((mut hold, Some(left))) => {
+            take_back(rpc, remote, left, &mut hold).await?;
             Some(hold)
         }
-        Some(Err(e @ LeaseError::Held { .. })) => return Err(ArmError::Refused { remote: remote.to_string(), detail: e.to_string() }),
-        Some(Err(e)) => {
-            tracing::warn!("arm: {e}: if mimic is killed, the controller keeps mimic's tolerance until it restarts");
-            None
-        }
+        Some((hold, None)) => Some(hold),
+        None => None,
     };
     let stored = call(rpc, remote, &Bottle(vec![vocab("stor")])).await?;
     let context = match stored.0.as_slice() {

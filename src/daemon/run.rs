@@ -220,7 +220,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
                     if silent {
                         tracing::warn!("arm: {} silent for over {ARM_SILENT_S} s: connecting again", a.remote);
                         if let Some(a) = arm.take() {
-                            closing = Some(rt.spawn(async move { if let Ok(a) = Arc::try_unwrap(a) { a.close().await } }));
+                            closing = Some(rt.spawn(super::arm::close_shared(a)));
                         }
                         daemon.step(Event::ArmDown("its state:o went silent".into()), now(), &mut fx);
                     }
@@ -269,8 +269,8 @@ pub fn run(settings: Settings) -> Result<(), String> {
             task.abort();
             let _ = task.await;
         }
-        if let Some(a) = arm.and_then(|a| Arc::try_unwrap(a).ok()) {
-            a.close().await;
+        if let Some(a) = arm {
+            super::arm::close_shared(a).await;
         }
         let tracks = Arc::try_unwrap(tracks).ok();
         let cameras = camera_ports.into_iter().filter_map(|p| Arc::try_unwrap(p).ok());

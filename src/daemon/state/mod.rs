@@ -3,7 +3,7 @@
 //! the arm, how a move is paced) is tested with a manual clock. Time is the
 //! event's `now`, seconds on a monotonic clock.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::net::IpAddr;
 use std::sync::Arc;
 
@@ -43,6 +43,18 @@ fn along(path: &[[f64; 3]], times: &[f64], t: f64) -> [f64; 3] {
 /// target moving at a steady speed, in trajectory times: b / a of iKin's gains.
 const RAMP_LAG: f64 = 84.9812819469538 / 150.765868956161;
 
+/// The plan's time when the clock read `t`, from the targets `sent` (when, plan
+/// time): between two, on the line joining them; before the first, its time.
+fn plan_time_at(sent: &VecDeque<(f64, f64)>, t: f64) -> f64 {
+    let i = sent.partition_point(|s| s.0 <= t);
+    match (i.checked_sub(1).and_then(|i| sent.get(i)), sent.get(i)) {
+        (Some(a), Some(b)) if b.0 > a.0 => a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0),
+        (Some(a), _) => a.1 + (t - a.0).clamp(0.0, MAX_ADVANCE_S),
+        (None, Some(b)) => b.1,
+        (None, None) => 0.0,
+    }
+}
+
 /// How often the loop wakes to send the next target (s).
 pub const TICK_S: f64 = 0.01;
 
@@ -77,14 +89,18 @@ enum Mode {
         error: f64,
         /// The trajectory time the move streams with, as it was when it began.
         time: f64,
-        /// The plan's time at the last target sent, and when that was.
-        clock: f64,
-        sent_at: f64,
+        /// When each target was sent, and the plan's time it was at, as far back
+        /// as the controller's lag (and the one before): the plan's clock.
+        sent: VecDeque<(f64, f64)>,
+        /// When the move began.
+        began: f64,
     },
     Settling {
         mv: Move,
         since: f64,
         error: f64,
+        /// How long late wakes held the plan back (s).
+        held: f64,
     },
 }
 
@@ -177,8 +193,8 @@ impl Daemon {
                 // how far the hand is from where the plan has it now: where the
                 // targets were the controller's lag ago
                 let mut off = 0.0;
-                if let Mode::Moving { mv, error, time, clock, .. } = &mut self.mode {
-                    off = distance(&xyz, &along(&mv.path, &mv.times, *clock - RAMP_LAG * *time));
+                if let Mode::Moving { mv, error, time, sent, .. } = &mut self.mode {
+                    off = distance(&xyz, &along(&mv.path, &mv.times, plan_time_at(sent, now - RAMP_LAG * *time)));
                     *error = error.max(off);
                 }
                 // an arm that does not follow (held, hitting something, cutting corners
@@ -371,7 +387,8 @@ impl Daemon {
                 fx.push(Effect::Emit(Bottle([vec![text("planned"), text(mv.template.clone())], figures].concat())));
                 fx.push(Effect::Emit(Bottle(vec![text("moving"), text(mv.template.clone())])));
                 let why = format!("{} waypoints over {:.2} s", mv.path.len(), mv.times.last().copied().unwrap_or(0.0));
-                self.enter(Mode::Moving { mv, next: 0, error: 0.0, time: self.settings.arm_time, clock: 0.0, sent_at: now }, &why);
+                let sent = VecDeque::from([(now, 0.0)]);
+                self.enter(Mode::Moving { mv, next: 0, error: 0.0, time: self.settings.arm_time, sent, began: now }, &why);
                 self.tick(now, fx);
             }
             Err(e) => {
@@ -434,25 +451,32 @@ impl Daemon {
         }
         let hand = self.arm.map(|a| a.0);
         match &mut self.mode {
-            Mode::Moving { mv, next, error, time, clock, sent_at } => {
+            Mode::Moving { mv, next, error, time, sent, began } => {
                 // the plan where it is due now, on the line between its waypoints: each
                 // tick a target, so that the arm follows the line, not a staircase of
                 // waypoints, which its filter would take faster than planned; and none
                 // ahead of time, nor a jump over a late wake (MAX_ADVANCE_S)
-                let at = *clock + (now - *sent_at).clamp(0.0, MAX_ADVANCE_S);
-                (*clock, *sent_at) = (at, now);
+                let (sent_at, clock) = sent.back().copied().unwrap_or((now, 0.0));
+                let at = clock + (now - sent_at).clamp(0.0, MAX_ADVANCE_S);
+                sent.push_back((now, at));
+                while sent.get(1).is_some_and(|s| s.0 <= now - RAMP_LAG * *time) {
+                    sent.pop_front();
+                }
                 *next = mv.times.partition_point(|t| *t <= at);
                 fx.push(Effect::Go { xyz: along(&mv.path, &mv.times, at), time: *time });
                 if *next == mv.path.len() {
-                    let (mv, error) = (std::mem::replace(mv, empty_move()), *error);
-                    self.enter(Mode::Settling { mv, since: now, error }, "every waypoint sent");
+                    let (mv, error, held) = (std::mem::replace(mv, empty_move()), *error, (now - *began - at).max(0.0));
+                    self.enter(Mode::Settling { mv, since: now, error, held }, "every waypoint sent");
                 }
             }
-            Mode::Settling { mv, since, error } => {
+            Mode::Settling { mv, since, error, held } => {
                 let last = mv.path[mv.path.len() - 1];
                 let off = hand.map_or(f64::INFINITY, |h| distance(&h, &last));
                 if off <= self.settings.done_tolerance {
-                    let line = format!("{} in {:.2} s, largest tracking error {:.1} mm", mv.template, mv.times.last().copied().unwrap_or(0.0), *error * 1000.0);
+                    let planned = mv.times.last().copied().unwrap_or(0.0);
+                    // a plan held back by late wakes took longer than planned: said so
+                    let late = if *held >= 0.05 { format!(" (held back {held:.2} s by a late loop)") } else { String::new() };
+                    let line = format!("{} in {:.2} s{late}, largest tracking error {:.1} mm", mv.template, planned + *held, *error * 1000.0);
                     return self.end(Ok(line), "done", fx);
                 }
                 if now - *since > self.settings.done_timeout_s {
