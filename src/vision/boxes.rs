@@ -222,32 +222,57 @@ mod x86 {
             3 => unsafe { rows64_vbmi_n::<3>(px, stride, rows, len, patterns, out) },
             4 => unsafe { rows64_vbmi_n::<4>(px, stride, rows, len, patterns, out) },
             _ => {
+                let (first_two, third) = permutes();
                 for r in 0..rows {
                     for b in px[r * stride..r * stride + len].chunks_exact(192) {
-                        out.push(unsafe { bits64_vbmi(b, patterns) });
+                        out.push(bits64_vbmi(&channels(b, &first_two, &third), patterns));
                     }
                 }
             }
         }
     }
 
+    /// A channel's bound in every byte.
+    #[inline]
+    #[target_feature(enable = "avx512bw,avx512vbmi")]
+    fn bound(t: &[u8; 32]) -> __m512i {
+        // SAFETY: `t` is the 32 bytes loaded.
+        _mm512_broadcast_i64x4(unsafe { _mm256_loadu_si256(t.as_ptr().cast()) })
+    }
+
+    /// The permutes' indices that take a block apart into its channels.
+    #[inline]
+    #[target_feature(enable = "avx512bw,avx512vbmi")]
+    fn permutes() -> ([__m512i; 3], [__m512i; 3]) {
+        // SAFETY: each table row is 64 bytes, the bytes loaded.
+        let load = |t: &[u8; 64]| unsafe { _mm512_loadu_si512(t.as_ptr().cast()) };
+        (std::array::from_fn(|c| load(&FIRST_TWO[c])), std::array::from_fn(|c| load(&THIRD[c])))
+    }
+
+    /// 64 pixels (a block's 192 bytes) taken apart into their channels: two
+    /// permutes a channel.
+    #[inline]
+    #[target_feature(enable = "avx512bw,avx512vbmi")]
+    fn channels(b: &[u8], first_two: &[__m512i; 3], third: &[__m512i; 3]) -> [__m512i; 3] {
+        let b = &b[..192];
+        // SAFETY: `b` holds the three 64-byte loads.
+        let v: [__m512i; 3] = std::array::from_fn(|l| unsafe { _mm512_loadu_si512(b.as_ptr().add(64 * l).cast()) });
+        std::array::from_fn(|c| _mm512_mask_permutexvar_epi8(_mm512_permutex2var_epi8(v[0], first_two[c], v[1]), FROM_THIRD[c], third[c], v[2]))
+    }
+
     /// [`rows64_vbmi`] for exactly `N` classes.
     #[target_feature(enable = "avx512bw,avx512vbmi")]
     unsafe fn rows64_vbmi_n<const N: usize>(px: &[u8], stride: usize, rows: usize, len: usize, patterns: &[Pattern], out: &mut Vec<u64>) {
-        let bound = |t: &[u8; 32]| unsafe { _mm512_broadcast_i64x4(_mm256_loadu_si256(t.as_ptr().cast())) };
         let lo: [[__m512i; 3]; N] = std::array::from_fn(|k| std::array::from_fn(|c| bound(&patterns[k].planar_lo[c])));
         let span: [[__m512i; 3]; N] = std::array::from_fn(|k| std::array::from_fn(|c| bound(&patterns[k].planar_span[c])));
-        let first_two: [__m512i; 3] = std::array::from_fn(|c| unsafe { _mm512_loadu_si512(FIRST_TWO[c].as_ptr().cast()) });
-        let third: [__m512i; 3] = std::array::from_fn(|c| unsafe { _mm512_loadu_si512(THIRD[c].as_ptr().cast()) });
+        let (first_two, third) = permutes();
         // sized once and written in place: a push a block kept the length in memory
         let per_row = len / 192;
         let at = out.len();
         out.resize(at + rows * per_row, 0);
         for (r, words) in out[at..].chunks_exact_mut(per_row.max(1)).take(rows).enumerate() {
             for (word, b) in words.iter_mut().zip(px[r * stride..r * stride + len].chunks_exact(192)) {
-                let v: [__m512i; 3] = std::array::from_fn(|l| unsafe { _mm512_loadu_si512(b.as_ptr().add(64 * l).cast()) });
-                let ch: [__m512i; 3] =
-                    std::array::from_fn(|c| _mm512_mask_permutexvar_epi8(_mm512_permutex2var_epi8(v[0], first_two[c], v[1]), FROM_THIRD[c], third[c], v[2]));
+                let ch = channels(b, &first_two, &third);
                 let mut any = 0u64;
                 for k in 0..N {
                     let m: [u64; 3] = std::array::from_fn(|c| _mm512_cmple_epu8_mask(_mm512_sub_epi8(ch[c], lo[k][c]), span[k][c]));
@@ -295,24 +320,14 @@ mod x86 {
         m
     };
 
-    /// 64 pixels taken apart into their channels (two permutes a channel), then
-    /// each class's three byte tests, their masks joined.
+    /// Each class's three byte tests on a block's channels, their masks joined.
     #[inline]
     #[target_feature(enable = "avx512bw,avx512vbmi")]
-    unsafe fn bits64_vbmi(px: &[u8], patterns: &[Pattern]) -> u64 {
-        let v: [__m512i; 3] = std::array::from_fn(|l| unsafe { _mm512_loadu_si512(px.as_ptr().add(64 * l).cast()) });
-        let ch: [__m512i; 3] = std::array::from_fn(|c| unsafe {
-            let first = _mm512_permutex2var_epi8(v[0], _mm512_loadu_si512(FIRST_TWO[c].as_ptr().cast()), v[1]);
-            _mm512_mask_permutexvar_epi8(first, FROM_THIRD[c], _mm512_loadu_si512(THIRD[c].as_ptr().cast()), v[2])
-        });
+    fn bits64_vbmi(ch: &[__m512i; 3], patterns: &[Pattern]) -> u64 {
         let mut any = 0u64;
         for p in patterns {
             // made side by side, then joined: chained through a write mask, each compare waited on the one before
-            let m: [u64; 3] = std::array::from_fn(|c| unsafe {
-                let lo = _mm512_broadcast_i64x4(_mm256_loadu_si256(p.planar_lo[c].as_ptr().cast()));
-                let span = _mm512_broadcast_i64x4(_mm256_loadu_si256(p.planar_span[c].as_ptr().cast()));
-                _mm512_cmple_epu8_mask(_mm512_sub_epi8(ch[c], lo), span)
-            });
+            let m: [u64; 3] = std::array::from_fn(|c| _mm512_cmple_epu8_mask(_mm512_sub_epi8(ch[c], bound(&p.planar_lo[c])), bound(&p.planar_span[c])));
             any |= m[0] & m[1] & m[2];
         }
         any
