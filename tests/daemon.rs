@@ -183,9 +183,9 @@ fn rpc(y: &Yarp, line: &str) -> String {
     out.lines().find(|l| l.starts_with("Response:")).map(|l| l.trim_start_matches("Response: ").to_string()).unwrap_or(out)
 }
 
-/// `(key N)` of a reply.
+/// `(key N)` of a reply, 0 when it has none.
 fn support_figure(reply: &str, key: &str) -> u64 {
-    reply.split(&format!("({key} ")).nth(1).and_then(|r| r.split(')').next()).and_then(|v| v.trim().parse().ok()).unwrap_or(0)
+    support::figure(reply, key).unwrap_or(0)
 }
 
 /// Trace rows: t, x, y, z.

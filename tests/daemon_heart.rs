@@ -2,6 +2,8 @@
 //! projecting a scripted scene through the fake camera's calibration, events
 //! in, effects out. Exact timing is tested here, where it cannot flake.
 
+mod support;
+
 use std::sync::Arc;
 
 use mimic::daemon::config::Config;
@@ -229,7 +231,7 @@ fn stream(time: &str, gap: impl Fn(usize) -> f64) -> Streamed {
     let mut fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
     let planned = replies(&fx)[0].clone();
     assert!(planned.starts_with("[ok] planned"), "arm.time {time}: {planned}");
-    let planned_s = support_figure_f64(&planned, "duration_ms") / 1000.0;
+    let planned_s = support::figure::<f64>(&planned, "duration_ms").unwrap_or(f64::NAN) / 1000.0;
     for k in 1..3000 {
         for e in &fx {
             match e {
@@ -266,11 +268,6 @@ fn stream(time: &str, gap: impl Fn(usize) -> f64) -> Streamed {
         .filter_map(|(i, (t, p))| trace[i..].iter().find(|(u, _)| *u >= t + 0.1 - 1e-9).map(|(u, q)| dist(q, p) / (u - t)))
         .fold(0.0, f64::max);
     Streamed { ended: ended.expect("the move ends"), top, sent, planned_s, d, now }
-}
-
-/// `(key N)` of a reply, as a float.
-fn support_figure_f64(reply: &str, key: &str) -> f64 {
-    reply.split(&format!("({key} ")).nth(1).and_then(|r| r.split(')').next()).and_then(|v| v.trim().parse().ok()).unwrap_or(f64::NAN)
 }
 
 #[test]

@@ -283,3 +283,8 @@ pub fn beside_mimic(name: &str) -> Command {
     c.env("MIMIC_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::null());
     c
 }
+
+/// `(key N)` of a reply, read as a `T`.
+pub fn figure<T: std::str::FromStr>(reply: &str, key: &str) -> Option<T> {
+    reply.split(&format!("({key} ")).nth(1).and_then(|r| r.split(')').next()).and_then(|v| v.trim().parse().ok())
+}
