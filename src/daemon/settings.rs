@@ -26,8 +26,8 @@ pub const MIN_ARM_TIME: f64 = 0.1;
 pub const MAX_WATCHDOG_MS: f64 = 1000.0;
 /// The shortest watchdog (ms): two of the control loop's 10 ms ticks.
 pub const MIN_WATCHDOG_MS: f64 = 20.0;
-/// The most two cameras' plans may disagree (px), an obstacle's margin (m), and a
-/// recording may last (s), and the most a marker's colour may be off (0-255).
+/// The most two cameras' plans may disagree (px), an obstacle's margin may be (m),
+/// and a recording may last (s).
 pub const MAX_STEREO_LIMIT_PX: f64 = 100.0;
 pub const MAX_OBSTACLE_MARGIN: f64 = 0.2;
 pub const MAX_RECORD_S: f64 = 600.0;
