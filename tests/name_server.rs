@@ -69,6 +69,9 @@ fn real_yarp_programs_work_with_mimics_name_server_alone() {
     // yarp ping of a real port
     let ping = y.run("yarp", &["ping", "/yr"], "");
     assert!(ping.contains("This is \"/yr\" at \"tcp://127.0.0.1:"), "{ping}");
+    // programs that close by resetting the connection after their reply are no bad peers
+    let log = y.server_log();
+    assert!(!log.contains("dropped"), "{log}");
 }
 
 #[test]
@@ -89,6 +92,24 @@ fn yarpdev_images_reach_mimic_yarp_read_through_mimics_name_server() {
     let [said, image] = <[String; 2]>::try_from(take_lines(&got, 2)).expect("two lines");
     assert_eq!(said, "Success: Added connection from /grabber to /m/read");
     assert!(image.starts_with("[mat] [rgb] (3 9216 8 64 48) {"), "{}", &image[..image.len().min(80)]);
+}
+
+#[test]
+fn yarp_clean_removes_the_name_a_killed_program_left_and_keeps_the_living() {
+    let mut y = Yarp::start_mimic();
+    for name in ["/alive", "/stale"] {
+        drop(y.spawn("yarp", &["read", name]).stdout.take());
+        y.wait_for(name);
+    }
+    y.stop_last();
+    let clean = y.run("yarp", &["clean", "--timeout", "2"], "");
+    // the list comes as a Bottle over a text port connection to /root
+    assert!(clean.contains("got 4 ports"), "{clean}");
+    assert!(clean.contains("* No response, removing port /stale"), "{clean}");
+    assert!(!clean.contains("removing port /alive"), "{clean}");
+    assert!(clean.contains("Name server says: garbage collection done."), "{clean}");
+    let list = y.run("yarp", &["name", "list"], "");
+    assert!(list.contains("registration name /alive ") && !list.contains("/stale"), "{list}");
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! A name server on a socket, in place of `yarpserver`: YARP's text protocol, one
 //! `NAME_SERVER <command>` line after another (what YARP 3 programs and mimic's
-//! own ports send), each answered by [`Registry::handle`].
+//! own ports send), each answered by [`Registry::handle`]; and the same commands
+//! as data on a text port connection to `/root` (what `yarp clean` sends).
 //!
 //! A peer that sends something else, a line over 64 KiB or text that is not
 //! UTF-8 is dropped and counted; a peer silent for a minute is closed; a panic
@@ -15,11 +16,14 @@ use std::time::Duration;
 
 use futures_util::{FutureExt, StreamExt};
 use tokio::io::AsyncWriteExt;
+use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
 use tokio::net::{TcpListener, TcpStream};
-use tokio_util::codec::{FramedRead, LinesCodec};
+use tokio_util::codec::{FramedRead, LinesCodec, LinesCodecError};
 
 use crate::crowd::{Crowd, Seat};
+use crate::port::{NOT_UNDERSTOOD, TEXT_HELP};
 use crate::registry::Registry;
+use crate::wire::Carrier;
 
 /// Longest command line.
 pub const MAX_LINE: usize = 64 << 10;
@@ -118,46 +122,106 @@ async fn accept_loop(listener: TcpListener, registry: Arc<Mutex<Registry>>, stat
 async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mutex<Registry>, stats: &ServerStats) -> Result<(), String> {
     let (mut read, mut write) = stream.into_split();
     // The first 8 bytes are the carrier header, as on any YARP connection: the
-    // name server's own is "NAME_SER", the start of "NAME_SERVER <command>".
+    // name server's own is "NAME_SER", the start of "NAME_SERVER <command>"; a
+    // text carrier is a port connection to /root, as `yarp clean` makes one.
     let mut head = [0u8; 8];
     match tokio::time::timeout(IDLE, tokio::io::AsyncReadExt::read_exact(&mut read, &mut head)).await {
-        Ok(Ok(_)) if &head == b"NAME_SER" => {}
-        Ok(Ok(_)) => {
-            return Err(format!("connection header {head:02x?} is not NAME_SER: only YARP's name server protocol is served here, not a port's"));
-        }
+        Ok(Ok(_)) => {}
         Ok(Err(_)) => return Ok(()),
         Err(_) => return silent(peer),
     }
-    let mut lines = FramedRead::new(read, LinesCodec::new_with_max_length(MAX_LINE));
+    let port = match Carrier::from_header(&head) {
+        Some(Carrier::NameSer) => None,
+        Some(c @ (Carrier::Text | Carrier::TextAck)) => Some(c),
+        _ => return Err(format!("connection header {head:02x?} is neither NAME_SER nor a text carrier's: only YARP's name server protocol is served here")),
+    };
+    let mut lines = Lines { lines: FramedRead::new(read, LinesCodec::new_with_max_length(MAX_LINE)), peer, seat };
     let remote = peer.ip().to_string();
-    let mut first = true;
-    loop {
-        let line = match tokio::time::timeout(IDLE, lines.next()).await {
-            Err(_) => return silent(peer),
-            Ok(None) => return Ok(()),
+    let answer = |line: &str| {
+        stats.commands.fetch_add(1, Ordering::Relaxed);
+        match registry.lock() {
+            Ok(mut r) => Ok(r.handle(line, &remote, port_free)),
+            Err(_) => Err("the registry is poisoned".to_string()),
+        }
+    };
+    let Some(carrier) = port else {
+        let mut first = true;
+        while let Some(line) = lines.next().await? {
+            let line = if std::mem::take(&mut first) { format!("NAME_SER{line}") } else { line };
+            if line.trim().is_empty() {
+                continue;
+            }
+            if !line.starts_with("NAME_SERVER") {
+                let shown: String = line.chars().take(40).collect();
+                return Err(format!("{shown:?} is not a name server command (NAME_SERVER ...)"));
+            }
+            reply(&mut write, &answer(&line)?).await?;
+        }
+        return Ok(());
+    };
+    // a port's text commands: `d` and a line of data for the name server, `D` the
+    // same without a reply, `a` and an admin line (answered empty, as yarpserver does)
+    let Some(sender) = lines.next().await? else { return Ok(()) };
+    reply(&mut write, &format!("Welcome {sender}\r\n")).await?;
+    while let Some(command) = lines.next().await? {
+        let mut out = match command.chars().next() {
+            Some(c @ ('d' | 'D' | 'a')) => {
+                let Some(data) = lines.next().await? else { break };
+                match c {
+                    'd' => answer(&data)?,
+                    'D' => answer(&data).map(|_| String::new())?,
+                    _ => "\r\n".to_string(),
+                }
+            }
+            Some('q') => String::new(),
+            Some('?') => TEXT_HELP.to_string(),
+            _ => NOT_UNDERSTOOD.to_string(),
+        };
+        if carrier.acknowledges() {
+            out.push_str("<ACK>\r\n");
+        }
+        reply(&mut write, &out).await?;
+        if command.starts_with('q') {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// A connection's lines, within [`IDLE`] each, each one marking the connection busy.
+struct Lines<'a> {
+    lines: FramedRead<OwnedReadHalf, LinesCodec>,
+    peer: SocketAddr,
+    seat: &'a Seat,
+}
+
+impl Lines<'_> {
+    /// The next line without its `\r`; None once the peer has closed, reset the
+    /// connection (YARP programs close that way after their reply) or gone silent.
+    async fn next(&mut self) -> Result<Option<String>, String> {
+        let line = match tokio::time::timeout(IDLE, self.lines.next()).await {
+            Err(_) => return silent(self.peer).map(|_| None),
+            Ok(None) => return Ok(None),
+            Ok(Some(Err(LinesCodecError::Io(e)))) if closed(&e) => return Ok(None),
             Ok(Some(Err(e))) => return Err(format!("bad line: {e}")),
-            Ok(Some(Ok(line))) if first => format!("NAME_SER{line}"),
             Ok(Some(Ok(line))) => line,
         };
-        first = false;
-        seat.touch();
-        let line = line.trim_end_matches('\r');
-        if line.trim().is_empty() {
-            continue;
-        }
-        if !line.starts_with("NAME_SERVER") {
-            let shown: String = line.chars().take(40).collect();
-            return Err(format!("{shown:?} is not a name server command (NAME_SERVER ...)"));
-        }
-        stats.commands.fetch_add(1, Ordering::Relaxed);
-        let reply = match registry.lock() {
-            Ok(mut r) => r.handle(line, &remote, port_free),
-            Err(_) => return Err("the registry is poisoned".into()),
-        };
-        match tokio::time::timeout(WRITE_LIMIT, write.write_all(reply.as_bytes())).await {
-            Ok(written) => written.map_err(|e| e.to_string())?,
-            Err(_) => return Err(format!("the peer read nothing of a reply for {} s", WRITE_LIMIT.as_secs())),
-        }
+        self.seat.touch();
+        Ok(Some(line.trim_end_matches('\r').to_string()))
+    }
+}
+
+/// Whether a read failed only because the peer closed its end.
+fn closed(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(e.kind(), ConnectionReset | ConnectionAborted | BrokenPipe | UnexpectedEof)
+}
+
+/// Writes a reply within [`WRITE_LIMIT`].
+async fn reply(write: &mut OwnedWriteHalf, text: &str) -> Result<(), String> {
+    match tokio::time::timeout(WRITE_LIMIT, write.write_all(text.as_bytes())).await {
+        Ok(written) => written.map_err(|e| e.to_string()),
+        Err(_) => Err(format!("the peer read nothing of a reply for {} s", WRITE_LIMIT.as_secs())),
     }
 }
 

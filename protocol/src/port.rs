@@ -682,7 +682,7 @@ async fn serve_text(
             Some('*') => out.push_str(&describe(shared)),
             Some('q') => quit = true,
             Some('?' | 'h') => out.push_str(TEXT_HELP),
-            _ => out.push_str("Port command not understood.\r\nType d to send data to the port's owner.\r\nType ? for help.\r\n"),
+            _ => out.push_str(NOT_UNDERSTOOD),
         }
         if hello.carrier.acknowledges() {
             out.push_str("<ACK>\r\n");
@@ -1032,7 +1032,9 @@ const NOT_A_PROTOCOL: &str = "* Error. Protocol not found.\r\n\
 * The 8 bytes \"CONNECT \" correspond to a simple text-mode protocol.\r\n\
 * Goodbye.\r\n";
 
-const TEXT_HELP: &str = "This is a YARP port.  Here are the commands it responds to:\r\n\
+pub(crate) const NOT_UNDERSTOOD: &str = "Port command not understood.\r\nType d to send data to the port's owner.\r\nType ? for help.\r\n";
+
+pub(crate) const TEXT_HELP: &str = "This is a YARP port.  Here are the commands it responds to:\r\n\
 *       Gives a description of this port\r\n\
 d       Signals the beginning of input for the port's owner\r\n\
 D       The same as \"d\" except replies should be suppressed (\"data-only\")\r\n\

@@ -87,6 +87,17 @@ impl Registry {
         if words.first() == Some(&"NAME_SERVER") {
             words.remove(0);
         }
+        // `bot` asks for a reply as a Bottle (what `yarp clean` reads); yarpserver
+        // has that form for these three, and answers the rest as ever
+        if words.first() == Some(&"bot") {
+            words.remove(0);
+            match (words.first().copied(), words.get(1).copied()) {
+                (Some("list"), prefix) => return self.list_bottle(prefix),
+                (Some("query"), Some(name)) => return as_line(&Bottle(vec![s("port")].into_iter().chain(self.query_bottle(name)).collect())),
+                (Some("help"), _) => return as_line(&Bottle(HELP.lines().skip(1).map(s).collect())),
+                _ => {}
+            }
+        }
         let arg = |i: usize| words.get(i).copied();
         match (arg(0), arg(1)) {
             (Some("register"), Some(name)) => self.register(name, &words[2..], remote, free),
@@ -181,13 +192,25 @@ impl Registry {
 
     /// Every entry, or those under `prefix` (the name itself or below its `/`).
     fn list(&self, prefix: Option<&str>) -> String {
-        let under = |n: &str| match prefix {
-            None => true,
-            Some(p) => n.starts_with(p) && (n.len() == p.len() || n[p.len()..].starts_with('/') || p.ends_with('/')),
-        };
-        let mut out: String = self.entries.iter().filter(|(n, _)| under(n)).map(|(n, e)| Self::registration(n, e)).collect();
+        let mut out: String = self.entries.iter().filter(|(n, _)| under(n, prefix)).map(|(n, e)| Self::registration(n, e)).collect();
         out.push_str(END);
         out
+    }
+
+    /// `bot list`: `ports (port (name /x) (ip h) (port_number n) (carrier c)) ...`.
+    fn list_bottle(&self, prefix: Option<&str>) -> String {
+        let entries = self.entries.keys().filter(|n| under(n, prefix));
+        let ports = entries.map(|n| Value::List([s("port")].into_iter().chain(self.query_bottle(n)).collect()));
+        as_line(&Bottle([s("ports")].into_iter().chain(ports).collect()))
+    }
+
+    /// What follows `port` in a `bot query` reply: the contact as four pairs, or an error.
+    fn query_bottle(&self, name: &str) -> Vec<Value> {
+        let pair = |k: &str, v: Value| Value::List(vec![s(k), v]);
+        match self.entries.get(name) {
+            Some(e) => vec![pair("name", s(name)), pair("ip", s(&e.host)), pair("port_number", Value::Int32(e.port.into())), pair("carrier", s(&e.carrier))],
+            None => vec![Value::List(vec![s("error"), Value::Int32(-2), s("port not known")])],
+        }
     }
 
     fn set(&mut self, name: &str, key: Option<&str>, values: &[&str]) -> String {
@@ -211,6 +234,23 @@ impl Registry {
         let sep = if values.is_empty() { "" } else { " " };
         format!("port {name} property {key} ={sep}{values}\r\n{END}")
     }
+}
+
+/// Whether `name` is `prefix` or below its `/` (every name without a prefix).
+fn under(name: &str, prefix: Option<&str>) -> bool {
+    match prefix {
+        None => true,
+        Some(p) => name.starts_with(p) && (name.len() == p.len() || name[p.len()..].starts_with('/') || p.ends_with('/')),
+    }
+}
+
+fn s(text: &str) -> Value {
+    Value::String(text.to_string())
+}
+
+/// A Bottle as one line of text, as yarpserver writes a reply in bottle mode.
+fn as_line(b: &Bottle) -> String {
+    format!("{}\r\n", crate::text::to_text(b))
 }
 
 const HELP: &str = "Here are some ways to use the name server:\r\n\
@@ -289,6 +329,29 @@ mod tests {
             r.handle("register /m tcp 10.0.0.2 40000", "10.0.0.9", any),
             "registration name /m ip 10.0.0.2 port 40000 type tcp\r\n*** end of message\r\n"
         );
+    }
+
+    #[test]
+    fn bottle_mode_replies_are_yarpservers_byte_for_byte() {
+        // as yarpserver 3.5 on --socket 10100 answered, with `yarp read /alive` registered
+        let mut r = Registry::new("127.0.0.1", 10100);
+        r.handle("NAME_SERVER register /alive", "127.0.0.1", any);
+        assert_eq!(
+            r.handle("NAME_SERVER bot list", "127.0.0.1", any),
+            "ports (port (name \"/alive\") (ip \"127.0.0.1\") (port_number 10102) (carrier tcp)) \
+             (port (name \"/root\") (ip \"127.0.0.1\") (port_number 10100) (carrier tcp)) \
+             (port (name fallback) (ip \"224.2.1.1\") (port_number 10000) (carrier mcast))\r\n"
+        );
+        let alive = "port (name \"/alive\") (ip \"127.0.0.1\") (port_number 10102) (carrier tcp)\r\n";
+        assert_eq!(r.handle("bot query /alive", "127.0.0.1", any), alive);
+        assert_eq!(r.handle("bot query \"/alive\"", "127.0.0.1", any), alive);
+        assert_eq!(r.handle("bot query /nobody", "127.0.0.1", any), "port (error -2 \"port not known\")\r\n");
+        // a prefix that is no name's parent lists nothing; the rest keep their old replies
+        assert_eq!(r.handle("bot list /al", "127.0.0.1", any), "ports\r\n");
+        assert_eq!(r.handle("NAME_SERVER bot gc", "127.0.0.1", any), format!("garbage collection done.\r\n{END}"));
+        assert_eq!(r.handle("bot bogus", "127.0.0.1", any), END);
+        assert_eq!(r.handle("bot", "127.0.0.1", any), END);
+        assert!(r.handle("bot help", "127.0.0.1", any).starts_with("\"+ help\" \"+ list [$prefix]\" "));
     }
 
     #[test]

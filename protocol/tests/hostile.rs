@@ -443,6 +443,8 @@ fn the_name_server_drops_hostile_peers_and_serves_on() {
         ("a line over 64 KiB", [b"NAME_SERVER query /".to_vec(), vec![b'x'; 70_000], b"\n".to_vec()].concat()),
         ("a YARP tcp connection header", [&Carrier::Tcp.header()[..], &3i32.to_le_bytes(), b"/x\0"].concat()),
         ("an HTTP request", b"GET / HTTP/1.1\r\n\r\n".to_vec()),
+        ("data on a text port connection that is not UTF-8", b"CONNACK /x\r\nd\r\nquery /\xff\r\n".to_vec()),
+        ("a line over 64 KiB on a text port connection", [b"CONNECT /x\r\nd\r\n".to_vec(), vec![b'x'; 70_000], b"\r\n".to_vec()].concat()),
     ];
     for (what, bytes) in &cases {
         assert!(dropped_after(server.addr, bytes, Duration::from_secs(10)), "the name server kept a peer that sent {what}");

@@ -81,7 +81,8 @@ pub enum YarpCommand {
     #[command(name = "latency-test")]
     LatencyTest(LatencyArgs),
     /// Run a name server in place of yarpserver: real YARP 3 programs and mimic's ports
-    /// register, query, list and unregister their names with it. A name registered
+    /// register, query, list and unregister their names with it, and `yarp clean`
+    /// removes the names nothing answers at any more. A name registered
     /// again replaces the old entry (a program restarted after a crash), as yarpserver
     /// does. Runs until Ctrl-C or SIGTERM.
     Server {

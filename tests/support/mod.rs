@@ -145,6 +145,11 @@ impl Yarp {
         String::from_utf8_lossy(&wait_output(child, limit)).into_owned()
     }
 
+    /// What the name server has written to its log so far.
+    pub fn server_log(&self) -> String {
+        std::fs::read_to_string(self.config.path().join("yarpserver.log")).unwrap_or_default()
+    }
+
     /// Kills the program started last by [`Yarp::spawn`].
     pub fn stop_last(&mut self) {
         if self.children.len() > 1 {
@@ -159,7 +164,7 @@ impl Yarp {
     /// registers a name a moment before it listens).
     pub fn wait_for(&self, name: &str) {
         if !self.wait(&[name]) {
-            let log = std::fs::read_to_string(self.config.path().join("yarpserver.log")).unwrap_or_default();
+            let log = self.server_log();
             panic!("{name} never came up (yarpserver gone?); yarpserver said:\n{log}");
         }
     }
