@@ -46,6 +46,11 @@ fn real_yarp_programs_work_with_mimics_name_server_alone() {
     assert!(list.contains("registration name /root ip 127.0.0.1") && list.contains("registration name /yr ip 127.0.0.1"), "{list}");
     let query = y.run("yarp", &["name", "query", "/yr"], "");
     assert!(query.contains("registration name /yr ip 127.0.0.1 port "), "{query}");
+    let help = y.run("yarp", &["name", "help"], "");
+    assert!(help.contains("\n  (if you want a field set automatically, write '...')"), "{help}");
+    // yarp check asks /root for its version in a port's admin message first
+    let check = y.run("yarp", &["check"], "");
+    assert!(check.contains("*** YARP seems okay!") && !check.contains("NO NAME SERVER"), "{check}");
     // yarp connect / disconnect between a writer and the reader
     let writer = y.spawn("yarp", &["write", "/yw2"]);
     let mut stdin = writer.stdin.take().expect("stdin");

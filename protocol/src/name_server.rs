@@ -20,6 +20,8 @@ use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
 use tokio::net::{TcpListener, TcpStream};
 use tokio_util::codec::{FramedRead, LinesCodec, LinesCodecError};
 
+use crate::admin::{self, AdminRequest};
+use crate::bottle::Bottle;
 use crate::crowd::{Crowd, Seat};
 use crate::port::{NOT_UNDERSTOOD, TEXT_HELP};
 use crate::registry::Registry;
@@ -160,7 +162,7 @@ async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mute
         return Ok(());
     };
     // a port's text commands: `d` and a line of data for the name server, `D` the
-    // same without a reply, `a` and an admin line (answered empty, as yarpserver does)
+    // same without a reply, `a` and an admin line
     let Some(sender) = lines.next().await? else { return Ok(()) };
     reply(&mut write, &format!("Welcome {sender}\r\n")).await?;
     while let Some(command) = lines.next().await? {
@@ -170,7 +172,7 @@ async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mute
                 match c {
                     'd' => answer(&data)?,
                     'D' => answer(&data).map(|_| String::new())?,
-                    _ => "\r\n".to_string(),
+                    _ => answer_admin(&data),
                 }
             }
             Some('q') => String::new(),
@@ -186,6 +188,21 @@ async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mute
         }
     }
     Ok(())
+}
+
+/// An admin message to `/root`, as a port answers it: its version (which `yarp
+/// check` and `yarp exists` ask for) and help; it has no connections to list,
+/// and makes none.
+fn answer_admin(data: &str) -> String {
+    let cmd = crate::text::from_text(data).unwrap_or_default();
+    let reply = match AdminRequest::parse(&cmd) {
+        AdminRequest::Help => admin::help_reply(),
+        AdminRequest::Version => admin::version_reply(),
+        AdminRequest::ListIn(_) | AdminRequest::ListOut(_) => Bottle::default(),
+        AdminRequest::Add { .. } | AdminRequest::Del { .. } => admin::status_reply(false, "/root, the name server, makes no connections"),
+        AdminRequest::Unknown => admin::unknown_reply(),
+    };
+    format!("{}\r\n", crate::text::to_text(&reply))
 }
 
 /// A connection's lines, within [`IDLE`] each, each one marking the connection busy.

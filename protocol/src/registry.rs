@@ -258,7 +258,7 @@ const HELP: &str = "Here are some ways to use the name server:\r\n\
 + list [$prefix]\r\n\
 + register $portname\r\n\
 + register $portname $carrier $ipAddress $portNumber\r\n\
-  (if you want a field set automatically, write '...')\r\n\
+\x20 (if you want a field set automatically, write '...')\r\n\
 + unregister $portname\r\n\
 + query $portname\r\n\
 + set $portname $property $value\r\n\
