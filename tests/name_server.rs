@@ -118,15 +118,35 @@ fn yarp_clean_removes_the_name_a_killed_program_left_and_keeps_the_living() {
 }
 
 #[test]
+fn a_name_whose_program_was_killed_is_forgotten_when_asked_for_not_handed_out() {
+    let mut y = Yarp::start_mimic();
+    for name in ["/alive", "/gone"] {
+        drop(y.spawn("yarp", &["read", name]).stdout.take());
+        y.wait_for(name);
+    }
+    y.stop_last();
+    // names younger than this are handed out untried (a program registers, then listens)
+    std::thread::sleep(mimic_protocol::name_server::PROBE_AFTER + Duration::from_millis(200));
+    let gone = y.run("yarp", &["name", "query", "/gone"], "");
+    assert!(!gone.contains("registration name /gone"), "{gone}");
+    let alive = y.run("yarp", &["name", "query", "/alive"], "");
+    assert!(alive.contains("registration name /alive ip 127.0.0.1 port "), "{alive}");
+    let list = y.run("yarp", &["name", "list"], "");
+    assert!(list.contains("/alive") && !list.contains("/gone"), "{list}");
+    let log = y.server_log();
+    assert!(log.contains("forgot /gone at tcp://127.0.0.1:") && !log.contains("forgot /alive"), "{log}");
+}
+
+#[test]
 fn a_name_left_by_a_killed_program_is_reused() {
     let mut y = Yarp::start_mimic();
     let reader = y.spawn("yarp", &["read", "/phoenix"]);
     drop(reader.stdout.take());
     y.wait_for("/phoenix");
-    // SIGKILL: no unregister, the entry stays behind
+    // SIGKILL: no unregister, the entry stays behind (a list hands out no name, so tries none)
     y.stop_last();
     let rt = runtime();
-    assert!(rt.block_on(y.ns.query("/phoenix")).is_ok(), "the dead program's entry is still there");
+    assert!(rt.block_on(y.ns.list()).expect("list").iter().any(|c| c.name == "/phoenix"), "the dead program's entry is still there");
     let again = y.spawn("yarp", &["read", "/phoenix"]);
     let got = lines(again.stdout.take().expect("stdout"));
     y.wait_for("/phoenix");

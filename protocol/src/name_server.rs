@@ -1,7 +1,9 @@
 //! A name server on a socket, in place of `yarpserver`: YARP's text protocol, one
 //! `NAME_SERVER <command>` line after another (what YARP 3 programs and mimic's
 //! own ports send), each answered by [`Registry::handle`]; and the same commands
-//! as data on a text port connection to `/root` (what `yarp clean` sends).
+//! as data on a text port connection to `/root` (what `yarp clean` sends). A
+//! name a `query` is about to hand out is tried first: one whose address
+//! refuses connections (its program killed) is forgotten, not handed out.
 //!
 //! A peer that sends something else, a line over 64 KiB or text that is not
 //! UTF-8 is dropped and counted; a peer silent for a minute is closed; a panic
@@ -34,6 +36,11 @@ pub const MAX_LINE: usize = 64 << 10;
 pub const MAX_CONNECTIONS: usize = 256;
 /// How long a connection may stay silent.
 pub const IDLE: Duration = Duration::from_secs(60);
+/// A name is tried before a `query` hands it out once it is this old: YARP
+/// registers a name a moment before it listens on it.
+pub const PROBE_AFTER: Duration = Duration::from_secs(3);
+/// How long that try may take; a host that does not answer keeps its names.
+pub const PROBE_TIMEOUT: Duration = Duration::from_millis(500);
 /// How long a reply may take to be written: a peer that asks and never reads
 /// would hold the reply's memory and a connection for good.
 pub const WRITE_LIMIT: Duration = Duration::from_secs(10);
@@ -139,13 +146,7 @@ async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mute
     };
     let mut lines = Lines { lines: FramedRead::new(read, LinesCodec::new_with_max_length(MAX_LINE)), peer, seat };
     let remote = peer.ip().to_string();
-    let answer = |line: &str| {
-        stats.commands.fetch_add(1, Ordering::Relaxed);
-        match registry.lock() {
-            Ok(mut r) => Ok(r.handle(line, &remote, port_free)),
-            Err(_) => Err("the registry is poisoned".to_string()),
-        }
-    };
+    let ask = |line: String| answer(line, registry, stats, &remote);
     let Some(carrier) = port else {
         let mut first = true;
         while let Some(line) = lines.next().await? {
@@ -157,7 +158,7 @@ async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mute
                 let shown: String = line.chars().take(40).collect();
                 return Err(format!("{shown:?} is not a name server command (NAME_SERVER ...)"));
             }
-            reply(&mut write, &answer(&line)?).await?;
+            reply(&mut write, &ask(line).await?).await?;
         }
         return Ok(());
     };
@@ -170,8 +171,8 @@ async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mute
             Some(c @ ('d' | 'D' | 'a')) => {
                 let Some(data) = lines.next().await? else { break };
                 match c {
-                    'd' => answer(&data)?,
-                    'D' => answer(&data).map(|_| String::new())?,
+                    'd' => ask(data).await?,
+                    'D' => ask(data).await.map(|_| String::new())?,
                     _ => answer_admin(&data),
                 }
             }
@@ -188,6 +189,39 @@ async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mute
         }
     }
     Ok(())
+}
+
+/// Answers one command; a name it is about to hand out is tried first, and one
+/// whose address refuses connections is forgotten rather than handed out.
+async fn answer(line: String, registry: &Mutex<Registry>, stats: &ServerStats, remote: &str) -> Result<String, String> {
+    stats.commands.fetch_add(1, Ordering::Relaxed);
+    let poisoned = |_| "the registry is poisoned".to_string();
+    let probe = registry.lock().map_err(poisoned)?.to_probe(&line, PROBE_AFTER);
+    if let Some(p) = probe {
+        if refused(&p.host, p.port).await {
+            registry.lock().map_err(poisoned)?.forget_stale(&p);
+        }
+    }
+    Ok(registry.lock().map_err(poisoned)?.handle(&line, remote, port_free))
+}
+
+/// Whether `host:port` refused a connection outright: nothing listens there. A
+/// host that does not answer within [`PROBE_TIMEOUT`], or a name that is not an
+/// address, may still be there.
+async fn refused(host: &str, port: u16) -> bool {
+    let Some(ip) = address(host) else { return false };
+    match tokio::time::timeout(PROBE_TIMEOUT, TcpStream::connect((ip, port))).await {
+        Ok(Err(e)) => e.kind() == std::io::ErrorKind::ConnectionRefused,
+        _ => false,
+    }
+}
+
+/// An address written as YARP writes one, `localhost` included.
+fn address(host: &str) -> Option<IpAddr> {
+    match host {
+        "localhost" => Some(IpAddr::from([127, 0, 0, 1])),
+        h => h.parse().ok(),
+    }
 }
 
 /// An admin message to `/root`, as a port answers it: its version (which `yarp
@@ -252,13 +286,7 @@ fn silent(peer: SocketAddr) -> Result<(), String> {
 /// Whether nothing listens on `port` of `host`, when `host` is this machine's;
 /// a host elsewhere is its own business.
 fn port_free(host: &str, port: u16) -> bool {
-    let ip: IpAddr = match host {
-        "localhost" => IpAddr::from([127, 0, 0, 1]),
-        h => match h.parse() {
-            Ok(ip) => ip,
-            Err(_) => return true,
-        },
-    };
+    let Some(ip) = address(host) else { return true };
     match std::net::TcpListener::bind((ip, port)) {
         Ok(_) => true,
         Err(e) => e.kind() != std::io::ErrorKind::AddrInUse,

@@ -8,6 +8,7 @@
 //! how a program restarted after a crash gets its name back.
 
 use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
 
 use crate::bottle::{Bottle, Value};
 
@@ -44,6 +45,17 @@ pub struct Entry {
     pub port: u16,
     pub carrier: String,
     pub properties: BTreeMap<String, Vec<String>>,
+    /// When it was registered.
+    pub since: Instant,
+}
+
+/// An entry a `query` is about to hand out, to be tried first (see [`Registry::to_probe`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Probe {
+    pub name: String,
+    pub host: String,
+    pub port: u16,
+    since: Instant,
 }
 
 #[derive(Clone, Debug)]
@@ -60,7 +72,13 @@ impl Registry {
     /// fallback entry beside it.
     pub fn new(host: &str, port: u16) -> Self {
         let mut entries = BTreeMap::new();
-        let entry = |host: &str, port: u16, carrier: &str| Entry { host: host.into(), port, carrier: carrier.into(), properties: BTreeMap::new() };
+        let entry = |host: &str, port: u16, carrier: &str| Entry {
+            host: host.into(),
+            port,
+            carrier: carrier.into(),
+            properties: BTreeMap::new(),
+            since: Instant::now(),
+        };
         entries.insert("/root".to_string(), entry(host, port, "tcp"));
         entries.insert("fallback".to_string(), entry("224.2.1.1", 10000, "mcast"));
         Registry { entries, first_free: port.saturating_add(2), made_up: 0 }
@@ -76,6 +94,35 @@ impl Registry {
 
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
+    }
+
+    /// The entry `line` queries (`query /x`, `bot query /x`), when it is worth
+    /// trying before it is handed out: a tcp one (not `/root`) registered at least
+    /// `older_than` ago, so that a program between registering its name and
+    /// listening on it is not taken for gone.
+    pub fn to_probe(&self, line: &str, older_than: Duration) -> Option<Probe> {
+        let words = words(line)?;
+        let mut words = words.iter().map(String::as_str).skip_while(|w| *w == "NAME_SERVER" || *w == "bot");
+        let (Some("query"), Some(name)) = (words.next(), words.next()) else { return None };
+        let e = self.entries.get(name)?;
+        let tcp = matches!(e.carrier.as_str(), "tcp" | "fast_tcp" | "text" | "text_ack");
+        (tcp && name != "/root" && e.since.elapsed() >= older_than).then(|| Probe {
+            name: name.to_string(),
+            host: e.host.clone(),
+            port: e.port,
+            since: e.since,
+        })
+    }
+
+    /// Forgets the entry `probe` tried and found nothing listening at, unless it
+    /// has been registered again since. True when it was forgotten.
+    pub fn forget_stale(&mut self, probe: &Probe) -> bool {
+        let same = self.entries.get(&probe.name).is_some_and(|e| e.since == probe.since && e.host == probe.host && e.port == probe.port);
+        if same {
+            self.entries.remove(&probe.name);
+            tracing::info!("name server: forgot {} at tcp://{}:{}: nothing listens there (its program is gone)", probe.name, probe.host, probe.port);
+        }
+        same
     }
 
     /// Answers one command line (`NAME_SERVER query /x`, or without the prefix)
@@ -168,7 +215,7 @@ impl Registry {
             },
         };
         tracing::info!("name server: registered {name} at {carrier}://{host}:{port}");
-        self.entries.insert(name.clone(), Entry { host, port, carrier, properties: BTreeMap::new() });
+        self.entries.insert(name.clone(), Entry { host, port, carrier, properties: BTreeMap::new(), since: Instant::now() });
         self.query(&name)
     }
 
@@ -352,6 +399,29 @@ mod tests {
         assert_eq!(r.handle("bot bogus", "127.0.0.1", any), END);
         assert_eq!(r.handle("bot", "127.0.0.1", any), END);
         assert!(r.handle("bot help", "127.0.0.1", any).starts_with("\"+ help\" \"+ list [$prefix]\" "));
+    }
+
+    #[test]
+    fn only_a_tcp_name_old_enough_is_tried_and_only_that_registration_forgotten() {
+        let mut r = Registry::new("127.0.0.1", 10100);
+        r.handle("register /x tcp 127.0.0.1 5000", "127.0.0.1", any);
+        r.handle("register /m mcast 224.0.0.9 5001", "127.0.0.1", any);
+        let now = Duration::ZERO;
+        let probe = r.to_probe("NAME_SERVER query /x", now).expect("an old enough tcp name");
+        assert_eq!((probe.name.as_str(), probe.host.as_str(), probe.port), ("/x", "127.0.0.1", 5000));
+        assert_eq!(r.to_probe("NAME_SERVER bot query /x", now), Some(probe.clone()));
+        // too young, not a query, not tcp, the server itself, unknown
+        assert_eq!(r.to_probe("query /x", Duration::from_secs(3600)), None);
+        for line in ["list", "unregister /x", "query /m", "query /root", "query /nobody", "query"] {
+            assert_eq!(r.to_probe(line, now), None, "{line}");
+        }
+        // registered again between the try and its answer: the new registration stays
+        r.handle("register /x tcp 127.0.0.1 5000", "127.0.0.1", any);
+        assert!(!r.forget_stale(&probe));
+        assert!(r.get("/x").is_some());
+        let again = r.to_probe("query /x", now).expect("tried again");
+        assert!(r.forget_stale(&again));
+        assert_eq!(r.handle("query /x", "127.0.0.1", any), END);
     }
 
     #[test]
