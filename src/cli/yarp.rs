@@ -84,7 +84,8 @@ pub enum YarpCommand {
     /// register, query, list and unregister their names with it, and `yarp clean`
     /// removes the names nothing answers at any more. A name registered
     /// again replaces the old entry (a program restarted after a crash), as yarpserver
-    /// does. Runs until Ctrl-C or SIGTERM.
+    /// does; a name whose address refuses connections when it is asked for (its
+    /// program killed) is forgotten rather than handed out. Runs until Ctrl-C or SIGTERM.
     Server {
         /// The address to listen on and to give out as /root's; another host reaches
         /// the server only on an address of an interface it can route to.
