@@ -47,6 +47,8 @@ pub struct Entry {
     pub properties: BTreeMap<String, Vec<String>>,
     /// When it was registered.
     pub since: Instant,
+    /// When a query last had its address tried.
+    tried: Option<Instant>,
 }
 
 /// An entry a `query` is about to hand out, to be tried first (see [`Registry::to_probe`]).
@@ -78,6 +80,7 @@ impl Registry {
             carrier: carrier.into(),
             properties: BTreeMap::new(),
             since: Instant::now(),
+            tried: None,
         };
         entries.insert("/root".to_string(), entry(host, port, "tcp"));
         entries.insert("fallback".to_string(), entry("224.2.1.1", 10000, "mcast"));
@@ -99,19 +102,20 @@ impl Registry {
     /// The entry `line` queries (`query /x`, `bot query /x`), when it is worth
     /// trying before it is handed out: a tcp one (not `/root`) registered at least
     /// `older_than` ago, so that a program between registering its name and
-    /// listening on it is not taken for gone.
-    pub fn to_probe(&self, line: &str, older_than: Duration) -> Option<Probe> {
+    /// listening on it is not taken for gone, and not tried in the last `older_than`
+    /// either, so that queries cannot make the server knock on an address at will.
+    pub fn to_probe(&mut self, line: &str, older_than: Duration) -> Option<Probe> {
         let words = words(line)?;
         let mut words = words.iter().map(String::as_str).skip_while(|w| *w == "NAME_SERVER" || *w == "bot");
         let (Some("query"), Some(name)) = (words.next(), words.next()) else { return None };
-        let e = self.entries.get(name)?;
+        let e = self.entries.get_mut(name)?;
         let tcp = matches!(e.carrier.as_str(), "tcp" | "fast_tcp" | "text" | "text_ack");
-        (tcp && name != "/root" && e.since.elapsed() >= older_than).then(|| Probe {
-            name: name.to_string(),
-            host: e.host.clone(),
-            port: e.port,
-            since: e.since,
-        })
+        let old = |t: Instant| t.elapsed() >= older_than;
+        if !tcp || name == "/root" || !old(e.since) || !e.tried.is_none_or(old) {
+            return None;
+        }
+        e.tried = Some(Instant::now());
+        Some(Probe { name: name.to_string(), host: e.host.clone(), port: e.port, since: e.since })
     }
 
     /// Forgets the entry `probe` tried and found nothing listening at, unless it
@@ -215,7 +219,7 @@ impl Registry {
             },
         };
         tracing::info!("name server: registered {name} at {carrier}://{host}:{port}");
-        self.entries.insert(name.clone(), Entry { host, port, carrier, properties: BTreeMap::new(), since: Instant::now() });
+        self.entries.insert(name.clone(), Entry { host, port, carrier, properties: BTreeMap::new(), since: Instant::now(), tried: None });
         self.query(&name)
     }
 
@@ -409,9 +413,15 @@ mod tests {
         let now = Duration::ZERO;
         let probe = r.to_probe("NAME_SERVER query /x", now).expect("an old enough tcp name");
         assert_eq!((probe.name.as_str(), probe.host.as_str(), probe.port), ("/x", "127.0.0.1", 5000));
-        assert_eq!(r.to_probe("NAME_SERVER bot query /x", now), Some(probe.clone()));
-        // too young, not a query, not tcp, the server itself, unknown
+        // too young, or tried too lately; not a query, not tcp, the server itself, unknown
         assert_eq!(r.to_probe("query /x", Duration::from_secs(3600)), None);
+        r.handle("register /y tcp 127.0.0.1 5002", "127.0.0.1", any);
+        std::thread::sleep(Duration::from_millis(250));
+        let every = Duration::from_millis(200);
+        assert!(r.to_probe("bot query /y", every).is_some());
+        assert_eq!(r.to_probe("query /y", every), None);
+        std::thread::sleep(Duration::from_millis(250));
+        assert!(r.to_probe("query /y", every).is_some());
         for line in ["list", "unregister /x", "query /m", "query /root", "query /nobody", "query"] {
             assert_eq!(r.to_probe(line, now), None, "{line}");
         }
