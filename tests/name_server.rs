@@ -138,6 +138,25 @@ fn a_name_whose_program_was_killed_is_forgotten_when_asked_for_not_handed_out() 
 }
 
 #[test]
+fn a_name_whose_port_number_another_program_holds_now_is_forgotten_when_asked_for() {
+    let mut y = Yarp::start_mimic();
+    drop(y.spawn("yarp", &["read", "/new"]).stdout.take());
+    y.wait_for("/new");
+    let rt = runtime();
+    let new = rt.block_on(y.ns.query("/new")).expect("query");
+    // what a killed program leaves once its port number has gone to another program
+    let old = y.run("yarp", &["name", "register", "/old", "tcp", "127.0.0.1", &new.port.to_string()], "");
+    assert!(old.contains(&format!("registration name /old ip 127.0.0.1 port {} type tcp", new.port)), "{old}");
+    std::thread::sleep(mimic_protocol::name_server::PROBE_AFTER + Duration::from_millis(200));
+    let old = y.run("yarp", &["name", "query", "/old"], "");
+    assert!(!old.contains("registration name /old"), "{old}");
+    let list = y.run("yarp", &["name", "list"], "");
+    assert!(list.contains("registration name /new ") && !list.contains("/old"), "{list}");
+    let log = y.server_log();
+    assert!(log.contains(&format!("forgot /old at tcp://127.0.0.1:{}: /new answers there", new.port)), "{log}");
+}
+
+#[test]
 fn a_name_left_by_a_killed_program_is_reused() {
     let mut y = Yarp::start_mimic();
     let reader = y.spawn("yarp", &["read", "/phoenix"]);

@@ -3,7 +3,8 @@
 //! own ports send), each answered by [`Registry::handle`]; and the same commands
 //! as data on a text port connection to `/root` (what `yarp clean` sends). A
 //! name a `query` is about to hand out is tried first: one whose address
-//! refuses connections (its program killed) is forgotten, not handed out.
+//! refuses connections (its program killed), or that shares its address with
+//! another name and is not the port answering there, is forgotten, not handed out.
 //!
 //! A peer that sends something else, a line over 64 KiB or text that is not
 //! UTF-8 is dropped and counted; a peer silent for a minute is closed; a panic
@@ -26,7 +27,7 @@ use crate::admin::{self, AdminRequest};
 use crate::bottle::Bottle;
 use crate::crowd::{Crowd, Seat};
 use crate::port::{NOT_UNDERSTOOD, TEXT_HELP};
-use crate::registry::Registry;
+use crate::registry::{Probe, Registry};
 use crate::wire::Carrier;
 
 /// Longest command line.
@@ -192,28 +193,70 @@ async fn serve(stream: TcpStream, peer: SocketAddr, seat: &Seat, registry: &Mute
 }
 
 /// Answers one command; a name it is about to hand out is tried first, and one
-/// whose address refuses connections is forgotten rather than handed out.
+/// whose address refuses connections, or is another port's now, is forgotten
+/// rather than handed out.
 async fn answer(line: String, registry: &Mutex<Registry>, stats: &ServerStats, remote: &str) -> Result<String, String> {
     stats.commands.fetch_add(1, Ordering::Relaxed);
     let poisoned = |_| "the registry is poisoned".to_string();
     let probe = registry.lock().map_err(poisoned)?.to_probe(&line, PROBE_AFTER);
     if let Some(p) = probe {
-        if refused(&p.host, p.port).await {
-            registry.lock().map_err(poisoned)?.forget_stale(&p);
+        let why = match try_address(&p).await {
+            Found::Nothing => Some("nothing listens there (its program is gone)".to_string()),
+            Found::Other(other) => Some(format!("{other} answers there (the port number has changed hands)")),
+            Found::Unsure => None,
+        };
+        if let Some(why) = why {
+            registry.lock().map_err(poisoned)?.forget_stale(&p, &why);
         }
     }
     Ok(registry.lock().map_err(poisoned)?.handle(&line, remote, port_free))
 }
 
-/// Whether `host:port` refused a connection outright: nothing listens there. A
-/// host that does not answer within [`PROBE_TIMEOUT`], or a name that is not an
-/// address, may still be there.
-async fn refused(host: &str, port: u16) -> bool {
-    let Some(ip) = address(host) else { return false };
-    match tokio::time::timeout(PROBE_TIMEOUT, TcpStream::connect((ip, port))).await {
-        Ok(Err(e)) => e.kind() == std::io::ErrorKind::ConnectionRefused,
-        _ => false,
-    }
+/// What trying a name's address found.
+#[derive(Debug, PartialEq)]
+enum Found {
+    /// Nothing listens there.
+    Nothing,
+    /// A port of another name answers there.
+    Other(String),
+    /// The port itself, or no clear answer: a host that does not answer within
+    /// [`PROBE_TIMEOUT`], a host that is no address, a server that is no YARP port.
+    Unsure,
+}
+
+/// Connects to a name's address, and when another name has the same address,
+/// asks the port there for its name, as `yarp ping` does: a text connection and
+/// `*`, which a YARP port answers `This is NAME at ADDRESS` first. (Asking every
+/// time would tell every number that changed hands, but YARP programs log each
+/// such connection, and a bare one they do not.)
+async fn try_address(p: &Probe) -> Found {
+    let Some(ip) = address(&p.host) else { return Found::Unsure };
+    let ask = async {
+        let mut stream = match TcpStream::connect((ip, p.port)).await {
+            Ok(s) => s,
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => return Found::Nothing,
+            Err(_) => return Found::Unsure,
+        };
+        if !p.shared || stream.write_all(b"CONNACK /root\r\n*\r\n").await.is_err() {
+            return Found::Unsure;
+        }
+        let mut found = Found::Unsure;
+        let mut lines = FramedRead::new(stream, LinesCodec::new_with_max_length(4096));
+        // to the acknowledgement, so that the port does not see its reply cut off
+        while let Some(Ok(line)) = lines.next().await {
+            let line = line.trim_end_matches('\r');
+            if let Some((name, _)) = line.strip_prefix("This is ").and_then(|l| l.rsplit_once(" at ")) {
+                if name != p.name {
+                    found = Found::Other(name.to_string());
+                }
+            }
+            if line == "<ACK>" {
+                break;
+            }
+        }
+        found
+    };
+    tokio::time::timeout(PROBE_TIMEOUT, ask).await.unwrap_or(Found::Unsure)
 }
 
 /// An address written as YARP writes one, `localhost` included.

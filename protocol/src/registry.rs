@@ -57,6 +57,8 @@ pub struct Probe {
     pub name: String,
     pub host: String,
     pub port: u16,
+    /// Another entry names the same address: which of them listens there is asked.
+    pub shared: bool,
     since: Instant,
 }
 
@@ -115,16 +117,18 @@ impl Registry {
             return None;
         }
         e.tried = Some(Instant::now());
-        Some(Probe { name: name.to_string(), host: e.host.clone(), port: e.port, since: e.since })
+        let probe = Probe { name: name.to_string(), host: e.host.clone(), port: e.port, shared: false, since: e.since };
+        let shared = self.entries.iter().any(|(n, o)| *n != probe.name && o.port == probe.port && o.host == probe.host);
+        Some(Probe { shared, ..probe })
     }
 
-    /// Forgets the entry `probe` tried and found nothing listening at, unless it
-    /// has been registered again since. True when it was forgotten.
-    pub fn forget_stale(&mut self, probe: &Probe) -> bool {
+    /// Forgets the entry `probe` tried and found gone (`why`), unless it has been
+    /// registered again since. True when it was forgotten.
+    pub fn forget_stale(&mut self, probe: &Probe, why: &str) -> bool {
         let same = self.entries.get(&probe.name).is_some_and(|e| e.since == probe.since && e.host == probe.host && e.port == probe.port);
         if same {
             self.entries.remove(&probe.name);
-            tracing::info!("name server: forgot {} at tcp://{}:{}: nothing listens there (its program is gone)", probe.name, probe.host, probe.port);
+            tracing::info!("name server: forgot {} at tcp://{}:{}: {why}", probe.name, probe.host, probe.port);
         }
         same
     }
@@ -412,7 +416,11 @@ mod tests {
         r.handle("register /m mcast 224.0.0.9 5001", "127.0.0.1", any);
         let now = Duration::ZERO;
         let probe = r.to_probe("NAME_SERVER query /x", now).expect("an old enough tcp name");
-        assert_eq!((probe.name.as_str(), probe.host.as_str(), probe.port), ("/x", "127.0.0.1", 5000));
+        assert_eq!((probe.name.as_str(), probe.host.as_str(), probe.port, probe.shared), ("/x", "127.0.0.1", 5000, false));
+        // a second name at the same address makes the try ask the port its name
+        r.handle("register /x2 tcp 127.0.0.1 5000", "127.0.0.1", any);
+        assert!(r.to_probe("query /x", now).expect("tried").shared);
+        r.handle("unregister /x2", "127.0.0.1", any);
         // too young, or tried too lately; not a query, not tcp, the server itself, unknown
         assert_eq!(r.to_probe("query /x", Duration::from_secs(3600)), None);
         r.handle("register /y tcp 127.0.0.1 5002", "127.0.0.1", any);
@@ -427,10 +435,10 @@ mod tests {
         }
         // registered again between the try and its answer: the new registration stays
         r.handle("register /x tcp 127.0.0.1 5000", "127.0.0.1", any);
-        assert!(!r.forget_stale(&probe));
+        assert!(!r.forget_stale(&probe, "gone"));
         assert!(r.get("/x").is_some());
         let again = r.to_probe("query /x", now).expect("tried again");
-        assert!(r.forget_stale(&again));
+        assert!(r.forget_stale(&again, "gone"));
         assert_eq!(r.handle("query /x", "127.0.0.1", any), END);
     }
 
