@@ -383,12 +383,19 @@ fn yarp_floor(rt: &tokio::runtime::Runtime, prefix: &std::path::Path, ns: &NameS
     // busy machine), where it otherwise takes about a second: each try is bounded,
     // and a fresh server and client try again.
     const TRIES: usize = 3;
+    let log = dir.join(format!("floor_{bytes}.txt"));
     let mut finished = false;
     for attempt in 1..=TRIES {
+        let _ = std::fs::remove_file(&log);
         let mut server = yarp().args(["latency-test", "--server"]).spawn().map_err(|e| format!("{}: {e}", prefix.join("bin/yarp").display()))?;
-        // the client gives up at once if the server's port is not yet registered
+        // the client gives up at once if the server's port is not yet registered, or
+        // registered and not yet listening (YARP registers a name a moment before)
+        let listening = || {
+            let addr = rt.block_on(ns.query("/latencyTest/server")).ok().and_then(|c| c.socket_addr());
+            addr.is_some_and(|a| std::net::TcpStream::connect_timeout(&a, Duration::from_secs(1)).is_ok())
+        };
         let up = Instant::now() + Duration::from_secs(20);
-        while rt.block_on(ns.query("/latencyTest/server")).is_err() && Instant::now() < up {
+        while !listening() && Instant::now() < up {
             std::thread::sleep(Duration::from_millis(50));
         }
         // the client exits with -1 after --customtest; what it logged is what counts
@@ -401,7 +408,8 @@ fn yarp_floor(rt: &tokio::runtime::Runtime, prefix: &std::path::Path, ns: &NameS
             while client.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
                 std::thread::sleep(Duration::from_millis(100));
             }
-            finished = client.try_wait().ok().flatten().is_some();
+            // an exit with nothing logged (a client that found no server) is no run
+            finished = client.try_wait().ok().flatten().is_some() && std::fs::metadata(&log).is_ok_and(|m| m.len() > 0);
             let _ = client.kill();
             let _ = client.wait();
         }
@@ -414,13 +422,13 @@ fn yarp_floor(rt: &tokio::runtime::Runtime, prefix: &std::path::Path, ns: &NameS
         for name in ["/latencyTest/server", "/latencyTest/client"] {
             let _ = rt.block_on(ns.unregister(name));
         }
-        eprintln!("mimic-latency: real yarp latency-test did not finish {frames} round trips of {bytes} B in 20 s (try {attempt} of {TRIES})");
+        eprintln!("mimic-latency: real yarp latency-test did not log {frames} round trips of {bytes} B in 20 s (try {attempt} of {TRIES})");
     }
     if !finished {
         let _ = std::fs::remove_dir_all(&dir);
-        return Err(format!("real yarp latency-test did not finish {frames} round trips of {bytes} B in {TRIES} tries of 20 s"));
+        return Err(format!("real yarp latency-test did not log {frames} round trips of {bytes} B in {TRIES} tries of 20 s"));
     }
-    let file = dir.join(format!("floor_{bytes}.txt"));
+    let file = log;
     let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e} (did real yarp latency-test run?)", file.display()))?;
     let _ = std::fs::remove_dir_all(&dir);
     let mut half: Vec<f64> = text.lines().filter_map(|l| l.split_whitespace().next()?.parse::<f64>().ok()).map(|ms| ms * 500.0).collect();
