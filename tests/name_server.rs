@@ -125,8 +125,12 @@ fn a_name_whose_program_was_killed_is_forgotten_when_asked_for_not_handed_out() 
         y.wait_for(name);
     }
     y.stop_last();
+    let rt = runtime();
+    let (port, _inbox) = rt.block_on(Port::open("/m/closing", y.ns.clone(), opts())).expect("open a mimic port");
     // names younger than this are handed out untried (a program registers, then listens)
     std::thread::sleep(mimic_protocol::name_server::PROBE_AFTER + Duration::from_millis(200));
+    // a port that closes is still there when it asks whether the name is still its own
+    rt.block_on(port.close()).expect("close");
     let gone = y.run("yarp", &["name", "query", "/gone"], "");
     assert!(!gone.contains("registration name /gone"), "{gone}");
     let alive = y.run("yarp", &["name", "query", "/alive"], "");
@@ -135,6 +139,7 @@ fn a_name_whose_program_was_killed_is_forgotten_when_asked_for_not_handed_out() 
     assert!(list.contains("/alive") && !list.contains("/gone"), "{list}");
     let log = y.server_log();
     assert!(log.contains("forgot /gone at tcp://127.0.0.1:") && !log.contains("forgot /alive"), "{log}");
+    assert!(log.contains("unregistered /m/closing") && !log.contains("forgot /m/closing"), "{log}");
 }
 
 #[test]

@@ -320,8 +320,13 @@ impl Port {
     /// Unregisters the name and stops listening; output connections send what they
     /// have queued, are told to quit, and are waited for (a second at most each).
     pub async fn close(self) -> Result<(), PortError> {
-        self.accept.abort();
         self.keep.abort();
+        // the name only while it is still this port's: a program that took it over
+        // keeps it; asked while the port still listens, as a name server may try the
+        // address before it answers
+        let ours = self.shared.ns.query(&self.shared.name).await.ok().and_then(|c| c.socket_addr()) == Some(self.shared.addr);
+        let unregistered = if ours { self.shared.ns.unregister(&self.shared.name).await } else { Ok(()) };
+        self.accept.abort();
         let outputs: Vec<Output> = self.shared.outputs.lock().map(|mut o| o.drain(..).collect()).unwrap_or_default();
         for o in outputs {
             drop(o.queue);
@@ -329,13 +334,8 @@ impl Port {
                 let _ = tokio::time::timeout(Duration::from_secs(1), task).await;
             }
         }
-        // the name only while it is still this port's: a program that took it over keeps it
-        let ours = self.shared.ns.query(&self.shared.name).await.ok().and_then(|c| c.socket_addr()) == Some(self.shared.addr);
-        if ours {
-            self.shared.ns.unregister(&self.shared.name).await?;
-        }
         tracing::info!("port {} closed", self.shared.name);
-        Ok(())
+        Ok(unregistered?)
     }
 }
 
