@@ -99,14 +99,21 @@ fn yarpdev_images_reach_mimic_yarp_read_through_mimics_name_server() {
     assert!(image.starts_with("[mat] [rgb] (3 9216 8 64 48) {"), "{}", &image[..image.len().min(80)]);
 }
 
-#[test]
-fn yarp_clean_removes_the_name_a_killed_program_left_and_keeps_the_living() {
+/// mimic's name server with `yarp read` on `living` and on `killed`, the second
+/// killed with SIGKILL: its name left behind.
+fn one_living_one_killed(living: &str, killed: &str) -> Yarp {
     let mut y = Yarp::start_mimic();
-    for name in ["/alive", "/stale"] {
+    for name in [living, killed] {
         drop(y.spawn("yarp", &["read", name]).stdout.take());
         y.wait_for(name);
     }
     y.stop_last();
+    y
+}
+
+#[test]
+fn yarp_clean_removes_the_name_a_killed_program_left_and_keeps_the_living() {
+    let y = one_living_one_killed("/alive", "/stale");
     let clean = y.run("yarp", &["clean", "--timeout", "2"], "");
     // the list comes as a Bottle over a text port connection to /root
     assert!(clean.contains("got 4 ports"), "{clean}");
@@ -119,12 +126,7 @@ fn yarp_clean_removes_the_name_a_killed_program_left_and_keeps_the_living() {
 
 #[test]
 fn a_name_whose_program_was_killed_is_forgotten_when_asked_for_not_handed_out() {
-    let mut y = Yarp::start_mimic();
-    for name in ["/alive", "/gone"] {
-        drop(y.spawn("yarp", &["read", name]).stdout.take());
-        y.wait_for(name);
-    }
-    y.stop_last();
+    let y = one_living_one_killed("/alive", "/gone");
     let rt = runtime();
     let (port, _inbox) = rt.block_on(Port::open("/m/closing", y.ns.clone(), opts())).expect("open a mimic port");
     // names younger than this are handed out untried (a program registers, then listens)

@@ -213,7 +213,6 @@ async fn answer(line: String, registry: &Mutex<Registry>, stats: &ServerStats, r
 }
 
 /// What trying a name's address found.
-#[derive(Debug, PartialEq)]
 enum Found {
     /// Nothing listens there.
     Nothing,

@@ -428,12 +428,11 @@ fn yarp_floor(rt: &tokio::runtime::Runtime, prefix: &std::path::Path, ns: &NameS
         let _ = std::fs::remove_dir_all(&dir);
         return Err(format!("real yarp latency-test did not log {frames} round trips of {bytes} B in {TRIES} tries of 20 s"));
     }
-    let file = log;
-    let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e} (did real yarp latency-test run?)", file.display()))?;
+    let text = std::fs::read_to_string(&log).map_err(|e| format!("{}: {e} (did real yarp latency-test run?)", log.display()))?;
     let _ = std::fs::remove_dir_all(&dir);
     let mut half: Vec<f64> = text.lines().filter_map(|l| l.split_whitespace().next()?.parse::<f64>().ok()).map(|ms| ms * 500.0).collect();
     if half.is_empty() {
-        return Err(format!("{}: no round trip logged", file.display()));
+        return Err(format!("{}: no round trip logged", log.display()));
     }
     half.sort_by(f64::total_cmp);
     let at = |p: f64| half[((p * half.len() as f64).ceil() as usize).clamp(1, half.len()) - 1];
