@@ -32,6 +32,8 @@ pub struct Clouds<const D: usize> {
     starts: Vec<usize>,
     /// Real candidates of each stage (the rest of its chunk is padding).
     lens: Vec<usize>,
+    /// Stages filled so far.
+    filled: usize,
     /// No less than each stage's largest `|U - w|^2`, `w` its warped point.
     reach2: Vec<f64>,
     /// Lattice points along an axis of a 2-D cloud's box, at most.
@@ -49,6 +51,7 @@ impl<const D: usize> Default for Clouds<D> {
             len: 0,
             starts: vec![0],
             lens: Vec::new(),
+            filled: 0,
             reach2: Vec::new(),
             side: 0,
             offsets: [Vec::new(), Vec::new()],
@@ -77,7 +80,16 @@ pub fn check_size<const D: usize>(radius: f64, lattice: f64, stages: usize) -> R
 impl<const D: usize> Clouds<D> {
     /// Fills one cloud per warped point. Stage 0 is exactly `start`; a pinned stage
     /// (`pins` sorted by stage) is exactly its waypoint.
+    #[cfg(test)]
     pub fn build(&mut self, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], lattice: f64, radius: f64) -> Result<(), PlanError> {
+        self.begin(warped, lattice, radius)?;
+        self.extend(warped, start, pins, lattice, radius, warped.len());
+        Ok(())
+    }
+
+    /// Checks that clouds can be made for `warped`, and empties these for them;
+    /// [`Clouds::extend`] fills them.
+    pub fn begin(&mut self, warped: &[Point<D>], lattice: f64, radius: f64) -> Result<(), PlanError> {
         self.per_stage = check_size::<D>(radius, lattice, warped.len())?;
         const LIMIT: f64 = (1u64 << 52) as f64;
         let off = |v: f64| {
@@ -94,6 +106,7 @@ impl<const D: usize> Clouds<D> {
             return Err(PlanError::OffLattice { index, at: warped[index].iter().copied().collect(), lattice, farthest: None });
         }
         self.len = 0;
+        self.filled = 0;
         // written stage by stage (every entry): sized here, not pushed
         self.starts.resize(warped.len() + 1, 0);
         self.lens.resize(warped.len(), 0);
@@ -101,8 +114,17 @@ impl<const D: usize> Clouds<D> {
         if D == 2 {
             self.box_offsets(radius, lattice);
         }
-        fill::<D>(self, warped, start, pins, lattice, radius);
         Ok(())
+    }
+
+    /// Fills the stages after those filled so far, up to `to`, with the same
+    /// warped points and settings [`Clouds::begin`] was given.
+    pub fn extend(&mut self, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], lattice: f64, radius: f64, to: usize) {
+        let to = to.min(warped.len());
+        if to > self.filled {
+            fill::<D>(self, &warped[..to], self.filled, start, pins, lattice, radius);
+            self.filled = to;
+        }
     }
 
     /// The table of a 2-D box's offsets for `disc_avx512`: `side` steps an
@@ -246,8 +268,9 @@ impl<const D: usize> Clouds<D> {
         self.len
     }
 
+    /// Stages filled so far.
     pub fn stages(&self) -> usize {
-        self.lens.len()
+        self.filled
     }
 
     /// No less than the largest `|U - w|^2` of stage `l`'s candidates `U`, `w` its warped point.
@@ -282,15 +305,15 @@ fn span(c: f64, reach: f64, inv_h: f64) -> (f64, f64) {
     (((c - reach) * inv_h).ceil(), ((c + reach) * inv_h).floor())
 }
 
-/// The clouds of all stages: lattice points `h n` with `|h n - w| <= r`, each
+/// The clouds of stages `from..`: lattice points `h n` with `|h n - w| <= r`, each
 /// axis's range following from the radius the axes before it leave, so that no
 /// point is made and then rejected; the nearest lattice point when none is in.
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+popcnt", "x86_64+avx2+fma"))]
-fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], start: &Point<D>, pins: &[(usize, Point<D>)], h: f64, r: f64) {
+fn fill<const D: usize>(clouds: &mut Clouds<D>, warped: &[Point<D>], from: usize, start: &Point<D>, pins: &[(usize, Point<D>)], h: f64, r: f64) {
     let r2 = r * r;
     let inv_h = 1.0 / h;
     let mut pins = pins.iter().peekable();
-    for (l, w) in warped.iter().enumerate() {
+    for (l, w) in warped.iter().enumerate().skip(from) {
         while pins.peek().is_some_and(|p| p.0 < l) {
             pins.next();
         }

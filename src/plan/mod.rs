@@ -7,6 +7,7 @@ mod cloud;
 mod correspond;
 mod error;
 mod kernel;
+mod lazy_route;
 mod review;
 mod route;
 #[cfg(target_arch = "x86_64")]
@@ -27,9 +28,8 @@ pub use error::{Label, Num, PlanError, Unmet};
 pub use review::{review, Warning};
 pub use warp::{Control, KernelCache, Point, Warp, WarpKind, CONDITION_LIMIT};
 
-use cloud::Clouds;
+use lazy_route::LazyRoute;
 use multiversion::multiversion;
-use route::Router;
 
 /// What coordinates are measured in. Each has planner defaults of its own, so
 /// that settings sized for pixels never meet a path in metres.
@@ -323,9 +323,7 @@ pub struct Planner<const D: usize> {
     visit: Vec<Option<usize>>,
     missed: Vec<usize>,
     kernels: KernelCache<D>,
-    warped: Vec<Point<D>>,
-    clouds: Clouds<D>,
-    router: Router,
+    route: LazyRoute<D>,
 }
 
 /// Plans once with fresh working memory.
@@ -382,58 +380,63 @@ impl<const D: usize> Planner<D> {
         self.pin_of.resize(waypoints.len(), None);
         self.kernels.clear();
         let tol = params.tolerance();
-        let mut path = Vec::with_capacity(template.len());
         loop {
             let n = self.controls.len();
             if n > MAX_CONTROL_POINTS || n.saturating_mul(template.len()) > MAX_KERNEL_VALUES {
                 return Err(PlanError::TooManyControls { controls: n, points: template.len() });
             }
             let warp = Warp::fit(&self.controls, params.lambda)?;
-            warp.apply_cached(template, &mut self.kernels, &mut self.warped);
+            let warped = &mut self.route.warped;
+            warp.apply_cached(template, &mut self.kernels, warped);
             // one pass for the checks that follow (NaN leaves no mark on a box, so it has its own)
-            let finite = self.warped.iter().fold(true, |ok, w| ok & w.iter().fold(true, |o, v| o & v.is_finite()));
-            if let Some(i) = (!finite).then(|| self.warped.iter().position(|w| w.iter().any(|v| !v.is_finite()))).flatten() {
+            let finite = warped.iter().fold(true, |ok, w| ok & w.iter().fold(true, |o, v| o & v.is_finite()));
+            if let Some(i) = (!finite).then(|| warped.iter().position(|w| w.iter().any(|v| !v.is_finite()))).flatten() {
+                let values = warped[i].iter().copied().collect();
                 let (label, to) = self.farthest();
                 let what = format!("warped template point {i} (the control point mapped farthest out: {label}, to {to:?})");
-                return Err(PlanError::NonFinite { what, values: self.warped[i].iter().copied().collect() });
+                return Err(PlanError::NonFinite { what, values });
             }
-            let warped_box = bounds_of(&self.warped);
+            let warped_box = bounds_of(warped);
             check_scale(warped_box, &params)?;
-            self.clouds.build(&self.warped, &start, &self.pins, params.lattice, params.relax_radius).map_err(|e| match e {
+            self.route.begin(&start, &self.pins, params.lattice, params.relax_radius).map_err(|e| match e {
                 PlanError::OffLattice { index, at, lattice, .. } => PlanError::OffLattice { index, at, lattice, farthest: Some(self.farthest()) },
                 other => other,
             })?;
-            let cost = self.router.route(&self.clouds, &self.warped, &mut path);
-            check_near_warp(warped_box, &path, &start, waypoints, &params)?;
-
-            // the deepest point of a step inside an obstacle is pushed out, the path
-            // point nearest it pinned there, and all is planned again
-            let route = &path;
-            let deepest = (0..if obstacles.is_empty() { 0 } else { route.len() })
-                .flat_map(|i| {
-                    let (a, b) = (&route[i], &route[(i + 1).min(route.len() - 1)]);
-                    obstacles.iter().enumerate().map(move |(k, o)| (k, i, o.deepest_on(a, b)))
-                })
-                .filter(|d| d.2 .1 > 0.0)
-                .max_by(|a, b| a.2 .1.total_cmp(&b.2 .1));
-            if let Some((k, i, (q, depth))) = deepest {
-                tries[k] += 1;
-                let next = (i + 1).min(path.len() - 1);
-                let near = if (q - path[i]).norm() <= (q - path[next]).norm() { i } else { next };
-                let free = |l: usize| l > 0 && self.pins.iter().all(|p| p.0 != l);
-                let l = (0..path.len()).filter(|&l| free(l)).min_by_key(|&l| l.abs_diff(near));
-                let (Some(l), true) = (l, tries[k] <= TRIES_AN_OBSTACLE) else {
-                    return Err(PlanError::Blocked { obstacle: k, index: i, depth, tries: tries[k] - 1 });
-                };
-                let out = obstacles[k].push_out(&q, params.relax_radius + params.lattice, &(path[next] - path[i]));
-                let at = self.pins.partition_point(|p| p.0 < l);
-                self.pins.insert(at, (l, out));
-                self.controls.push(Control { from: template[l], to: out, label: Label::Obstacle(k) });
-                continue;
+            if !obstacles.is_empty() {
+                // the deepest point of a step inside an obstacle is pushed out, the path
+                // point nearest it pinned there, and all is planned again
+                let (path, _) = self.route.finish();
+                check_near_warp(warped_box, path, &start, waypoints, &params)?;
+                let deepest = (0..path.len())
+                    .flat_map(|i| {
+                        let (a, b) = (&path[i], &path[(i + 1).min(path.len() - 1)]);
+                        obstacles.iter().enumerate().map(move |(k, o)| (k, i, o.deepest_on(a, b)))
+                    })
+                    .filter(|d| d.2 .1 > 0.0)
+                    .max_by(|a, b| a.2 .1.total_cmp(&b.2 .1));
+                if let Some((k, i, (q, depth))) = deepest {
+                    tries[k] += 1;
+                    let next = (i + 1).min(path.len() - 1);
+                    let near = if (q - path[i]).norm() <= (q - path[next]).norm() { i } else { next };
+                    let free = |l: usize| l > 0 && self.pins.iter().all(|p| p.0 != l);
+                    let l = (0..path.len()).filter(|&l| free(l)).min_by_key(|&l| l.abs_diff(near));
+                    let (Some(l), true) = (l, tries[k] <= TRIES_AN_OBSTACLE) else {
+                        return Err(PlanError::Blocked { obstacle: k, index: i, depth, tries: tries[k] - 1 });
+                    };
+                    let out = obstacles[k].push_out(&q, params.relax_radius + params.lattice, &(path[next] - path[i]));
+                    let at = self.pins.partition_point(|p| p.0 < l);
+                    self.pins.insert(at, (l, out));
+                    self.controls.push(Control { from: template[l], to: out, label: Label::Obstacle(k) });
+                    continue;
+                }
             }
 
-            self.find_missed(&path, waypoints, tol);
+            // what follows reads the route only near the waypoints: it is relaxed as far as that takes
+            self.find_missed(waypoints, tol);
             if self.missed.is_empty() {
+                let (path, cost) = self.route.finish();
+                check_near_warp(warped_box, path, &start, waypoints, &params)?;
+                let path = self.route.take();
                 return Ok(Plan {
                     path,
                     warp: WarpSummary {
@@ -463,7 +466,7 @@ impl<const D: usize> Planner<D> {
                 let room = later.checked_sub(1).and_then(|n| (lo..hi).rev().filter(free).nth(n)).filter(|&r| (lo..r).any(|l| free(&l)));
                 let hi = room.unwrap_or(hi);
                 let asked = at.get(j).copied().flatten().filter(|&l| l >= lo && l < hi && self.pins.iter().all(|p| p.0 != l));
-                match asked.or_else(|| self.free_stage_nearest(template, &path, &waypoints[j], lo..hi)) {
+                match asked.or_else(|| self.free_stage_nearest(template, &waypoints[j], lo..hi)) {
                     Some(l) => {
                         let at = self.pins.partition_point(|p| p.0 < l);
                         self.pins.insert(at, (l, waypoints[j]));
@@ -475,11 +478,13 @@ impl<const D: usize> Planner<D> {
                     None => {}
                 }
             }
+            check_near_warp(warped_box, self.route.settled(), &start, waypoints, &params)?;
             if self.pins.len() == pinned_before {
+                let (path, _) = self.route.finish();
                 let unmet = self
                     .missed
                     .iter()
-                    .map(|&j| Unmet { index: j, point: waypoints[j].iter().copied().collect(), distance: distance_to_path(&path, &waypoints[j]) })
+                    .map(|&j| Unmet { index: j, point: waypoints[j].iter().copied().collect(), distance: distance_to_path(path, &waypoints[j]) })
                     .collect();
                 return Err(PlanError::UnmetWaypoints(unmet));
             }
@@ -494,16 +499,18 @@ impl<const D: usize> Planner<D> {
 
     /// The waypoints the path does not visit in their order: each must be passed
     /// (within `tol`, or at its pin) after the one before it.
-    fn find_missed(&mut self, path: &[Point<D>], waypoints: &[Point<D>], tol: f64) {
+    fn find_missed(&mut self, waypoints: &[Point<D>], tol: f64) {
         self.missed.clear();
         self.visit.clear();
+        let route = &mut self.route;
         let mut from = 0;
         for (j, w) in waypoints.iter().enumerate() {
             // one not pinned is looked for only before the pins of those after it
-            let until = self.pin_of[j + 1..].iter().flatten().min().map_or(path.len(), |&l| l.min(path.len()));
+            let until = self.pin_of[j + 1..].iter().flatten().min().map_or(route.len(), |&l| l.min(route.len()));
             let at = match self.pin_of[j] {
                 Some(l) => Some(l),
-                None => (from..until).find(|&i| (path[i] - w).norm() <= tol),
+                // a stage whose every candidate is out of reach is not settled to be looked at
+                None => (from..until).find(|&i| !route.farther_than(i, w, tol) && (route.at(i) - w).norm() <= tol),
             };
             self.visit.push(at);
             match at {
@@ -515,7 +522,7 @@ impl<const D: usize> Planner<D> {
 
     /// The path point nearest `b` that may still be pinned: not the start, not
     /// pinned already, and not on a template point that is already a control source.
-    fn free_stage_nearest(&self, template: &[Point<D>], path: &[Point<D>], b: &Point<D>, within: std::ops::Range<usize>) -> Option<usize> {
+    fn free_stage_nearest(&mut self, template: &[Point<D>], b: &Point<D>, within: std::ops::Range<usize>) -> Option<usize> {
         // At least the tolerance the warp will apply once this pair joins the controls:
         // the scene's largest coordinate, the template's from its box (in lanes).
         let (lo, hi) = bounds_of(template);
@@ -523,16 +530,22 @@ impl<const D: usize> Planner<D> {
         let tol = warp::coincidence_tolerance(self.controls.iter().flat_map(|c| [&c.from, &c.to]).chain([b])).max(warp::COINCIDENCE * reach);
         // squared: no square root for every control at every stage
         let tol2 = tol.powi(2);
-        let mut nearest: Option<(usize, f64)> = None;
-        for l in within.start.max(1)..within.end.min(path.len()) {
+        // the nearest so far, its squared distance and the distance
+        let mut nearest: Option<(usize, f64, f64)> = None;
+        let stages = within.start.max(1)..within.end.min(self.route.len());
+        for (l, from) in template.iter().enumerate().take(stages.end).skip(stages.start) {
+            // a stage that cannot come nearer is not settled to be looked at
+            if nearest.is_some_and(|(_, _, e)| self.route.farther_than(l, b, e)) {
+                continue;
+            }
             // each stage's distance once (a `min_by` worked out both sides of every comparison)
-            let d = (path[l] - b).norm_squared();
-            let better = nearest.is_none_or(|(_, e)| d.total_cmp(&e).is_lt());
-            if better && self.pins.iter().all(|p| p.0 != l) && self.controls.iter().all(|c| (c.from - template[l]).norm_squared() > tol2) {
-                nearest = Some((l, d));
+            let d = (self.route.at(l) - b).norm_squared();
+            let better = nearest.is_none_or(|(_, e, _)| d.total_cmp(&e).is_lt());
+            if better && self.pins.iter().all(|p| p.0 != l) && self.controls.iter().all(|c| (c.from - from).norm_squared() > tol2) {
+                nearest = Some((l, d, d.sqrt()));
             }
         }
-        nearest.map(|(l, _)| l)
+        nearest.map(|(l, _, _)| l)
     }
 }
 
@@ -665,5 +678,62 @@ mod tests {
             // the same values (a box of zeros may have either sign), NaN skipped by both
             prop_assert_eq!(bounds(points.iter()), bounds_of(&points));
         }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+        /// A plan that reads its routes only as far as it needs is, bit for bit and
+        /// error for error, the plan that settles every route whole first.
+        #[test]
+        fn plans_reading_routes_as_far_as_they_need_are_the_plans_of_whole_routes(
+            n in 2usize..1000,
+            bend in -60.0..60.0f64,
+            turn in -0.5..0.5f64,
+            shift in (-30.0..30.0f64, -30.0..30.0f64),
+            nudge in prop::collection::vec((-3.0..3.0f64, -3.0..3.0f64), 0..4),
+            ways in prop::collection::vec((0.0..1.0f64, -9.0..9.0f64, -9.0..9.0f64), 0..5),
+            r in 0.6..3.0f64,
+            tolerance in prop::option::of(0.0..4.0f64),
+        ) {
+            let curve = |t: f64| Point::<2>::new(20.0 + 230.0 * t, 200.0 - 140.0 * t - bend * (std::f64::consts::PI * t).sin());
+            let template: Vec<Point<2>> = (0..n).map(|i| curve(i as f64 / (n - 1).max(1) as f64)).collect();
+            let (c, s) = (turn.cos(), turn.sin());
+            let moved = |p: Point<2>| Point::<2>::new(c * p.x - s * p.y + shift.0, s * p.x + c * p.y + shift.1);
+            let features: Vec<Control<2>> = nudge
+                .iter()
+                .enumerate()
+                .map(|(i, &(dx, dy))| {
+                    let from = Point::<2>::new(240.0 + 20.0 * (i % 2) as f64, 50.0 + 20.0 * (i / 2) as f64);
+                    Control { from, to: moved(from) + Point::<2>::new(dx, dy), label: Label::Feature(format!("f{i}")) }
+                })
+                .collect();
+            let waypoints: Vec<Point<2>> = ways.iter().map(|&(t, dx, dy)| moved(curve(t)) + Point::<2>::new(dx, dy)).collect();
+            let params = Params { relax_radius: r, waypoint_tolerance: tolerance, ..Params::default() };
+            let problem = Problem { template: &template, start: moved(template[0]), features: &features, waypoints: &waypoints, params };
+            let mut whole = Planner::default();
+            whole.route.eager = true;
+            let mut lazy = Planner::default();
+            prop_assert_eq!(lazy.plan(&problem), whole.plan(&problem));
+            // and again, on working memory used before
+            prop_assert_eq!(lazy.plan(&problem), whole.plan(&problem));
+        }
+    }
+
+    #[test]
+    fn the_bench_scene_settles_its_first_route_little_past_the_waypoint() {
+        // the plan bench's scene: 1,000 points, the waypoint by point 500
+        let curve = |t: f64| Point::<2>::new(20.0 + 230.0 * t, 200.0 - 140.0 * t - 40.0 * (std::f64::consts::PI * t).sin());
+        let template: Vec<Point<2>> = (0..1000).map(|i| curve(i as f64 / 999.0)).collect();
+        let waypoints = [template[500] + Point::<2>::new(6.0, 6.0)];
+        let problem = Problem { template: &template, start: template[0], features: &[], waypoints: &waypoints, params: Params::default() };
+        let mut planner = Planner::default();
+        planner.route.warped = template.clone();
+        planner.route.begin(&problem.start, &[], 1.0, 2.0).unwrap();
+        planner.pin_of = vec![None];
+        planner.find_missed(&waypoints, 2.0);
+        assert_eq!(planner.missed, [0]);
+        assert!(planner.free_stage_nearest(&template, &waypoints[0], 1..1000).is_some());
+        let settled = planner.route.settled().len();
+        assert!((500..700).contains(&settled), "{settled} stages settled");
     }
 }

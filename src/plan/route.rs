@@ -37,43 +37,63 @@ pub struct Router {
     back: Vec<u32>,
     /// A stage's predecessor terms and centred coordinates.
     scratch: Vec<f64>,
+    /// The candidates the ways back from a stage have reached (see [`Router::merged`]).
+    ways: Vec<u32>,
 }
 
 impl Router {
     /// Writes the chosen candidate of every stage into `path` and returns the
     /// route's energy `sum |m'_l - m'_{l-1}|^2`.
+    #[cfg(test)]
     pub fn route<const D: usize>(&mut self, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
         self.route_by(Pass::best_here(), clouds, warped, path)
     }
 
     /// [`Router::route`] by one pass (which the CPU must run).
+    #[cfg(test)]
     fn route_by<const D: usize>(&mut self, pass: Pass, clouds: &Clouds<D>, warped: &[Point<D>], path: &mut Vec<Point<D>>) -> f64 {
+        self.relax_by(pass, clouds, warped, 1);
+        self.backtrack(clouds, path)
+    }
+
+    /// Relaxes the stages from `from` (at least 1) to the last filled, those
+    /// before already relaxed (by this router, over these clouds as they were
+    /// then): the costs come out as if every stage were relaxed in one pass.
+    pub fn relax<const D: usize>(&mut self, clouds: &Clouds<D>, warped: &[Point<D>], from: usize) {
+        self.relax_by(Pass::best_here(), clouds, warped, from)
+    }
+
+    fn relax_by<const D: usize>(&mut self, pass: Pass, clouds: &Clouds<D>, warped: &[Point<D>], from: usize) {
         // Every entry a plan reads, `forward` writes first: grown, never cleared.
         let total = clouds.len();
         if self.cost.len() < total {
             self.cost.resize(total, 0.0);
             self.back.resize(total, 0);
         }
-        path.clear();
-        if clouds.stages() == 0 {
-            return 0.0;
+        let from = from.max(1);
+        if clouds.stages() == 0 || (from > 1 && from >= clouds.stages()) {
+            return;
         }
         self.scratch.resize(2 * (D + 1) * MAX_CLOUD, 0.0);
         let (cost, back, scratch) = (&mut self.cost, &mut self.back, &mut self.scratch);
         match pass {
             // SAFETY: `Pass::best_here` and the tests' `Pass::here` choose only what the CPU has.
             #[cfg(target_arch = "x86_64")]
-            Pass::Avx512 => unsafe { super::route_avx512::forward(clouds, warped, cost, back, scratch) },
+            Pass::Avx512 => unsafe { super::route_avx512::forward(clouds, warped, from, cost, back, scratch) },
             #[cfg(target_arch = "x86_64")]
-            Pass::Avx2 => unsafe { super::route_avx2::forward(clouds, warped, cost, back, scratch) },
-            Pass::Portable => forward(clouds, warped, cost, back, scratch),
+            Pass::Avx2 => unsafe { super::route_avx2::forward(clouds, warped, from, cost, back, scratch) },
+            Pass::Portable => forward(clouds, warped, from, cost, back, scratch),
         }
-        self.backtrack(clouds, path)
     }
 
-    /// The cheapest candidate of the last stage, and the way back from it.
-    fn backtrack<const D: usize>(&self, clouds: &Clouds<D>, path: &mut Vec<Point<D>>) -> f64 {
+    /// The cheapest candidate of the last stage, and the way back from it:
+    /// every stage's point in `path`, and the route's energy.
+    pub fn backtrack<const D: usize>(&self, clouds: &Clouds<D>, path: &mut Vec<Point<D>>) -> f64 {
         let stages = clouds.stages();
+        path.clear();
+        if stages == 0 {
+            return 0.0;
+        }
         let (ls, ln) = clouds.span(stages - 1);
         let mut at = ls;
         for u in ls + 1..ls + ln {
@@ -82,7 +102,14 @@ impl Router {
             }
         }
         path.resize(stages, Point::zeros());
-        for l in (0..stages).rev() {
+        self.walk(clouds, stages - 1, at, 0, path);
+        // a fold from +0: an empty sum of floats is -0, which a one-point plan would report
+        path.windows(2).fold(0.0, |e, s| e + (s[1] - s[0]).norm_squared())
+    }
+
+    /// Writes the way back from candidate `at` of stage `l` into `path[down_to..=l]`.
+    pub fn walk<const D: usize>(&self, clouds: &Clouds<D>, l: usize, mut at: usize, down_to: usize, path: &mut [Point<D>]) {
+        for l in (down_to..=l).rev() {
             // Each step waits on the load before it, from memory the forward pass
             // left in L2 long ago; the stage some steps back is loaded now, where it
             // lies whatever the route, so that the step that comes to it finds it near.
@@ -92,8 +119,32 @@ impl Router {
             path[l] = clouds.point(at);
             at = self.back[at] as usize;
         }
-        // a fold from +0: an empty sum of floats is -0, which a one-point plan would report
-        path.windows(2).fold(0.0, |e, s| e + (s[1] - s[0]).norm_squared())
+    }
+
+    /// The highest stage at or above `down_to`, with its candidate, through
+    /// which the way back from every candidate of the last relaxed stage `l`
+    /// runs: the whole route passes there, whatever comes after `l`. `None`
+    /// when the ways back have not all met by `down_to`.
+    pub fn merged<const D: usize>(&mut self, clouds: &Clouds<D>, mut l: usize, down_to: usize) -> Option<(usize, usize)> {
+        let (s, n) = clouds.span(l);
+        let ways = &mut self.ways;
+        ways.clear();
+        ways.extend((s..s + n).map(|u| u as u32));
+        loop {
+            // ways that have met stay together: the set shrinks as they do
+            ways.sort_unstable();
+            ways.dedup();
+            if let [one] = ways[..] {
+                return Some((l, one as usize));
+            }
+            if l <= down_to {
+                return None;
+            }
+            for u in ways.iter_mut() {
+                *u = self.back[*u as usize];
+            }
+            l -= 1;
+        }
     }
 }
 
@@ -184,7 +235,8 @@ pub(super) fn seed<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost
     cost[s0] = TIE_WEIGHT * (clouds.point(s0) - warped[0]).norm_squared();
 }
 
-/// `CE` and the best predecessor of every candidate, stage after stage.
+/// `CE` and the best predecessor of every candidate, stage after stage from
+/// `from` (which seeds stage 0 when it is 1).
 ///
 /// Each stage is worked in coordinates centred on its warped point `w`, where
 /// `|U - V|^2 = |U|^2 + |V|^2 - 2 U.V`: the terms of a predecessor `V` are
@@ -194,11 +246,13 @@ pub(super) fn seed<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost
 /// tie term's distance to `w`).
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq", "x86_64+avx2+fma"))]
 #[allow(clippy::needless_range_loop)] // lanes index several arrays together
-fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64], back: &mut [u32], scratch: &mut [f64]) {
+fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], from: usize, cost: &mut [f64], back: &mut [u32], scratch: &mut [f64]) {
     let coords = &clouds.coords();
-    seed(clouds, warped, cost);
+    if from == 1 {
+        seed(clouds, warped, cost);
+    }
     let (q, centred) = scratch.split_at_mut(MAX_CLOUD);
-    for l in 1..clouds.stages() {
+    for l in from..clouds.stages() {
         let (ps, pn) = clouds.span(l - 1);
         let (cs, cn) = clouds.span(l);
         let (plen, clen) = (pn.div_ceil(LANES) * LANES, cn.div_ceil(LANES) * LANES);
@@ -402,6 +456,85 @@ mod tests {
                 objective(&path, &warped)
             }).collect();
             prop_assert!(got.iter().all(|g| (g - got[0]).abs() <= 1e-9 * (1.0 + got[0])), "{got:?}");
+        }
+    }
+
+    /// Costs and back pointers of the real candidates, by `pass`, the clouds
+    /// filled and relaxed up to each of `cuts` in turn.
+    fn relaxed_in_pieces<const D: usize>(pass: Pass, warped: &[Point<D>], pins: &[(usize, Point<D>)], r: f64, cuts: &[usize]) -> (Vec<u64>, Vec<u32>) {
+        let (mut clouds, mut router) = (Clouds::<D>::default(), Router::default());
+        clouds.begin(warped, 1.0, r).unwrap();
+        for &to in cuts.iter().chain([&warped.len()]) {
+            let from = clouds.stages();
+            clouds.extend(warped, &warped[0], pins, 1.0, r, to);
+            router.relax_by(pass, &clouds, warped, from);
+        }
+        let real = (0..clouds.stages()).flat_map(|l| {
+            let (s, n) = clouds.span(l);
+            s..s + n
+        });
+        real.map(|u| (router.cost[u].to_bits(), router.back[u])).unzip()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// A route relaxed a few stages at a time, as the planner relaxes one it
+        /// reads only in part, has the costs and back pointers, bit for bit, of
+        /// the route relaxed in one pass: by every pass, in 2-D with pins and in 3-D.
+        #[test]
+        fn a_route_relaxed_in_pieces_is_the_route_relaxed_at_once(
+            steps in prop::collection::vec((-1.5..1.5f64, -1.5..1.5f64, -1.5..1.5f64), 2..90),
+            r in 0.6..2.6f64,
+            cuts in prop::collection::vec(0usize..90, 0..5),
+            pin in prop::option::of((1usize..90, -3.0..3.0f64, -3.0..3.0f64)),
+        ) {
+            let mut at = Point::<3>::new(40.0, -7.0, 3.0);
+            let warped3: Vec<Point<3>> = steps.iter().map(|&(x, y, z)| { at += Point::<3>::new(x, y, z); at }).collect();
+            let warped2: Vec<Point<2>> = warped3.iter().map(|p| Point::<2>::new(p.x, p.y)).collect();
+            let pins: Vec<(usize, Point<2>)> = pin.filter(|p| p.0 < warped2.len()).map(|(l, x, y)| (l, warped2[l] + Point::<2>::new(x, y))).into_iter().collect();
+            let mut cuts = cuts;
+            cuts.sort();
+            for pass in Pass::here() {
+                prop_assert_eq!(relaxed_in_pieces(pass, &warped2, &pins, r, &cuts), relaxed_in_pieces(pass, &warped2, &pins, r, &[]), "{:?}", pass);
+                prop_assert_eq!(relaxed_in_pieces(pass, &warped3, &[], r, &cuts), relaxed_in_pieces(pass, &warped3, &[], r, &[]), "{:?}", pass);
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// Where the ways back from a stage are found to meet, the whole route
+        /// passes; where they are not, they reach more than one candidate.
+        #[test]
+        fn the_whole_route_passes_where_the_ways_back_meet(
+            steps in prop::collection::vec((-1.5..1.5f64, -1.5..1.5f64), 3..200),
+            r in 0.6..2.6f64,
+            last in 0.0..1.0f64,
+            depth in 0usize..60,
+        ) {
+            let mut at = Point::<2>::new(5.0, 5.0);
+            let warped: Vec<Point<2>> = steps.iter().map(|&(x, y)| { at += Point::<2>::new(x, y); at }).collect();
+            let mut clouds = Clouds::<2>::default();
+            clouds.build(&warped, &warped[0], &[], 1.0, r).unwrap();
+            let mut router = Router::default();
+            let mut path = Vec::new();
+            router.route(&clouds, &warped, &mut path);
+            let last = ((warped.len() - 1) as f64 * last) as usize;
+            let down_to = last.saturating_sub(depth);
+            // the candidates the ways back reach at each stage, from `last` down
+            let (s, n) = clouds.span(last);
+            let mut reached = vec![(s..s + n).collect::<Vec<usize>>()];
+            for _ in down_to..last {
+                let mut next: Vec<usize> = reached.last().unwrap().iter().map(|&u| router.back[u] as usize).collect();
+                next.sort();
+                next.dedup();
+                reached.push(next);
+            }
+            let met = reached.iter().position(|r| r.len() == 1).map(|i| (last - i, reached[i][0]));
+            prop_assert_eq!(router.merged(&clouds, last, down_to), met);
+            if let Some((k, u)) = met {
+                prop_assert_eq!(path[k], clouds.point(u));
+            }
         }
     }
 

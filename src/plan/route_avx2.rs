@@ -35,17 +35,24 @@ type Stage<'a, const D: usize> = super::route::Stage<'a, __m256d, D>;
 /// # Safety
 /// The CPU must have AVX2 and FMA.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64], back: &mut [u32], scratch: &mut [f64]) {
+pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], from: usize, cost: &mut [f64], back: &mut [u32], scratch: &mut [f64]) {
     let coords = clouds.coords();
     let stages = clouds.stages();
-    let (s0, _) = clouds.span(0);
-    seed(clouds, warped, cost);
-    if stages < 2 {
+    if from == 1 {
+        seed(clouds, warped, cost);
+    }
+    if stages <= from {
         return;
     }
     let (mut keys, mut next) = scratch.split_at_mut((D + 1) * MAX_CLOUD);
+    // as in `route_avx512`: the stages before `from` give their least lanes from their costs
     let mut least = [_mm256_set1_pd(f64::INFINITY); 4];
-    least[0] = _mm256_min_pd(load(cost, s0), load(cost, s0 + W));
+    for k in from.saturating_sub(3)..from {
+        let (s, n) = clouds.span(k);
+        for at in (s..s + n.div_ceil(LANES) * LANES).step_by(W) {
+            least[k % 4] = _mm256_min_pd(least[k % 4], load(cost, at));
+        }
+    }
     macro_rules! terms {
         ($l:expr, $lagged:expr) => {{
             let mut w = [_mm256_setzero_pd(); D];
@@ -57,18 +64,19 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
             Terms { w, m: _mm256_set1_pd(grown(m, floor)), floor: _mm256_set1_pd(floor) }
         }};
     }
-    // stage 1's keys, from stage 0's chunk
-    let mut here = terms!(1, 0);
-    for j in (0..LANES).step_by(W) {
+    // stage `from`'s keys, from the stage before's costs
+    let mut here = terms!(from, from.saturating_sub(3));
+    let (ps, pn) = clouds.span(from - 1);
+    for j in (0..pn.div_ceil(LANES) * LANES).step_by(W) {
         let mut n = _mm256_setzero_pd();
         for d in 0..D {
-            let t = _mm256_sub_pd(load(coords[d], s0 + j), here.w[d]);
+            let t = _mm256_sub_pd(load(coords[d], ps + j), here.w[d]);
             store(keys, (d + 1) * MAX_CLOUD + j, t);
             n = _mm256_fmadd_pd(t, t, n);
         }
-        store(keys, j, _mm256_add_pd(_mm256_add_pd(_mm256_sub_pd(load(cost, s0 + j), here.floor), n), here.m));
+        store(keys, j, _mm256_add_pd(_mm256_add_pd(_mm256_sub_pd(load(cost, ps + j), here.floor), n), here.m));
     }
-    for l in 1..stages {
+    for l in from..stages {
         let (ps, pn) = clouds.span(l - 1);
         let (cs, cn) = clouds.span(l);
         let end = cs + cn.div_ceil(LANES) * LANES;

@@ -41,19 +41,27 @@ type Stage<'a, const D: usize> = super::route::Stage<'a, __m512d, D>;
 /// # Safety
 /// The CPU must have AVX-512F.
 #[target_feature(enable = "avx512f")]
-pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], cost: &mut [f64], back: &mut [u32], scratch: &mut [f64]) {
+pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], from: usize, cost: &mut [f64], back: &mut [u32], scratch: &mut [f64]) {
     let coords = clouds.coords();
     let stages = clouds.stages();
-    let (s0, _) = clouds.span(0);
-    seed(clouds, warped, cost);
-    if stages < 2 {
+    if from == 1 {
+        seed(clouds, warped, cost);
+    }
+    if stages <= from {
         return;
     }
     let (mut keys, mut next) = scratch.split_at_mut((D + 1) * MAX_CLOUD);
     // Each stage's least cost lane by lane, kept as the stage is relaxed; a
     // stage's floor is the least lane of the stage three before (ring of 4).
+    // The stages before `from` give theirs from their costs (whose padding is
+    // +inf): the same least lane.
     let mut least = [_mm512_set1_pd(f64::INFINITY); 4];
-    least[0] = load(cost, s0);
+    for k in from.saturating_sub(3)..from {
+        let (s, n) = clouds.span(k);
+        for at in (s..s + n).step_by(LANES) {
+            least[k % 4] = _mm512_min_pd(least[k % 4], load(cost, at));
+        }
+    }
     // Stage `l`'s terms, its floor from stage `lagged` (written out here: a
     // function would not be inlined, a closure does not run with AVX-512).
     macro_rules! terms {
@@ -67,16 +75,19 @@ pub unsafe fn forward<const D: usize>(clouds: &Clouds<D>, warped: &[Point<D>], c
             Terms { w, m: _mm512_set1_pd(grown(m, floor)), floor: _mm512_set1_pd(floor) }
         }};
     }
-    // stage 1's keys, from stage 0
-    let mut here = terms!(1, 0);
-    let mut n = _mm512_setzero_pd();
-    for d in 0..D {
-        let t = _mm512_sub_pd(load(coords[d], s0), here.w[d]);
-        store(keys, (d + 1) * MAX_CLOUD, t);
-        n = _mm512_fmadd_pd(t, t, n);
+    // stage `from`'s keys, from the stage before's costs, as a stage's relaxation makes them
+    let mut here = terms!(from, from.saturating_sub(3));
+    let (ps, pn) = clouds.span(from - 1);
+    for j in (0..pn).step_by(LANES) {
+        let mut n = _mm512_setzero_pd();
+        for d in 0..D {
+            let t = _mm512_sub_pd(load(coords[d], ps + j), here.w[d]);
+            store(keys, (d + 1) * MAX_CLOUD + j, t);
+            n = _mm512_fmadd_pd(t, t, n);
+        }
+        store(keys, j, _mm512_add_pd(_mm512_add_pd(_mm512_sub_pd(load(cost, ps + j), here.floor), n), here.m));
     }
-    store(keys, 0, _mm512_add_pd(_mm512_add_pd(_mm512_sub_pd(load(cost, s0), here.floor), n), here.m));
-    for l in 1..stages {
+    for l in from..stages {
         let (ps, pn) = clouds.span(l - 1);
         let (cs, cn) = clouds.span(l);
         let clen = cn.div_ceil(LANES) * LANES;
