@@ -7,6 +7,8 @@
 //! the waypoint is pinned and the path warped again. Every point read is the
 //! point the whole route has there.
 
+use std::ops::Range;
+
 use super::cloud::Clouds;
 use super::error::PlanError;
 use super::route::Router;
@@ -70,8 +72,14 @@ impl<const D: usize> LazyRoute<D> {
         self.pins.extend_from_slice(pins);
         (self.lattice, self.radius) = (lattice, radius);
         // a lattice point within `r`, or failing one the nearest, at most half a
-        // cell's diagonal away; grown past the rounding of the distances compared
-        self.reach = radius.max(lattice * (D as f64).sqrt() / 2.0) * (1.0 + 1e-9);
+        // cell's diagonal away (and rounding it far from the origin can move it by
+        // a few of its coordinates' ulps)
+        let nearest = lattice * (D as f64).sqrt() / 2.0;
+        self.reach = radius.max(nearest) * (1.0 + 1e-9);
+        if radius < nearest {
+            let (lo, hi) = super::bounds_of(&self.warped);
+            self.reach += 1e-12 * lo.iter().chain(&hi).fold(0.0, |m: f64, v| m.max(v.abs()));
+        }
         self.path.clear();
         self.path.resize(self.warped.len(), Point::zeros());
         self.settled = 0;
@@ -96,21 +104,69 @@ impl<const D: usize> LazyRoute<D> {
         self.path[l]
     }
 
-    /// Whether the route's point at stage `l` certainly lies farther than `d`
-    /// from `b`, told without settling it where it is not settled.
-    pub fn farther_than(&self, l: usize, b: &Point<D>, d: f64) -> bool {
-        let (p, reach) = if l < self.settled {
-            (self.path[l], 0.0)
+    /// The first of `stages` whose point lies within `tol` of `b`. A stage whose
+    /// every candidate is out of reach is passed over, not settled.
+    pub fn first_within(&mut self, b: &Point<D>, tol: f64, stages: Range<usize>) -> Option<usize> {
+        let far2 = self.far2(tol);
+        let mut pins = self.pins.partition_point(|p| p.0 < stages.start);
+        for l in stages {
+            let p = match self.known(l, &mut pins) {
+                Some(p) => p,
+                None if (self.warped[l] - b).norm_squared() > far2 => continue,
+                None => self.at(l),
+            };
+            if (p - b).norm() <= tol {
+                return Some(l);
+            }
+        }
+        None
+    }
+
+    /// The first of `stages` that `eligible` lets through whose point lies nearest
+    /// `b`. A stage whose every candidate lies farther than the nearest so far is
+    /// passed over, not settled.
+    pub fn nearest(&mut self, b: &Point<D>, stages: Range<usize>, mut eligible: impl FnMut(usize) -> bool) -> Option<usize> {
+        // the nearest so far: its stage, its squared distance, and `far2` of its distance
+        let mut nearest: Option<(usize, f64, f64)> = None;
+        let mut pins = self.pins.partition_point(|p| p.0 < stages.start);
+        for l in stages {
+            let p = match self.known(l, &mut pins) {
+                Some(p) => p,
+                None if nearest.is_some_and(|(_, _, far2)| (self.warped[l] - b).norm_squared() > far2) => continue,
+                None => self.at(l),
+            };
+            // each stage's distance once (a `min_by` worked out both sides of every comparison)
+            let d = (p - b).norm_squared();
+            if nearest.is_none_or(|(_, e, _)| d.total_cmp(&e).is_lt()) && eligible(l) {
+                nearest = Some((l, d, self.far2(d.sqrt())));
+            }
+        }
+        nearest.map(|(l, _, _)| l)
+    }
+
+    /// Stage `l`'s point where it is known without settling it: settled, the start,
+    /// or a pin (`pins` the index of the first pin at or after `l`, moved on here).
+    #[inline(always)]
+    fn known(&self, l: usize, pins: &mut usize) -> Option<Point<D>> {
+        while self.pins.get(*pins).is_some_and(|p| p.0 < l) {
+            *pins += 1;
+        }
+        if l < self.settled {
+            Some(self.path[l])
         } else if l == 0 {
-            (self.start, 0.0)
-        } else if let Ok(k) = self.pins.binary_search_by_key(&l, |p| p.0) {
-            (self.pins[k].1, 0.0)
+            Some(self.start)
         } else {
-            (self.warped[l], self.reach)
-        };
-        // and past the rounding of coordinates far from the origin
-        let far = d + reach + 1e-12 * (p.amax() + b.amax());
-        (p - b).norm_squared() > far * far * (1.0 + 1e-9)
+            self.pins.get(*pins).filter(|p| p.0 == l).map(|p| p.1)
+        }
+    }
+
+    /// The least squared distance from a stage's warped point to a point
+    /// beyond which its candidates all lie farther than `d` from that point
+    /// (for stages that are neither the start nor a pin).
+    fn far2(&self, d: f64) -> f64 {
+        let far = d + self.reach;
+        // grown past the rounding of the squared distances compared
+        far * far * (1.0 + 1e-9)
     }
 
     /// The points settled so far: the route's first ones.

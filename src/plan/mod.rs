@@ -510,7 +510,7 @@ impl<const D: usize> Planner<D> {
             let at = match self.pin_of[j] {
                 Some(l) => Some(l),
                 // a stage whose every candidate is out of reach is not settled to be looked at
-                None => (from..until).find(|&i| !route.farther_than(i, w, tol) && (route.at(i) - w).norm() <= tol),
+                None => route.first_within(w, tol, from..until),
             };
             self.visit.push(at);
             match at {
@@ -530,22 +530,9 @@ impl<const D: usize> Planner<D> {
         let tol = warp::coincidence_tolerance(self.controls.iter().flat_map(|c| [&c.from, &c.to]).chain([b])).max(warp::COINCIDENCE * reach);
         // squared: no square root for every control at every stage
         let tol2 = tol.powi(2);
-        // the nearest so far, its squared distance and the distance
-        let mut nearest: Option<(usize, f64, f64)> = None;
-        let stages = within.start.max(1)..within.end.min(self.route.len());
-        for (l, from) in template.iter().enumerate().take(stages.end).skip(stages.start) {
-            // a stage that cannot come nearer is not settled to be looked at
-            if nearest.is_some_and(|(_, _, e)| self.route.farther_than(l, b, e)) {
-                continue;
-            }
-            // each stage's distance once (a `min_by` worked out both sides of every comparison)
-            let d = (self.route.at(l) - b).norm_squared();
-            let better = nearest.is_none_or(|(_, e, _)| d.total_cmp(&e).is_lt());
-            if better && self.pins.iter().all(|p| p.0 != l) && self.controls.iter().all(|c| (c.from - from).norm_squared() > tol2) {
-                nearest = Some((l, d, d.sqrt()));
-            }
-        }
-        nearest.map(|(l, _, _)| l)
+        let (pins, controls) = (&self.pins, &self.controls);
+        let eligible = |l: usize| pins.iter().all(|p| p.0 != l) && controls.iter().all(|c| (c.from - template[l]).norm_squared() > tol2);
+        self.route.nearest(b, within.start.max(1)..within.end.min(self.route.len()), eligible)
     }
 }
 
@@ -734,6 +721,7 @@ mod tests {
         assert_eq!(planner.missed, [0]);
         assert!(planner.free_stage_nearest(&template, &waypoints[0], 1..1000).is_some());
         let settled = planner.route.settled().len();
+        eprintln!("SETTLED {settled}");
         assert!((500..700).contains(&settled), "{settled} stages settled");
     }
 }

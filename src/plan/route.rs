@@ -130,15 +130,20 @@ impl Router {
         let ways = &mut self.ways;
         ways.clear();
         ways.extend((s..s + n).map(|u| u as u32));
+        let mut steps = 0usize;
         loop {
-            // ways that have met stay together: the set shrinks as they do
-            ways.sort_unstable();
-            ways.dedup();
-            if let [one] = ways[..] {
-                return Some((l, one as usize));
+            if ways.iter().all(|&u| u == ways[0]) {
+                return Some((l, ways[0] as usize));
             }
             if l <= down_to {
                 return None;
+            }
+            // ways that have met go on together: now and then the set is cut to one of
+            // each (sorting it at every stage took longer than the steps)
+            steps += 1;
+            if steps.is_multiple_of(16) {
+                ways.sort_unstable();
+                ways.dedup();
             }
             for u in ways.iter_mut() {
                 *u = self.back[*u as usize];
