@@ -706,6 +706,36 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        /// The same in 3-D, where the clouds are balls.
+        #[test]
+        fn three_d_plans_reading_routes_as_far_as_they_need_are_the_plans_of_whole_routes(
+            n in 2usize..600,
+            lift in -20.0..20.0f64,
+            nudge in prop::collection::vec((-2.0..2.0f64, -2.0..2.0f64, -2.0..2.0f64), 0..4),
+            ways in prop::collection::vec((0.0..1.0f64, -6.0..6.0f64, -6.0..6.0f64, -6.0..6.0f64), 0..4),
+            r in 0.6..1.8f64,
+        ) {
+            let curve = |t: f64| Point::<3>::new(20.0 + 150.0 * t, 100.0 - 60.0 * t, lift * (2.0 * std::f64::consts::PI * t).sin());
+            let template: Vec<Point<3>> = (0..n).map(|i| curve(i as f64 / (n - 1).max(1) as f64)).collect();
+            let features: Vec<Control<3>> = nudge
+                .iter()
+                .enumerate()
+                .map(|(i, &(dx, dy, dz))| {
+                    let from = Point::<3>::new(40.0 * i as f64, 30.0 * (i % 2) as f64, 25.0 * (i / 2) as f64);
+                    Control { from, to: from + Point::<3>::new(5.0 + dx, dy, dz), label: Label::Feature(format!("f{i}")) }
+                })
+                .collect();
+            let waypoints: Vec<Point<3>> = ways.iter().map(|&(t, dx, dy, dz)| curve(t) + Point::<3>::new(5.0 + dx, dy, dz)).collect();
+            let params = Params { relax_radius: r, lattice: 1.0, ..Params::default() };
+            let problem = Problem { template: &template, start: template[0] + Point::<3>::new(5.0, 0.0, 0.0), features: &features, waypoints: &waypoints, params };
+            let mut whole = Planner::default();
+            whole.route.eager = true;
+            prop_assert_eq!(Planner::default().plan(&problem), whole.plan(&problem));
+        }
+    }
+
     #[test]
     fn the_bench_scene_settles_its_first_route_little_past_the_waypoint() {
         // the plan bench's scene: 1,000 points, the waypoint by point 500
