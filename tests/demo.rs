@@ -32,6 +32,12 @@ fn check(out: &Path, report: &serde_json::Value, via: bool) {
         assert!(passes.iter().all(|d| d.as_f64().expect("mm") <= 5.0), "{m:#}");
     }
     eprintln!("{}: {}", out.display(), report["totals"]);
+    // readers leave at the end of every game: no part warns of it
+    for log in ["robot.log", "camera.log", "daemon.log", "name-server.log"] {
+        let text = std::fs::read_to_string(out.join(log)).unwrap_or_default();
+        let warned = text.lines().find(|l| l.contains("WARN") && l.contains("the reader closed the connection"));
+        assert!(warned.is_none(), "{log}: {warned:?}");
+    }
     // the picture is an SVG document with the boards and every path
     let svg = std::fs::read_to_string(out.join("picture.svg")).expect("picture.svg");
     assert!(svg.starts_with("<svg ") && svg.trim_end().ends_with("</svg>"));

@@ -72,6 +72,9 @@ pub enum PortError {
     /// The server closed the connection before its reply came.
     #[error("the server closed the connection")]
     Closed,
+    /// The reader of an output closed the connection: it went away, as readers do.
+    #[error("the reader closed the connection")]
+    ReaderGone,
 }
 
 impl From<LinesCodecError> for PortError {
@@ -832,6 +835,8 @@ async fn add_output(shared: &Arc<Shared>, target: &str) -> Result<String, PortEr
     let task = tokio::spawn(async move {
         match AssertUnwindSafe(output_task(stream, carrier, rx)).catch_unwind().await {
             Ok(Ok(())) => {}
+            // a reader that leaves is no fault of this port's
+            Ok(Err(e @ PortError::ReaderGone)) => tracing::info!("{}: output to {to} ended: {e}", shared2.name),
             Ok(Err(e)) => tracing::warn!("{}: output to {to} ended: {e}", shared2.name),
             Err(_) => {
                 shared2.stats.panics.fetch_add(1, Ordering::Relaxed);
@@ -915,7 +920,7 @@ async fn expect_ack(back: &mut FramedRead<tokio::net::tcp::OwnedReadHalf, BackCo
         Ok(Some(Ok(Back::Ack))) => Ok(()),
         Ok(Some(Ok(other))) => Err(PortError::Refused(format!("expected an ack, got {other:?}"))),
         Ok(Some(Err(e))) => Err(e.into()),
-        Ok(None) => Err(PortError::Refused("the reader closed the connection".into())),
+        Ok(None) => Err(PortError::ReaderGone),
         Err(_) => Err(PortError::Refused("the reader did not acknowledge in time".into())),
     }
 }
