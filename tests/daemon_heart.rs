@@ -13,7 +13,9 @@ use mimic::daemon::rpc::Request;
 use mimic::daemon::scene::SceneReader;
 use mimic::daemon::settings::Settings;
 use mimic::daemon::state::{Calibration, Daemon};
+use mimic::daemon::store::Learnt;
 use mimic::daemon::tracking::{Observation, MAX_MARKERS};
+use mimic::daemon::worker::{self, FileJob};
 use mimic::vision::calib::{RootFromCamera, Stereo};
 use mimic_protocol::text::to_text;
 use mimic_tools::scene::{circle_demo, Board, SceneFile};
@@ -78,23 +80,31 @@ fn rpc(d: &mut Daemon, request: Request, now: f64) -> Vec<Effect> {
 }
 
 /// Learns the scripted circle in cell 4 at 20 Hz; returns the time after it.
-fn learn(d: &mut Daemon, rig: &Rig, mut now: f64) -> f64 {
+fn learn(d: &mut Daemon, rig: &Rig, now: f64) -> f64 {
+    learn_saving(d, rig, now).0
+}
+
+/// As [`learn`], with the template the daemon asks to be saved.
+fn learn_saving(d: &mut Daemon, rig: &Rig, mut now: f64) -> (f64, Box<Learnt>) {
     let mut fx = Vec::new();
     d.step(Event::Pair(pair(rig, Some(Point3::from(HOME)), true, 1).0, pair(rig, Some(Point3::from(HOME)), true, 1).1), now, &mut fx);
     let fx = rpc(d, Request::Learn { name: "circle".into(), cell: Some(4) }, now);
     assert!(replies(&fx).is_empty(), "learn answers when it has learnt: {:?}", replies(&fx));
     let demo = circle_demo(&rig.board, 4, 20.0, 0.001);
-    let mut saved = false;
+    let mut saved = None;
     for (i, (p, _)) in demo.iter().chain(std::iter::repeat_n(&demo[demo.len() - 1], 20)).enumerate() {
         now += 0.05;
         let (l, r) = pair(rig, Some(*p), true, 1_000_000_000 + i as u64 * 50_000_000);
         let mut fx = Vec::new();
         d.step(Event::Pair(l, r), now, &mut fx);
-        saved |= fx.iter().any(|e| matches!(e, Effect::Save(7, t) if t.name == "circle"));
+        saved = saved.or(fx.into_iter().find_map(|e| match e {
+            Effect::Save(7, t) if t.name == "circle" => Some(t),
+            _ => None,
+        }));
     }
-    assert!(saved, "the demonstration ended by itself and the template is to be saved");
+    let saved = saved.expect("the demonstration ended by itself and the template is to be saved");
     assert_eq!(d.mode(), "idle");
-    now
+    (now, saved)
 }
 
 /// The arm is there and where it is.
@@ -547,4 +557,51 @@ fn do_avoid_keeps_a_3d_plan_clear_of_a_sphere_in_the_way() {
     arm_at(&mut d, HOME, now);
     let fx = start_do(&mut d, &rig, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![[-0.3, -0.2, 0.1, 0.02]] }, now);
     assert!(replies(&fx)[0].contains("plan.space 3d"), "{:?}", replies(&fx));
+}
+
+/// The replies among `fx`, after `event` is stepped at `now`.
+fn replies_to(d: &mut Daemon, event: Event, now: f64) -> Vec<String> {
+    let mut fx = Vec::new();
+    d.step(event, now, &mut fx);
+    replies(&fx)
+}
+
+#[test]
+fn a_plan_or_a_file_the_workers_have_no_room_for_is_refused_at_once() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), Vec::new());
+    let (mut now, learnt) = learn_saving(&mut d, &rig, 0.0);
+    let do_circle = || Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] };
+    let (plans, queued) = crossbeam_channel::bounded(worker::PLAN_QUEUE);
+    let ask = |d: &mut Daemon, now: f64| {
+        arm_at(d, HOME, now);
+        let (l, r) = pair(&rig, Some(Point3::from(HOME)), true, 99);
+        d.step(Event::Pair(l, r), now, &mut Vec::new());
+        let Some(Effect::Plan(job)) = rpc(d, do_circle(), now).into_iter().find(|e| matches!(e, Effect::Plan(_))) else { panic!("no plan job") };
+        worker::submit_plan(&plans, job)
+    };
+    // a planner that never answers: the first plan waits in its queue, and the heart gives up on it
+    assert!(ask(&mut d, now).is_none(), "the first plan is queued");
+    now += 6.0;
+    let given_up = replies_to(&mut d, Event::Tick, now);
+    assert!(given_up[0].contains("gave no answer"), "{given_up:?}");
+    let refused = ask(&mut d, now).expect("no room for the second plan");
+    let said = replies_to(&mut d, refused, now);
+    assert!(said[0].starts_with("[fail]") && said[0].contains("refused: the planner is busy"), "{said:?}");
+    assert_eq!(d.mode(), "idle", "a refused plan moves nothing");
+    assert!(replies(&rpc(&mut d, Request::Wait, now))[0].contains("the planner is busy"));
+    assert_eq!(queued.len(), 1, "the refused plan was not queued");
+
+    // a file worker held up by a slow disk
+    let (files, waiting) = crossbeam_channel::bounded(worker::FILE_QUEUE);
+    for k in 0..worker::FILE_QUEUE {
+        assert!(worker::submit_file(&files, FileJob::Forget(100 + k as u64, "old".into())).is_none());
+    }
+    let saved = worker::submit_file(&files, FileJob::Save(7, learnt)).expect("no room for the save");
+    let said = replies_to(&mut d, saved, now);
+    assert!(said[0].starts_with("[fail]") && said[0].contains("circle was not saved"), "{said:?}");
+    let Some(Effect::Forget(id, name)) = rpc(&mut d, Request::Forget { name: "circle".into() }, now).into_iter().next() else { panic!("no forget job") };
+    let said = replies_to(&mut d, worker::submit_file(&files, FileJob::Forget(id, name)).expect("no room for the forget"), now);
+    assert!(said[0].starts_with("[fail]") && said[0].contains("the file of circle is left"), "{said:?}");
+    assert_eq!(waiting.len(), worker::FILE_QUEUE, "neither was queued");
 }

@@ -5,7 +5,8 @@
 //! (a thread per camera) and `tracking`, `scene` (features and the hand from a
 //! stereo pair), `recorder`, `planning`, `safety`, `arm` (and its `lease`), `store`; `rpc` is the
 //! RPC port's language, `state` the heart (events in, effects out, no I/O),
-//! `run` the threads and ports around it, `net` its bridges to the network.
+//! `run` the threads and ports around it, `worker` its planner and file
+//! threads, `net` its bridges to the network.
 
 pub mod arm;
 pub mod camera;
@@ -24,3 +25,4 @@ pub mod settings;
 pub mod state;
 pub mod store;
 pub mod tracking;
+pub mod worker;

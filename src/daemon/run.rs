@@ -2,16 +2,17 @@
 //! [`Daemon`]. One thread a camera; one control thread that owns the heart and
 //! waits on RPC and the arm first (so that `stop` always wins), then the
 //! cameras' observations, then a 10 ms tick that paces the arm and feeds the
-//! watchdog; one worker thread that plans and writes templates, so that
-//! neither disk nor planning ever holds the loop. A small tokio runtime serves
-//! the ports; its bridges into the loop never wait.
+//! watchdog; two worker threads (`worker`), one that plans and one that writes
+//! templates, so that neither disk nor planning ever holds the loop, nor the
+//! disk a plan. A small tokio runtime serves the ports; its bridges into the
+//! loop never wait.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{bounded, select_biased, unbounded, Receiver, Sender};
+use crossbeam_channel::{bounded, select_biased, unbounded, Sender};
 use mimic_ipc::stereo::{Side, StereoPairer};
 use mimic_protocol::bottle::{Bottle, Value};
 use mimic_protocol::name::NameServer;
@@ -22,13 +23,13 @@ use super::arm::Arm;
 use super::camera::{self, Camera, CameraStats, FrameSource};
 use super::event::{CameraFigures, Effect, Event, PlanJob, ReplyId};
 use super::net;
-use super::planning::plan_move;
 use super::replayed;
 use super::scene::SceneReader;
 use super::settings::{Settings, Transport};
 use super::state::{Calibration, Daemon};
-use super::store::{Learnt, Store};
+use super::store::Store;
 use super::tracking::{Observation, TrackStage};
+use super::worker::{self, FileJob};
 use crate::vision::calib::{RootFromCamera, Stereo};
 
 /// What reaches the control loop from the ports and the worker.
@@ -37,12 +38,6 @@ pub(super) enum Input {
     Event(Event),
     Arm(Arc<Arm>),
     Quit(&'static str),
-}
-
-enum Job {
-    Plan(Box<PlanJob>),
-    Save(ReplyId, Box<Learnt>),
-    Forget(ReplyId, String),
 }
 
 pub(super) type Replies = Arc<Mutex<HashMap<ReplyId, oneshot::Sender<Answer>>>>;
@@ -132,13 +127,19 @@ pub fn run(settings: Settings) -> Result<(), String> {
     }
     drop(obs_tx);
 
-    // the worker: plans and template files
-    let (job_tx, job_rx) = bounded::<Job>(4);
-    let worker = {
-        let (ctl, dir) = (ctl_tx.clone(), store.dir.clone());
-        let plans = settings.plans.clone();
-        std::thread::Builder::new().name("planner".into()).spawn(move || work(job_rx, ctl, Store { dir }, plans)).map_err(|e| e.to_string())?
+    // the workers: one plans, one writes template files
+    let (plan_tx, plan_rx) = bounded::<Box<PlanJob>>(worker::PLAN_QUEUE);
+    let (file_tx, file_rx) = bounded::<FileJob>(worker::FILE_QUEUE);
+    let deliver = |ctl: Sender<Input>| move |e| ctl.send(Input::Event(e)).is_ok();
+    let planner = {
+        let (deliver, plans) = (deliver(ctl_tx.clone()), settings.plans.clone());
+        std::thread::Builder::new().name("planner".into()).spawn(move || worker::plan_all(plan_rx, deliver, plans)).map_err(|e| e.to_string())?
     };
+    let filer = {
+        let (deliver, store) = (deliver(ctl_tx.clone()), Store { dir: store.dir.clone() });
+        std::thread::Builder::new().name("files".into()).spawn(move || worker::file_all(file_rx, deliver, store)).map_err(|e| e.to_string())?
+    };
+    let jobs = Jobs { plans: plan_tx, files: file_tx, ctl: ctl_tx.clone() };
 
     let local = format!("{name}/arm");
     let lease = super::lease::Lease::at(&settings.templates, &settings.controller);
@@ -184,7 +185,7 @@ pub fn run(settings: Settings) -> Result<(), String> {
                 Ok(Input::Quit(why)) => {
                     why_quit = why;
                     daemon.stop(why, &mut fx);
-                    apply(&mut fx, &arm, &settings, &events, &replies, &job_tx, &rt);
+                    apply(&mut fx, &arm, &settings, &events, &replies, &jobs, &rt);
                     break 'run;
                 }
                 Err(_) => break 'run,
@@ -253,14 +254,15 @@ pub fn run(settings: Settings) -> Result<(), String> {
                 daemon.step(Event::Tick, now(), &mut fx);
             },
         }
-        if apply(&mut fx, &arm, &settings, &events, &replies, &job_tx, &rt) {
+        if apply(&mut fx, &arm, &settings, &events, &replies, &jobs, &rt) {
             break;
         }
     }
     tracing::info!("{name}: closing ({why_quit})");
     quit.store(true, Ordering::Relaxed);
-    drop(job_tx);
-    let _ = worker.join();
+    drop(jobs);
+    let _ = planner.join();
+    let _ = filer.join();
     for t in threads {
         let _ = t.join();
     }
@@ -282,6 +284,22 @@ pub fn run(settings: Settings) -> Result<(), String> {
     Ok(())
 }
 
+/// Where the loop hands work to the workers, and where what they cannot take comes back.
+struct Jobs {
+    plans: Sender<Box<PlanJob>>,
+    files: Sender<FileJob>,
+    ctl: Sender<Input>,
+}
+
+impl Jobs {
+    /// A job refused for want of room comes back to the loop as the worker's own answer would.
+    fn answer(&self, refused: Option<Event>) {
+        if let Some(e) = refused {
+            let _ = self.ctl.send(Input::Event(e));
+        }
+    }
+}
+
 /// Answers RPC request `id`, if its asker still waits.
 fn answer(replies: &Replies, id: ReplyId, b: &Bottle) {
     if let Some(tx) = replies.lock().ok().and_then(|mut r| r.remove(&id)) {
@@ -290,15 +308,7 @@ fn answer(replies: &Replies, id: ReplyId, b: &Bottle) {
 }
 
 /// Carries out the heart's effects; true when it asked to quit.
-fn apply(
-    fx: &mut Vec<Effect>,
-    arm: &Option<Arc<Arm>>,
-    s: &Settings,
-    events: &Port,
-    replies: &Replies,
-    jobs: &Sender<Job>,
-    rt: &tokio::runtime::Runtime,
-) -> bool {
+fn apply(fx: &mut Vec<Effect>, arm: &Option<Arc<Arm>>, s: &Settings, events: &Port, replies: &Replies, jobs: &Jobs, rt: &tokio::runtime::Runtime) -> bool {
     let mut quit = false;
     for e in fx.drain(..) {
         match e {
@@ -322,85 +332,14 @@ fn apply(
                 }
             }
             Effect::Emit(b) => events.write(&b, None),
-            Effect::Plan(job) => {
-                if let Err(crossbeam_channel::TrySendError::Full(Job::Plan(job)) | crossbeam_channel::TrySendError::Disconnected(Job::Plan(job))) =
-                    jobs.try_send(Job::Plan(job))
-                {
-                    tracing::error!("the planner is busy: plan {} dropped", job.job);
-                }
-            }
             // never waited on here: a worker held up (a slow disk) must not hold up stop and the watchdog
-            Effect::Save(id, t) => {
-                let name = t.name.clone();
-                if jobs.try_send(Job::Save(id, t)).is_err() {
-                    tracing::error!("the worker is busy: template {name} not saved");
-                    answer(replies, id, &super::rpc::fail(format!("the worker is busy: {name} was not saved; learn it again")));
-                }
-            }
-            Effect::Forget(id, name) => {
-                if jobs.try_send(Job::Forget(id, name)).is_err() {
-                    answer(replies, id, &super::rpc::fail("the worker is busy: try again".to_string()));
-                }
-            }
+            Effect::Plan(job) => jobs.answer(worker::submit_plan(&jobs.plans, job)),
+            Effect::Save(id, t) => jobs.answer(worker::submit_file(&jobs.files, FileJob::Save(id, t))),
+            Effect::Forget(id, name) => jobs.answer(worker::submit_file(&jobs.files, FileJob::Forget(id, name))),
             Effect::Quit => quit = true,
         }
     }
     quit
-}
-
-fn work(jobs: Receiver<Job>, ctl: Sender<Input>, store: Store, plans: Option<std::path::PathBuf>) {
-    let mut planned = 0;
-    for job in jobs {
-        let event = match job {
-            Job::Plan(j) => {
-                let reader = SceneReader { classes: &[], board: None, stereo: &j.calib.stereo, root: &j.calib.root };
-                let result = plan_move(&j.template, &j.task, &reader, &j.settings);
-                match &result {
-                    Ok(m) => {
-                        tracing::info!("planned {}: {} waypoints in {} us", m.template, m.path.len(), m.plan_us);
-                        planned += 1;
-                        if let Some(dir) = &plans {
-                            if let Err(e) = write_move(dir, planned, m) {
-                                tracing::warn!("plans: {e}");
-                            }
-                        }
-                    }
-                    Err(e) => tracing::warn!("plan {} refused: {e}", j.template.name),
-                }
-                Event::Planned { job: j.job, result }
-            }
-            Job::Save(id, t) => {
-                let result = store
-                    .save(&t)
-                    .map(|p| format!("learnt {} ({} points, {} features), saved in {}", t.name, t.root.path.len(), t.root.features.len(), p.display()));
-                if let Err(e) = &result {
-                    tracing::error!("{e}");
-                }
-                Event::Worked { id, result }
-            }
-            Job::Forget(id, name) => Event::Worked { id, result: store.forget(&name).map(|_| format!("forgot {name}")) },
-        };
-        if ctl.send(Input::Event(event)).is_err() {
-            return;
-        }
-    }
-}
-
-/// A planned move as a template file of the root frame: `NNN-NAME.json`.
-fn write_move(dir: &std::path::Path, n: u32, m: &super::planning::Move) -> Result<(), String> {
-    use crate::files::{Template, Timing};
-    use crate::plan::{Point, Units};
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let t = Template {
-        name: format!("{}-move-{n}", m.template),
-        units: Units::M,
-        frame: Some("root".into()),
-        timing: Timing::T(m.times.iter().map(|t| t - m.times[0]).collect()),
-        path: m.path.iter().map(|p| Point::<3>::new(p[0], p[1], p[2])).collect(),
-        features: Vec::new(),
-    };
-    let path = dir.join(format!("{n:03}-{}.json", m.template));
-    std::fs::write(&path, t.to_json()).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn load_calibration(s: &Settings) -> Result<Calibration, String> {

@@ -1,0 +1,106 @@
+//! The two worker threads beside the control loop: one plans, one writes and
+//! removes template files, so that a slow disk never holds up a plan and
+//! neither ever holds up the loop. The loop hands them jobs without waiting;
+//! a job they have no room for is answered at once, as they would answer it.
+
+use crossbeam_channel::{Receiver, Sender, TrySendError};
+
+use super::event::{Event, PlanJob, ReplyId};
+use super::planning::{plan_move, Move};
+use super::scene::SceneReader;
+use super::store::{Learnt, Store};
+
+/// Plans queued behind the one being planned. The heart asks for one at a
+/// time; a second waits only behind one it gave up on (see `PLAN_TIMEOUT_S`).
+pub const PLAN_QUEUE: usize = 1;
+
+/// Template files to write or remove queued behind the one in hand.
+pub const FILE_QUEUE: usize = 16;
+
+/// A template file to write (then answer the learn) or to remove.
+pub enum FileJob {
+    Save(ReplyId, Box<Learnt>),
+    Forget(ReplyId, String),
+}
+
+/// Queues `job` for the planner, or, when it is busy, the refusal the heart
+/// would otherwise hear only at its timeout.
+pub fn submit_plan(jobs: &Sender<Box<PlanJob>>, job: Box<PlanJob>) -> Option<Event> {
+    let (TrySendError::Full(job) | TrySendError::Disconnected(job)) = jobs.try_send(job).err()?;
+    tracing::error!("the planner is busy: plan {} refused", job.job);
+    Some(Event::Planned { job: job.job, result: Err("the planner is busy with an earlier plan: try again".into()) })
+}
+
+/// Queues `job` for the file worker, or, when it is busy, its answer.
+pub fn submit_file(jobs: &Sender<FileJob>, job: FileJob) -> Option<Event> {
+    let (TrySendError::Full(job) | TrySendError::Disconnected(job)) = jobs.try_send(job).err()?;
+    let (id, why) = match job {
+        FileJob::Save(id, t) => (id, format!("the file worker is busy (a slow disk?): {} was not saved; learn it again", t.name)),
+        FileJob::Forget(id, name) => (id, format!("the file worker is busy (a slow disk?): the file of {name} is left; it comes back at the next start")),
+    };
+    tracing::error!("{why}");
+    Some(Event::Worked { id, result: Err(why) })
+}
+
+/// The planner thread: plans each job, writing each move into `plans` when
+/// given, and hands the result to `deliver` until that fails.
+pub fn plan_all(jobs: Receiver<Box<PlanJob>>, mut deliver: impl FnMut(Event) -> bool, plans: Option<std::path::PathBuf>) {
+    let mut planned = 0;
+    for j in jobs {
+        let reader = SceneReader { classes: &[], board: None, stereo: &j.calib.stereo, root: &j.calib.root };
+        let result = plan_move(&j.template, &j.task, &reader, &j.settings);
+        match &result {
+            Ok(m) => {
+                tracing::info!("planned {}: {} waypoints in {} us", m.template, m.path.len(), m.plan_us);
+                planned += 1;
+                if let Some(dir) = &plans {
+                    if let Err(e) = write_move(dir, planned, m) {
+                        tracing::warn!("plans: {e}");
+                    }
+                }
+            }
+            Err(e) => tracing::warn!("plan {} refused: {e}", j.template.name),
+        }
+        if !deliver(Event::Planned { job: j.job, result }) {
+            return;
+        }
+    }
+}
+
+/// The file worker thread: writes and removes template files in `store`.
+pub fn file_all(jobs: Receiver<FileJob>, mut deliver: impl FnMut(Event) -> bool, store: Store) {
+    for job in jobs {
+        let event = match job {
+            FileJob::Save(id, t) => {
+                let result = store
+                    .save(&t)
+                    .map(|p| format!("learnt {} ({} points, {} features), saved in {}", t.name, t.root.path.len(), t.root.features.len(), p.display()));
+                if let Err(e) = &result {
+                    tracing::error!("{e}");
+                }
+                Event::Worked { id, result }
+            }
+            FileJob::Forget(id, name) => Event::Worked { id, result: store.forget(&name).map(|_| format!("forgot {name}")) },
+        };
+        if !deliver(event) {
+            return;
+        }
+    }
+}
+
+/// A planned move as a template file of the root frame: `NNN-NAME.json`.
+fn write_move(dir: &std::path::Path, n: u32, m: &Move) -> Result<(), String> {
+    use crate::files::{Template, Timing};
+    use crate::plan::{Point, Units};
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let t = Template {
+        name: format!("{}-move-{n}", m.template),
+        units: Units::M,
+        frame: Some("root".into()),
+        timing: Timing::T(m.times.iter().map(|t| t - m.times[0]).collect()),
+        path: m.path.iter().map(|p| Point::<3>::new(p[0], p[1], p[2])).collect(),
+        features: Vec::new(),
+    };
+    let path = dir.join(format!("{n:03}-{}.json", m.template));
+    std::fs::write(&path, t.to_json()).map_err(|e| format!("{}: {e}", path.display()))
+}
