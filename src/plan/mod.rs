@@ -309,8 +309,10 @@ pub const MAX_KERNEL_VALUES: usize = 1 << 25;
 /// path counts as blocked.
 const TRIES_AN_OBSTACLE: usize = 16;
 
-/// Reusable working memory: planning again with a `Planner` allocates nothing
-/// once its buffers have grown to the problem's size.
+/// Reusable working memory: planning again with a `Planner` allocates none of
+/// it again once grown to the problem's size (the warp's kernel columns, the
+/// clouds, the route); a plan allocates what it returns and the warp's small
+/// solve, the same few kilobytes whatever the path's length.
 #[derive(Clone, Debug, Default)]
 pub struct Planner<const D: usize> {
     controls: Vec<Control<D>>,

@@ -316,25 +316,30 @@ fn svd<const D: usize>(m: &SMatrix<f64, D, D>) -> Option<(SMatrix<f64, D, D>, SV
 #[derive(Clone, Debug, Default)]
 pub struct KernelCache<const D: usize> {
     centres: Vec<Point<D>>,
+    /// The columns of `centres`, in order; those past them are kept for the next.
     columns: Vec<Vec<f64>>,
 }
 
 impl<const D: usize> KernelCache<D> {
-    /// Forgets every column (the point set is about to change).
+    /// Forgets every column (the point set is about to change); their memory is kept.
     pub fn clear(&mut self) {
         self.centres.clear();
-        self.columns.clear();
     }
 
     fn column(&mut self, xs: &[Point<D>], centre: &Point<D>) -> &[f64] {
         let i = match self.centres.iter().position(|c| c == centre) {
             Some(i) => i,
             None => {
-                let mut column = vec![0.0; xs.len()];
-                kernel_column(xs, centre, &mut column);
+                let i = self.centres.len();
+                if i == self.columns.len() {
+                    self.columns.push(Vec::new());
+                }
+                // every value is written: grown, never cleared
+                let column = &mut self.columns[i];
+                column.resize(xs.len(), 0.0);
+                kernel_column(xs, centre, column);
                 self.centres.push(*centre);
-                self.columns.push(column);
-                self.columns.len() - 1
+                i
             }
         };
         &self.columns[i]

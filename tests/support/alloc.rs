@@ -12,14 +12,24 @@ thread_local! {
     /// harness's own thread allocates now and then while a test runs (a loaded
     /// machine's run counted 4 in a tracking loop that made none).
     static MINE: Cell<u64> = const { Cell::new(0) };
+    /// Bytes those allocations asked for.
+    static MINE_BYTES: Cell<u64> = const { Cell::new(0) };
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         // a constant thread-local without a destructor: reading it allocates nothing
         let _ = MINE.try_with(|n| n.set(n.get() + 1));
+        let _ = MINE_BYTES.try_with(|n| n.set(n.get() + layout.size() as u64));
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let _ = MINE.try_with(|n| n.set(n.get() + 1));
+        let _ = MINE_BYTES.try_with(|n| n.set(n.get() + new_size as u64));
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -31,4 +41,10 @@ unsafe impl GlobalAlloc for Counting {
 /// Allocations this thread has made so far.
 pub fn allocations() -> u64 {
     MINE.with(Cell::get)
+}
+
+/// Bytes this thread's allocations have asked for so far (a reallocation counts its new size).
+#[allow(dead_code)] // not every test binary that counts asks for bytes
+pub fn bytes() -> u64 {
+    MINE_BYTES.with(Cell::get)
 }
