@@ -567,7 +567,7 @@ fn replies_to(d: &mut Daemon, event: Event, now: f64) -> Vec<String> {
 }
 
 #[test]
-fn a_plan_or_a_file_the_workers_have_no_room_for_is_refused_at_once() {
+fn a_plan_or_a_file_the_workers_have_no_room_for_is_refused_at_once_and_a_forget_refused_forgets_nothing() {
     let rig = rig();
     let mut d = Daemon::new(settings(&[]), rig.calib.clone(), Vec::new());
     let (mut now, learnt) = learn_saving(&mut d, &rig, 0.0);
@@ -602,6 +602,15 @@ fn a_plan_or_a_file_the_workers_have_no_room_for_is_refused_at_once() {
     assert!(said[0].starts_with("[fail]") && said[0].contains("circle was not saved"), "{said:?}");
     let Some(Effect::Forget(id, name)) = rpc(&mut d, Request::Forget { name: "circle".into() }, now).into_iter().next() else { panic!("no forget job") };
     let said = replies_to(&mut d, worker::submit_file(&files, FileJob::Forget(id, name)).expect("no room for the forget"), now);
-    assert!(said[0].starts_with("[fail]") && said[0].contains("the file of circle is left"), "{said:?}");
+    assert!(said[0].starts_with("[fail]") && said[0].contains("circle is not forgotten"), "{said:?}");
     assert_eq!(waiting.len(), worker::FILE_QUEUE, "neither was queued");
+    // a template whose file could not be removed is still known, as it will be at the next start
+    assert!(d.templates.contains_key("circle"), "a forget refused forgets nothing");
+    let Some(Effect::Forget(id, _)) = rpc(&mut d, Request::Forget { name: "circle".into() }, now).into_iter().next() else { panic!("no forget job") };
+    let said = replies_to(&mut d, Event::Worked { id, result: Err("templates/circle: permission denied".into()) }, now);
+    assert!(said[0].starts_with("[fail]") && d.templates.contains_key("circle"), "{said:?}");
+    let Some(Effect::Forget(id, _)) = rpc(&mut d, Request::Forget { name: "circle".into() }, now).into_iter().next() else { panic!("no forget job") };
+    assert!(d.templates.contains_key("circle"), "known until its file is gone");
+    let said = replies_to(&mut d, Event::Worked { id, result: Ok("forgot circle".into()) }, now);
+    assert!(said[0].starts_with("[ok]") && !d.templates.contains_key("circle"), "{said:?}");
 }

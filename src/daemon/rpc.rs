@@ -12,7 +12,7 @@ pub const HELP: &[&str] = &[
     "learn NAME [cell K]: record a demonstration (it ends by itself, or with stop); with a cell, the board cell's corners are its features",
     "templates: the learnt templates",
     "show NAME: a template's length, features and extent",
-    "forget NAME: remove a template",
+    "forget NAME: remove a template and its file",
     "do NAME [cell K] [via (x y z) ...] [avoid (x y z r) ...]: perform a template in the scene in view, through forced waypoints, clear of spheres (root frame, m)",
     "wait: answer when the running learn or do ends",
     "stop: halt the arm at once (and end a recording)",

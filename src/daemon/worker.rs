@@ -36,7 +36,7 @@ pub fn submit_file(jobs: &Sender<FileJob>, job: FileJob) -> Option<Event> {
     let (TrySendError::Full(job) | TrySendError::Disconnected(job)) = jobs.try_send(job).err()?;
     let (id, why) = match job {
         FileJob::Save(id, t) => (id, format!("the file worker is busy (a slow disk?): {} was not saved; learn it again", t.name)),
-        FileJob::Forget(id, name) => (id, format!("the file worker is busy (a slow disk?): the file of {name} is left; it comes back at the next start")),
+        FileJob::Forget(id, name) => (id, format!("the file worker is busy (a slow disk?): {name} is not forgotten; try again")),
     };
     tracing::error!("{why}");
     Some(Event::Worked { id, result: Err(why) })

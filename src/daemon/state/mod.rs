@@ -126,6 +126,8 @@ pub struct Daemon {
     arm: Option<([f64; 3], f64)>,
     arm_up: bool,
     waiting: Vec<ReplyId>,
+    /// Templates whose files are being removed, by the request: known until that is done.
+    forgetting: Vec<(ReplyId, String)>,
     next_job: u64,
     /// Why the last learn or move ended, for `status`.
     last: String,
@@ -147,6 +149,7 @@ impl Daemon {
             arm: None,
             arm_up: false,
             waiting: Vec::new(),
+            forgetting: Vec::new(),
             next_job: 0,
             last: String::new(),
             last_reply: None,
@@ -223,7 +226,15 @@ impl Daemon {
                 }
             }
             Event::Planned { job, result } => self.planned(job, result, now, fx),
-            Event::Worked { id, result } => fx.push(Effect::Reply(id, result.map_or_else(fail, |s| ok(vec![text(s)])))),
+            Event::Worked { id, result } => {
+                if let Some(at) = self.forgetting.iter().position(|f| f.0 == id) {
+                    let (_, name) = self.forgetting.swap_remove(at);
+                    if result.is_ok() {
+                        self.templates.remove(&name);
+                    }
+                }
+                fx.push(Effect::Reply(id, result.map_or_else(fail, |s| ok(vec![text(s)]))))
+            }
             Event::Tick => self.tick(now, fx),
         }
     }
@@ -243,10 +254,12 @@ impl Daemon {
                 Some(t) => ok(replies::show(t)),
                 None => fail(format!("no template {name:?}; say templates")),
             },
-            Request::Forget { name } => match self.templates.remove(&name) {
-                Some(_) => return fx.push(Effect::Forget(id, name)),
-                None => fail(format!("no template {name:?}; say templates")),
-            },
+            // forgotten once its file is gone: one that stays (a disk error) would come back at the next start
+            Request::Forget { name } if self.templates.contains_key(&name) => {
+                self.forgetting.push((id, name.clone()));
+                return fx.push(Effect::Forget(id, name));
+            }
+            Request::Forget { name } => fail(format!("no template {name:?}; say templates")),
             Request::Learn { name, cell } => match self.learn(&name, cell, now) {
                 Ok(rec) => {
                     self.enter(Mode::Learning { rec: Box::new(rec), reply: id }, &format!("learn {name}"));
