@@ -29,7 +29,7 @@ use super::settings::{Settings, Transport};
 use super::state::{Calibration, Daemon};
 use super::store::Store;
 use super::tracking::{Observation, TrackStage};
-use super::worker::{self, FileJob};
+use super::worker::{self, FileJob, Worker};
 use crate::vision::calib::{RootFromCamera, Stereo};
 
 /// What reaches the control loop from the ports and the worker.
@@ -133,11 +133,11 @@ pub fn run(settings: Settings) -> Result<(), String> {
     let deliver = |ctl: Sender<Input>| move |e| ctl.send(Input::Event(e)).is_ok();
     let planner = {
         let (deliver, plans) = (deliver(ctl_tx.clone()), settings.plans.clone());
-        std::thread::Builder::new().name("planner".into()).spawn(move || worker::plan_all(plan_rx, deliver, plans)).map_err(|e| e.to_string())?
+        Worker::spawn("planner", move || worker::plan_all(plan_rx, deliver, plans))?
     };
     let filer = {
         let (deliver, store) = (deliver(ctl_tx.clone()), Store { dir: store.dir.clone() });
-        std::thread::Builder::new().name("files".into()).spawn(move || worker::file_all(file_rx, deliver, store)).map_err(|e| e.to_string())?
+        Worker::spawn("files", move || worker::file_all(file_rx, deliver, store))?
     };
     let jobs = Jobs { plans: plan_tx, files: file_tx, ctl: ctl_tx.clone() };
 
@@ -261,8 +261,8 @@ pub fn run(settings: Settings) -> Result<(), String> {
     tracing::info!("{name}: closing ({why_quit})");
     quit.store(true, Ordering::Relaxed);
     drop(jobs);
-    let _ = planner.join();
-    let _ = filer.join();
+    planner.finish(worker::CLOSE_WAIT);
+    filer.finish(worker::CLOSE_WAIT);
     for t in threads {
         let _ = t.join();
     }

@@ -3,7 +3,10 @@
 //! neither ever holds up the loop. The loop hands them jobs without waiting;
 //! a job they have no room for is answered at once, as they would answer it.
 
-use crossbeam_channel::{Receiver, Sender, TrySendError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
 
 use super::event::{Event, PlanJob, ReplyId};
 use super::planning::{plan_move, Move};
@@ -16,6 +19,42 @@ pub const PLAN_QUEUE: usize = 1;
 
 /// Template files to write or remove queued behind the one in hand.
 pub const FILE_QUEUE: usize = 16;
+
+/// How long closing waits for a worker to finish what it holds (a plan, a file).
+pub const CLOSE_WAIT: Duration = Duration::from_secs(5);
+
+/// A worker thread, and word of its end that comes even when it panics.
+pub struct Worker {
+    thread: JoinHandle<()>,
+    gone: Receiver<()>,
+}
+
+impl Worker {
+    pub fn spawn(name: &str, work: impl FnOnce() + Send + 'static) -> Result<Worker, String> {
+        let (done, gone) = bounded::<()>(0);
+        let thread = std::thread::Builder::new()
+            .name(name.into())
+            .spawn(move || {
+                // dropped as the thread ends, however it ends
+                let _done = done;
+                work()
+            })
+            .map_err(|e| format!("cannot start the {name} thread: {e}"))?;
+        Ok(Worker { thread, gone })
+    }
+
+    /// Waits up to `limit` for the thread to end; one still busy then (a disk that
+    /// hangs) is left behind, and said, so that the daemon still closes. True when it ended.
+    pub fn finish(self, limit: Duration) -> bool {
+        let name = self.thread.thread().name().unwrap_or("worker").to_string();
+        if let Err(RecvTimeoutError::Timeout) = self.gone.recv_timeout(limit) {
+            tracing::warn!("{name}: still busy after {:.1} s: closing without it", limit.as_secs_f64());
+            return false;
+        }
+        let _ = self.thread.join();
+        true
+    }
+}
 
 /// A template file to write (then answer the learn) or to remove.
 pub enum FileJob {
@@ -103,4 +142,25 @@ fn write_move(dir: &std::path::Path, n: u32, m: &Move) -> Result<(), String> {
     };
     let path = dir.join(format!("{n:03}-{}.json", m.template));
     std::fs::write(&path, t.to_json()).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closing_waits_for_a_worker_that_ends_and_leaves_one_that_hangs() {
+        let quick = Worker::spawn("quick", || std::thread::sleep(Duration::from_millis(20))).unwrap();
+        assert!(quick.finish(Duration::from_secs(10)), "a worker that ends is waited for");
+        let panics = Worker::spawn("panics", || panic!("a worker that panics")).unwrap();
+        assert!(panics.finish(Duration::from_secs(10)), "a worker that panics has ended too");
+        let (_hold, held) = bounded::<()>(0);
+        let hangs = Worker::spawn("hangs", move || {
+            let _ = held.recv();
+        })
+        .unwrap();
+        let t = std::time::Instant::now();
+        assert!(!hangs.finish(Duration::from_millis(100)), "a worker that hangs is left");
+        assert!(t.elapsed() < Duration::from_secs(5), "left after {:?}", t.elapsed());
+    }
 }
