@@ -2,37 +2,14 @@
 //! with 5 control points (start + 4 features) and one forced waypoint.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use mimic::plan::{Control, KernelCache, Label, Params, Planner, Point, Problem, Warp};
+use mimic::plan::{Control, KernelCache, Label, Params, Planner, Problem, Warp};
 use std::hint::black_box;
 
-type P2 = Point<2>;
-
-fn reach(n: usize) -> Vec<P2> {
-    (0..n)
-        .map(|i| {
-            let t = i as f64 / (n - 1) as f64;
-            P2::new(20.0 + 230.0 * t, 200.0 - 140.0 * t - 40.0 * (std::f64::consts::PI * t).sin())
-        })
-        .collect()
-}
-
-fn scene() -> (Vec<P2>, P2, Vec<Control<2>>, Vec<P2>) {
-    let template = reach(1000);
-    let (c, s) = (0.2f64.cos() * 1.1, 0.2f64.sin() * 1.1);
-    let moved = |p: P2| P2::new(c * p.x - s * p.y + 30.0, s * p.x + c * p.y - 40.0);
-    let corners = [P2::new(240.0, 50.0), P2::new(260.0, 50.0), P2::new(260.0, 70.0), P2::new(240.0, 75.0)];
-    let features = corners
-        .iter()
-        .enumerate()
-        .map(|(i, &p)| Control { from: p, to: moved(p) + P2::new(0.0, 2.0 * i as f64), label: Label::Feature(format!("corner{i}")) })
-        .collect();
-    let start = moved(template[0]) + P2::new(-5.0, 3.0);
-    let waypoint = moved(template[500]) + P2::new(6.0, 6.0);
-    (template, start, features, vec![waypoint])
-}
+#[path = "../tests/support/plan_scene.rs"]
+mod plan_scene;
 
 fn bench(c: &mut Criterion) {
-    let (template, start, features, waypoints) = scene();
+    let (template, start, features, waypoints) = plan_scene::scene(1000);
     let mut controls = features.clone();
     controls.push(Control { from: template[0], to: start, label: Label::Start });
     let warp = Warp::fit(&controls, 0.0).expect("bench scene warps");

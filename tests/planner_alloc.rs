@@ -4,39 +4,17 @@
 
 mod support;
 
-use mimic::plan::{Control, Label, Params, Planner, Point, Problem};
+use mimic::plan::{Control, Params, Planner, Point, Problem};
 
 #[global_allocator]
 static GLOBAL: support::alloc::Counting = support::alloc::Counting;
 
 type P2 = Point<2>;
 
-/// The bench's scene at `n` points: a reach, 4 board corners turned and moved,
-/// the start a little off, and a waypoint off the warped path.
-fn scene(n: usize) -> (Vec<P2>, P2, Vec<Control<2>>, Vec<P2>) {
-    let template: Vec<P2> = (0..n)
-        .map(|i| {
-            let t = i as f64 / (n - 1) as f64;
-            P2::new(20.0 + 230.0 * t, 200.0 - 140.0 * t - 40.0 * (std::f64::consts::PI * t).sin())
-        })
-        .collect();
-    let (c, s) = (0.2f64.cos() * 1.1, 0.2f64.sin() * 1.1);
-    let moved = |p: P2| P2::new(c * p.x - s * p.y + 30.0, s * p.x + c * p.y - 40.0);
-    let corners = [P2::new(240.0, 50.0), P2::new(260.0, 50.0), P2::new(260.0, 70.0), P2::new(240.0, 75.0)];
-    let features = corners
-        .iter()
-        .enumerate()
-        .map(|(i, &p)| Control { from: p, to: moved(p) + P2::new(0.0, 2.0 * i as f64), label: Label::Feature(format!("corner{i}")) })
-        .collect();
-    let start = moved(template[0]) + P2::new(-5.0, 3.0);
-    let waypoint = moved(template[n / 2]) + P2::new(6.0, 6.0);
-    (template, start, features, vec![waypoint])
-}
-
 /// Allocations and bytes of a second plan of the scene at `n` points, and the
 /// bytes of what it returned.
 fn second_plan(n: usize) -> (u64, u64, u64) {
-    let (template, start, features, waypoints) = scene(n);
+    let (template, start, features, waypoints) = support::plan_scene::scene(n);
     // fine enough that the lattice, not the path, sets the clouds' size
     let params = Params { relax_radius: 2.0 * 230.0 / n as f64, lattice: 230.0 / n as f64, ..Params::default() };
     let problem = Problem { template: &template, start, features: &features, waypoints: &waypoints, params };

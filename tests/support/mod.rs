@@ -9,6 +9,7 @@
 #![allow(dead_code)]
 
 pub mod alloc;
+pub mod plan_scene;
 
 use std::io::{BufRead, BufReader, Write};
 use std::net::SocketAddr;
