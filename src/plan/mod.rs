@@ -753,7 +753,6 @@ mod tests {
         assert_eq!(planner.missed, [0]);
         assert!(planner.free_stage_nearest(&template, &waypoints[0], 1..1000).is_some());
         let settled = planner.route.settled().len();
-        eprintln!("SETTLED {settled}");
         assert!((500..700).contains(&settled), "{settled} stages settled");
     }
 }
