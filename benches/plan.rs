@@ -39,6 +39,8 @@ fn bench(c: &mut Criterion) {
     let plan = planner.plan(&problem).expect("bench scene plans");
     assert_eq!(plan.adjustments, 1, "the bench waypoint must force one adjustment");
     c.bench_function("plan 1000 points, r=2 h=1, 5 control points, 1 waypoint", |b| b.iter(|| planner.plan(black_box(&problem))));
+    // what a planner that keeps no memory between plans pays (its buffers grown afresh)
+    c.bench_function("plan 1000 points, 1 waypoint, a fresh planner each time", |b| b.iter(|| Planner::default().plan(black_box(&problem))));
     let no_waypoint = Problem { waypoints: &[], ..problem.clone() };
     c.bench_function("plan 1000 points, r=2 h=1, 5 control points, no waypoint", |b| b.iter(|| planner.plan(black_box(&no_waypoint))));
 }

@@ -122,7 +122,7 @@ fn start_do(d: &mut Daemon, rig: &Rig, request: Request, now: f64) -> Vec<Effect
     let fx = rpc(d, request, now);
     let Some(Effect::Plan(job)) = fx.into_iter().find(|e| matches!(e, Effect::Plan(_))) else { panic!("no plan job") };
     let reader = SceneReader { classes: &[], board: None, stereo: &job.calib.stereo, root: &job.calib.root };
-    let result = plan_move(&job.template, &job.task, &reader, &job.settings);
+    let result = plan_move(&mut Default::default(), &job.template, &job.task, &reader, &job.settings);
     let mut fx = Vec::new();
     d.step(Event::Planned { job: job.job, result }, now, &mut fx);
     fx
@@ -452,7 +452,7 @@ fn a_plan_that_arrives_after_the_arm_went_away_or_moved_sends_nothing() {
         let fx = rpc(&mut d, request.clone(), now);
         let Some(Effect::Plan(job)) = fx.into_iter().find(|e| matches!(e, Effect::Plan(_))) else { panic!("no plan job") };
         let reader = SceneReader { classes: &[], board: None, stereo: &job.calib.stereo, root: &job.calib.root };
-        let result = plan_move(&job.template, &job.task, &reader, &job.settings);
+        let result = plan_move(&mut Default::default(), &job.template, &job.task, &reader, &job.settings);
         assert!(result.is_ok(), "{what}: {:?}", result.err());
         let mut fx = Vec::new();
         d.step(between, now + 0.01, &mut fx);

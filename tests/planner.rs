@@ -266,6 +266,7 @@ fn problem() -> impl Strategy<Value = Random> {
 fn random_problems_never_panic_and_keep_their_promises() {
     const CASES: u32 = 300;
     let refused = std::cell::RefCell::new(std::collections::BTreeMap::<String, u32>::new());
+    let kept = std::cell::RefCell::new(Planner::default());
     // A fixed seed: the share of refusals is a property of the generator, and a
     // bound on it must not flake.
     let rng = proptest::test_runner::TestRng::deterministic_rng(proptest::test_runner::RngAlgorithm::ChaCha);
@@ -278,7 +279,11 @@ fn random_problems_never_panic_and_keep_their_promises() {
             .collect();
         let params = Params { relax_radius: r, lattice: h, lambda, waypoint_tolerance: None };
         let problem = Problem { template: &template, start, features: &controls, waypoints: &waypoints, params };
-        let plan = match plan(&problem) {
+        // one planner through all the cases, as the daemon keeps one: what it kept
+        // from the problems before changes nothing, a refusal included
+        let fresh = plan(&problem);
+        prop_assert_eq!(&kept.borrow_mut().plan(&problem), &fresh, "a kept planner's plan differs from a fresh one's");
+        let plan = match fresh {
             Ok(plan) => plan,
             Err(e) => {
                 let kind = match &e {
@@ -339,6 +344,7 @@ fn defaults_keep_the_shape<const D: usize>(units: Units, scale: f64, seed: u64) 
     let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &seed_bytes);
     let mut runner = TestRunner::new_with_rng(ProptestConfig::with_cases(150), rng);
     let refused = std::cell::Cell::new(0u32);
+    let kept = std::cell::RefCell::new(Planner::<D>::default());
     let result = runner.run(&strategy, |(from, to, feats, n, size)| {
         // a smooth reach of `size * scale` from `from`
         let dir = (to - from).normalize() * size * scale;
@@ -354,7 +360,9 @@ fn defaults_keep_the_shape<const D: usize>(units: Units, scale: f64, seed: u64) 
             feats.iter().enumerate().map(|(i, (a, b))| Control { from: *a, to: a + (b - a) * 0.1, label: Label::Feature(format!("f{i}")) }).collect();
         let start = template[0] + (to - from) * 0.05;
         let problem = Problem { template: &template, start, features: &controls, waypoints: &[], params };
-        let plan = match plan(&problem) {
+        let fresh = plan(&problem);
+        prop_assert_eq!(&kept.borrow_mut().plan(&problem), &fresh, "a kept planner's plan differs from a fresh one's");
+        let plan = match fresh {
             Ok(plan) => plan,
             Err(PlanError::Coincident { .. }) => {
                 refused.set(refused.get() + 1);

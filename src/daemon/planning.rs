@@ -11,7 +11,7 @@ use super::scene::SceneReader;
 use super::settings::Space;
 use super::store::Learnt;
 use crate::files::{Template, Timing};
-use crate::plan::{correspond, Feature, Obstacle, Params, Planner, Point, Problem};
+use crate::plan::{correspond, Control, Feature, Obstacle, Params, Planner, Point, Problem};
 
 /// What `do` knows of the new scene.
 #[derive(Clone, Debug)]
@@ -48,8 +48,17 @@ pub struct PlanSettings {
     pub obstacle_margin: f64,
 }
 
+/// The planners' working memory, kept from one plan to the next: a fresh
+/// planner grows its buffers again (about 0.3 MB at 1,000 points), which made
+/// a plan about a fifth slower (`cargo bench --bench plan`).
+#[derive(Debug, Default)]
+pub struct Planners {
+    image: Planner<2>,
+    metric: Planner<3>,
+}
+
 /// Plans `t` into `task`; every failure is a sentence for the user.
-pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSettings) -> Result<Move, String> {
+pub fn plan_move(planners: &mut Planners, t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSettings) -> Result<Move, String> {
     let started = std::time::Instant::now();
     let start = Point3::from(task.start);
     let (path, adjustments) = match s.space {
@@ -67,27 +76,33 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
             if !task.avoid.is_empty() {
                 return Err("avoid is planned in 3-D: set plan.space 3d (in image space each camera would push the path out of a sphere its own way)".into());
             }
-            let left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image, &[], &[]).map_err(|e| format!("left camera: {e}"))?;
+            let left_controls = controls_of(&t.left, &task.left).map_err(|e| format!("left camera: {e}"))?;
+            let right_controls = controls_of(&t.right, &task.right).map_err(|e| format!("right camera: {e}"))?;
+            let left_problem =
+                Problem { template: &t.left.path, start: Point::<2>::new(sl.x, sl.y), features: &left_controls, waypoints: &via_l, params: s.image };
+            let right_problem =
+                Problem { template: &t.right.path, start: Point::<2>::new(sr.x, sr.y), features: &right_controls, waypoints: &via_r, params: s.image };
+            let planner = &mut planners.image;
+            let left = planner.plan(&left_problem).map_err(|e| format!("left camera: {e}"))?;
             // the right camera pins each waypoint where the left did, so that the two still pair index by index
             let mut at = vec![None; via_r.len()];
-            for &(j, l) in &left.2 {
+            for &(j, l) in &left.pinned {
                 at[j] = Some(l);
             }
-            let right = plan_one(&t.right, &task.right, Point::<2>::new(sr.x, sr.y), &via_r, s.image, &at, &[]).map_err(|e| format!("right camera: {e}"))?;
+            let right = planner.plan_pinned(&right_problem, &at).map_err(|e| format!("right camera: {e}"))?;
             // a waypoint the left plan met unpinned but the right had to pin: the left pins it there too
             let mut left = left;
-            if right.2.iter().any(|(j, _)| !left.2.iter().any(|(k, _)| k == j)) {
-                let mut at = at;
-                for &(j, l) in &right.2 {
+            if right.pinned.iter().any(|(j, _)| !left.pinned.iter().any(|(k, _)| k == j)) {
+                for &(j, l) in &right.pinned {
                     at[j] = Some(l);
                 }
-                left = plan_one(&t.left, &task.left, Point::<2>::new(sl.x, sl.y), &via_l, s.image, &at, &[]).map_err(|e| format!("left camera: {e}"))?;
+                left = planner.plan_pinned(&left_problem, &at).map_err(|e| format!("left camera: {e}"))?;
             }
             let px = |p: &Point<2>| nalgebra::Point2::new(p.x, p.y);
-            let l: Vec<_> = left.0.iter().map(px).collect();
-            let r: Vec<_> = right.0.iter().map(px).collect();
+            let l: Vec<_> = left.path.iter().map(px).collect();
+            let r: Vec<_> = right.path.iter().map(px).collect();
             let path = reader.stereo.triangulate_path(reader.root, &l, &r, s.limit_px).map_err(|e| format!("triangulating the two plans: {e}"))?;
-            (path.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(), left.1 + right.1)
+            (path.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(), left.adjustments + right.adjustments)
         }
         Space::ThreeD => {
             let features = reader.triangulate(&task.left, &task.right, s.limit_px)?;
@@ -102,8 +117,11 @@ pub fn plan_move(t: &Learnt, task: &TaskScene, reader: &SceneReader, s: &PlanSet
                 _ => features,
             };
             let spheres: Vec<Obstacle<3>> = task.avoid.iter().map(|a| Obstacle::ball(Point::<3>::new(a[0], a[1], a[2]), a[3], s.obstacle_margin)).collect();
-            let (path, adjustments, _) = plan_one(&template, &features, Point::<3>::new(start.x, start.y, start.z), &via, s.metric, &[], &spheres)?;
-            (path.iter().map(|p| [p.x, p.y, p.z]).collect(), adjustments)
+            let controls = controls_of(&template, &features)?;
+            let problem =
+                Problem { template: &template.path, start: Point::<3>::new(start.x, start.y, start.z), features: &controls, waypoints: &via, params: s.metric };
+            let plan = planners.metric.plan_avoiding(&problem, &[], &spheres).map_err(|e| e.to_string())?;
+            (plan.path.iter().map(|p| [p.x, p.y, p.z]).collect(), plan.adjustments)
         }
     };
     // the plan in the root frame keeps clear of every sphere, whichever space it was made in
@@ -152,23 +170,12 @@ fn lifted(features: &[Feature<3>], eye: &nalgebra::Vector3<f64>) -> Option<Vec<F
     Some(features.iter().map(|f| Feature { name: format!("{}^", f.name), pos: f.pos + normal * extent }).collect())
 }
 
-type Planned<const D: usize> = (Vec<Point<D>>, usize, Vec<(usize, usize)>);
-
-fn plan_one<const D: usize>(
-    t: &Template<D>,
-    task: &[Feature<D>],
-    start: Point<D>,
-    via: &[Point<D>],
-    params: Params,
-    at: &[Option<usize>],
-    obstacles: &[Obstacle<D>],
-) -> Result<Planned<D>, String> {
-    let (controls, _) = correspond(&t.features, task);
+/// The control points of `t` among the features of `task`; every feature of the
+/// template must be in view.
+fn controls_of<const D: usize>(t: &Template<D>, task: &[Feature<D>]) -> Result<Vec<Control<D>>, String> {
     let missing: Vec<&str> = t.features.iter().filter(|f| !task.iter().any(|g| g.name == f.name)).map(|f| f.name.as_str()).collect();
     if !missing.is_empty() {
         return Err(format!("the template's features {} are not in view", missing.join(", ")));
     }
-    let problem = Problem { template: &t.path, start, features: &controls, waypoints: via, params };
-    let plan = Planner::default().plan_avoiding(&problem, at, obstacles).map_err(|e| e.to_string())?;
-    Ok((plan.path, plan.adjustments, plan.pinned))
+    Ok(correspond(&t.features, task).0)
 }

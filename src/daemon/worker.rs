@@ -9,7 +9,7 @@ use std::time::Duration;
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
 
 use super::event::{Event, PlanJob, ReplyId};
-use super::planning::{plan_move, Move};
+use super::planning::{plan_move, Move, Planners};
 use super::scene::SceneReader;
 use super::store::{Learnt, Store};
 
@@ -85,9 +85,10 @@ pub fn submit_file(jobs: &Sender<FileJob>, job: FileJob) -> Option<Event> {
 /// given, and hands the result to `deliver` until that fails.
 pub fn plan_all(jobs: Receiver<Box<PlanJob>>, mut deliver: impl FnMut(Event) -> bool, plans: Option<std::path::PathBuf>) {
     let mut planned = 0;
+    let mut planners = Planners::default();
     for j in jobs {
         let reader = SceneReader { classes: &[], board: None, stereo: &j.calib.stereo, root: &j.calib.root };
-        let result = plan_move(&j.template, &j.task, &reader, &j.settings);
+        let result = plan_move(&mut planners, &j.template, &j.task, &reader, &j.settings);
         match &result {
             Ok(m) => {
                 tracing::info!("planned {}: {} waypoints in {} us", m.template, m.path.len(), m.plan_us);
