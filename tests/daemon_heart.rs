@@ -599,7 +599,7 @@ fn a_plan_or_a_file_the_workers_have_no_room_for_is_refused_at_once_and_a_forget
     }
     let saved = worker::submit_file(&files, FileJob::Save(7, learnt)).expect("no room for the save");
     let said = replies_to(&mut d, saved, now);
-    assert!(said[0].starts_with("[fail]") && said[0].contains("circle was not saved"), "{said:?}");
+    assert!(said[0].starts_with("[fail]") && said[0].contains("circle is learnt but not saved"), "{said:?}");
     let Some(Effect::Forget(id, name)) = rpc(&mut d, Request::Forget { name: "circle".into() }, now).into_iter().next() else { panic!("no forget job") };
     let said = replies_to(&mut d, worker::submit_file(&files, FileJob::Forget(id, name)).expect("no room for the forget"), now);
     assert!(said[0].starts_with("[fail]") && said[0].contains("circle is not forgotten"), "{said:?}");

@@ -162,12 +162,12 @@ fn write_synced(path: &Path, body: &str) -> std::io::Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::files::Timing;
     use crate::plan::{Feature, Point, Units};
 
-    fn learnt(name: &str) -> Learnt {
+    pub fn learnt(name: &str) -> Learnt {
         let two = |dx: f64| Template {
             name: name.into(),
             units: Units::Px,

@@ -74,7 +74,7 @@ pub fn submit_plan(jobs: &Sender<Box<PlanJob>>, job: Box<PlanJob>) -> Option<Eve
 pub fn submit_file(jobs: &Sender<FileJob>, job: FileJob) -> Option<Event> {
     let (TrySendError::Full(job) | TrySendError::Disconnected(job)) = jobs.try_send(job).err()?;
     let (id, why) = match job {
-        FileJob::Save(id, t) => (id, format!("the file worker is busy (a slow disk?): {} was not saved; learn it again", t.name)),
+        FileJob::Save(id, t) => (id, unsaved(&t.name, "the file worker is busy (a slow disk?)")),
         FileJob::Forget(id, name) => (id, format!("the file worker is busy (a slow disk?): {name} is not forgotten; try again")),
     };
     tracing::error!("{why}");
@@ -107,6 +107,12 @@ pub fn plan_all(jobs: Receiver<Box<PlanJob>>, mut deliver: impl FnMut(Event) -> 
     }
 }
 
+/// Why template `name` has no file, and what that leaves: the heart knows it
+/// from the moment it is learnt, so it can be done now, and not after a restart.
+fn unsaved(name: &str, why: &str) -> String {
+    format!("{why}: {name} is learnt but not saved: do {name} works until the daemon stops; learn it again to keep it")
+}
+
 /// The file worker thread: writes and removes template files in `store`.
 pub fn file_all(jobs: Receiver<FileJob>, mut deliver: impl FnMut(Event) -> bool, store: Store) {
     for job in jobs {
@@ -114,7 +120,8 @@ pub fn file_all(jobs: Receiver<FileJob>, mut deliver: impl FnMut(Event) -> bool,
             FileJob::Save(id, t) => {
                 let result = store
                     .save(&t)
-                    .map(|p| format!("learnt {} ({} points, {} features), saved in {}", t.name, t.root.path.len(), t.root.features.len(), p.display()));
+                    .map(|p| format!("learnt {} ({} points, {} features), saved in {}", t.name, t.root.path.len(), t.root.features.len(), p.display()))
+                    .map_err(|e| unsaved(&t.name, &e));
                 if let Err(e) = &result {
                     tracing::error!("{e}");
                 }
@@ -148,6 +155,30 @@ fn write_move(dir: &std::path::Path, n: u32, m: &Move) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_save_that_fails_says_the_template_is_known_but_not_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        // a folder that is a file: no one, root included, can write a template in it
+        let blocked = dir.path().join("blocked");
+        std::fs::write(&blocked, "").unwrap();
+        for (store, saved) in [(Store { dir: dir.path().to_path_buf() }, true), (Store { dir: blocked }, false)] {
+            let (jobs, queue) = bounded(1);
+            jobs.send(FileJob::Save(3, Box::new(super::super::store::tests::learnt("circle")))).unwrap();
+            drop(jobs);
+            let mut heard = Vec::new();
+            let deliver = |e| {
+                heard.push(e);
+                true
+            };
+            file_all(queue, deliver, store);
+            let [Event::Worked { id: 3, result }] = &heard[..] else { panic!("{} events", heard.len()) };
+            match result {
+                Ok(line) => assert!(saved && line.contains("saved in"), "{line}"),
+                Err(why) => assert!(!saved && why.contains("circle is learnt but not saved") && why.contains("learn it again to keep it"), "{why}"),
+            }
+        }
+    }
 
     #[test]
     fn closing_waits_for_a_worker_that_ends_and_leaves_one_that_hangs() {
