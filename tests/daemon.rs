@@ -316,6 +316,27 @@ fn refusals_restarts_and_broken_templates() {
 }
 
 #[test]
+fn a_learn_the_daemon_is_stopped_in_is_saved_and_its_asker_answered() {
+    let mut lab = Lab::start("closing");
+    lab.start_daemon(&[]);
+    let pid = lab.daemon.as_ref().expect("daemon").0.id().to_string();
+    let reply = std::thread::scope(|s| {
+        let y = &lab.y;
+        let learning = s.spawn(move || rpc(y, "learn circle cell 4"));
+        lab.until("the daemon is learning", Duration::from_secs(10), |lab| lab.rpc("status").contains("(state learning)"));
+        assert!(lab.camera_rpc("demo 4 A").contains("[ok]"));
+        // the circle drawn (4.7 s of the demonstration's 6.2), the pen lifting: the daemon is told to stop
+        std::thread::sleep(Duration::from_millis(5500));
+        assert!(std::process::Command::new("kill").args(["-TERM", &pid]).status().expect("kill").success());
+        learning.join().expect("learn")
+    });
+    let ended = lab.daemon.take().expect("daemon").0.wait().expect("the daemon ends");
+    assert!(ended.success(), "{ended:?}\n{}", lab.log());
+    assert!(reply.starts_with("[ok]") && reply.contains("learnt circle") && reply.contains("saved in"), "{reply}\n{}", lab.log());
+    assert!(lab.dir.path().join("templates/circle/meta.json").exists(), "the template is on disk");
+}
+
+#[test]
 fn the_robot_or_the_cameras_going_silent_mid_move_stop_the_stream() {
     let mut lab = Lab::start("silent");
     lab.start_daemon(&[]);

@@ -614,3 +614,40 @@ fn a_plan_or_a_file_the_workers_have_no_room_for_is_refused_at_once_and_a_forget
     let said = replies_to(&mut d, Event::Worked { id, result: Ok("forgot circle".into()) }, now);
     assert!(said[0].starts_with("[ok]") && !d.templates.contains_key("circle"), "{said:?}");
 }
+
+#[test]
+fn a_learn_stopped_by_the_close_is_saved_and_answered_and_a_late_request_is_refused() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), Vec::new());
+    let mut now = 0.0;
+    d.step(Event::Pair(pair(&rig, Some(Point3::from(HOME)), true, 1).0, pair(&rig, Some(Point3::from(HOME)), true, 1).1), now, &mut Vec::new());
+    assert!(replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: Some(4) }, now)).is_empty());
+    // the whole circle, but not the stillness that would end the demonstration by itself
+    for (i, (p, _)) in circle_demo(&rig.board, 4, 20.0, 0.001).iter().enumerate() {
+        now += 0.05;
+        let (l, r) = pair(&rig, Some(*p), true, 1_000_000_000 + i as u64 * 50_000_000);
+        d.step(Event::Pair(l, r), now, &mut Vec::new());
+    }
+    assert_eq!(d.mode(), "learning");
+    let mut fx = Vec::new();
+    d.stop("terminated", &mut fx);
+    let Some(Effect::Save(id, t)) = fx.into_iter().find(|e| matches!(e, Effect::Save(..))) else { panic!("the learn stopped is not saved") };
+    // the file worker's answer and a request that came in as the loop ended, both left after it
+    let left = [
+        Event::Worked { id, result: Ok(format!("learnt {}, saved in templates/{}", t.name, t.name)) },
+        Event::Rpc { id: 8, request: Request::Status, peer: None },
+        Event::Tick,
+    ];
+    let mut fx = Vec::new();
+    d.closing(left, "terminated", &mut fx);
+    let said: Vec<(u64, String)> = fx
+        .iter()
+        .map(|e| match e {
+            Effect::Reply(id, b) => (*id, to_text(b)),
+            _ => panic!("closing did more than answer"),
+        })
+        .collect();
+    assert_eq!(said.len(), 2, "{said:?}");
+    assert!(said[0].0 == 7 && said[0].1.starts_with("[ok]") && said[0].1.contains("saved in"), "{said:?}");
+    assert!(said[1].0 == 8 && said[1].1.contains("the daemon is closing (terminated)"), "{said:?}");
+}

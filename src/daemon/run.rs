@@ -263,6 +263,16 @@ pub fn run(settings: Settings) -> Result<(), String> {
     drop(jobs);
     planner.finish(worker::CLOSE_WAIT);
     filer.finish(worker::CLOSE_WAIT);
+    let left = ctl_rx.try_iter().filter_map(|i| match i {
+        Input::Event(e) => Some(e),
+        _ => None,
+    });
+    daemon.closing(left, why_quit, &mut fx);
+    for e in fx.drain(..) {
+        if let Effect::Reply(id, b) = e {
+            answer(&replies, id, &b);
+        }
+    }
     for t in threads {
         let _ = t.join();
     }

@@ -226,15 +226,7 @@ impl Daemon {
                 }
             }
             Event::Planned { job, result } => self.planned(job, result, now, fx),
-            Event::Worked { id, result } => {
-                if let Some(at) = self.forgetting.iter().position(|f| f.0 == id) {
-                    let (_, name) = self.forgetting.swap_remove(at);
-                    if result.is_ok() {
-                        self.templates.remove(&name);
-                    }
-                }
-                fx.push(Effect::Reply(id, result.map_or_else(fail, |s| ok(vec![text(s)]))))
-            }
+            Event::Worked { id, result } => self.worked(id, result, fx),
             Event::Tick => self.tick(now, fx),
         }
     }
@@ -504,6 +496,32 @@ impl Daemon {
 
     /// Stops whatever runs: a recording ends (with the demonstration so far), a
     /// plan is dropped, a move halts the arm.
+    /// A template file written or removed: the request is answered, and a forget
+    /// forgets once the file is gone.
+    fn worked(&mut self, id: ReplyId, result: Result<String, String>, fx: &mut Vec<Effect>) {
+        if let Some(at) = self.forgetting.iter().position(|f| f.0 == id) {
+            let (_, name) = self.forgetting.swap_remove(at);
+            if result.is_ok() {
+                self.templates.remove(&name);
+            }
+        }
+        fx.push(Effect::Reply(id, result.map_or_else(fail, |s| ok(vec![text(s)]))))
+    }
+
+    /// The events left as the daemon closes, after [`Daemon::stop`] and the
+    /// workers' end: a file the worker finished is answered as ever (a learn
+    /// stopped by the close is saved, and its asker told), a request that came
+    /// in meanwhile is refused, and nothing else is done.
+    pub fn closing(&mut self, events: impl IntoIterator<Item = Event>, why: &str, fx: &mut Vec<Effect>) {
+        for e in events {
+            match e {
+                Event::Worked { id, result } => self.worked(id, result, fx),
+                Event::Rpc { id, .. } => fx.push(Effect::Reply(id, fail(format!("the daemon is closing ({why})")))),
+                _ => {}
+            }
+        }
+    }
+
     pub fn stop(&mut self, why: &str, fx: &mut Vec<Effect>) {
         match &mut self.mode {
             Mode::Idle => {}
