@@ -428,22 +428,27 @@ fn hostile_peers_on_every_daemon_port_are_dropped_and_counted() {
 
 #[test]
 fn frames_the_daemon_cannot_track_are_counted_apart_and_said_once() {
-    // in place of the scene's cameras: the left in rgba8, the right with every fifth frame's header lying
+    // in place of the scene's cameras (calibrated at 640x480): the left in rgba8, the
+    // right at 320x240 with every fifth frame's header lying
     let mut lab = Lab::start("rgba");
     lab.camera = None;
     let pattern = |name: &str, extra: &[&str]| Kill(beside_mimic("mimic-fake-camera").args(["--camera", name]).args(extra).spawn().expect("fake camera"));
-    let _cameras = [pattern(&lab.pair.0, &["--format", "rgba8"]), pattern(&lab.pair.1, &["--corrupt-every", "5"])];
+    let _cameras = [pattern(&lab.pair.0, &["--format", "rgba8"]), pattern(&lab.pair.1, &["--corrupt-every", "5", "--width", "320", "--height", "240"])];
     lab.start_daemon_seeing(&[], false);
-    let says = ["camera left: rgba8 frames are not tracked: send rgb8, bgr8 or mono8", "camera right: frames whose header disagrees with their pixels"];
+    let says = [
+        "camera left: rgba8 frames are not tracked: send rgb8, bgr8 or mono8",
+        "camera right: frames whose header disagrees with their pixels",
+        "camera right: frames of 320x240, but icubEyes.ini calibrates this camera at 640x480: not tracked",
+    ];
     // each camera is read once its service opens (a second later when it opened while
     // the camera was still making it), so both are waited for, not the first
-    lab.until("both reasons logged", Duration::from_secs(20), |lab| {
+    lab.until("every reason logged", Duration::from_secs(20), |lab| {
         let log = lab.log();
         says.iter().all(|s| log.contains(s))
     });
     lab.until("malformed frames counted", Duration::from_secs(10), |lab| support_figure(&lab.rpc("status"), "malformed") > 20);
     let status = lab.rpc("status");
-    assert!(status.contains("(camera_left (fps 0)"), "{status}");
+    assert!(status.contains("(camera_left (fps 0)") && status.contains("(camera_right (fps 0)"), "{status}");
     let log = lab.log();
     for said in says {
         assert_eq!(log.matches(said).count(), 1, "{said:?} once:\n{log}");

@@ -48,6 +48,8 @@ pub struct Camera {
     pub nice: i32,
     /// Its SCHED_FIFO priority (`cameras.realtime`; 0: not realtime).
     pub realtime: i32,
+    /// The frame size the camera was calibrated at (`icubEyes.ini`'s `w h`), when given.
+    pub calibrated: Option<(u32, u32)>,
 }
 
 const WAIT: Duration = Duration::from_millis(100);
@@ -111,6 +113,7 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
         }
     };
     let mut unread = Unread::default();
+    let calibrated = cam.calibrated;
     match source {
         FrameSource::Iceoryx2 { service, spin, lag } => {
             let Some(mut sub) = open(&cam.name, &service, &quit) else { return };
@@ -131,7 +134,10 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                             }
                         };
                         match ImageView::new(f.pixels(), h.width as usize, h.height as usize, h.stride as usize, layout) {
-                            Ok(img) => handle(&img, h.capture_ns, h.sequence),
+                            Ok(img) => match misfit(calibrated, &img) {
+                                Some(why) => unread.count(&cam.name, &stats, &why),
+                                None => handle(&img, h.capture_ns, h.sequence),
+                            },
                             Err(e) => unread.count(&cam.name, &stats, &format!("a frame that cannot be read: {e}")),
                         }
                     }
@@ -163,13 +169,27 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                 let stamp = m.stamp().map(|(_, t)| t).filter(|t| *t >= 0.0).map(|t| (t * 1e9) as u64).unwrap_or_else(monotonic_ns);
                 sequence += 1;
                 match yarp_view(&m.payload) {
-                    Some(img) => handle(&img, stamp, sequence),
+                    Some(img) => match misfit(calibrated, &img) {
+                        Some(why) => unread.count(&cam.name, &stats, &why),
+                        None => handle(&img, stamp, sequence),
+                    },
                     None => unread.count(&cam.name, &stats, "a message that is not an image this daemon tracks (rgb8, bgr8 or mono8)"),
                 }
             }
         }
     }
     tracing::info!("camera {}: stopped", cam.name);
+}
+
+/// Why a frame is refused for its size: a camera calibrated at one size and
+/// sending another (a 320x240 calibration, 640x480 frames) would put every
+/// marker, and so the hand's target, in the wrong place in the room.
+fn misfit(calibrated: Option<(u32, u32)>, img: &ImageView) -> Option<String> {
+    let (w, h) = calibrated?;
+    let (fw, fh) = (img.width(), img.height());
+    (fw != w as usize || fh != h as usize).then(|| {
+        format!("frames of {fw}x{fh}, but icubEyes.ini calibrates this camera at {w}x{h}: not tracked, or they would triangulate to the wrong place (calibrate at {fw}x{fh}, or send {w}x{h})")
+    })
 }
 
 /// Frames a camera cannot track, counted as `malformed`; each reason is logged

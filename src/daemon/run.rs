@@ -116,7 +116,18 @@ pub fn run(settings: Settings) -> Result<(), String> {
             }
         };
         let stage = TrackStage::new(index, &settings.classes)?;
-        let cam = Camera { name: side.to_string(), stage, names: names.clone(), nice: settings.camera_nice, realtime: settings.camera_realtime };
+        let lens = if index == 0 { &calib.stereo.left } else { &calib.stereo.right };
+        if lens.size.is_none() {
+            tracing::warn!("camera {side}: {} gives no w h for it: frame sizes are not checked against the calibration", settings.eyes.display());
+        }
+        let cam = Camera {
+            name: side.to_string(),
+            stage,
+            names: names.clone(),
+            nice: settings.camera_nice,
+            realtime: settings.camera_realtime,
+            calibrated: lens.size,
+        };
         let (out, tracks, st, quit) = (obs_tx.clone(), tracks.clone(), stats[index].clone(), quit.clone());
         threads.push(
             std::thread::Builder::new()
@@ -352,7 +363,8 @@ fn apply(fx: &mut Vec<Effect>, arm: &Option<Arc<Arm>>, s: &Settings, events: &Po
     quit
 }
 
-fn load_calibration(s: &Settings) -> Result<Calibration, String> {
+/// The stereo calibration and the left camera's place in the root frame, from the files the settings name.
+pub fn load_calibration(s: &Settings) -> Result<Calibration, String> {
     let read = |p: &std::path::Path| {
         std::fs::read_to_string(p)
             .map_err(|e| format!("{}: cannot read the calibration: {e} (mimic-fake-camera --write-calibration DIR writes one)", p.display()))

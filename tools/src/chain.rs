@@ -34,7 +34,8 @@ pub struct ChainArgs {
     /// cameras.right); yarp: images on ports connected to <daemon>/cam/{left,right}:i.
     #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "yarp"])]
     pub transport: String,
-    /// The frame size, WxH (default 640x480; with --scene, its cameras').
+    /// The frame size, WxH (default 640x480; with --scene, its cameras'). The daemon's
+    /// icubEyes.ini must be for this size (its w h), or it tracks none of the frames.
     #[arg(long)]
     pub size: Option<String>,
     /// Stereo pairs a second; 0: as fast as they can be sent.
