@@ -447,10 +447,21 @@ fn daemon_and_demo_refuse_bad_setups_with_one_line_that_says_why() {
     assert_one_line_error(&out, &["none.ini", "cannot read"]);
     let out = mimic(&[&arg("daemon"), &arg("--arm.orientation"), &arg("0"), &arg("0"), &arg("1"), &arg("0")]);
     assert_one_line_error(&out, &["expected --key value", "in quotes"]);
-    // --print-config after the overrides prints what is in effect
-    let out = mimic(&[&arg("daemon"), &arg("--arm.time"), &arg("0.5"), &arg("--print-config")]);
+    // --print-config after the overrides prints what is in effect, and reads the calibration a start would
+    let lens = "projection pinhole\nw 640\nh 480\nfx 400\nfy 400\ncx 320\ncy 240\nk1 0\nk2 0\np1 0\np2 0\n";
+    let eyes = dir.file(
+        "icubEyes.ini",
+        &format!("[CAMERA_CALIBRATION_LEFT]\n{lens}[CAMERA_CALIBRATION_RIGHT]\n{lens}[STEREO_DISPARITY]\nHN (1 0 0 -0.068 0 1 0 0 0 0 1 0 0 0 0 1)\n"),
+    );
+    let to_root = dir.file("cameraToRoot.ini", "[CAMERA_TO_ROOT]\nHN (1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1)\n");
+    let calibrated = [arg("daemon"), arg("--eyes"), eyes, arg("--camera_to_root"), to_root];
+    let with = |more: &[PathBuf]| mimic(&calibrated.iter().chain(more).map(PathBuf::as_path).collect::<Vec<_>>());
+    let out = with(&[arg("--arm.time"), arg("0.5"), arg("--print-config")]);
     let printed = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && printed.lines().any(|l| l.starts_with("time") && l.contains("0.5")), "{printed}{}", String::from_utf8_lossy(&out.stderr));
+    let out = mimic(&[&arg("daemon"), &arg("--eyes"), &calib.join("icubEyes.ini"), &arg("--print-config")]);
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && said.contains("would not start") && said.contains("cannot read the calibration"), "{said}");
     // and says what a start would refuse, after printing it
     let out = mimic(&[&arg("daemon"), &arg("--safety.watchdog_ms"), &arg("1e8"), &arg("--print-config")]);
     assert!(String::from_utf8_lossy(&out.stdout).lines().any(|l| l.starts_with("watchdog_ms")), "{}", String::from_utf8_lossy(&out.stdout));

@@ -158,6 +158,18 @@ fn degenerate_pairs_are_refused() {
     nan[3] = f64::NAN;
     assert!(RootFromCamera::from_row_major(&nan).is_err());
     assert!(RootFromCamera::from_row_major(&[1.0; 12]).is_err());
+    // a rotation written to six digits, as by hand, is taken; one off by more than 1e-3, or a last row that is not 0 0 0 1, is not
+    let (c, sn) = (0.3f64.cos(), 0.3f64.sin());
+    let six = |v: f64| format!("{v:.6}").parse::<f64>().unwrap();
+    let turned = [six(c), six(-sn), 0.0, 0.1, six(sn), six(c), 0.0, 0.0, 0.0, 0.0, 1.0, 0.3, 0.0, 0.0, 0.0, 1.0];
+    assert!(RootFromCamera::from_row_major(&turned).is_ok());
+    let mut skewed = turned;
+    skewed[1] += 0.005;
+    let e = RootFromCamera::from_row_major(&skewed).unwrap_err().to_string();
+    assert!(e.contains("CAMERA_TO_ROOT") && e.contains("HN") && e.contains("not a rotation"), "{e}");
+    let mut projective = turned;
+    projective[12] = 0.1;
+    assert!(RootFromCamera::from_row_major(&projective).unwrap_err().to_string().contains("last row"));
     let root = RootFromCamera::from_row_major(&[0.0, 0.0, 1.0, 0.1, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0]).expect("rigid");
     assert_eq!(root.apply(&Point3::new(0.0, 0.0, 0.5)), Point3::new(0.6, 0.0, 0.3));
     assert_eq!(root.r, Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0));

@@ -20,6 +20,7 @@ use crate::files::dump;
     start the daemon, send it `learn` or `do`, then replay. DIR may also be a dataset folder\n\
     with one recording in it, as yarpdataplayer opens them.")]
 pub struct ReplayArgs {
+    /// The recording's folder (info.log and data.log), or a dataset folder holding one.
     pub dir: PathBuf,
     /// The port to write to.
     #[arg(long, default_value = "/mimic/tracks:i")]

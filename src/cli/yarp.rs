@@ -110,10 +110,11 @@ pub struct LatencyArgs {
     /// Run the client (/latencyTest/client).
     #[arg(long)]
     pub client: bool,
-    /// Frames a test.
+    /// Frames a test (required with --client).
     #[arg(long)]
     pub nframes: Option<usize>,
-    /// Bytes of payload the server adds to each frame.
+    /// Bytes of payload the server adds to each frame (the client gives this, --multitest
+    /// or --customtest).
     #[arg(long = "payload_size")]
     pub payload_size: Option<usize>,
     /// Run the sizes 1 2 4 8 10 20 ... between min and max, e.g. "(1000 1000000)"

@@ -73,7 +73,7 @@ pub const KEYS: &[Key] = &[
     key("PLAN", "lambda", "0", "thin-plate-spline regularisation"),
     key("PLAN", "obstacle_margin", "0.01", "how far (m) a path keeps clear of the spheres `do ... avoid (x y z r)` names (0 to 0.2)"),
     key("PLAN", "stereo_limit_px", "10", "largest reprojection error (px, at most 100) of a triangulated plan point: two image plans that disagree more are refused (they disagree most far from the features, on the approach)"),
-    key("SAFETY", "box", "-0.45 -0.35 -0.15 -0.10 0.10 0.35", "the workspace box in the root frame: x y z low, then x y z high (m, within 2 of the origin)"),
+    key("SAFETY", "box", "-0.45 -0.35 -0.15 -0.10 0.10 0.35", "the workspace box in the root frame: x y z low, then x y z high (m, within 2 of the origin); the default is in front of the left arm, and with part right_arm its mirror, y from -0.10 to 0.35"),
     key("SAFETY", "max_step", "0.05", "longest step between waypoints (m, at most 0.2)"),
     key("SAFETY", "max_speed", "0.2", "top Cartesian speed (m/s, 0.001 to 1)"),
     key("SAFETY", "max_tracking_error", "0.05", "while moving, the hand this far (m) from the waypoint due: stop (at most 0.2)"),
@@ -84,6 +84,9 @@ pub const KEYS: &[Key] = &[
     key("ARM", "done_tolerance", "0.01", "how close (m) the hand must come to the last waypoint for done (0.001 to 0.05)"),
     key("ARM", "done_timeout", "5", "seconds after the last waypoint to reach it, else the move fails (at most 60)"),
 ];
+
+/// Where a value set by a `--key value` pair comes from.
+const COMMAND_LINE: &str = "the command line";
 
 /// The configuration as read: every value by `group.key` (top-level keys bare).
 #[derive(Clone, Debug, Default)]
@@ -156,7 +159,7 @@ impl Config {
                 Some((g, name)) => full_name(g, name),
                 None => k.to_string(),
             };
-            self.set(&full, v, "the command line")?;
+            self.set(&full, v, COMMAND_LINE)?;
         }
         Ok(())
     }
@@ -208,9 +211,19 @@ impl Config {
         v.parse::<usize>().map_err(|_| format!("{full} {v:?}: not a whole number"))
     }
 
-    /// A path, relative to the configuration file's folder unless absolute.
+    /// A path: one the command line gives as typed (relative to the working
+    /// folder, as a shell user means it), one from the file or a default relative
+    /// to the configuration file's folder, unless absolute.
     pub fn path(&self, full: &str) -> PathBuf {
-        self.base.join(self.get(full))
+        match self.set_by.get(full).map(String::as_str) {
+            Some(COMMAND_LINE) => PathBuf::from(self.get(full)),
+            _ => self.base.join(self.get(full)),
+        }
+    }
+
+    /// Whether `full` was set by the file or the command line, not left at its default.
+    pub fn is_set(&self, full: &str) -> bool {
+        self.set_by.contains_key(full)
     }
 
     /// The `[MARKERS]` entries, in the order of their names.
@@ -278,6 +291,18 @@ mod tests {
         assert!(c.markers().iter().any(|(n, v)| n == "cup" && v == "40 200 200"));
         assert!(c.print().contains("set by the command line"));
         assert!(c.print().contains("// default"));
+    }
+
+    #[test]
+    fn paths_from_the_file_are_its_folders_and_from_the_command_line_the_working_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("mimic.ini");
+        std::fs::write(&file, "eyes calib/icubEyes.ini\n").unwrap();
+        let c = Config::load(Some(&file), &["--camera_to_root".into(), "here/cameraToRoot.ini".into()]).unwrap();
+        assert_eq!(c.path("eyes"), dir.path().join("calib/icubEyes.ini"));
+        assert_eq!(c.path("camera_to_root"), PathBuf::from("here/cameraToRoot.ini"));
+        assert_eq!(c.path("templates"), dir.path().join("templates"), "a default is the file's folder's");
+        assert!(c.is_set("eyes") && c.is_set("camera_to_root") && !c.is_set("templates"));
     }
 
     #[test]

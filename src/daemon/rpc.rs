@@ -9,7 +9,7 @@ use super::store::check_name;
 pub const HELP: &[&str] = &[
     "help: this list",
     "status: state, cameras, arm, templates",
-    "learn NAME [cell K]: record a demonstration (it ends by itself, or with stop); with a cell, the board cell's corners are its features",
+    "learn NAME [cell K]: record a demonstration (it ends by itself, or with stop); with a cell (0 to 8, row by row from the board's red corner), the board cell's frame is its features",
     "templates: the learnt templates",
     "show NAME: a template's length, features and extent",
     "forget NAME: remove a template and its file",

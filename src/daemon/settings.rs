@@ -150,14 +150,16 @@ impl Settings {
         if b.len() != 6 {
             return Err(format!("safety.box: {} numbers, expected 6 (x y z low, x y z high)", b.len()));
         }
+        let part = c.get("part");
+        // the default box is in front of the left arm; the right arm's is its mirror
+        let (lo_y, hi_y) = if part == "right_arm" && !c.is_set("safety.box") { (-b[4], -b[1]) } else { (b[1], b[4]) };
         let limits =
-            Limits { lo: [b[0], b[1], b[2]], hi: [b[3], b[4], b[5]], max_step: c.number("safety.max_step")?, max_speed: c.number("safety.max_speed")? };
+            Limits { lo: [b[0], lo_y, b[2]], hi: [b[3], hi_y, b[5]], max_step: c.number("safety.max_step")?, max_speed: c.number("safety.max_speed")? };
         let orientation = match c.numbers("arm.orientation")?.as_slice() {
             [] => None,
             [a, b, c, t] => Some([*a, *b, *c, *t]),
             other => return Err(format!("arm.orientation: {} numbers, expected ax ay az theta", other.len())),
         };
-        let part = c.get("part");
         if !["left_arm", "right_arm"].contains(&part) {
             return Err(format!("part {part:?}: left_arm or right_arm, the arms with a Cartesian controller"));
         }
@@ -454,6 +456,21 @@ mod tests {
             let e = Settings::from_config(&c).unwrap_err();
             assert!(e.contains(says), "{k} {v}: {e}");
         }
+    }
+
+    #[test]
+    fn the_right_arm_gets_the_mirror_of_the_left_arms_box_unless_one_is_set() {
+        let with = |args: &[&str]| {
+            let mut c = Config::defaults();
+            c.apply_args(&args.iter().map(|a| a.to_string()).collect::<Vec<_>>()).unwrap();
+            Settings::from_config(&c).unwrap().limits
+        };
+        let left = with(&[]);
+        assert_eq!((left.lo, left.hi), ([-0.45, -0.35, -0.15], [-0.10, 0.10, 0.35]));
+        let right = with(&["--part", "right_arm"]);
+        assert_eq!((right.lo, right.hi), ([-0.45, -0.10, -0.15], [-0.10, 0.35, 0.35]));
+        let set = with(&["--part", "right_arm", "--safety.box", "-0.4 -0.3 -0.1 -0.2 0.1 0.3"]);
+        assert_eq!((set.lo, set.hi), ([-0.4, -0.3, -0.1], [-0.2, 0.1, 0.3]), "a box set is used as set");
     }
 
     #[test]

@@ -293,16 +293,23 @@ pub struct RootFromCamera {
 }
 
 impl RootFromCamera {
-    /// From 16 row-major numbers; refuses what is not a rotation and a translation.
+    /// From 16 row-major numbers (`[CAMERA_TO_ROOT] HN`); refuses what is not a
+    /// rotation and a translation. The rotation may be off by as much as the
+    /// stereo one (`|RᵀR - I|` up to 1e-3, what a matrix written by hand to a few
+    /// digits comes to), not more.
     pub fn from_row_major(values: &[f64]) -> Result<Self, CalibError> {
-        let bad = |detail: String| CalibError::Bad { group: "root_from_camera".into(), key: "H", detail };
+        let bad = |detail: String| CalibError::Bad { group: "CAMERA_TO_ROOT".into(), key: "HN", detail };
         if values.len() != 16 || !values.iter().all(|v| v.is_finite()) {
             return Err(bad(format!("{} values, need 16 finite numbers", values.len())));
         }
         let h = Matrix4::from_row_slice(values);
         let r: Matrix3<f64> = h.fixed_view::<3, 3>(0, 0).into();
-        if (r.transpose() * r - Matrix3::identity()).abs().max() > 1e-6 || r.determinant() < 0.0 {
-            return Err(bad("the rotation part is not a rotation".into()));
+        let off_rigid = (r.transpose() * r - Matrix3::identity()).abs().max();
+        if off_rigid > 1e-3 || r.determinant() < 0.0 {
+            return Err(bad(format!("the rotation part is not a rotation (|RᵀR - I| = {off_rigid:.2e}, at most 1e-3)")));
+        }
+        if h.fixed_view::<1, 4>(3, 0) != Vector4::new(0.0, 0.0, 0.0, 1.0).transpose() {
+            return Err(bad("the last row is not 0 0 0 1".into()));
         }
         Ok(RootFromCamera { r, t: h.fixed_view::<3, 1>(0, 3).into() })
     }

@@ -26,7 +26,7 @@ use mimic_tools::experiment_a::{scene, CUP, PATCH};
         `mimic daemon` from mimic-fake-camera's frames over iceoryx2, with its own name server.\n\n\
         Writes OUT/scenes (the scene files), OUT/templates (the daemon's), OUT/set (each left\n\
         camera template with its experiment, and in experiment 5 the patch as its waypoint), ready\n\
-        for `mimic eval OUT/set`. A demonstration takes about 3 s: 100 take about 5 minutes."
+        for `mimic eval OUT/set`. A demonstration takes 2 to 3 s: 100 take about 4 minutes."
 )]
 struct Args {
     /// The folder to write.

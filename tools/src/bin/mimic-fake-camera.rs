@@ -32,7 +32,7 @@ struct Args {
     /// Row stride in bytes (default: rows tightly packed).
     #[arg(long)]
     stride: Option<u32>,
-    /// rgb8, bgr8, rgba8 or mono8.
+    /// rgb8, bgr8, rgba8 or mono8 (the daemon tracks all but rgba8, which it counts as malformed).
     #[arg(long, default_value = "rgb8")]
     format: String,
     /// Frames (or stereo pairs) a second: 30 for the test pattern, 20 for a scene; with a

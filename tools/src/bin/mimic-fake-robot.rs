@@ -53,7 +53,8 @@ struct Args {
     /// The reachable sphere's radius (m); --start must lie within it.
     #[arg(long, default_value_t = 0.45)]
     reach: f64,
-    /// The control period, seconds: state:o is written once a period.
+    /// The control period, seconds: state:o is written once a period; the shortest
+    /// trajectory time the controller takes is 10 periods.
     #[arg(long, default_value_t = 0.01)]
     period: f64,
     /// Write the hand's pose every period as CSV (t,x,y,z,ax,ay,az,theta; t in seconds from
