@@ -217,6 +217,8 @@ fn flags_no_arm_could_have_are_refused_before_any_port_opens() {
         (&["--robot", "ic ub"][..], "--robot \"ic ub\": a name"),
         (&["--part", "head"][..], "[possible values: left_arm, right_arm]"),
         (&["--start", "1 1 1 0 0 1 0"][..], "--start: the hand would start 1.731 m from the shoulder, past --reach 0.45 m"),
+        // in the left arm's reach, and across the body from the right shoulder, its mirror
+        (&["--part", "right_arm", "--start", "-0.3 -0.4 0.1 0 0 1 0"][..], "--start: the hand would start 0.584 m from the shoulder"),
     ] {
         let out = beside_mimic("mimic-fake-robot").args(args).env("YARP_CONFIG_HOME", "/nonexistent").stderr(Stdio::piped()).output().expect("robot");
         let said = String::from_utf8_lossy(&out.stderr);

@@ -85,6 +85,9 @@ pub const KEYS: &[Key] = &[
     key("ARM", "done_timeout", "5", "seconds after the last waypoint to reach it, else the move fails (at most 60)"),
 ];
 
+/// The default `safety.box` with `part right_arm`: the left arm's, y mirrored.
+const RIGHT_ARM_BOX: &str = "-0.45 -0.10 -0.15 -0.10 0.35 0.35";
+
 /// Where a value set by a `--key value` pair comes from.
 const COMMAND_LINE: &str = "the command line";
 
@@ -126,6 +129,11 @@ impl Config {
             c.base = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
         }
         c.apply_args(overrides)?;
+        // the default box is in front of the left arm: the right arm's is its mirror
+        if c.get("part") == "right_arm" && !c.set_by.contains_key("safety.box") {
+            c.values.insert("safety.box".into(), RIGHT_ARM_BOX.into());
+            c.set_by.insert("safety.box".into(), "default for part right_arm".into());
+        }
         Ok(c)
     }
 
@@ -221,11 +229,6 @@ impl Config {
         }
     }
 
-    /// Whether `full` was set by the file or the command line, not left at its default.
-    pub fn is_set(&self, full: &str) -> bool {
-        self.set_by.contains_key(full)
-    }
-
     /// The `[MARKERS]` entries, in the order of their names.
     pub fn markers(&self) -> Vec<(String, String)> {
         self.values.iter().filter_map(|(k, v)| k.strip_prefix("markers.").map(|n| (n.to_string(), v.clone()))).collect()
@@ -247,7 +250,11 @@ impl Config {
                 last = Some(group);
             }
             let name = full.split_once('.').map(|(_, n)| n).unwrap_or(full);
-            let from = self.set_by.get(full).map(|b| format!("set by {b}")).unwrap_or_else(|| "default".into());
+            let from = match self.set_by.get(full) {
+                Some(b) if b.starts_with("default") => b.clone(),
+                Some(b) => format!("set by {b}"),
+                None => "default".into(),
+            };
             let value = if value.is_empty() { "\"\"" } else { value };
             let _ = writeln!(out, "{name:<18} {value:<36} // {from}");
         }
@@ -302,7 +309,6 @@ mod tests {
         assert_eq!(c.path("eyes"), dir.path().join("calib/icubEyes.ini"));
         assert_eq!(c.path("camera_to_root"), PathBuf::from("here/cameraToRoot.ini"));
         assert_eq!(c.path("templates"), dir.path().join("templates"), "a default is the file's folder's");
-        assert!(c.is_set("eyes") && c.is_set("camera_to_root") && !c.is_set("templates"));
     }
 
     #[test]

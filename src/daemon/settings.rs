@@ -150,16 +150,14 @@ impl Settings {
         if b.len() != 6 {
             return Err(format!("safety.box: {} numbers, expected 6 (x y z low, x y z high)", b.len()));
         }
-        let part = c.get("part");
-        // the default box is in front of the left arm; the right arm's is its mirror
-        let (lo_y, hi_y) = if part == "right_arm" && !c.is_set("safety.box") { (-b[4], -b[1]) } else { (b[1], b[4]) };
         let limits =
-            Limits { lo: [b[0], lo_y, b[2]], hi: [b[3], hi_y, b[5]], max_step: c.number("safety.max_step")?, max_speed: c.number("safety.max_speed")? };
+            Limits { lo: [b[0], b[1], b[2]], hi: [b[3], b[4], b[5]], max_step: c.number("safety.max_step")?, max_speed: c.number("safety.max_speed")? };
         let orientation = match c.numbers("arm.orientation")?.as_slice() {
             [] => None,
             [a, b, c, t] => Some([*a, *b, *c, *t]),
             other => return Err(format!("arm.orientation: {} numbers, expected ax ay az theta", other.len())),
         };
+        let part = c.get("part");
         if !["left_arm", "right_arm"].contains(&part) {
             return Err(format!("part {part:?}: left_arm or right_arm, the arms with a Cartesian controller"));
         }
@@ -461,8 +459,9 @@ mod tests {
     #[test]
     fn the_right_arm_gets_the_mirror_of_the_left_arms_box_unless_one_is_set() {
         let with = |args: &[&str]| {
-            let mut c = Config::defaults();
-            c.apply_args(&args.iter().map(|a| a.to_string()).collect::<Vec<_>>()).unwrap();
+            let c = Config::load(None, &args.iter().map(|a| a.to_string()).collect::<Vec<_>>()).unwrap();
+            let said = if args.len() == 2 { "// default for part right_arm" } else { "//" };
+            assert!(c.print().lines().any(|l| l.starts_with("box") && l.contains(said)), "{}", c.print());
             Settings::from_config(&c).unwrap().limits
         };
         let left = with(&[]);

@@ -494,8 +494,6 @@ impl Daemon {
         }
     }
 
-    /// Stops whatever runs: a recording ends (with the demonstration so far), a
-    /// plan is dropped, a move halts the arm.
     /// A template file written or removed: the request is answered, and a forget
     /// forgets once the file is gone.
     fn worked(&mut self, id: ReplyId, result: Result<String, String>, fx: &mut Vec<Effect>) {
@@ -522,6 +520,8 @@ impl Daemon {
         }
     }
 
+    /// Stops whatever runs: a recording ends (with the demonstration so far), a
+    /// plan is dropped, a move halts the arm.
     pub fn stop(&mut self, why: &str, fx: &mut Vec<Effect>) {
         match &mut self.mode {
             Mode::Idle => {}

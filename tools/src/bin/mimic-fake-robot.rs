@@ -44,12 +44,14 @@ struct Args {
     #[arg(long, default_value = "left_arm", value_parser = ["left_arm", "right_arm"])]
     part: String,
     /// The hand's pose at start: x y z ax ay az theta (m, unit axis, rad), in the root frame
-    /// (x backwards, y right, z up).
-    #[arg(long, value_name = "POSE", default_value = "-0.3 -0.1 0.1 0 0 1 0", allow_hyphen_values = true)]
-    start: String,
-    /// The shoulder, the centre of the reachable sphere: x y z (m).
-    #[arg(long, value_name = "XYZ", default_value = "-0.02 -0.11 0.15", allow_hyphen_values = true)]
-    shoulder: String,
+    /// (x backwards, y right, z up). Default: -0.3 -0.1 0.1 0 0 1 0 for the left arm, and
+    /// y mirrored (0.1) for the right.
+    #[arg(long, value_name = "POSE", allow_hyphen_values = true)]
+    start: Option<String>,
+    /// The shoulder, the centre of the reachable sphere: x y z (m). Default: -0.02 -0.11
+    /// 0.15 for the left arm, and y mirrored (0.11) for the right.
+    #[arg(long, value_name = "XYZ", allow_hyphen_values = true)]
+    shoulder: Option<String>,
     /// The reachable sphere's radius (m); --start must lie within it.
     #[arg(long, default_value_t = 0.45)]
     reach: f64,
@@ -128,8 +130,10 @@ fn stamp(seq: i32, time: f64) -> String {
 }
 
 async fn run(args: &Args) -> Result<(), String> {
-    let start = numbers::<7>("--start", &args.start)?;
-    let shoulder = numbers::<3>("--shoulder", &args.shoulder)?;
+    // the left arm's defaults; the right arm is its mirror across the root's x-z plane
+    let right = args.part == "right_arm";
+    let start = numbers::<7>("--start", args.start.as_deref().unwrap_or(if right { "-0.3 0.1 0.1 0 0 1 0" } else { "-0.3 -0.1 0.1 0 0 1 0" }))?;
+    let shoulder = numbers::<3>("--shoulder", args.shoulder.as_deref().unwrap_or(if right { "-0.02 0.11 0.15" } else { "-0.02 -0.11 0.15" }))?;
     if !(args.reach > 0.0 && args.reach.is_finite() && (0.001..=1.0).contains(&args.period)) {
         return Err("--reach must be positive and --period between 0.001 and 1 s".into());
     }
