@@ -468,6 +468,8 @@ fn daemon_and_demo_refuse_bad_setups_with_one_line_that_says_why() {
     let said = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && said.contains("would not start") && said.contains("safety.watchdog_ms") && said.contains("at most 1000"), "{said}");
     // a name server on an address no interface has, or on a port already taken: each its own hint
+    let out = mimic(&[&arg("yarp"), &arg("--name-server"), &arg("127.0.0.1:10000"), &arg("server")]);
+    assert_one_line_error(&out, &["--name-server 127.0.0.1:10000 is for the other commands", "--socket"]);
     let out = mimic(&[&arg("yarp"), &arg("server"), &arg("--ip"), &arg("10.1.1.1")]);
     assert_one_line_error(&out, &["cannot listen on 10.1.1.1:10000", "no interface", "--ip"]);
     let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");

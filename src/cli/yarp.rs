@@ -160,6 +160,10 @@ pub fn run(args: YarpArgs) -> Result<(), String> {
     // owner and back without waking another thread.
     let job = runtime.spawn(async move {
         if let YarpCommand::Server { ip, socket, write } = args.command {
+            // a server is its own name server: one named would be a mistake taken silently
+            if let Some(ns) = &args.name_server {
+                return Err(format!("yarp server: --name-server {ns} is for the other commands; the server listens where --ip and --socket say"));
+            }
             return server(ip, socket, write, args.namespace.as_deref()).await;
         }
         let ns = NameServer::locate(args.name_server.as_deref(), args.namespace.as_deref()).map_err(|e| e.to_string())?;
