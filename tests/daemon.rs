@@ -449,6 +449,8 @@ fn frames_the_daemon_cannot_track_are_counted_apart_and_said_once() {
     lab.until("malformed frames counted", Duration::from_secs(10), |lab| support_figure(&lab.rpc("status"), "malformed") > 20);
     let status = lab.rpc("status");
     assert!(status.contains("(camera_left (fps 0)") && status.contains("(camera_right (fps 0)"), "{status}");
+    let learn = lab.rpc("learn circle cell 4");
+    assert!(learn.contains("no stereo pair") && learn.contains("camera left refused") && learn.contains("camera right refused"), "{learn}");
     let log = lab.log();
     for said in says {
         assert_eq!(log.matches(said).count(), 1, "{said:?} once:\n{log}");

@@ -7,7 +7,7 @@ mod support;
 use std::sync::Arc;
 
 use mimic::daemon::config::Config;
-use mimic::daemon::event::{Effect, Event};
+use mimic::daemon::event::{CameraFigures, Effect, Event};
 use mimic::daemon::planning::plan_move;
 use mimic::daemon::rpc::Request;
 use mimic::daemon::scene::SceneReader;
@@ -334,6 +334,14 @@ fn do_and_learn_say_why_they_cannot_start() {
     let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
     let do_circle = || Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] };
     assert!(replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: None }, 0.0))[0].contains("no stereo pair"));
+    // a camera whose frames are all refused is named, with its count
+    d.io.cameras = vec![
+        CameraFigures { name: "left".into(), fps: 30.0, ..Default::default() },
+        CameraFigures { name: "right".into(), malformed: 812, ..Default::default() },
+    ];
+    let e = replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: None }, 0.0));
+    assert!(e[0].contains("no stereo pair from the cameras yet; camera right refused 812 frames (the log says why)") && !e[0].contains("left"), "{e:?}");
+    d.io.cameras.clear();
     let mut fx = Vec::new();
     d.step(Event::Pair(pair(&rig, None, false, 1).0, pair(&rig, None, false, 1).1), 0.0, &mut fx);
     let e = replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: Some(4) }, 0.0));

@@ -314,10 +314,14 @@ impl Daemon {
     }
 
     fn fresh_pair(&self, now: f64) -> Result<(Observation, Observation), String> {
+        // a camera whose frames are all refused (a format, a size) is the likely reason
+        let refused: String =
+            self.io.cameras.iter().filter(|c| c.malformed > 0).map(|c| format!("; camera {} refused {} frames", c.name, c.malformed)).collect();
+        let why = if refused.is_empty() { String::new() } else { format!("{refused} (the log says why)") };
         match self.latest {
             Some((l, r, at)) if now - at <= FRESH_S => Ok((l, r)),
-            Some((_, _, at)) => Err(format!("no stereo pair from the cameras for {:.1} s", now - at)),
-            None => Err("no stereo pair from the cameras yet".into()),
+            Some((_, _, at)) => Err(format!("no stereo pair from the cameras for {:.1} s{why}", now - at)),
+            None => Err(format!("no stereo pair from the cameras yet{why}")),
         }
     }
 
