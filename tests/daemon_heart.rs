@@ -659,3 +659,80 @@ fn a_learn_stopped_by_the_close_is_saved_and_answered_and_a_late_request_is_refu
     assert!(said[0].0 == 7 && said[0].1.starts_with("[ok]") && said[0].1.contains("saved in"), "{said:?}");
     assert!(said[1].0 == 8 && said[1].1.contains("the daemon is closing (terminated)"), "{said:?}");
 }
+
+#[test]
+fn a_hand_that_moved_while_planning_is_led_to_the_first_waypoint_at_the_speed_limit() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), vec![]);
+    let mut now = learn(&mut d, &rig, 1.0) + 1.0;
+    arm_at(&mut d, HOME, now);
+    let (l, r) = pair(&rig, Some(Point3::from(HOME)), true, 99);
+    d.step(Event::Pair(l, r), now, &mut Vec::new());
+    let fx = rpc(&mut d, Request::Do { name: "circle".into(), cell: Some(4), via: vec![], avoid: vec![] }, now);
+    let Some(Effect::Plan(job)) = fx.into_iter().find(|e| matches!(e, Effect::Plan(_))) else { panic!("no plan job") };
+    let reader = SceneReader { classes: &[], board: None, stereo: &job.calib.stereo, root: &job.calib.root };
+    let result = plan_move(&mut Default::default(), &job.template, &job.task, &reader, &job.settings);
+    // the hand moves 3 cm while the plan is made: under a step, so the plan stands
+    let moved = [HOME[0] + 0.03, HOME[1], HOME[2]];
+    d.step(Event::ArmState(moved), now + 0.01, &mut Vec::new());
+    // and a trajectory time set meanwhile holds from the next do, as the reply says
+    let set = replies(&rpc(&mut d, Request::Set { key: "arm.time".into(), value: "0.5".into() }, now + 0.01));
+    assert!(set[0].contains("the move now planning keeps the settings it began with"), "{set:?}");
+    now += 0.02;
+    let mut fx = Vec::new();
+    d.step(Event::Planned { job: job.job, result }, now, &mut fx);
+    assert!(fx.iter().all(|e| !matches!(e, Effect::Go { time, .. } if *time != 0.1)), "the move streams with the arm.time it began with");
+    let mut targets: Vec<[f64; 3]> = fx.iter().filter_map(|e| if let Effect::Go { xyz, .. } = e { Some(*xyz) } else { None }).collect();
+    assert_eq!(targets.len(), 1, "{:?}", replies(&fx));
+    assert!(distance(&targets[0], &moved) < 1e-9, "the first target is where the hand is, not {:?}", targets[0]);
+    // an arm that is where it is sent, and the targets after: none further apart than the limit allows a tick
+    for _ in 0..15 {
+        d.step(Event::ArmState(*targets.last().unwrap()), now, &mut Vec::new());
+        now += 0.01;
+        let mut fx = Vec::new();
+        d.step(Event::Tick, now, &mut fx);
+        targets.extend(fx.iter().filter_map(|e| if let Effect::Go { xyz, .. } = e { Some(*xyz) } else { None }));
+    }
+    assert_eq!(d.mode(), "moving");
+    let fastest = targets.windows(2).map(|w| distance(&w[0], &w[1]) / 0.01).fold(0.0, f64::max);
+    assert!(fastest <= 0.2 * 1.001, "{fastest} m/s between targets");
+    assert!(distance(targets.last().unwrap(), &moved) > 0.02, "the arm is led on towards the plan");
+}
+
+fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+#[test]
+fn waits_are_held_up_to_a_bound_and_the_rest_refused() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), Vec::new());
+    d.step(Event::Pair(pair(&rig, Some(Point3::from(HOME)), true, 1).0, pair(&rig, Some(Point3::from(HOME)), true, 1).1), 0.0, &mut Vec::new());
+    assert!(replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: Some(4) }, 0.0)).is_empty());
+    for _ in 0..64 {
+        assert!(replies(&rpc(&mut d, Request::Wait, 0.0)).is_empty(), "a wait is held until the learn ends");
+    }
+    let refused = replies(&rpc(&mut d, Request::Wait, 0.0));
+    assert!(refused[0].starts_with("[fail]") && refused[0].contains("64 requests already wait for this learning"), "{refused:?}");
+}
+
+#[test]
+fn a_learn_ends_at_its_limit_by_the_daemons_clock_when_the_frames_stamps_stand_still() {
+    let rig = rig();
+    let mut d = Daemon::new(settings(&[]), rig.calib.clone(), Vec::new());
+    let (l, r) = pair(&rig, Some(Point3::from(HOME)), true, 1);
+    d.step(Event::Pair(l, r), 0.0, &mut Vec::new());
+    assert!(replies(&rpc(&mut d, Request::Learn { name: "circle".into(), cell: Some(4) }, 0.0)).is_empty());
+    // the same stamp again and again: by the frames, no time passes
+    for k in 1..=61 {
+        let (l, r) = pair(&rig, Some(Point3::from(HOME)), true, 1);
+        d.step(Event::Pair(l, r), k as f64, &mut Vec::new());
+        let said = replies_to(&mut d, Event::Tick, k as f64);
+        if k <= 60 {
+            assert!(said.is_empty() && d.mode() == "learning", "at {k} s: {said:?}");
+        } else {
+            assert!(said[0].starts_with("[fail]") && said[0].contains("no demonstration ended within 60 s"), "{said:?}");
+        }
+    }
+    assert_eq!(d.mode(), "idle");
+}

@@ -130,6 +130,9 @@ pub fn parse(b: &Bottle) -> Result<Request, String> {
                 Some(v) if v.as_f64().is_some() => v.as_f64().unwrap_or_default().to_string(),
                 _ => return Err(format!("set {key}: a value must follow")),
             };
+            if value.len() > MAX_VALUE {
+                return Err(format!("set {key}: a value of {} bytes; at most {MAX_VALUE}", value.len()));
+            }
             (Request::Set { key, value }, 3)
         }
         other => return Err(format!("unknown command {other:?}; say help")),
@@ -137,6 +140,14 @@ pub fn parse(b: &Bottle) -> Result<Request, String> {
     done(r.1)?;
     Ok(r.0)
 }
+
+/// Most forced waypoints, and most spheres, one `do` may name: past what a
+/// movement needs, and the planner's work grows with their square.
+pub const MAX_LISTS: usize = 64;
+
+/// Longest value `set` takes (a number or a word): a longer one is a mistake,
+/// and logging and echoing it would hold up the loop that serves `stop`.
+pub const MAX_VALUE: usize = 64;
 
 /// An optional `WORD (n numbers) ...` at `at`: the lists and the next index.
 fn lists<const N: usize>(items: &[Value], at: usize, word_: &str, what: &str) -> Result<(Vec<[f64; N]>, usize), String> {
@@ -149,6 +160,9 @@ fn lists<const N: usize>(items: &[Value], at: usize, word_: &str, what: &str) ->
         let v: Vec<f64> = p.iter().filter_map(Value::as_f64).filter(|v| v.is_finite()).collect();
         if v.len() != N || p.len() != N {
             return Err(format!("do: {word_} {} {}: expected {what}", if N == 3 { "point" } else { "sphere" }, out.len()));
+        }
+        if out.len() == MAX_LISTS {
+            return Err(format!("do: {word_}: at most {MAX_LISTS}"));
         }
         out.push(std::array::from_fn(|k| v[k]));
         used += 1;
@@ -255,5 +269,13 @@ mod tests {
             let e = p(s).unwrap_err();
             assert!(e.contains(says), "{s:?}: {e}");
         }
+        // no more lists than a movement needs, and no value longer than a setting's
+        let many = |n: usize, word: &str, list: &str| format!("do circle {word} {}", vec![list; n].join(" "));
+        assert!(p(&many(MAX_LISTS, "via", "(0 0 0)")).is_ok());
+        assert!(p(&many(MAX_LISTS + 1, "via", "(0 0 0)")).unwrap_err().contains("at most 64"));
+        assert!(p(&many(MAX_LISTS + 1, "avoid", "(0 0 0 1)")).unwrap_err().contains("at most 64"));
+        let long = format!("set safety.max_speed \"0.1{}\"", "0".repeat(100_000));
+        let e = p(&long).unwrap_err();
+        assert!(e.contains("100003 bytes; at most 64") && e.len() < 200, "{}", &e[..e.len().min(200)]);
     }
 }

@@ -46,8 +46,11 @@ pub(super) type Replies = Arc<Mutex<HashMap<ReplyId, oneshot::Sender<Answer>>>>;
 /// four a stereo pair (two tracks, the pair, the hand), so 12 s at 20 Hz.
 const TRACKS_QUEUE: usize = 1024;
 
-/// How long without a state message before the arm counts as gone.
-const ARM_SILENT_S: f64 = 1.0;
+/// How long without a state message before the arm counts as gone: longer than
+/// the longest watchdog, so that a move's watchdog always sends `[stop]` first
+/// (an arm given up here has no port left to be sent it on).
+const ARM_SILENT_S: f64 = 1.5;
+const _: () = assert!(ARM_SILENT_S * 1000.0 > super::settings::MAX_WATCHDOG_MS);
 
 pub fn run(settings: Settings) -> Result<(), String> {
     let calib = Arc::new(load_calibration(&settings)?);

@@ -25,6 +25,9 @@ use crate::vision::calib::{RootFromCamera, Stereo};
 
 /// Frames older than this are not "the scene in view".
 const FRESH_S: f64 = 0.5;
+/// Most `wait` requests held at once: each is answered when the run ends, and a
+/// flood of them (writes that want no answer) must not grow without bound.
+const MAX_WAITING: usize = 64;
 /// A plan that takes longer is given up (the planner is silent).
 const PLAN_TIMEOUT_S: f64 = 5.0;
 /// Where a path with a time for each point is at `t`: on the line between the
@@ -37,6 +40,19 @@ fn along(path: &[[f64; 3]], times: &[f64], t: f64) -> [f64; 3] {
         (Some((a, _)), None) => *a,
         (None, None) => [0.0; 3],
     }
+}
+
+/// The move from where the hand is as it begins: the hand may have moved while
+/// the plan was made (by less than a step, or the plan is refused), and the way
+/// from it to the first waypoint is streamed at the speed limit like every
+/// other step, not sent at once for the arm to close in one trajectory time.
+fn lead_in(mut mv: Move, hand: [f64; 3], max_speed: f64) -> Move {
+    let (Some(first), Some(&due)) = (mv.path.first(), mv.times.first()) else { return mv };
+    let shift = (distance(&hand, first) / max_speed - due).max(0.0);
+    mv.times.iter_mut().for_each(|t| *t += shift);
+    mv.path.insert(0, hand);
+    mv.times.insert(0, 0.0);
+    mv
 }
 
 /// How far the iCub's minimum-jerk filter a / (s^3 + c s^2 + b s + a) trails a
@@ -73,6 +89,8 @@ enum Mode {
     Learning {
         rec: Box<Recorder>,
         reply: ReplyId,
+        /// When the learn was asked for (the daemon's clock).
+        since: f64,
     },
     /// `scene_at`: when the stereo pair the task was read from arrived;
     /// `scene_stamp`: its left frame's stamp (s, the camera's clock, as on tracks:o).
@@ -82,6 +100,8 @@ enum Mode {
         since: f64,
         scene_at: f64,
         scene_stamp: f64,
+        /// The trajectory time the move will stream with, as it was at the request.
+        time: f64,
     },
     Moving {
         mv: Move,
@@ -254,7 +274,7 @@ impl Daemon {
             Request::Forget { name } => fail(format!("no template {name:?}; say templates")),
             Request::Learn { name, cell } => match self.learn(&name, cell, now) {
                 Ok(rec) => {
-                    self.enter(Mode::Learning { rec: Box::new(rec), reply: id }, &format!("learn {name}"));
+                    self.enter(Mode::Learning { rec: Box::new(rec), reply: id, since: now }, &format!("learn {name}"));
                     return;
                 }
                 Err(e) => fail(e),
@@ -270,7 +290,7 @@ impl Daemon {
                     let [x, y, z] = job.task.start;
                     let why = format!("do {name} ({frames}the arm at {x:.4} {y:.4} {z:.4} m)");
                     fx.push(Effect::Plan(Box::new(PlanJob { job: token, ..job })));
-                    self.enter(Mode::Planning { job: token, reply: id, since: now, scene_at, scene_stamp }, &why);
+                    self.enter(Mode::Planning { job: token, reply: id, since: now, scene_at, scene_stamp, time: self.settings.arm_time }, &why);
                     return;
                 }
                 Err(e) => {
@@ -287,6 +307,8 @@ impl Daemon {
                     // what ended last, answered as it was to those who waited: a move that
                     // failed before the wait came is a failure still
                     self.last_reply.clone().unwrap_or_else(|| ok(vec![text("idle"), text("nothing has run yet")]))
+                } else if self.waiting.len() >= MAX_WAITING {
+                    fail(format!("{MAX_WAITING} requests already wait for this {}: ask again when it ends", self.mode.name()))
                 } else {
                     return self.waiting.push(id);
                 }
@@ -368,7 +390,7 @@ impl Daemon {
     }
 
     fn planned(&mut self, job: u64, result: Result<Move, String>, now: f64, fx: &mut Vec<Effect>) {
-        let Mode::Planning { job: want, reply, since, scene_at, scene_stamp } = self.mode else { return };
+        let Mode::Planning { job: want, reply, since, scene_at, scene_stamp, time } = self.mode else { return };
         if job != want {
             return;
         }
@@ -395,9 +417,11 @@ impl Daemon {
                 fx.push(Effect::Reply(reply, ok([vec![text("planned")], figures.clone()].concat())));
                 fx.push(Effect::Emit(Bottle([vec![text("planned"), text(mv.template.clone())], figures].concat())));
                 fx.push(Effect::Emit(Bottle(vec![text("moving"), text(mv.template.clone())])));
+                let hand = self.arm.map_or(mv.path[0], |a| a.0);
+                let mv = lead_in(mv, hand, self.settings.limits.max_speed);
                 let why = format!("{} waypoints over {:.2} s", mv.path.len(), mv.times.last().copied().unwrap_or(0.0));
                 let sent = VecDeque::from([(now, 0.0)]);
-                self.enter(Mode::Moving { mv, next: 0, error: 0.0, time: self.settings.arm_time, sent, began: now }, &why);
+                self.enter(Mode::Moving { mv, next: 0, error: 0.0, time, sent, began: now }, &why);
                 self.tick(now, fx);
             }
             Err(e) => {
@@ -410,7 +434,7 @@ impl Daemon {
     fn pair(&mut self, l: Observation, r: Observation, now: f64, fx: &mut Vec<Effect>) {
         self.latest = Some((l, r, now));
         self.watchdog.fed(Source::Frames, now);
-        if let Mode::Learning { rec, reply } = &mut self.mode {
+        if let Mode::Learning { rec, reply, .. } = &mut self.mode {
             let reader = SceneReader { classes: &self.settings.classes, board: self.settings.board, stereo: &self.calib.stereo, root: &self.calib.root };
             let too_long = rec.started_ns.is_some_and(|s| l.stamp_ns.saturating_sub(s) as f64 * 1e-9 > self.settings.max_record_s);
             let outcome = match rec.push(&(l, r), &reader, self.settings.stereo_limit_px) {
@@ -447,6 +471,12 @@ impl Daemon {
                     Source::Planner => "the planner",
                 };
                 return self.stop(&format!("{what} went silent for over {} ms", self.settings.watchdog_s * 1000.0), fx);
+            }
+        }
+        // by the daemon's own clock too: frames whose stamps stand still, or no frames at all
+        if let Mode::Learning { since, reply, .. } = self.mode {
+            if now - since > self.settings.max_record_s {
+                return self.learnt(Err(format!("no demonstration ended within {} s", self.settings.max_record_s)), reply, fx);
             }
         }
         if let Mode::Planning { since, .. } = self.mode {
@@ -529,7 +559,7 @@ impl Daemon {
     pub fn stop(&mut self, why: &str, fx: &mut Vec<Effect>) {
         match &mut self.mode {
             Mode::Idle => {}
-            Mode::Learning { rec, reply } => {
+            Mode::Learning { rec, reply, .. } => {
                 let reader = SceneReader { classes: &self.settings.classes, board: self.settings.board, stereo: &self.calib.stereo, root: &self.calib.root };
                 let outcome = rec.finish(&reader, self.settings.stereo_limit_px);
                 let reply = *reply;
