@@ -313,5 +313,16 @@ mod tests {
         assert_eq!(&bytes[..8], &[0x0a, 0x01, 0, 0, 7, 0, 0, 0]);
         assert_eq!(parse_state(&state(&[1.0; 7])), Some([1.0; 7]));
         assert_eq!(parse_state(&Bottle(vec![Value::Float64(1.0)])), None);
+        // the daemon's safety checks take the hand as finite: nothing else is a pose
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for k in 0..7 {
+                let mut pose = [1.0; 7];
+                pose[k] = bad;
+                assert_eq!(parse_state(&state(&pose)), None, "{bad} at {k}");
+            }
+        }
+        let mut worded = state(&[1.0; 7]);
+        worded.0[2] = Value::String("1.0".into());
+        assert_eq!(parse_state(&worded), None, "a word where a number is");
     }
 }
