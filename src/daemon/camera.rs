@@ -86,14 +86,19 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
     schedule(&cam.name, cam.nice, cam.realtime);
     let mut times = [0u64; 64];
     let mut n = 0usize;
-    let mut handle = |img: &ImageView, stamp_ns: u64, sequence: u64| {
+    let calibrated = cam.calibrated;
+    // a frame of another size than the calibration's comes back as the reason it is not tracked
+    let mut handle = |img: &ImageView, stamp_ns: u64, sequence: u64| -> Result<(), String> {
+        if let Some(why) = misfit(calibrated, img) {
+            return Err(why);
+        }
         let t0 = monotonic_ns();
         let obs = match cam.stage.process(img, stamp_ns, sequence, monotonic_ns) {
             Ok(o) => o,
             Err(e) => {
                 stats.malformed.fetch_add(1, Ordering::Relaxed);
                 tracing::debug!("camera {}: {e}", cam.name);
-                return;
+                return Ok(());
             }
         };
         times[n % 64] = obs.tracked_ns.saturating_sub(t0);
@@ -111,9 +116,9 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
         if tracks.output_count() > 0 {
             tracks.write(&track_bottle(&cam.name, &obs, &cam.names, t0), None);
         }
+        Ok(())
     };
     let mut unread = Unread::default();
-    let calibrated = cam.calibrated;
     match source {
         FrameSource::Iceoryx2 { service, spin, lag } => {
             let Some(mut sub) = open(&cam.name, &service, &quit) else { return };
@@ -134,10 +139,11 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                             }
                         };
                         match ImageView::new(f.pixels(), h.width as usize, h.height as usize, h.stride as usize, layout) {
-                            Ok(img) => match misfit(calibrated, &img) {
-                                Some(why) => unread.count(&cam.name, &stats, &why),
-                                None => handle(&img, h.capture_ns, h.sequence),
-                            },
+                            Ok(img) => {
+                                if let Err(why) = handle(&img, h.capture_ns, h.sequence) {
+                                    unread.count(&cam.name, &stats, &why);
+                                }
+                            }
                             Err(e) => unread.count(&cam.name, &stats, &format!("a frame that cannot be read: {e}")),
                         }
                     }
@@ -169,10 +175,11 @@ pub fn run(mut cam: Camera, source: FrameSource, out: Sender<Observation>, track
                 let stamp = m.stamp().map(|(_, t)| t).filter(|t| *t >= 0.0).map(|t| (t * 1e9) as u64).unwrap_or_else(monotonic_ns);
                 sequence += 1;
                 match yarp_view(&m.payload) {
-                    Some(img) => match misfit(calibrated, &img) {
-                        Some(why) => unread.count(&cam.name, &stats, &why),
-                        None => handle(&img, stamp, sequence),
-                    },
+                    Some(img) => {
+                        if let Err(why) = handle(&img, stamp, sequence) {
+                            unread.count(&cam.name, &stats, &why);
+                        }
+                    }
                     None => unread.count(&cam.name, &stats, "a message that is not an image this daemon tracks (rgb8, bgr8 or mono8)"),
                 }
             }

@@ -15,7 +15,7 @@ use super::event::{Effect, Event, IoStats, PlanJob, ReplyId};
 use super::planning::{Move, PlanSettings, TaskScene};
 use super::recorder::Recorder;
 use super::rpc::{fail, ok, pair, text, Request, HELP};
-use super::safety::{Source, Watchdog};
+use super::safety::{distance, Source, Watchdog};
 use super::scene::SceneReader;
 use super::settings::Settings;
 use super::store::Learnt;
@@ -580,8 +580,4 @@ impl Daemon {
 
 fn empty_move() -> Move {
     Move { template: String::new(), path: vec![[0.0; 3]], times: vec![0.0], adjustments: 0, plan_us: 0 }
-}
-
-fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
