@@ -68,9 +68,19 @@ fn frames_stat_ended_by_sigterm_closes_its_node() {
     }
     let out = stat.wait_with_output().expect("stat output");
     assert!(out.status.success(), "ended by its way out, not by the signal: {:?} {}", out.status, String::from_utf8_lossy(&out.stderr));
-    // its node went with it: one node left (the publisher's), none dead
-    let after = row(&list()).expect("the service, the publisher still there");
-    assert_eq!(after.split_whitespace().collect::<Vec<_>>()[2..], ["1", "0", "1", "0"], "{after}");
+    // its node went with it: one node left (the publisher's), none dead. The listing may
+    // still count it just after the exit on a busy machine, so it is read again for a
+    // while; a node left behind, alive or dead, stays in it and fails this
+    let start = Instant::now();
+    loop {
+        let after = row(&list()).expect("the service, the publisher still there");
+        let counts = after.split_whitespace().skip(2).map(str::to_string).collect::<Vec<_>>();
+        if counts == ["1", "0", "1", "0"] {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(5), "{after}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 #[test]
